@@ -1,0 +1,294 @@
+//! Per-axis impedance controllers: classic impedance or variable-stiffness force tracking.
+//!
+//! Sign conventions, per axis: the axis points *into* the environment; `f > 0` is the
+//! compressive contact force the environment exerts back on the tool, measured along the axis
+//! (so `f = k_e·(x − x_e)` for a linear wall at `x_e`); `x_dc = x_d − x_c` is the trajectory
+//! modification; the controller's output is the compliant target `x_c = x_d − x_dc`.
+//!
+//! One call to [`AxisController::update`] is one control tick: it takes the measurement at the
+//! tick, holds it over the coming period `dt` (zero-order hold), integrates the filter exactly
+//! to the end of the period, and returns the state reached, which the inner loop tracks until
+//! the next tick. The controller is pure: no I/O, no clocks, no globals; the same sequence of
+//! measurements and periods gives bit-identical commands.
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::{ControlError, Result, finite, positive};
+use crate::impedance::{SecondOrderFilter, TargetImpedance};
+use crate::law::{ForceTrackingGains, MIN_OFFSET_FOR_STIFFNESS, Realization, low_pass_coefficient};
+
+/// What an axis does.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "mode", rename_all = "kebab-case", deny_unknown_fields)]
+pub enum AxisMode {
+    /// Classic impedance with the constant stiffness `k = k0` (eq. 2): motion axes, and the
+    /// paper's pure-impedance comparison (Fig. 5) on the constrained axis. The desired force
+    /// is ignored.
+    Impedance,
+    /// Variable-target-stiffness force tracking (eqs. 6-9) of the desired force.
+    ForceTracking {
+        /// `k_f`, `k_v`.
+        gains: ForceTrackingGains,
+        /// How the D-term is realized when sampled.
+        realization: Realization,
+    },
+}
+
+/// Configuration of one axis.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AxisConfig {
+    /// Target impedance `(m, b, k0)`.
+    pub impedance: TargetImpedance,
+    /// Classic impedance or force tracking.
+    pub mode: AxisMode,
+}
+
+impl AxisConfig {
+    /// The paper's force-tracking axis: `(m, b, k0) = (1, 1e2, 1e3)`, `(k_f, k_v) = (1e3, 26)`,
+    /// equivalent damping with `k̄_e = 1e4 N/m`.
+    pub fn paper_force_tracking() -> Self {
+        Self {
+            impedance: TargetImpedance::default(),
+            mode: AxisMode::ForceTracking {
+                gains: ForceTrackingGains::default(),
+                realization: Realization::default(),
+            },
+        }
+    }
+
+    /// The paper's motion axis: classic impedance `(m, b, k) = (1, 1e2, 1e3)`.
+    pub fn paper_motion() -> Self {
+        Self {
+            impedance: TargetImpedance::default(),
+            mode: AxisMode::Impedance,
+        }
+    }
+
+    /// Validates every parameter.
+    pub fn validate(&self) -> Result<()> {
+        self.impedance.validate()?;
+        if let AxisMode::ForceTracking { gains, realization } = &self.mode {
+            gains.validate()?;
+            realization.validate()?;
+        }
+        Ok(())
+    }
+
+    /// The coefficients `(m, b_filter, k_filter)` of the filter the controller integrates.
+    pub(crate) fn filter_coefficients(&self) -> (f64, f64, f64) {
+        let TargetImpedance {
+            mass,
+            damping,
+            stiffness,
+        } = self.impedance;
+        match self.mode {
+            AxisMode::Impedance => (mass, damping, stiffness),
+            AxisMode::ForceTracking { gains, realization } => match realization {
+                Realization::Literal { .. } => (mass, damping, 0.0),
+                Realization::EquivalentDamping { nominal_stiffness } => (
+                    mass,
+                    damping + stiffness * gains.kv * nominal_stiffness,
+                    0.0,
+                ),
+            },
+        }
+    }
+}
+
+/// What the controller reads at a tick.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct AxisMeasurement {
+    /// Measured contact force along the axis [N] (compressive positive).
+    pub force: f64,
+    /// Desired force `f_d` at this tick [N]; ignored by [`AxisMode::Impedance`].
+    pub desired_force: f64,
+}
+
+/// What the controller outputs at a tick.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize)]
+pub struct AxisCommand {
+    /// Trajectory modification `x_dc` at the end of the period [m]; the inner loop tracks
+    /// `x_c = x_d − x_dc`.
+    pub offset: f64,
+    /// `ẋ_dc` at the end of the period [m/s] (a feed-forward for the inner loop).
+    pub offset_rate: f64,
+    /// Force error `e_f = f_d − f` at this tick [N] (0 for impedance axes).
+    pub force_error: f64,
+    /// The stiffness term `k(t)·x_dc` of eq. (6) [N]: `k·x_dc` for impedance axes, `k0·α` for
+    /// force-tracking axes (with the realization's estimate of `ė_f`).
+    pub stiffness_term: f64,
+    /// The target stiffness `k(t)` [N/m]: `k0` for impedance axes; `k0·α/x_dc` for
+    /// force-tracking axes, `None` where `|x_dc| <` [`MIN_OFFSET_FOR_STIFFNESS`].
+    pub stiffness: Option<f64>,
+}
+
+/// One axis of the position-based impedance controller.
+#[derive(Debug, Clone)]
+pub struct AxisController {
+    config: AxisConfig,
+    filter: SecondOrderFilter,
+    /// Previous tick's force error and desired force, for the differences.
+    previous: Option<(f64, f64)>,
+    /// Low-pass state of the literal realization's `ė_f`.
+    derivative: f64,
+}
+
+impl AxisController {
+    /// A controller at rest (`x_dc = ẋ_dc = 0`, no previous measurement).
+    pub fn new(config: AxisConfig) -> Result<Self> {
+        config.validate()?;
+        let (m, b, k) = config.filter_coefficients();
+        Ok(Self {
+            config,
+            filter: SecondOrderFilter::new(m, b, k)?,
+            previous: None,
+            derivative: 0.0,
+        })
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &AxisConfig {
+        &self.config
+    }
+
+    /// Current `(x_dc, ẋ_dc)`.
+    pub fn offset(&self) -> (f64, f64) {
+        self.filter.state()
+    }
+
+    /// Back to rest, forgetting the previous measurement.
+    pub fn reset(&mut self) {
+        self.filter.set_state(0.0, 0.0);
+        self.previous = None;
+        self.derivative = 0.0;
+    }
+
+    /// One control tick: read `measurement`, hold it over the next `dt` seconds, and return
+    /// the command reached at the end of that period.
+    ///
+    /// On the first tick after construction or [`reset`](Self::reset) the differences
+    /// (`ė_f` of the literal realization, `ḟ_d`) are taken as zero.
+    ///
+    /// Fails on a non-finite measurement or a period that is not finite and positive; the
+    /// state is left untouched then.
+    pub fn update(&mut self, measurement: &AxisMeasurement, dt: f64) -> Result<AxisCommand> {
+        positive("period", dt)?;
+        let force = finite("force", measurement.force)?;
+        let desired = finite("desired_force", measurement.desired_force)?;
+        let k0 = self.config.impedance.stiffness;
+        match self.config.mode {
+            AxisMode::Impedance => {
+                let (offset, offset_rate) = self.filter.step(force, dt)?;
+                Ok(AxisCommand {
+                    offset,
+                    offset_rate,
+                    force_error: 0.0,
+                    stiffness_term: k0 * offset,
+                    stiffness: Some(k0),
+                })
+            }
+            AxisMode::ForceTracking { gains, realization } => {
+                let error = desired - force;
+                let (prev_error, prev_desired) = self.previous.unwrap_or((error, desired));
+                let desired_rate = (desired - prev_desired) / dt;
+                let (input, error_rate_of) = match realization {
+                    Realization::Literal {
+                        derivative_cutoff_hz,
+                    } => {
+                        let raw = (error - prev_error) / dt;
+                        let rate = match derivative_cutoff_hz {
+                            None => raw,
+                            Some(fc) => {
+                                let a = low_pass_coefficient(fc, dt);
+                                self.derivative + a * (raw - self.derivative)
+                            }
+                        };
+                        let u = force - k0 * (gains.kf * error + gains.kv * rate);
+                        (u, ErrorRate::Measured(rate))
+                    }
+                    Realization::EquivalentDamping { nominal_stiffness } => {
+                        let u = force - k0 * (gains.kf * error + gains.kv * desired_rate);
+                        (u, ErrorRate::Modelled(nominal_stiffness))
+                    }
+                };
+                if !input.is_finite() {
+                    return Err(ControlError::NonFinite {
+                        name: "filter input",
+                        value: input,
+                    });
+                }
+                let (offset, offset_rate) = self.filter.step(input, dt)?;
+                self.previous = Some((error, desired));
+                let error_rate = match error_rate_of {
+                    ErrorRate::Measured(r) => {
+                        self.derivative = r;
+                        r
+                    }
+                    ErrorRate::Modelled(kbar) => desired_rate + kbar * offset_rate,
+                };
+                let stiffness_term = k0 * (gains.kf * error + gains.kv * error_rate);
+                let stiffness = (offset.abs() >= MIN_OFFSET_FOR_STIFFNESS)
+                    .then(|| stiffness_term / offset);
+                Ok(AxisCommand {
+                    offset,
+                    offset_rate,
+                    force_error: error,
+                    stiffness_term,
+                    stiffness,
+                })
+            }
+        }
+    }
+}
+
+/// Where the reported `ė_f` comes from.
+enum ErrorRate {
+    /// The literal realization's (filtered) difference.
+    Measured(f64),
+    /// The equivalent-damping model `ḟ_d + k̄_e·ẋ_dc`.
+    Modelled(f64),
+}
+
+/// Three independent translational axes (x, y, z of the task frame), each with its own mode:
+/// the paper's task has one force-tracking axis (the wall normal) and two motion axes.
+#[derive(Debug, Clone)]
+pub struct ImpedanceController {
+    axes: [AxisController; 3],
+}
+
+impl ImpedanceController {
+    /// Builds the three axes; fails naming the first invalid parameter.
+    pub fn new(axes: [AxisConfig; 3]) -> Result<Self> {
+        let [a, b, c] = axes;
+        Ok(Self {
+            axes: [
+                AxisController::new(a)?,
+                AxisController::new(b)?,
+                AxisController::new(c)?,
+            ],
+        })
+    }
+
+    /// The axes, in task-frame order.
+    pub fn axes(&self) -> &[AxisController; 3] {
+        &self.axes
+    }
+
+    /// All axes back to rest.
+    pub fn reset(&mut self) {
+        self.axes.iter_mut().for_each(AxisController::reset);
+    }
+
+    /// One control tick on all three axes (see [`AxisController::update`]). Either all axes
+    /// advance or, on an error, none does.
+    pub fn update(&mut self, measurements: &[AxisMeasurement; 3], dt: f64) -> Result<[AxisCommand; 3]> {
+        let mut next = self.axes.clone();
+        let mut out = [AxisCommand::default(); 3];
+        for ((axis, m), o) in next.iter_mut().zip(measurements).zip(out.iter_mut()) {
+            *o = axis.update(m, dt)?;
+        }
+        self.axes = next;
+        Ok(out)
+    }
+}

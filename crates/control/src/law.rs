@@ -1,0 +1,183 @@
+//! The variable-target-stiffness force-tracking law of eqs. (6)-(9) and its realizations.
+//!
+//! # The law
+//!
+//! Per force-controlled axis the paper replaces the constant target stiffness by
+//!
+//! ```text
+//!   m·ẍ_dc + b·ẋ_dc + k(t)·x_dc = f                                       (eq. 6)
+//!   e_f  = f_d − f                                                        (eq. 7)
+//!   k(t) = α·k0 / x_dc                                                    (eq. 8)
+//!   α    = k_f·e_f + k_v·ė_f                                              (eq. 9)
+//! ```
+//!
+//! Since `k(t)·x_dc = k0·α` exactly, the controller is implemented in product form,
+//! `m·ẍ_dc + b·ẋ_dc = f − k0·α`, with no division by `x_dc` (which crosses zero during
+//! every approach): `k(t)` is only *reported*, as `k0·α/x_dc`, and reported as undefined
+//! (`None`) where `|x_dc| <` [`MIN_OFFSET_FOR_STIFFNESS`].
+//!
+//! At steady state (`ẍ_dc = ẋ_dc = ė_f = 0`) the filter gives `f = k0·k_f·e_f`, so
+//!
+//! ```text
+//!   e_f,ss = f_d / (1 + k0·k_f)                                            (eq. 13)
+//! ```
+//!
+//! whatever the environment: 4.99995e-5 N for the paper's `f_d = 50 N`, `k0 = k_f = 1e3`.
+//!
+//! # Realizations
+//!
+//! **[`Realization::Literal`]** estimates `ė_f` from the measured force by a backward
+//! difference over the control period `T` (optionally low-pass filtered) and holds
+//! `u = f − k0·(k_f·e_f + k_v·ė_f)` over the period. It is the paper's law as written and is
+//! violently unstable when sampled at 2 ms with the paper's gains: with a stiff wall the force
+//! loop is a discrete integrator of gain `(1 + k0·k_f)·k_e·T/b`, which must stay below 2
+//! (`1 + k0·k_f < 2·b/(k_e·T)` = 10 for the paper's numbers, against 1e6).
+//!
+//! **[`Realization::EquivalentDamping`]** keeps the paper's continuous-time closed loop but
+//! moves the D-term into the filter. With the inner loop tracking `x = x_c = x_d − x_dc` and a
+//! linear wall `f = k_e·(x − x_e)` on a constrained axis (`ẋ_d = ẋ_e = 0`),
+//!
+//! ```text
+//!   ė_f = ḟ_d − ḟ = ḟ_d − k_e·(ẋ_d − ẋ_dc) = ḟ_d + k_e·ẋ_dc,
+//! ```
+//!
+//! so the D-term is a damping on `x_dc`: `k0·k_v·ė_f = k0·k_v·ḟ_d + k0·k_v·k_e·ẋ_dc`.
+//! Replacing the unknown `k_e` by a nominal (upper-bound) stiffness `k̄_e` gives the linear
+//! time-invariant filter
+//!
+//! ```text
+//!   m·ẍ_dc + (b + k0·k_v·k̄_e)·ẋ_dc = (1 + k0·k_f)·f − k0·k_f·f_d − k0·k_v·ḟ_d
+//! ```
+//!
+//! which is integrated exactly with the measured force held over each period (no numerical
+//! derivative of a measured signal anywhere). At `k_e = k̄_e` its slow pole is the paper's,
+//! `≈ −(1 + k0·k_f)·k_e/(b + k0·k_v·k_e) ≈ −38.5 1/s`; `e_ss` is unchanged (eq. 13) for any
+//! `k_e`; the sampled loop is stable while `(1 + k0·k_f)·k_e·T < 2·(b + k0·k_v·k̄_e)`
+//! (ideal inner loop), i.e. for `k_e` up to ≈ 26·k̄_e at the paper's numbers.
+//!
+//! The price: the realization damps `x_dc` relative to the world where the paper's D-term
+//! damps it relative to the wall. Where the wall moves under the tool (a slope `s` crossed at
+//! speed `v`) the force lags by `e ≈ τ·k̄_e·s·v`, `τ = k0·k_v/(1 + k0·k_f)` (see
+//! [`ForceTrackingGains::slope_lag`]); the paper's continuous-time law shows none.
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::{Result, non_negative, positive};
+
+/// `|x_dc|` [m] below which the adapted stiffness `k(t) = k0·α/x_dc` is reported as undefined.
+pub const MIN_OFFSET_FOR_STIFFNESS: f64 = 1e-9;
+
+/// Gains of the force-tracking law (eq. 9). The nominal stiffness `k0` is the target
+/// impedance's [`stiffness`](crate::TargetImpedance::stiffness).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ForceTrackingGains {
+    /// Proportional gain `k_f` [m/N] (`α` is a length, so that `k0·α` is a force); the paper
+    /// uses 1e3.
+    pub kf: f64,
+    /// Derivative gain `k_v` [m·s/N]; the paper uses 26.
+    pub kv: f64,
+}
+
+impl Default for ForceTrackingGains {
+    /// The paper's `(k_f, k_v) = (1e3, 26)`.
+    fn default() -> Self {
+        Self { kf: 1e3, kv: 26.0 }
+    }
+}
+
+impl ForceTrackingGains {
+    /// Checks that both gains are finite and non-negative.
+    pub fn validate(&self) -> Result<()> {
+        non_negative("kf", self.kf)?;
+        non_negative("kv", self.kv)?;
+        Ok(())
+    }
+
+    /// The steady force-tracking error `f_d/(1 + k0·k_f)` of eq. (13) [N].
+    pub fn steady_error(&self, k0: f64, desired_force: f64) -> f64 {
+        desired_force / (1.0 + k0 * self.kf)
+    }
+
+    /// Time constant `τ = k0·k_v/(1 + k0·k_f)` [s] of the slow force pole in the limit of a
+    /// stiff wall (`k0·k_v·k_e ≫ b`): ≈ 26 ms for the paper's gains.
+    pub fn force_time_constant(&self, k0: f64) -> f64 {
+        k0 * self.kv / (1.0 + k0 * self.kf)
+    }
+
+    /// Slow closed-loop pole time constant [s] of the continuous law for a wall `k_e` with
+    /// damping `b`: `(b + k0·k_v·k_e)/((1 + k0·k_f)·k_e)`.
+    pub fn slow_time_constant(&self, damping: f64, k0: f64, wall_stiffness: f64) -> f64 {
+        (damping + k0 * self.kv * wall_stiffness) / ((1.0 + k0 * self.kf) * wall_stiffness)
+    }
+
+    /// Force lag [N] of the equivalent-damping realization on a wall slope `s` (dimensionless,
+    /// wall-normal displacement per unit travel) crossed at speed `v` [m/s]:
+    /// `b_eff·s·v/(1 + k0·k_f)` with `b_eff = b + k0·k_v·k̄_e`.
+    pub fn slope_lag(&self, damping: f64, k0: f64, nominal_stiffness: f64, slope_speed: f64) -> f64 {
+        (damping + k0 * self.kv * nominal_stiffness) * slope_speed.abs() / (1.0 + k0 * self.kf)
+    }
+}
+
+/// How the derivative term of eq. (9) is realized in a sampled controller.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
+pub enum Realization {
+    /// The law as written: `ė_f` by a backward difference of the measured error over the
+    /// control period, optionally passed through a first-order low-pass. Unstable when sampled
+    /// with the paper's gains; offered for fidelity and to show that failure.
+    Literal {
+        /// Cut-off [Hz] of a first-order low-pass on the differenced `ė_f`; `None` (the
+        /// default) for the raw difference.
+        #[serde(default)]
+        derivative_cutoff_hz: Option<f64>,
+    },
+    /// The D-term as the equivalent damping `k0·k_v·k̄_e` on `x_dc` (module docs). The
+    /// default for full simulations.
+    EquivalentDamping {
+        /// The nominal (upper-bound) environment stiffness `k̄_e` [N/m]; 1e4 N/m by default.
+        nominal_stiffness: f64,
+    },
+}
+
+impl Default for Realization {
+    /// `EquivalentDamping { nominal_stiffness: 1e4 }`.
+    fn default() -> Self {
+        Realization::EquivalentDamping {
+            nominal_stiffness: 1e4,
+        }
+    }
+}
+
+impl Realization {
+    /// Checks the realization's own parameters.
+    pub fn validate(&self) -> Result<()> {
+        match *self {
+            Realization::Literal {
+                derivative_cutoff_hz,
+            } => {
+                if let Some(fc) = derivative_cutoff_hz {
+                    positive("derivative_cutoff_hz", fc)?;
+                }
+            }
+            Realization::EquivalentDamping { nominal_stiffness } => {
+                positive("nominal_stiffness", nominal_stiffness)?;
+            }
+        }
+        Ok(())
+    }
+
+    /// A short name for tables and logs: `literal` or `equivalent-damping`.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Realization::Literal { .. } => "literal",
+            Realization::EquivalentDamping { .. } => "equivalent-damping",
+        }
+    }
+}
+
+/// Discrete low-pass coefficient `a = 1 − exp(−2π·f_c·T)` of `y ← y + a·(u − y)`: the exact
+/// zero-order-hold discretization of `τ·ẏ + y = u` with `τ = 1/(2π·f_c)`.
+pub fn low_pass_coefficient(cutoff_hz: f64, period: f64) -> f64 {
+    -(-2.0 * std::f64::consts::PI * cutoff_hz * period).exp_m1()
+}

@@ -1,0 +1,44 @@
+//! # forcetrack-control
+//!
+//! Physics-free force-tracking impedance control with variable target stiffness, after
+//! "Force Tracking Impedance Control with Variable Target Stiffness" (the paper; eqs. below
+//! are its numbering).
+//!
+//! Per translational axis, the position-based impedance controller turns the measured contact
+//! force `f` into a trajectory modification `x_dc = x_d − x_c`,
+//!
+//! ```text
+//!   m·ẍ_dc + b·ẋ_dc + k(t)·x_dc = f,   k(t)·x_dc = k0·(k_f·e_f + k_v·ė_f),   e_f = f_d − f
+//! ```
+//!
+//! and an inner position loop tracks the compliant trajectory `x_c`. Units are SI throughout
+//! (m, s, kg, N, N/m, N·s/m).
+//!
+//! - [`impedance`]: the target impedance `(m, b, k)` and its exact discretization.
+//! - [`law`]: the variable-stiffness law, its realizations (literal; equivalent damping) and
+//!   closed-form predictions (`e_ss = f_d/(1 + k0·k_f)`, time constants, slope lag).
+//! - [`controller`]: the per-axis controller, a pure `update(&measurement, dt) → command`.
+//! - [`stability`]: the sampled-data closed-loop map and its spectral radius, scans over the
+//!   environment stiffness.
+//! - [`sampled`]: a 1-D sampled-data simulation with the real controller.
+//! - [`reference`]: the paper's 1-D continuous-time model, integrated exactly.
+//! - [`paper`]: the paper's seven simulations on that model, with their claims.
+//! - [`expm`]: the matrix exponential behind every exact discretization.
+//!
+//! Nothing here knows about rigid bodies, contact detection or time: the caller owns the clock.
+
+pub mod controller;
+pub mod error;
+pub mod expm;
+pub mod impedance;
+pub mod law;
+pub mod paper;
+pub mod reference;
+pub mod sampled;
+pub mod stability;
+
+pub use controller::{AxisCommand, AxisConfig, AxisController, AxisMeasurement, AxisMode, ImpedanceController};
+pub use error::{ControlError, Result};
+pub use impedance::{SecondOrderFilter, TargetImpedance};
+pub use law::{ForceTrackingGains, Realization};
+pub use stability::{InnerLoop, LoopModel, OperatingPoint, StabilityReport, StiffnessScan};

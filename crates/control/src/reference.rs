@@ -1,0 +1,533 @@
+//! The paper's 1-D continuous-time reference model (Fig. 2-(a)), integrated exactly.
+//!
+//! A point tool on the wall-normal axis `x` with an ideal inner loop (`x = x_c = x_d − x_dc`),
+//! sliding along the wall with a prescribed motion `y(t)`, against a unilateral linear wall
+//!
+//! ```text
+//!   f = k_e(t)·max(x − x_e(y(t)), 0)                                      (eq. 4)
+//! ```
+//!
+//! with a stiffness schedule `k_e(t)` (e.g. the paper's 2e4 → 1e4 N/m step at 5 s) and a
+//! surface profile `x_e(y)` (flat, triangular burr, triangular indent). The controller is the
+//! paper's continuous-time law, pure impedance (eq. 2) or variable stiffness (eqs. 6-9) with
+//! the exact derivative `ė_f = −ḟ = k_e·(ẋ_dc + ẋ_e)` in contact (0 out of contact).
+//!
+//! In contact the variable-stiffness loop has a fast pole near `−k0·k_v·k_e/m ≈ −2.6e8 1/s`:
+//! no explicit integrator is stable at any useful step. Here every step is the exact
+//! solution of the affine ODE in the state `z = [x_dc, ẋ_dc, x_e, ẋ_e, 1]`,
+//! `z(t+h) = exp(A·h)·z(t)`, with `x_e` linear within the step (its secant), `k_e` constant,
+//! steps aligned with every event (stiffness steps, motion start and end, the profile's kinks),
+//! and contact changes located by bisection on the exact solution.
+//!
+//! A stiffness step changes `f` discontinuously; `ė_f` is taken as the derivative of `f`
+//! between events and carries no impulse at the step (an impulse would move `x_dc` by about
+//! `Δf/k_e` within nanoseconds, a limit no sensor-differentiated signal approaches).
+
+use nalgebra::{DMatrix, DVector};
+use serde::{Deserialize, Serialize};
+
+use crate::error::{ControlError, Result, finite, non_negative, positive};
+use crate::expm::expm;
+use crate::impedance::TargetImpedance;
+use crate::law::{ForceTrackingGains, MIN_OFFSET_FOR_STIFFNESS};
+
+/// Which way a triangular surface feature goes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum FeatureKind {
+    /// Protrudes toward the robot (the surface comes closer: `x_e` decreases).
+    Burr,
+    /// Recessed away from the robot (`x_e` increases).
+    Indent,
+}
+
+/// A symmetric triangular feature on the wall, along the motion direction.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TriangularFeature {
+    /// Burr or indent.
+    pub kind: FeatureKind,
+    /// Height of the apex above (burr) or below (indent) the flat wall [m], > 0.
+    pub depth: f64,
+    /// Width of the triangle's base along the motion direction [m], > 0.
+    pub base_width: f64,
+    /// Position of the apex along the motion direction [m].
+    pub center: f64,
+}
+
+impl TriangularFeature {
+    /// Validates the geometry.
+    pub fn validate(&self) -> Result<()> {
+        positive("depth", self.depth)?;
+        positive("base_width", self.base_width)?;
+        finite("center", self.center)?;
+        Ok(())
+    }
+
+    /// Wall-normal slope magnitude of the flanks, `2·depth/base_width`.
+    pub fn slope(&self) -> f64 {
+        2.0 * self.depth / self.base_width
+    }
+}
+
+/// The wall surface along the motion direction: `x_e(y)`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct WallProfile {
+    /// Position of the flat wall `x_e` [m].
+    pub position: f64,
+    /// An optional burr or indent.
+    pub feature: Option<TriangularFeature>,
+}
+
+impl WallProfile {
+    /// A flat wall at `position`.
+    pub fn flat(position: f64) -> Self {
+        Self {
+            position,
+            feature: None,
+        }
+    }
+
+    /// Validates the profile.
+    pub fn validate(&self) -> Result<()> {
+        finite("wall position", self.position)?;
+        if let Some(f) = &self.feature {
+            f.validate()?;
+        }
+        Ok(())
+    }
+
+    /// Surface position `x_e(y)` [m].
+    pub fn surface(&self, y: f64) -> f64 {
+        match &self.feature {
+            None => self.position,
+            Some(f) => {
+                let half = 0.5 * f.base_width;
+                let height = f.depth * (1.0 - (y - f.center).abs() / half).max(0.0);
+                match f.kind {
+                    FeatureKind::Burr => self.position - height,
+                    FeatureKind::Indent => self.position + height,
+                }
+            }
+        }
+    }
+
+    /// Positions along the motion direction where `x_e(y)` has a kink.
+    pub fn kinks(&self) -> Vec<f64> {
+        match &self.feature {
+            None => vec![],
+            Some(f) => {
+                let half = 0.5 * f.base_width;
+                vec![f.center - half, f.center, f.center + half]
+            }
+        }
+    }
+}
+
+/// A step of the environment stiffness.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StiffnessStep {
+    /// When [s].
+    pub time: f64,
+    /// The stiffness from then on [N/m].
+    pub stiffness: f64,
+}
+
+/// Piecewise-constant environment stiffness `k_e(t)`, right-continuous at its steps.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StiffnessSchedule {
+    /// `k_e` before the first step [N/m].
+    pub initial: f64,
+    /// Steps, in increasing time.
+    #[serde(default)]
+    pub steps: Vec<StiffnessStep>,
+}
+
+impl StiffnessSchedule {
+    /// A constant stiffness.
+    pub fn constant(stiffness: f64) -> Self {
+        Self {
+            initial: stiffness,
+            steps: vec![],
+        }
+    }
+
+    /// Validates: positive stiffnesses, finite and strictly increasing times.
+    pub fn validate(&self) -> Result<()> {
+        positive("ke", self.initial)?;
+        let mut last = f64::NEG_INFINITY;
+        for s in &self.steps {
+            finite("step time", s.time)?;
+            positive("step stiffness", s.stiffness)?;
+            if s.time <= last {
+                return Err(ControlError::Inconsistent(
+                    "stiffness steps must be in strictly increasing time".into(),
+                ));
+            }
+            last = s.time;
+        }
+        Ok(())
+    }
+
+    /// `k_e(t)` (the new value at a step's own time).
+    pub fn at(&self, t: f64) -> f64 {
+        self.steps
+            .iter()
+            .take_while(|s| s.time <= t)
+            .last()
+            .map_or(self.initial, |s| s.stiffness)
+    }
+}
+
+/// Motion along the wall: rest, then a minimum-jerk (quintic) move of `distance` over
+/// `duration` starting at `start`, then rest.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MotionProfile {
+    /// Start of the move [s], ≥ 0.
+    pub start: f64,
+    /// Duration of the move [s], > 0.
+    pub duration: f64,
+    /// Distance travelled [m] (the paper's 0.4 m).
+    pub distance: f64,
+}
+
+impl MotionProfile {
+    /// The paper's task as timed here: hold 1 s, 0.4 m in 8 s (peak speed 0.094 m/s at 5 s).
+    pub fn paper() -> Self {
+        Self {
+            start: 1.0,
+            duration: 8.0,
+            distance: 0.4,
+        }
+    }
+
+    /// Validates the timing.
+    pub fn validate(&self) -> Result<()> {
+        non_negative("motion start", self.start)?;
+        positive("motion duration", self.duration)?;
+        finite("motion distance", self.distance)?;
+        Ok(())
+    }
+
+    fn phase(&self, t: f64) -> f64 {
+        ((t - self.start) / self.duration).clamp(0.0, 1.0)
+    }
+
+    /// Position along the wall `y(t)` [m], from 0.
+    pub fn position(&self, t: f64) -> f64 {
+        let s = self.phase(t);
+        self.distance * s * s * s * (10.0 + s * (-15.0 + 6.0 * s))
+    }
+
+    /// Speed `ẏ(t)` [m/s].
+    pub fn velocity(&self, t: f64) -> f64 {
+        let s = self.phase(t);
+        if s <= 0.0 || s >= 1.0 {
+            return 0.0;
+        }
+        self.distance / self.duration * 30.0 * s * s * (1.0 - s) * (1.0 - s)
+    }
+
+    /// Peak speed [m/s], `1.875·distance/duration`.
+    pub fn peak_speed(&self) -> f64 {
+        1.875 * self.distance.abs() / self.duration
+    }
+
+    /// End of the move [s].
+    pub fn end(&self) -> f64 {
+        self.start + self.duration
+    }
+
+    /// The time at which `y(t) = y`, if the move passes there (bisection; `y` is monotonic).
+    pub fn time_at(&self, y: f64) -> Option<f64> {
+        let (y0, y1) = (0.0f64, self.distance);
+        if y < y0.min(y1) || y > y0.max(y1) || self.distance == 0.0 {
+            return None;
+        }
+        let (mut a, mut b) = (self.start, self.end());
+        for _ in 0..200 {
+            let m = 0.5 * (a + b);
+            if (self.position(m) - y) * self.distance.signum() < 0.0 {
+                a = m;
+            } else {
+                b = m;
+            }
+        }
+        Some(0.5 * (a + b))
+    }
+}
+
+/// The controller of the reference model.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "law", rename_all = "kebab-case", deny_unknown_fields)]
+pub enum ReferenceLaw {
+    /// Classic impedance, constant `k = k0` (eq. 2).
+    PureImpedance,
+    /// Variable target stiffness (eqs. 6-9), continuous-time, exact `ė_f`.
+    VariableStiffness {
+        /// `k_f`, `k_v`.
+        gains: ForceTrackingGains,
+    },
+}
+
+/// A complete 1-D reference run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ReferenceModel {
+    /// `(m, b, k0)`.
+    pub impedance: TargetImpedance,
+    /// Pure impedance or variable stiffness.
+    pub law: ReferenceLaw,
+    /// Desired position on the wall normal `x_d` [m].
+    pub desired_position: f64,
+    /// Desired force `f_d` [N].
+    pub desired_force: f64,
+    /// Surface `x_e(y)`.
+    pub wall: WallProfile,
+    /// `k_e(t)`.
+    pub stiffness: StiffnessSchedule,
+    /// `y(t)`.
+    pub motion: MotionProfile,
+    /// Simulated time [s].
+    pub duration: f64,
+    /// Integration (and output) step [s]; exact for any value, small only to resolve the
+    /// curvature of `x_e(t)` and the output. 1e-4 s by default in [`ReferenceModel::paper`].
+    pub step: f64,
+    /// Initial `x_dc` [m]; 0 (the filter at rest: with the ideal inner loop the tool starts
+    /// at `x_d`).
+    pub initial_offset: f64,
+}
+
+/// One output sample.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct ReferenceSample {
+    /// Time [s].
+    pub t: f64,
+    /// Position along the wall `y` [m].
+    pub y: f64,
+    /// Surface position `x_e(y)` [m].
+    pub surface: f64,
+    /// Tool (= compliant) position `x = x_d − x_dc` [m].
+    pub position: f64,
+    /// `x_dc` [m].
+    pub offset: f64,
+    /// Contact force [N].
+    pub force: f64,
+    /// Environment stiffness at this time [N/m].
+    pub wall_stiffness: f64,
+    /// Target stiffness `k(t)` [N/m], undefined where `|x_dc|` is tiny.
+    pub stiffness: Option<f64>,
+}
+
+/// A finished reference run.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ReferenceTrace {
+    /// Samples at `t = 0, h, 2h, …` plus each event.
+    pub samples: Vec<ReferenceSample>,
+    /// Number of contact changes located during the run.
+    pub contact_changes: usize,
+}
+
+/// Index of the state vector `z = [x_dc, ẋ_dc, x_e, ẋ_e, 1]`.
+const Z: usize = 5;
+
+impl ReferenceModel {
+    /// Validates every parameter.
+    pub fn validate(&self) -> Result<()> {
+        self.impedance.validate()?;
+        if let ReferenceLaw::VariableStiffness { gains } = &self.law {
+            gains.validate()?;
+        }
+        finite("desired_position", self.desired_position)?;
+        finite("desired_force", self.desired_force)?;
+        self.wall.validate()?;
+        self.stiffness.validate()?;
+        self.motion.validate()?;
+        positive("duration", self.duration)?;
+        positive("step", self.step)?;
+        finite("initial_offset", self.initial_offset)?;
+        Ok(())
+    }
+
+    /// `A` of `ż = A·z` in or out of contact with stiffness `ke`.
+    fn dynamics(&self, contact: bool, ke: f64) -> DMatrix<f64> {
+        let TargetImpedance {
+            mass: m,
+            damping: b,
+            stiffness: k0,
+        } = self.impedance;
+        let (xd, fd) = (self.desired_position, self.desired_force);
+        let mut a = DMatrix::<f64>::zeros(Z, Z);
+        a[(0, 1)] = 1.0; // ẋ_dc = v
+        a[(2, 3)] = 1.0; // ẋ_e = r_e
+        // m·v̇ = row · z, with f = ke·(x_d − x_dc − x_e) in contact.
+        let mut row = [0.0; Z];
+        row[1] = -b;
+        let ke = if contact { ke } else { 0.0 };
+        match self.law {
+            ReferenceLaw::PureImpedance => {
+                // m·v̇ = f − b·v − k·x_dc
+                row[0] = -ke - k0;
+                row[2] = -ke;
+                row[4] = ke * xd;
+            }
+            ReferenceLaw::VariableStiffness { gains } => {
+                // m·v̇ = (1+K)·f − K·f_d − b·v − k0·k_v·k_e·(v + ẋ_e)
+                let kk = k0 * gains.kf;
+                let kd = k0 * gains.kv * ke;
+                row[0] = -(1.0 + kk) * ke;
+                row[1] -= kd;
+                row[2] = -(1.0 + kk) * ke;
+                row[3] = -kd;
+                row[4] = (1.0 + kk) * ke * xd - kk * fd;
+            }
+        }
+        for (j, r) in row.iter().enumerate() {
+            a[(1, j)] = r / m;
+        }
+        a
+    }
+
+    fn penetration(&self, z: &DVector<f64>) -> f64 {
+        self.desired_position - z[0] - z[2]
+    }
+
+    fn sample(&self, t: f64, z: &DVector<f64>, ke: f64, contact: bool) -> ReferenceSample {
+        let y = self.motion.position(t);
+        let surface = self.wall.surface(y);
+        let offset = z[0];
+        let p = self.desired_position - offset - surface;
+        let force = if contact || p > 0.0 { ke * p.max(0.0) } else { 0.0 };
+        let k0 = self.impedance.stiffness;
+        let stiffness = match self.law {
+            ReferenceLaw::PureImpedance => Some(k0),
+            ReferenceLaw::VariableStiffness { gains } => {
+                let e = self.desired_force - force;
+                let edot = if p > 0.0 { ke * (z[1] + z[3]) } else { 0.0 };
+                let alpha = gains.kf * e + gains.kv * edot;
+                (offset.abs() >= MIN_OFFSET_FOR_STIFFNESS).then(|| k0 * alpha / offset)
+            }
+        };
+        ReferenceSample {
+            t,
+            y,
+            surface,
+            position: self.desired_position - offset,
+            offset,
+            force,
+            wall_stiffness: ke,
+            stiffness,
+        }
+    }
+
+    /// Event times in `(0, duration)`, sorted and de-duplicated.
+    fn events(&self) -> Vec<f64> {
+        let mut ev: Vec<f64> = vec![self.motion.start, self.motion.end()];
+        ev.extend(self.stiffness.steps.iter().map(|s| s.time));
+        ev.extend(self.wall.kinks().into_iter().filter_map(|y| self.motion.time_at(y)));
+        ev.retain(|&t| t > 0.0 && t < self.duration);
+        ev.push(self.duration);
+        ev.sort_by(f64::total_cmp);
+        ev.dedup_by(|a, b| (*a - *b).abs() < 1e-12);
+        ev
+    }
+
+    /// Runs the model.
+    pub fn simulate(&self) -> Result<ReferenceTrace> {
+        self.validate()?;
+        let mut cache: Vec<(bool, u64, u64, DMatrix<f64>)> = Vec::new();
+        let mut propagator = |model: &Self, contact: bool, ke: f64, h: f64| -> DMatrix<f64> {
+            if let Some((_, _, _, p)) = cache
+                .iter()
+                .find(|(c, k, hh, _)| *c == contact && *k == ke.to_bits() && *hh == h.to_bits())
+            {
+                return p.clone();
+            }
+            let p = expm(&(model.dynamics(contact, ke) * h));
+            if cache.len() > 16 {
+                cache.clear();
+            }
+            cache.push((contact, ke.to_bits(), h.to_bits(), p.clone()));
+            p
+        };
+
+        let mut z = DVector::<f64>::zeros(Z);
+        z[0] = self.initial_offset;
+        z[4] = 1.0;
+        let mut t = 0.0;
+        z[2] = self.wall.surface(self.motion.position(0.0));
+        let mut samples = vec![self.sample(0.0, &z, self.stiffness.at(0.0), self.penetration(&z) > 0.0)];
+        let mut contact_changes = 0;
+        for event in self.events() {
+            let ke = self.stiffness.at(t);
+            let n = ((event - t) / self.step).ceil().max(1.0) as usize;
+            let t_seg = t;
+            for i in 1..=n {
+                let t1 = if i == n {
+                    event
+                } else {
+                    t_seg + i as f64 * self.step
+                };
+                let x_e0 = self.wall.surface(self.motion.position(t));
+                let x_e1 = self.wall.surface(self.motion.position(t1));
+                z[2] = x_e0;
+                z[3] = (x_e1 - x_e0) / (t1 - t);
+                let mut remaining = t1 - t;
+                let mut switches = 0;
+                while remaining > 0.0 {
+                    let p0 = self.penetration(&z);
+                    let contact = p0 > 0.0 || (p0 == 0.0 && -z[1] - z[3] > 0.0);
+                    let phi = propagator(self, contact, ke, remaining);
+                    let z1 = &phi * &z;
+                    let p1 = self.penetration(&z1);
+                    let crossed = if contact { p1 < 0.0 } else { p1 > 0.0 };
+                    if !crossed || switches >= 8 {
+                        z = z1;
+                        remaining = 0.0;
+                    } else {
+                        // Locate the crossing on the exact solution.
+                        let (mut lo, mut hi) = (0.0, remaining);
+                        for _ in 0..60 {
+                            let mid = 0.5 * (lo + hi);
+                            let zm = expm(&(self.dynamics(contact, ke) * mid)) * &z;
+                            let pm = self.penetration(&zm);
+                            let still = if contact { pm >= 0.0 } else { pm <= 0.0 };
+                            if still {
+                                lo = mid;
+                            } else {
+                                hi = mid;
+                            }
+                        }
+                        z = expm(&(self.dynamics(contact, ke) * hi)) * &z;
+                        remaining -= hi;
+                        switches += 1;
+                        contact_changes += 1;
+                    }
+                }
+                t = t1;
+                z[2] = x_e1;
+                let contact = self.penetration(&z) > 0.0;
+                samples.push(self.sample(t, &z, ke, contact));
+                let ke_now = self.stiffness.at(t);
+                if ke_now.to_bits() != ke.to_bits() {
+                    // A stiffness step at this event: the force jumps, the state does not.
+                    samples.push(self.sample(t, &z, ke_now, contact));
+                }
+                if !z.iter().all(|v| v.is_finite()) {
+                    return Err(ControlError::NonFinite {
+                        name: "reference state",
+                        value: f64::NAN,
+                    });
+                }
+            }
+        }
+        Ok(ReferenceTrace {
+            samples,
+            contact_changes,
+        })
+    }
+}

@@ -1,0 +1,593 @@
+//! Sampled-data stability analysis of the 1-D force loop.
+//!
+//! The loop analysed is exactly what [`AxisController`](crate::AxisController) does, closed
+//! through a model of the inner position loop and a linear wall:
+//!
+//! ```text
+//!   tick k:   f_k    = k_e·(x_k − x_e)                 (in contact)
+//!             f̃_k    = f_k, or f_{k−1} with a one-period measurement delay
+//!             u_k    = realization(f̃_k, f̃_{k−1}, …)    (see crate::law)
+//!             x_dc   ← Φ_f·x_dc + Γ_f·u_k               (filter, exact over T)
+//!             c_k    = x_d − x_dc                       (held over [t_k, t_k+T])
+//!   plant:    ẍ = ω_p²·(c − x) − 2ζ_p·ω_p·ẋ             (exact over T), or x = c (ideal)
+//! ```
+//!
+//! Collecting every state (filter, plant, the previous measurement for the literal
+//! difference, its low-pass, the delay line) in `z`, one period is `z_{k+1} = A·z_k + c`.
+//! The loop is asymptotically stable iff the spectral radius `ρ(A) < 1`; the slowest mode
+//! decays with the time constant `−T/ln ρ`. Contact is assumed maintained (the analysis is the
+//! linearization about the in-contact equilibrium).
+//!
+//! The matrix is built from the same discretizations the controller and
+//! [`crate::sampled`] use, and a test checks that iterating it reproduces a sampled
+//! simulation with the real controller to round-off.
+
+use nalgebra::{DMatrix, DVector, Schur};
+use serde::{Deserialize, Serialize};
+
+use crate::controller::{AxisConfig, AxisMode};
+use crate::error::{ControlError, Result, finite, non_negative, positive};
+use crate::expm::zoh;
+use crate::impedance::SecondOrderFilter;
+use crate::law::{Realization, low_pass_coefficient};
+
+/// Model of the inner position loop: how the tool follows the held compliant target `x_c`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
+#[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
+pub enum InnerLoop {
+    /// Perfect tracking: the tool is at the held target at the next tick (`x = x_c`).
+    #[default]
+    Ideal,
+    /// `ẍ = ω_p²·(x_c − x) − 2ζ_p·ω_p·ẋ`, with `ω_p = 2π·natural_frequency_hz`.
+    SecondOrder {
+        /// Natural frequency `ω_p/2π` [Hz], > 0.
+        natural_frequency_hz: f64,
+        /// Damping ratio `ζ_p`, ≥ 0 (1 = critically damped).
+        damping_ratio: f64,
+    },
+}
+
+impl InnerLoop {
+    /// Validates the parameters.
+    pub fn validate(&self) -> Result<()> {
+        if let InnerLoop::SecondOrder {
+            natural_frequency_hz,
+            damping_ratio,
+        } = *self
+        {
+            positive("inner_loop_hz", natural_frequency_hz)?;
+            non_negative("inner_loop_damping", damping_ratio)?;
+        }
+        Ok(())
+    }
+}
+
+/// Exact per-period discretization of the inner loop model with the target held.
+#[derive(Debug, Clone)]
+pub struct InnerLoopPlant {
+    model: InnerLoop,
+    /// `(Φ, Γ)` of the state `[x, ẋ]` for the second-order model.
+    matrices: Option<(DMatrix<f64>, DMatrix<f64>)>,
+    /// `[x, ẋ]`.
+    state: [f64; 2],
+}
+
+impl InnerLoopPlant {
+    /// A plant at rest at `position`, discretized for `period`.
+    pub fn new(model: InnerLoop, period: f64, position: f64) -> Result<Self> {
+        model.validate()?;
+        positive("period", period)?;
+        finite("initial position", position)?;
+        let matrices = match model {
+            InnerLoop::Ideal => None,
+            InnerLoop::SecondOrder {
+                natural_frequency_hz,
+                damping_ratio,
+            } => {
+                let w = 2.0 * std::f64::consts::PI * natural_frequency_hz;
+                let a = DMatrix::from_row_slice(2, 2, &[0.0, 1.0, -w * w, -2.0 * damping_ratio * w]);
+                let b = DMatrix::from_row_slice(2, 1, &[0.0, w * w]);
+                Some(zoh(&a, &b, period))
+            }
+        };
+        Ok(Self {
+            model,
+            matrices,
+            state: [position, 0.0],
+        })
+    }
+
+    /// The model.
+    pub fn model(&self) -> InnerLoop {
+        self.model
+    }
+
+    /// Tool position `x` [m].
+    pub fn position(&self) -> f64 {
+        self.state[0]
+    }
+
+    /// Advances one period with the target `target` held.
+    pub fn step(&mut self, target: f64) {
+        match &self.matrices {
+            None => self.state = [target, 0.0],
+            Some((phi, gamma)) => {
+                let [x, v] = self.state;
+                self.state = [
+                    phi[(0, 0)] * x + phi[(0, 1)] * v + gamma[(0, 0)] * target,
+                    phi[(1, 0)] * x + phi[(1, 1)] * v + gamma[(1, 0)] * target,
+                ];
+            }
+        }
+    }
+}
+
+/// The sampled 1-D loop: one controller axis, its control period, the measurement path and
+/// the inner loop model.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LoopModel {
+    /// The force-controlled axis.
+    pub axis: AxisConfig,
+    /// Control period `T` [s]; the paper's 2 ms.
+    pub period: f64,
+    /// Whether the force used at tick k is the one sampled at tick k−1.
+    pub measurement_delay: bool,
+    /// The inner position loop model.
+    pub inner_loop: InnerLoop,
+}
+
+impl Default for LoopModel {
+    /// The paper's force axis with equivalent damping (k̄_e = 1e4 N/m), T = 2 ms, no delay,
+    /// ideal inner loop.
+    fn default() -> Self {
+        Self {
+            axis: AxisConfig::paper_force_tracking(),
+            period: 2e-3,
+            measurement_delay: false,
+            inner_loop: InnerLoop::Ideal,
+        }
+    }
+}
+
+impl LoopModel {
+    /// Validates every parameter.
+    pub fn validate(&self) -> Result<()> {
+        self.axis.validate()?;
+        positive("period", self.period)?;
+        self.inner_loop.validate()
+    }
+}
+
+/// Where the loop is operated: the desired force and how far the desired position lies
+/// inside the wall.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct OperatingPoint {
+    /// Desired force `f_d` [N]; the paper's 50 N.
+    pub desired_force: f64,
+    /// `x_d − x_e` [m]; the paper's Fig. 5/6 use 0.02 m.
+    pub desired_penetration: f64,
+}
+
+impl Default for OperatingPoint {
+    /// `f_d = 50 N`, `x_d − x_e = 0.02 m`.
+    fn default() -> Self {
+        Self {
+            desired_force: 50.0,
+            desired_penetration: 0.02,
+        }
+    }
+}
+
+/// The one-period map `z_{k+1} = A·z_k + c` in homogeneous form.
+#[derive(Debug, Clone)]
+pub struct ClosedLoop {
+    /// `[[A, c], [0, 1]]`, of size (n+1)×(n+1).
+    pub matrix: DMatrix<f64>,
+    /// Names of the n states, then `"1"`.
+    pub labels: Vec<&'static str>,
+    /// Index of the tool position `x` in the state.
+    pub position_index: usize,
+    wall_stiffness: f64,
+    wall_position: f64,
+}
+
+/// Index of the filter offset `x_dc` in the state.
+pub const OFFSET_INDEX: usize = 0;
+
+impl ClosedLoop {
+    /// The n×n dynamics block `A`.
+    pub fn dynamics(&self) -> DMatrix<f64> {
+        let n = self.matrix.nrows() - 1;
+        self.matrix.view((0, 0), (n, n)).into_owned()
+    }
+
+    /// Eigenvalues of `A` as `(re, im)`. Fails if the Schur iteration does not converge.
+    pub fn eigenvalues(&self) -> Result<Vec<(f64, f64)>> {
+        let a = self.dynamics();
+        let schur = Schur::try_new(a, f64::EPSILON, 10_000)
+            .ok_or_else(|| ControlError::Inconsistent("eigenvalue iteration did not converge".into()))?;
+        Ok(schur
+            .complex_eigenvalues()
+            .iter()
+            .map(|c| (c.re, c.im))
+            .collect())
+    }
+
+    /// Spectral radius `ρ(A)`.
+    pub fn spectral_radius(&self) -> Result<f64> {
+        Ok(self
+            .eigenvalues()?
+            .iter()
+            .map(|&(re, im)| re.hypot(im))
+            .fold(0.0, f64::max))
+    }
+
+    /// The equilibrium `z* = (I − A)⁻¹·c`, if `I − A` is invertible.
+    pub fn fixed_point(&self) -> Option<DVector<f64>> {
+        let n = self.matrix.nrows() - 1;
+        let a = self.dynamics();
+        let c = self.matrix.view((0, n), (n, 1)).into_owned();
+        let lhs = DMatrix::<f64>::identity(n, n) - a;
+        lhs.lu().solve(&c).map(|m| m.column(0).into_owned())
+    }
+
+    /// The (true, undelayed) contact force `k_e·(x − x_e)` in a state `z` (length n or n+1).
+    pub fn force(&self, z: &DVector<f64>) -> f64 {
+        self.wall_stiffness * (z[self.position_index] - self.wall_position)
+    }
+
+    /// One period: `z ↦ A·z + c` for a state of length n.
+    pub fn step(&self, z: &DVector<f64>) -> DVector<f64> {
+        let n = self.matrix.nrows() - 1;
+        let mut h = DVector::zeros(n + 1);
+        h.rows_mut(0, n).copy_from(z);
+        h[n] = 1.0;
+        (&self.matrix * h).rows(0, n).into_owned()
+    }
+}
+
+/// Builds the one-period closed-loop map for a wall of stiffness `k_e` at `x_e = 0`, with
+/// `x_d = x_e + operating.desired_penetration` and `f_d = operating.desired_force`.
+pub fn closed_loop(model: &LoopModel, wall_stiffness: f64, operating: &OperatingPoint) -> Result<ClosedLoop> {
+    model.validate()?;
+    positive("ke", wall_stiffness)?;
+    finite("desired_force", operating.desired_force)?;
+    finite("desired_penetration", operating.desired_penetration)?;
+    let t = model.period;
+    let impedance = model.axis.impedance;
+    let k0 = impedance.stiffness;
+
+    // State layout.
+    let mut labels: Vec<&'static str> = vec!["x_dc", "v_dc", "x"];
+    let second_order = matches!(model.inner_loop, InnerLoop::SecondOrder { .. });
+    let plant_v = second_order.then(|| {
+        labels.push("v");
+        labels.len() - 1
+    });
+    let literal = match model.axis.mode {
+        AxisMode::ForceTracking {
+            realization: Realization::Literal {
+                derivative_cutoff_hz,
+            },
+            ..
+        } => Some(derivative_cutoff_hz),
+        _ => None,
+    };
+    let prev_meas = literal.map(|_| {
+        labels.push("f_prev");
+        labels.len() - 1
+    });
+    let lpf = literal.flatten().map(|fc| {
+        labels.push("de_f_lpf");
+        (labels.len() - 1, low_pass_coefficient(fc, t))
+    });
+    let delayed = model.measurement_delay.then(|| {
+        labels.push("f_delayed");
+        labels.len() - 1
+    });
+    labels.push("1");
+    let n1 = labels.len();
+    let one = n1 - 1;
+    let (ix_dc, iv_dc, ix) = (0, 1, 2);
+
+    let unit = |i: usize| {
+        let mut r = DVector::zeros(n1);
+        r[i] = 1.0;
+        r
+    };
+    let x_e = 0.0;
+    let x_d = x_e + operating.desired_penetration;
+    let f_d = operating.desired_force;
+
+    let f_true = unit(ix) * wall_stiffness - unit(one) * (wall_stiffness * x_e);
+    let f_meas = match delayed {
+        Some(i) => unit(i),
+        None => f_true.clone(),
+    };
+    let error = unit(one) * f_d - &f_meas;
+    let mut rate_row = None;
+    let u = match model.axis.mode {
+        AxisMode::Impedance => f_meas.clone(),
+        AxisMode::ForceTracking { gains, realization } => match realization {
+            Realization::Literal { .. } => {
+                let prev = prev_meas.map(unit).unwrap_or_else(|| DVector::zeros(n1));
+                let raw = (prev - &f_meas) / t;
+                let rate = match lpf {
+                    Some((i, a)) => unit(i) + (raw - unit(i)) * a,
+                    None => raw,
+                };
+                let u = &f_meas - (&error * gains.kf + &rate * gains.kv) * k0;
+                rate_row = Some(rate);
+                u
+            }
+            // f_d is constant in the analysis, so the ḟ_d feed-forward vanishes.
+            Realization::EquivalentDamping { .. } => &f_meas - &error * (k0 * gains.kf),
+        },
+    };
+
+    let (m, b, k) = model.axis.filter_coefficients();
+    let mut filter = SecondOrderFilter::new(m, b, k)?;
+    let (phi, gamma) = filter.discretization(t)?;
+    let x_dc_next = unit(ix_dc) * phi[(0, 0)] + unit(iv_dc) * phi[(0, 1)] + &u * gamma[0];
+    let v_dc_next = unit(ix_dc) * phi[(1, 0)] + unit(iv_dc) * phi[(1, 1)] + &u * gamma[1];
+    let command = unit(one) * x_d - &x_dc_next;
+
+    let mut rows: Vec<DVector<f64>> = vec![DVector::zeros(n1); n1];
+    rows[ix_dc] = x_dc_next;
+    rows[iv_dc] = v_dc_next;
+    match model.inner_loop {
+        InnerLoop::Ideal => rows[ix] = command,
+        InnerLoop::SecondOrder { .. } => {
+            let plant = InnerLoopPlant::new(model.inner_loop, t, 0.0)?;
+            let (pphi, pgam) = plant.matrices.as_ref().ok_or_else(|| {
+                ControlError::Inconsistent("second-order inner loop without matrices".into())
+            })?;
+            let iv = plant_v.unwrap_or(ix);
+            rows[ix] = unit(ix) * pphi[(0, 0)] + unit(iv) * pphi[(0, 1)] + &command * pgam[(0, 0)];
+            rows[iv] = unit(ix) * pphi[(1, 0)] + unit(iv) * pphi[(1, 1)] + &command * pgam[(1, 0)];
+        }
+    }
+    if let Some(i) = prev_meas {
+        rows[i] = f_meas.clone();
+    }
+    if let (Some((i, _)), Some(rate)) = (lpf, rate_row) {
+        rows[i] = rate;
+    }
+    if let Some(i) = delayed {
+        rows[i] = f_true;
+    }
+    rows[one] = unit(one);
+
+    let mut matrix = DMatrix::zeros(n1, n1);
+    for (i, r) in rows.iter().enumerate() {
+        matrix.row_mut(i).copy_from(&r.transpose());
+    }
+    Ok(ClosedLoop {
+        matrix,
+        labels,
+        position_index: ix,
+        wall_stiffness,
+        wall_position: x_e,
+    })
+}
+
+/// A log-spaced scan of the environment stiffness.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StiffnessScan {
+    /// Lowest `k_e` [N/m], > 0.
+    pub min: f64,
+    /// Highest `k_e` [N/m], ≥ `min`.
+    pub max: f64,
+    /// Number of log-spaced points, ≥ 2 (unless `min == max`).
+    pub points: usize,
+}
+
+impl StiffnessScan {
+    /// Validates the range.
+    pub fn validate(&self) -> Result<()> {
+        positive("ke_min", self.min)?;
+        positive("ke_max", self.max)?;
+        if self.max < self.min {
+            return Err(ControlError::Inconsistent(format!(
+                "ke_max = {} is below ke_min = {}",
+                self.max, self.min
+            )));
+        }
+        if self.points < 2 && self.max > self.min {
+            return Err(ControlError::OutOfRange {
+                name: "ke_points",
+                value: self.points as f64,
+                requirement: "must be >= 2",
+            });
+        }
+        Ok(())
+    }
+
+    /// The scanned stiffnesses.
+    pub fn grid(&self) -> Vec<f64> {
+        if self.max == self.min || self.points < 2 {
+            return vec![self.min];
+        }
+        let (l0, l1) = (self.min.ln(), self.max.ln());
+        (0..self.points)
+            .map(|i| match i {
+                0 => self.min,
+                i if i + 1 == self.points => self.max,
+                i => (l0 + (l1 - l0) * i as f64 / (self.points - 1) as f64).exp(),
+            })
+            .collect()
+    }
+}
+
+/// Result of the scan.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ScanReport {
+    /// The scan performed.
+    pub scan: StiffnessScan,
+    /// `(k_e, ρ)` at each grid point.
+    pub samples: Vec<(f64, f64)>,
+    /// Whether every grid point is stable.
+    pub all_stable: bool,
+    /// The widest contiguous stable interval `[lo, hi]` [N/m] within the scan, with interior
+    /// edges refined by bisection to 1e-4 relative; `None` if no point is stable.
+    pub stable_range: Option<(f64, f64)>,
+}
+
+/// The verdict on one gain set.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct StabilityReport {
+    /// The environment stiffness analysed [N/m].
+    pub wall_stiffness: f64,
+    /// `ρ(A) < 1` at `wall_stiffness`.
+    pub stable: bool,
+    /// `ρ(A)` at `wall_stiffness`.
+    pub spectral_radius: f64,
+    /// `−T/ln ρ` [s] of the slowest mode when stable; `None` when unstable.
+    pub dominant_time_constant_s: Option<f64>,
+    /// Steady force error predicted in closed form [N]: `f_d/(1 + k0·k_f)` (eq. 13) for force
+    /// tracking, `f_d − k·k_e/(k + k_e)·(x_d − x_e)` (eq. 5) for pure impedance.
+    pub predicted_steady_error_n: f64,
+    /// Steady force error at the fixed point of the sampled map [N], when stable.
+    pub fixed_point_steady_error_n: Option<f64>,
+    /// Eigenvalues `(re, im)` of the one-period map.
+    pub eigenvalues: Vec<(f64, f64)>,
+    /// The stiffness scan, if one was asked for.
+    pub scan: Option<ScanReport>,
+}
+
+/// Analyses `model` against a wall of stiffness `wall_stiffness` and, optionally, over a
+/// scan of stiffnesses.
+pub fn analyze(
+    model: &LoopModel,
+    wall_stiffness: f64,
+    operating: &OperatingPoint,
+    scan: Option<&StiffnessScan>,
+) -> Result<StabilityReport> {
+    let cl = closed_loop(model, wall_stiffness, operating)?;
+    let eigenvalues = cl.eigenvalues()?;
+    let rho = eigenvalues
+        .iter()
+        .map(|&(re, im)| re.hypot(im))
+        .fold(0.0, f64::max);
+    let stable = rho < 1.0;
+    let dominant_time_constant_s = stable.then(|| {
+        if rho == 0.0 {
+            0.0
+        } else {
+            -model.period / rho.ln()
+        }
+    });
+    let predicted_steady_error_n = match model.axis.mode {
+        AxisMode::ForceTracking { gains, .. } => {
+            gains.steady_error(model.axis.impedance.stiffness, operating.desired_force)
+        }
+        AxisMode::Impedance => {
+            operating.desired_force
+                - model
+                    .axis
+                    .impedance
+                    .steady_force(wall_stiffness, operating.desired_penetration)
+        }
+    };
+    let fixed_point_steady_error_n = if stable {
+        cl.fixed_point()
+            .map(|z| operating.desired_force - cl.force(&z))
+    } else {
+        None
+    };
+    let scan = match scan {
+        Some(s) => Some(scan_stiffness(model, operating, s)?),
+        None => None,
+    };
+    Ok(StabilityReport {
+        wall_stiffness,
+        stable,
+        spectral_radius: rho,
+        dominant_time_constant_s,
+        predicted_steady_error_n,
+        fixed_point_steady_error_n,
+        eigenvalues,
+        scan,
+    })
+}
+
+/// Spectral radius at one stiffness.
+fn radius_at(model: &LoopModel, operating: &OperatingPoint, ke: f64) -> Result<f64> {
+    closed_loop(model, ke, operating)?.spectral_radius()
+}
+
+/// Scans `k_e` over `scan` (see [`ScanReport`]).
+pub fn scan_stiffness(model: &LoopModel, operating: &OperatingPoint, scan: &StiffnessScan) -> Result<ScanReport> {
+    scan.validate()?;
+    let grid = scan.grid();
+    let samples = grid
+        .iter()
+        .map(|&ke| radius_at(model, operating, ke).map(|r| (ke, r)))
+        .collect::<Result<Vec<_>>>()?;
+    let stable: Vec<bool> = samples.iter().map(|&(_, r)| r < 1.0).collect();
+    // Widest run of consecutive stable points.
+    let mut best: Option<(usize, usize)> = None;
+    let mut start = None;
+    for (i, &s) in stable.iter().enumerate() {
+        match (s, start) {
+            (true, None) => start = Some(i),
+            (false, Some(a)) => {
+                best = wider(best, (a, i - 1), &grid);
+                start = None;
+            }
+            _ => {}
+        }
+    }
+    if let Some(a) = start {
+        best = wider(best, (a, stable.len() - 1), &grid);
+    }
+    let stable_range = match best {
+        None => None,
+        Some((a, b)) => {
+            let lo = if a == 0 {
+                grid[0]
+            } else {
+                bisect_edge(model, operating, grid[a - 1], grid[a])?
+            };
+            let hi = if b + 1 == grid.len() {
+                grid[b]
+            } else {
+                bisect_edge(model, operating, grid[b], grid[b + 1])?
+            };
+            Some((lo, hi))
+        }
+    };
+    Ok(ScanReport {
+        scan: *scan,
+        all_stable: stable.iter().all(|&s| s),
+        samples,
+        stable_range,
+    })
+}
+
+fn wider(best: Option<(usize, usize)>, cand: (usize, usize), grid: &[f64]) -> Option<(usize, usize)> {
+    let width = |(a, b): (usize, usize)| grid[b].ln() - grid[a].ln();
+    match best {
+        Some(b) if width(b) >= width(cand) => Some(b),
+        _ => Some(cand),
+    }
+}
+
+/// Finds, by bisection in log k_e, the stability boundary between `a` and `b` (one stable,
+/// one unstable), to 1e-4 relative; returns the stable side of the bracket.
+fn bisect_edge(model: &LoopModel, operating: &OperatingPoint, a: f64, b: f64) -> Result<f64> {
+    let stable_a = radius_at(model, operating, a)? < 1.0;
+    let (mut s, mut u) = if stable_a { (a, b) } else { (b, a) };
+    while (u / s).ln().abs() > 1e-4 {
+        let mid = (s.ln() * 0.5 + u.ln() * 0.5).exp();
+        if radius_at(model, operating, mid)? < 1.0 {
+            s = mid;
+        } else {
+            u = mid;
+        }
+    }
+    Ok(s)
+}

@@ -1,0 +1,10 @@
+//! # forcetrack
+//!
+//! A robot contact simulator reproducing force-tracking impedance control with variable target
+//! stiffness. This facade re-exports the workspace crates so that examples, integration tests
+//! and downstream users depend on one package:
+//!
+//! - [`control`] (`forcetrack-control`): the physics-free controller, its exact
+//!   discretization, the sampled-data stability check and the paper's 1-D reference model.
+
+pub use forcetrack_control as control;
