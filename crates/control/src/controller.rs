@@ -228,8 +228,8 @@ impl AxisController {
                     ErrorRate::Modelled(kbar) => desired_rate + kbar * offset_rate,
                 };
                 let stiffness_term = k0 * (gains.kf * error + gains.kv * error_rate);
-                let stiffness = (offset.abs() >= MIN_OFFSET_FOR_STIFFNESS)
-                    .then(|| stiffness_term / offset);
+                let stiffness =
+                    (offset.abs() >= MIN_OFFSET_FOR_STIFFNESS).then(|| stiffness_term / offset);
                 Ok(AxisCommand {
                     offset,
                     offset_rate,
@@ -282,7 +282,11 @@ impl ImpedanceController {
 
     /// One control tick on all three axes (see [`AxisController::update`]). Either all axes
     /// advance or, on an error, none does.
-    pub fn update(&mut self, measurements: &[AxisMeasurement; 3], dt: f64) -> Result<[AxisCommand; 3]> {
+    pub fn update(
+        &mut self,
+        measurements: &[AxisMeasurement; 3],
+        dt: f64,
+    ) -> Result<[AxisCommand; 3]> {
         let mut next = self.axes.clone();
         let mut out = [AxisCommand::default(); 3];
         for ((axis, m), o) in next.iter_mut().zip(measurements).zip(out.iter_mut()) {

@@ -114,7 +114,13 @@ impl ForceTrackingGains {
     /// Force lag [N] of the equivalent-damping realization on a wall slope `s` (dimensionless,
     /// wall-normal displacement per unit travel) crossed at speed `v` [m/s]:
     /// `b_eff·s·v/(1 + k0·k_f)` with `b_eff = b + k0·k_v·k̄_e`.
-    pub fn slope_lag(&self, damping: f64, k0: f64, nominal_stiffness: f64, slope_speed: f64) -> f64 {
+    pub fn slope_lag(
+        &self,
+        damping: f64,
+        k0: f64,
+        nominal_stiffness: f64,
+        slope_speed: f64,
+    ) -> f64 {
         (damping + k0 * self.kv * nominal_stiffness) * slope_speed.abs() / (1.0 + k0 * self.kf)
     }
 }

@@ -37,7 +37,9 @@ pub mod reference;
 pub mod sampled;
 pub mod stability;
 
-pub use controller::{AxisCommand, AxisConfig, AxisController, AxisMeasurement, AxisMode, ImpedanceController};
+pub use controller::{
+    AxisCommand, AxisConfig, AxisController, AxisMeasurement, AxisMode, ImpedanceController,
+};
 pub use error::{ControlError, Result};
 pub use impedance::{SecondOrderFilter, TargetImpedance};
 pub use law::{ForceTrackingGains, Realization};

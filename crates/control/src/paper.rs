@@ -87,7 +87,9 @@ impl PaperCase {
             PaperCase::Fig08 => "same e_ss for both k_e; settles very quickly after the step",
             PaperCase::Fig09 => "indent: negligible force error throughout",
             PaperCase::Fig10 => "burr: negligible force error, flat or inclined",
-            PaperCase::Fig11 => "burr + step: large impact at 5 s, settles quickly, negligible e_ss",
+            PaperCase::Fig11 => {
+                "burr + step: large impact at 5 s, settles quickly, negligible e_ss"
+            }
         }
     }
 
@@ -187,7 +189,12 @@ pub struct CaseMetrics {
 }
 
 /// Mean of `value` over samples with `t` in `[a, b]`.
-fn window_mean(trace: &ReferenceTrace, a: f64, b: f64, value: impl Fn(&crate::reference::ReferenceSample) -> Option<f64>) -> Option<f64> {
+fn window_mean(
+    trace: &ReferenceTrace,
+    a: f64,
+    b: f64,
+    value: impl Fn(&crate::reference::ReferenceSample) -> Option<f64>,
+) -> Option<f64> {
     let v: Vec<f64> = trace
         .samples
         .iter()
@@ -198,15 +205,26 @@ fn window_mean(trace: &ReferenceTrace, a: f64, b: f64, value: impl Fn(&crate::re
 }
 
 /// Computes the metrics of a finished run of `model` (any model, not only the paper's).
-pub fn metrics(case: &'static str, claim: &'static str, model: &ReferenceModel, trace: &ReferenceTrace) -> CaseMetrics {
+pub fn metrics(
+    case: &'static str,
+    claim: &'static str,
+    model: &ReferenceModel,
+    trace: &ReferenceTrace,
+) -> CaseMetrics {
     let fd = model.desired_force;
     let hold_end = model.motion.start.min(model.duration);
-    let steady_force_n = window_mean(trace, hold_end - 0.1, hold_end, |s| Some(s.force)).unwrap_or(f64::NAN);
+    let steady_force_n =
+        window_mean(trace, hold_end - 0.1, hold_end, |s| Some(s.force)).unwrap_or(f64::NAN);
     let steady_stiffness_n_per_m = match model.law {
         ReferenceLaw::PureImpedance => None,
-        ReferenceLaw::VariableStiffness { .. } => window_mean(trace, hold_end - 0.1, hold_end, |s| s.stiffness),
+        ReferenceLaw::VariableStiffness { .. } => {
+            window_mean(trace, hold_end - 0.1, hold_end, |s| s.stiffness)
+        }
     };
-    let final_force = window_mean(trace, model.duration - 0.1, model.duration, |s| Some(s.force)).unwrap_or(f64::NAN);
+    let final_force = window_mean(trace, model.duration - 0.1, model.duration, |s| {
+        Some(s.force)
+    })
+    .unwrap_or(f64::NAN);
     let recovery_time_s = model.stiffness.steps.first().map(|step| {
         let last_out = trace
             .samples
@@ -223,7 +241,8 @@ pub fn metrics(case: &'static str, claim: &'static str, model: &ReferenceModel, 
         .map(|s| (fd - s.force).abs())
         .fold(0.0, f64::max);
     let first_contact = trace.samples.iter().position(|s| s.force > 0.0);
-    let contact_lost = first_contact.is_some_and(|i| trace.samples[i..].iter().any(|s| s.force <= 0.0));
+    let contact_lost =
+        first_contact.is_some_and(|i| trace.samples[i..].iter().any(|s| s.force <= 0.0));
     CaseMetrics {
         case,
         claim,
@@ -253,15 +272,24 @@ pub fn run_case(case: PaperCase) -> Result<(ReferenceTrace, CaseMetrics)> {
 /// Figs. 9-10 `max |e_f|` during motion below 1e-3 N (the resolution of a good load cell);
 /// no loss of contact in Figs. 6-11.
 pub fn verdict(case: PaperCase, m: &CaseMetrics) -> (bool, String) {
-    let ess = ForceTrackingGains::default().steady_error(TargetImpedance::default().stiffness, DESIRED_FORCE);
+    let ess = ForceTrackingGains::default()
+        .steady_error(TargetImpedance::default().stiffness, DESIRED_FORCE);
     let ess_ok = (m.steady_error_n - ess).abs() <= 1e-9;
     let recovered = m.recovery_time_s.is_some_and(|r| r <= 0.3);
     let negligible = m.max_error_motion_n < 1e-3;
     match case {
-        PaperCase::Fig05 => (m.steady_error_n > 30.0, format!("error {:.4} N", m.steady_error_n)),
-        PaperCase::Fig06 => (ess_ok && !m.contact_lost, format!("e_ss {:.6e} N", m.steady_error_n)),
+        PaperCase::Fig05 => (
+            m.steady_error_n > 30.0,
+            format!("error {:.4} N", m.steady_error_n),
+        ),
+        PaperCase::Fig06 => (
+            ess_ok && !m.contact_lost,
+            format!("e_ss {:.6e} N", m.steady_error_n),
+        ),
         PaperCase::Fig07 => (
-            ess_ok && m.steady_stiffness_n_per_m.is_some_and(|k| k < 0.0) && m.peak_force_n < DESIRED_FORCE + 1.0,
+            ess_ok
+                && m.steady_stiffness_n_per_m.is_some_and(|k| k < 0.0)
+                && m.peak_force_n < DESIRED_FORCE + 1.0,
             format!(
                 "k {:.4e} N/m, e_ss {:.6e} N, peak {:.2} N",
                 m.steady_stiffness_n_per_m.unwrap_or(f64::NAN),

@@ -332,7 +332,7 @@ pub struct ReferenceTrace {
     pub contact_changes: usize,
 }
 
-/// Index of the state vector `z = [x_dc, ẋ_dc, x_e, ẋ_e, 1]`.
+/// Size of the state `z = [q̃, ẋ_dc, x_e, ẋ_e, 1]` (module docs of [`ReferenceModel::simulate`]).
 const Z: usize = 5;
 
 impl ReferenceModel {
@@ -353,7 +353,25 @@ impl ReferenceModel {
         Ok(())
     }
 
-    /// `A` of `ż = A·z` in or out of contact with stiffness `ke`.
+    /// The virtual-force offset `q_ref` of the state: the equilibrium contact force of the
+    /// variable-stiffness law, `K·f_d/(1 + K)` with `K = k0·k_f` (0 for pure impedance).
+    ///
+    /// Integrating `q̃ = q − q_ref` instead of `q` removes the constant `−K·f_d ≈ −5e7 N`
+    /// from the stiff in-contact dynamics, which would otherwise cost ~1e-5 N of the 5e-5 N
+    /// steady error to round-off.
+    fn force_offset(&self) -> f64 {
+        match self.law {
+            ReferenceLaw::PureImpedance => 0.0,
+            ReferenceLaw::VariableStiffness { gains } => {
+                let kk = self.impedance.stiffness * gains.kf;
+                kk * self.desired_force / (1.0 + kk)
+            }
+        }
+    }
+
+    /// `A` of `ż = A·z` in or out of contact with stiffness `ke`, in the state
+    /// `z = [q̃, ẋ_dc, x_e, ẋ_e, 1]` where `q = q̃ + q_ref = k_e·(x_d − x_dc − x_e)` is the
+    /// virtual force (the contact force when positive).
     fn dynamics(&self, contact: bool, ke: f64) -> DMatrix<f64> {
         let TargetImpedance {
             mass: m,
@@ -361,29 +379,36 @@ impl ReferenceModel {
             stiffness: k0,
         } = self.impedance;
         let (xd, fd) = (self.desired_position, self.desired_force);
+        let q_ref = self.force_offset();
         let mut a = DMatrix::<f64>::zeros(Z, Z);
-        a[(0, 1)] = 1.0; // ẋ_dc = v
+        // q̇ = k_e·(−ẋ_dc − ẋ_e)
+        a[(0, 1)] = -ke;
+        a[(0, 3)] = -ke;
         a[(2, 3)] = 1.0; // ẋ_e = r_e
-        // m·v̇ = row · z, with f = ke·(x_d − x_dc − x_e) in contact.
+        // m·v̇ = row · z
         let mut row = [0.0; Z];
         row[1] = -b;
-        let ke = if contact { ke } else { 0.0 };
         match self.law {
             ReferenceLaw::PureImpedance => {
-                // m·v̇ = f − b·v − k·x_dc
-                row[0] = -ke - k0;
-                row[2] = -ke;
-                row[4] = ke * xd;
+                // m·v̇ = f − b·v − k·x_dc,  x_dc = x_d − x_e − q/k_e,  f = q in contact.
+                row[0] = k0 / ke + if contact { 1.0 } else { 0.0 };
+                row[2] = k0;
+                row[4] = -k0 * xd;
             }
             ReferenceLaw::VariableStiffness { gains } => {
-                // m·v̇ = (1+K)·f − K·f_d − b·v − k0·k_v·k_e·(v + ẋ_e)
                 let kk = k0 * gains.kf;
-                let kd = k0 * gains.kv * ke;
-                row[0] = -(1.0 + kk) * ke;
-                row[1] -= kd;
-                row[2] = -(1.0 + kk) * ke;
-                row[3] = -kd;
-                row[4] = (1.0 + kk) * ke * xd - kk * fd;
+                if contact {
+                    // m·v̇ = (1+K)·q − K·f_d − b·v − k0·k_v·k_e·(v + ẋ_e); the constant cancels
+                    // with q = q̃ + q_ref.
+                    let kd = k0 * gains.kv * ke;
+                    row[0] = 1.0 + kk;
+                    row[1] -= kd;
+                    row[3] = -kd;
+                    row[4] = (1.0 + kk) * q_ref - kk * fd;
+                } else {
+                    // m·v̇ = −K·f_d − b·v
+                    row[4] = -kk * fd;
+                }
             }
         }
         for (j, r) in row.iter().enumerate() {
@@ -392,22 +417,18 @@ impl ReferenceModel {
         a
     }
 
-    fn penetration(&self, z: &DVector<f64>) -> f64 {
-        self.desired_position - z[0] - z[2]
-    }
-
-    fn sample(&self, t: f64, z: &DVector<f64>, ke: f64, contact: bool) -> ReferenceSample {
+    fn sample(&self, t: f64, z: &DVector<f64>, ke: f64) -> ReferenceSample {
         let y = self.motion.position(t);
-        let surface = self.wall.surface(y);
-        let offset = z[0];
-        let p = self.desired_position - offset - surface;
-        let force = if contact || p > 0.0 { ke * p.max(0.0) } else { 0.0 };
+        let surface = z[2];
+        let q = z[0] + self.force_offset();
+        let offset = self.desired_position - surface - q / ke;
+        let force = q.max(0.0);
         let k0 = self.impedance.stiffness;
         let stiffness = match self.law {
             ReferenceLaw::PureImpedance => Some(k0),
             ReferenceLaw::VariableStiffness { gains } => {
                 let e = self.desired_force - force;
-                let edot = if p > 0.0 { ke * (z[1] + z[3]) } else { 0.0 };
+                let edot = if q > 0.0 { ke * (z[1] + z[3]) } else { 0.0 };
                 let alpha = gains.kf * e + gains.kv * edot;
                 (offset.abs() >= MIN_OFFSET_FOR_STIFFNESS).then(|| k0 * alpha / offset)
             }
@@ -428,7 +449,12 @@ impl ReferenceModel {
     fn events(&self) -> Vec<f64> {
         let mut ev: Vec<f64> = vec![self.motion.start, self.motion.end()];
         ev.extend(self.stiffness.steps.iter().map(|s| s.time));
-        ev.extend(self.wall.kinks().into_iter().filter_map(|y| self.motion.time_at(y)));
+        ev.extend(
+            self.wall
+                .kinks()
+                .into_iter()
+                .filter_map(|y| self.motion.time_at(y)),
+        );
         ev.retain(|&t| t > 0.0 && t < self.duration);
         ev.push(self.duration);
         ev.sort_by(f64::total_cmp);
@@ -437,8 +463,13 @@ impl ReferenceModel {
     }
 
     /// Runs the model.
+    ///
+    /// Internally the state is `z = [q̃, ẋ_dc, x_e, ẋ_e, 1]` with the virtual force
+    /// `q = k_e·(x_d − x_dc − x_e)` (offset by a constant, see `force_offset`): a well-scaled
+    /// state, in which the exact propagator keeps the steady error of eq. (13) to ~1e-12 N.
     pub fn simulate(&self) -> Result<ReferenceTrace> {
         self.validate()?;
+        let q_ref = self.force_offset();
         let mut cache: Vec<(bool, u64, u64, DMatrix<f64>)> = Vec::new();
         let mut propagator = |model: &Self, contact: bool, ke: f64, h: f64| -> DMatrix<f64> {
             if let Some((_, _, _, p)) = cache
@@ -455,15 +486,23 @@ impl ReferenceModel {
             p
         };
 
-        let mut z = DVector::<f64>::zeros(Z);
-        z[0] = self.initial_offset;
-        z[4] = 1.0;
         let mut t = 0.0;
-        z[2] = self.wall.surface(self.motion.position(0.0));
-        let mut samples = vec![self.sample(0.0, &z, self.stiffness.at(0.0), self.penetration(&z) > 0.0)];
+        let mut ke = self.stiffness.at(0.0);
+        let x_e0 = self.wall.surface(self.motion.position(0.0));
+        let mut z = DVector::<f64>::zeros(Z);
+        z[0] = ke * (self.desired_position - self.initial_offset - x_e0) - q_ref;
+        z[2] = x_e0;
+        z[4] = 1.0;
+        let mut samples = vec![self.sample(0.0, &z, ke)];
         let mut contact_changes = 0;
         for event in self.events() {
-            let ke = self.stiffness.at(t);
+            let ke_now = self.stiffness.at(t);
+            if ke_now.to_bits() != ke.to_bits() {
+                // A stiffness step: the penetration is continuous, the force jumps.
+                z[0] = (z[0] + q_ref) * (ke_now / ke) - q_ref;
+                ke = ke_now;
+                samples.push(self.sample(t, &z, ke));
+            }
             let n = ((event - t) / self.step).ceil().max(1.0) as usize;
             let t_seg = t;
             for i in 1..=n {
@@ -472,37 +511,36 @@ impl ReferenceModel {
                 } else {
                     t_seg + i as f64 * self.step
                 };
-                let x_e0 = self.wall.surface(self.motion.position(t));
                 let x_e1 = self.wall.surface(self.motion.position(t1));
-                z[2] = x_e0;
-                z[3] = (x_e1 - x_e0) / (t1 - t);
+                z[3] = (x_e1 - z[2]) / (t1 - t);
                 let mut remaining = t1 - t;
                 let mut switches = 0;
                 while remaining > 0.0 {
-                    let p0 = self.penetration(&z);
-                    let contact = p0 > 0.0 || (p0 == 0.0 && -z[1] - z[3] > 0.0);
+                    let q0 = z[0] + q_ref;
+                    // In contact when pressing, or when touching and about to press.
+                    let contact = q0 > 0.0 || (q0 == 0.0 && -z[1] - z[3] > 0.0);
                     let phi = propagator(self, contact, ke, remaining);
                     let z1 = &phi * &z;
-                    let p1 = self.penetration(&z1);
-                    let crossed = if contact { p1 < 0.0 } else { p1 > 0.0 };
+                    let q1 = z1[0] + q_ref;
+                    let crossed = if contact { q1 < 0.0 } else { q1 > 0.0 };
                     if !crossed || switches >= 8 {
                         z = z1;
                         remaining = 0.0;
                     } else {
-                        // Locate the crossing on the exact solution.
+                        // Locate the contact change on the exact solution.
+                        let a = self.dynamics(contact, ke);
                         let (mut lo, mut hi) = (0.0, remaining);
                         for _ in 0..60 {
                             let mid = 0.5 * (lo + hi);
-                            let zm = expm(&(self.dynamics(contact, ke) * mid)) * &z;
-                            let pm = self.penetration(&zm);
-                            let still = if contact { pm >= 0.0 } else { pm <= 0.0 };
+                            let qm = (expm(&(&a * mid)) * &z)[0] + q_ref;
+                            let still = if contact { qm >= 0.0 } else { qm <= 0.0 };
                             if still {
                                 lo = mid;
                             } else {
                                 hi = mid;
                             }
                         }
-                        z = expm(&(self.dynamics(contact, ke) * hi)) * &z;
+                        z = expm(&(&a * hi)) * &z;
                         remaining -= hi;
                         switches += 1;
                         contact_changes += 1;
@@ -510,19 +548,13 @@ impl ReferenceModel {
                 }
                 t = t1;
                 z[2] = x_e1;
-                let contact = self.penetration(&z) > 0.0;
-                samples.push(self.sample(t, &z, ke, contact));
-                let ke_now = self.stiffness.at(t);
-                if ke_now.to_bits() != ke.to_bits() {
-                    // A stiffness step at this event: the force jumps, the state does not.
-                    samples.push(self.sample(t, &z, ke_now, contact));
-                }
                 if !z.iter().all(|v| v.is_finite()) {
                     return Err(ControlError::NonFinite {
                         name: "reference state",
                         value: f64::NAN,
                     });
                 }
+                samples.push(self.sample(t, &z, ke));
             }
         }
         Ok(ReferenceTrace {

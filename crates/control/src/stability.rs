@@ -85,7 +85,8 @@ impl InnerLoopPlant {
                 damping_ratio,
             } => {
                 let w = 2.0 * std::f64::consts::PI * natural_frequency_hz;
-                let a = DMatrix::from_row_slice(2, 2, &[0.0, 1.0, -w * w, -2.0 * damping_ratio * w]);
+                let a =
+                    DMatrix::from_row_slice(2, 2, &[0.0, 1.0, -w * w, -2.0 * damping_ratio * w]);
                 let b = DMatrix::from_row_slice(2, 1, &[0.0, w * w]);
                 Some(zoh(&a, &b, period))
             }
@@ -206,8 +207,9 @@ impl ClosedLoop {
     /// Eigenvalues of `A` as `(re, im)`. Fails if the Schur iteration does not converge.
     pub fn eigenvalues(&self) -> Result<Vec<(f64, f64)>> {
         let a = self.dynamics();
-        let schur = Schur::try_new(a, f64::EPSILON, 10_000)
-            .ok_or_else(|| ControlError::Inconsistent("eigenvalue iteration did not converge".into()))?;
+        let schur = Schur::try_new(a, f64::EPSILON, 10_000).ok_or_else(|| {
+            ControlError::Inconsistent("eigenvalue iteration did not converge".into())
+        })?;
         Ok(schur
             .complex_eigenvalues()
             .iter()
@@ -250,7 +252,11 @@ impl ClosedLoop {
 
 /// Builds the one-period closed-loop map for a wall of stiffness `k_e` at `x_e = 0`, with
 /// `x_d = x_e + operating.desired_penetration` and `f_d = operating.desired_force`.
-pub fn closed_loop(model: &LoopModel, wall_stiffness: f64, operating: &OperatingPoint) -> Result<ClosedLoop> {
+pub fn closed_loop(
+    model: &LoopModel,
+    wall_stiffness: f64,
+    operating: &OperatingPoint,
+) -> Result<ClosedLoop> {
     model.validate()?;
     positive("ke", wall_stiffness)?;
     finite("desired_force", operating.desired_force)?;
@@ -520,7 +526,11 @@ fn radius_at(model: &LoopModel, operating: &OperatingPoint, ke: f64) -> Result<f
 }
 
 /// Scans `k_e` over `scan` (see [`ScanReport`]).
-pub fn scan_stiffness(model: &LoopModel, operating: &OperatingPoint, scan: &StiffnessScan) -> Result<ScanReport> {
+pub fn scan_stiffness(
+    model: &LoopModel,
+    operating: &OperatingPoint,
+    scan: &StiffnessScan,
+) -> Result<ScanReport> {
     scan.validate()?;
     let grid = scan.grid();
     let samples = grid
@@ -568,7 +578,11 @@ pub fn scan_stiffness(model: &LoopModel, operating: &OperatingPoint, scan: &Stif
     })
 }
 
-fn wider(best: Option<(usize, usize)>, cand: (usize, usize), grid: &[f64]) -> Option<(usize, usize)> {
+fn wider(
+    best: Option<(usize, usize)>,
+    cand: (usize, usize),
+    grid: &[f64],
+) -> Option<(usize, usize)> {
     let width = |(a, b): (usize, usize)| grid[b].ln() - grid[a].ln();
     match best {
         Some(b) if width(b) >= width(cand) => Some(b),

@@ -1,1 +1,64 @@
-fn main() {}
+//! The `forcetrack` command line: thin glue over the library crates (errors via anyhow here,
+//! typed errors below).
+
+mod cli;
+
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+/// forcetrack: force-tracking impedance control with variable target stiffness.
+///
+/// Reproduces and extends "Force Tracking Impedance Control with Variable Target Stiffness":
+/// an impedance controller whose target stiffness adapts on line so that the contact force
+/// tracks a desired value without knowing the environment. SI units throughout.
+#[derive(Debug, Parser)]
+#[command(
+    name = "forcetrack",
+    version,
+    about,
+    long_about,
+    propagate_version = true
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Sampled-data stability check of a gain set, before any simulation.
+    ///
+    /// Builds the exact one-period map of the 1-D loop (impedance filter + realization of the
+    /// force law + zero-order hold at the control period + optional one-period measurement
+    /// delay + inner position loop + linear wall), reports its spectral radius at k_e, the
+    /// dominant time constant, the predicted steady error f_d/(1 + k0·k_f), and the interval
+    /// of environment stiffness over which the loop stays stable. Defaults are the paper's:
+    /// (m, b, k0, k_f, k_v) = (1, 1e2, 1e3, 1e3, 26), T = 2 ms, k_e = 1e4 N/m, equivalent
+    /// damping with k̄_e = 1e4 N/m, ideal inner loop.
+    ///
+    /// Every option can also come from a TOML file (--config) with the same names in
+    /// snake_case (e.g. `kf = 1000.0`, `inner_loop_hz = 20.0`); flags override the file.
+    Stability(cli::stability::Args),
+    /// Runs the paper's seven simulations (Figs. 5-11) on the exact 1-D continuous-time model.
+    ///
+    /// Prints: case | the paper's claim | this model | verdict. The model is the paper's
+    /// Fig. 2-(a): ideal inner loop, unilateral linear wall with stiffness steps and
+    /// triangular burr/indent profiles, the continuous-time law integrated exactly.
+    Reference(cli::reference::Args),
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Stability(args) => cli::stability::run(args),
+        Command::Reference(args) => cli::reference::run(args),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}

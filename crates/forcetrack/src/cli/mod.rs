@@ -1,0 +1,17 @@
+//! Subcommands.
+
+pub mod reference;
+pub mod stability;
+
+/// Formats a number compactly for tables: plain for moderate magnitudes, else scientific.
+pub fn num(v: f64) -> String {
+    let a = v.abs();
+    if v == 0.0 {
+        "0".into()
+    } else if !(1e-3..1e6).contains(&a) {
+        format!("{v:.6e}")
+    } else {
+        let s = format!("{v:.6}");
+        s.trim_end_matches('0').trim_end_matches('.').to_string()
+    }
+}

@@ -1,0 +1,394 @@
+//! `forcetrack stability`.
+
+use std::path::PathBuf;
+
+use anyhow::{Context, Result, bail};
+use clap::ValueEnum;
+use forcetrack::control::stability::{
+    InnerLoop, LoopModel, OperatingPoint, StiffnessScan, analyze,
+};
+use forcetrack::control::{AxisConfig, AxisMode, ForceTrackingGains, Realization, TargetImpedance};
+use serde::{Deserialize, Serialize};
+
+use super::num;
+
+/// Which law is analysed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum, Deserialize, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Law {
+    /// Variable target stiffness (eqs. 6-9).
+    VariableStiffness,
+    /// Classic impedance with constant k = k0 (eq. 2).
+    PureImpedance,
+}
+
+/// How the D-term is realized.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum, Deserialize, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum RealizationKind {
+    /// ė_f by a backward difference of the measured force (the law as written).
+    Literal,
+    /// The D-term as the equivalent damping k0·k_v·k̄_e on x_dc (sampled-data stable).
+    EquivalentDamping,
+}
+
+/// Options of `forcetrack stability`; every one may also come from the TOML file.
+#[derive(Debug, Default, clap::Args, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Args {
+    /// TOML file with any of the options below (snake_case keys); flags override it.
+    #[arg(long, value_name = "FILE")]
+    #[serde(skip)]
+    config: Option<PathBuf>,
+    /// Force law [default: variable-stiffness].
+    #[arg(long, value_enum)]
+    law: Option<Law>,
+    /// Target mass m [kg] [default: 1].
+    #[arg(long)]
+    mass: Option<f64>,
+    /// Target damping b [N·s/m] [default: 100].
+    #[arg(long)]
+    damping: Option<f64>,
+    /// Nominal target stiffness k0 [N/m] [default: 1000].
+    #[arg(long)]
+    stiffness: Option<f64>,
+    /// Proportional force gain k_f [m/N] [default: 1000].
+    #[arg(long)]
+    kf: Option<f64>,
+    /// Derivative force gain k_v [m·s/N] [default: 26].
+    #[arg(long)]
+    kv: Option<f64>,
+    /// Realization of the D-term [default: equivalent-damping].
+    #[arg(long, value_enum)]
+    realization: Option<RealizationKind>,
+    /// Nominal environment stiffness k̄_e of the equivalent damping [N/m] [default: 1e4].
+    #[arg(long)]
+    nominal_stiffness: Option<f64>,
+    /// Low-pass cut-off on the literal realization's ė_f [Hz] [default: none].
+    #[arg(long)]
+    derivative_cutoff_hz: Option<f64>,
+    /// Control period T [s] [default: 0.002].
+    #[arg(long)]
+    period: Option<f64>,
+    /// Use the force sampled one period earlier (a one-period measurement delay).
+    #[arg(long)]
+    #[serde(default)]
+    measurement_delay: bool,
+    /// Inner position loop natural frequency [Hz]; without it the inner loop is ideal.
+    #[arg(long)]
+    inner_loop_hz: Option<f64>,
+    /// Inner position loop damping ratio [default: 1, critically damped].
+    #[arg(long)]
+    inner_loop_damping: Option<f64>,
+    /// Environment stiffness k_e analysed [N/m] [default: 1e4].
+    #[arg(long)]
+    ke: Option<f64>,
+    /// Lowest k_e of the scan [N/m] [default: k_e/10].
+    #[arg(long)]
+    ke_min: Option<f64>,
+    /// Highest k_e of the scan [N/m] [default: 10·k_e].
+    #[arg(long)]
+    ke_max: Option<f64>,
+    /// Number of log-spaced points of the scan [default: 81].
+    #[arg(long)]
+    ke_points: Option<usize>,
+    /// Desired force f_d [N] [default: 50].
+    #[arg(long)]
+    desired_force: Option<f64>,
+    /// x_d − x_e, for the pure-impedance steady error [m] [default: 0.02].
+    #[arg(long)]
+    penetration: Option<f64>,
+    /// Print JSON instead of a table.
+    #[arg(long)]
+    #[serde(skip)]
+    json: bool,
+}
+
+impl Args {
+    /// Fills every option the command line left out from `file`.
+    fn merged_with(self, file: Args) -> Args {
+        Args {
+            config: self.config,
+            law: self.law.or(file.law),
+            mass: self.mass.or(file.mass),
+            damping: self.damping.or(file.damping),
+            stiffness: self.stiffness.or(file.stiffness),
+            kf: self.kf.or(file.kf),
+            kv: self.kv.or(file.kv),
+            realization: self.realization.or(file.realization),
+            nominal_stiffness: self.nominal_stiffness.or(file.nominal_stiffness),
+            derivative_cutoff_hz: self.derivative_cutoff_hz.or(file.derivative_cutoff_hz),
+            period: self.period.or(file.period),
+            measurement_delay: self.measurement_delay || file.measurement_delay,
+            inner_loop_hz: self.inner_loop_hz.or(file.inner_loop_hz),
+            inner_loop_damping: self.inner_loop_damping.or(file.inner_loop_damping),
+            ke: self.ke.or(file.ke),
+            ke_min: self.ke_min.or(file.ke_min),
+            ke_max: self.ke_max.or(file.ke_max),
+            ke_points: self.ke_points.or(file.ke_points),
+            desired_force: self.desired_force.or(file.desired_force),
+            penetration: self.penetration.or(file.penetration),
+            json: self.json,
+        }
+    }
+}
+
+/// What `--json` prints.
+#[derive(Debug, Serialize)]
+struct JsonReport {
+    stable: bool,
+    spectral_radius: f64,
+    stable_ke_range_n_per_m: Option<[f64; 2]>,
+    predicted_steady_error_n: f64,
+    dominant_time_constant_s: Option<f64>,
+    fixed_point_steady_error_n: Option<f64>,
+    wall_stiffness_n_per_m: f64,
+    ke_scan: ScanJson,
+    eigenvalues: Vec<[f64; 2]>,
+    model: LoopModel,
+    operating_point: OperatingPoint,
+}
+
+#[derive(Debug, Serialize)]
+struct ScanJson {
+    min_n_per_m: f64,
+    max_n_per_m: f64,
+    points: usize,
+    all_stable: bool,
+}
+
+/// Runs the command.
+pub fn run(args: Args) -> Result<()> {
+    let args = match &args.config {
+        None => args,
+        Some(path) => {
+            let text = std::fs::read_to_string(path)
+                .with_context(|| format!("reading {}", path.display()))?;
+            let file: Args =
+                toml::from_str(&text).with_context(|| format!("in {}", path.display()))?;
+            args.merged_with(file)
+        }
+    };
+    let source = args.config.as_ref().map_or_else(
+        || "the command line".to_string(),
+        |p| format!("{} or the command line", p.display()),
+    );
+
+    let law = args.law.unwrap_or(Law::VariableStiffness);
+    let impedance = TargetImpedance {
+        mass: args.mass.unwrap_or(1.0),
+        damping: args.damping.unwrap_or(1e2),
+        stiffness: args.stiffness.unwrap_or(1e3),
+    };
+    let realization = match args
+        .realization
+        .unwrap_or(RealizationKind::EquivalentDamping)
+    {
+        RealizationKind::Literal => {
+            if args.nominal_stiffness.is_some() {
+                bail!(
+                    "nominal_stiffness applies to the equivalent-damping realization only (from {source})"
+                );
+            }
+            Realization::Literal {
+                derivative_cutoff_hz: args.derivative_cutoff_hz,
+            }
+        }
+        RealizationKind::EquivalentDamping => {
+            if args.derivative_cutoff_hz.is_some() {
+                bail!(
+                    "derivative_cutoff_hz applies to the literal realization only (from {source})"
+                );
+            }
+            Realization::EquivalentDamping {
+                nominal_stiffness: args.nominal_stiffness.unwrap_or(1e4),
+            }
+        }
+    };
+    let mode = match law {
+        Law::PureImpedance => AxisMode::Impedance,
+        Law::VariableStiffness => AxisMode::ForceTracking {
+            gains: ForceTrackingGains {
+                kf: args.kf.unwrap_or(1e3),
+                kv: args.kv.unwrap_or(26.0),
+            },
+            realization,
+        },
+    };
+    let inner_loop = match args.inner_loop_hz {
+        None => {
+            if args.inner_loop_damping.is_some() {
+                bail!("inner_loop_damping needs inner_loop_hz (from {source})");
+            }
+            InnerLoop::Ideal
+        }
+        Some(hz) => InnerLoop::SecondOrder {
+            natural_frequency_hz: hz,
+            damping_ratio: args.inner_loop_damping.unwrap_or(1.0),
+        },
+    };
+    let model = LoopModel {
+        axis: AxisConfig { impedance, mode },
+        period: args.period.unwrap_or(2e-3),
+        measurement_delay: args.measurement_delay,
+        inner_loop,
+    };
+    let ke = args.ke.unwrap_or(1e4);
+    let scan = StiffnessScan {
+        min: args.ke_min.unwrap_or(ke / 10.0),
+        max: args.ke_max.unwrap_or(ke * 10.0),
+        points: args.ke_points.unwrap_or(81),
+    };
+    let operating = OperatingPoint {
+        desired_force: args.desired_force.unwrap_or(50.0),
+        desired_penetration: args.penetration.unwrap_or(0.02),
+    };
+    let report = analyze(&model, ke, &operating, Some(&scan))
+        .with_context(|| format!("invalid stability input from {source}"))?;
+    let scan_report = report.scan.clone().context("scan missing from report")?;
+
+    if args.json {
+        let json = JsonReport {
+            stable: report.stable,
+            spectral_radius: report.spectral_radius,
+            stable_ke_range_n_per_m: scan_report.stable_range.map(|(a, b)| [a, b]),
+            predicted_steady_error_n: report.predicted_steady_error_n,
+            dominant_time_constant_s: report.dominant_time_constant_s,
+            fixed_point_steady_error_n: report.fixed_point_steady_error_n,
+            wall_stiffness_n_per_m: ke,
+            ke_scan: ScanJson {
+                min_n_per_m: scan.min,
+                max_n_per_m: scan.max,
+                points: scan.points,
+                all_stable: scan_report.all_stable,
+            },
+            eigenvalues: report.eigenvalues.iter().map(|&(r, i)| [r, i]).collect(),
+            model,
+            operating_point: operating,
+        };
+        println!("{}", serde_json::to_string_pretty(&json)?);
+        return Ok(());
+    }
+
+    let law_text = match model.axis.mode {
+        AxisMode::Impedance => "pure impedance (constant k = k0)".to_string(),
+        AxisMode::ForceTracking { gains, realization } => {
+            let r = match realization {
+                Realization::Literal {
+                    derivative_cutoff_hz: None,
+                } => "literal (ė_f by backward difference)".to_string(),
+                Realization::Literal {
+                    derivative_cutoff_hz: Some(fc),
+                } => format!(
+                    "literal (ė_f by backward difference, low-pass {} Hz)",
+                    num(fc)
+                ),
+                Realization::EquivalentDamping { nominal_stiffness } => {
+                    format!("equivalent damping (k̄_e = {} N/m)", num(nominal_stiffness))
+                }
+            };
+            format!(
+                "variable stiffness, k_f = {}, k_v = {}; {r}",
+                num(gains.kf),
+                num(gains.kv)
+            )
+        }
+    };
+    let inner = match model.inner_loop {
+        InnerLoop::Ideal => "ideal (x = x_c at the next tick)".to_string(),
+        InnerLoop::SecondOrder {
+            natural_frequency_hz,
+            damping_ratio,
+        } => format!(
+            "2nd order, {} Hz, ζ = {}",
+            num(natural_frequency_hz),
+            num(damping_ratio)
+        ),
+    };
+    let rows: Vec<(&str, String)> = vec![
+        ("law", law_text),
+        (
+            "target impedance",
+            format!(
+                "m = {} kg, b = {} N·s/m, k0 = {} N/m",
+                num(impedance.mass),
+                num(impedance.damping),
+                num(impedance.stiffness)
+            ),
+        ),
+        (
+            "control period",
+            format!(
+                "{} s{}",
+                num(model.period),
+                if model.measurement_delay {
+                    ", one-period measurement delay"
+                } else {
+                    ""
+                }
+            ),
+        ),
+        ("inner loop", inner),
+        ("environment k_e", format!("{} N/m", num(ke))),
+        (
+            "verdict",
+            if report.stable {
+                "STABLE".into()
+            } else {
+                "UNSTABLE".into()
+            },
+        ),
+        ("spectral radius", num(report.spectral_radius)),
+        (
+            "dominant time constant",
+            report
+                .dominant_time_constant_s
+                .map_or("— (unstable)".into(), |t| format!("{} s", num(t))),
+        ),
+        (
+            "predicted e_ss",
+            format!("{} N", num(report.predicted_steady_error_n)),
+        ),
+        (
+            "fixed-point e_ss",
+            report
+                .fixed_point_steady_error_n
+                .map_or("— (unstable)".into(), |e| format!("{} N", num(e))),
+        ),
+        (
+            "k_e scan",
+            format!(
+                "{} … {} N/m, {} log-spaced points",
+                num(scan.min),
+                num(scan.max),
+                scan.points
+            ),
+        ),
+        (
+            "stable k_e interval",
+            match scan_report.stable_range {
+                None => "none in the scan".into(),
+                Some((a, b)) => format!(
+                    "[{}, {}] N/m{}",
+                    num(a),
+                    num(b),
+                    if scan_report.all_stable {
+                        " (the whole scan)"
+                    } else {
+                        ""
+                    }
+                ),
+            },
+        ),
+    ];
+    let w = rows
+        .iter()
+        .map(|(k, _)| k.chars().count())
+        .max()
+        .unwrap_or(0);
+    println!("forcetrack stability: sampled 1-D force loop");
+    for (k, v) in rows {
+        println!("  {k:<w$}  {v}");
+    }
+    Ok(())
+}
