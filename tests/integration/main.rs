@@ -1,1 +1,23 @@
+//! Integration tests of forcetrack: one binary, one module per topic.
+//!
+//! Tolerances are stated where they are used, with the reason for their size. Exact float
+//! comparisons are deliberate where they appear: times on one grid, bit-identical reruns,
+//! scan end points that are returned as given.
 
+#![allow(clippy::float_cmp)]
+
+mod cli;
+mod controller;
+mod filter;
+mod reference;
+mod stability;
+
+/// Asserts `|actual − expected| ≤ tol`, naming the quantity.
+#[track_caller]
+pub fn assert_close(actual: f64, expected: f64, tol: f64, what: &str) {
+    assert!(
+        (actual - expected).abs() <= tol,
+        "{what}: got {actual:.15e}, expected {expected:.15e} (|diff| = {:.3e} > tol {tol:.1e})",
+        (actual - expected).abs()
+    );
+}

@@ -122,7 +122,10 @@ mod tests {
         let a = DMatrix::from_diagonal(&nalgebra::DVector::from_vec(vec![-3.0, 0.5, 20.0]));
         let e = expm(&a);
         for (i, l) in [-3.0f64, 0.5, 20.0].iter().enumerate() {
-            assert_relative_eq!(e[(i, i)], l.exp(), max_relative = 1e-14);
+            // e^x has relative condition number |x|: even exact arithmetic on the rounded input
+            // errs by |x|·ε. Allow 10× that for the Padé solve and the squarings.
+            let tol = 10.0 * l.abs().max(1.0) * f64::EPSILON;
+            assert_relative_eq!(e[(i, i)], l.exp(), max_relative = tol);
         }
     }
 

@@ -37,6 +37,9 @@ pub mod reference;
 pub mod sampled;
 pub mod stability;
 
+/// The linear-algebra crate of the public API (`ClosedLoop::matrix`, `expm`).
+pub use nalgebra;
+
 pub use controller::{
     AxisCommand, AxisConfig, AxisController, AxisMeasurement, AxisMode, ImpedanceController,
 };

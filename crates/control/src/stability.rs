@@ -414,7 +414,7 @@ impl StiffnessScan {
 
     /// The scanned stiffnesses.
     pub fn grid(&self) -> Vec<f64> {
-        if self.max == self.min || self.points < 2 {
+        if self.points < 2 || self.max <= self.min {
             return vec![self.min];
         }
         let (l0, l1) = (self.min.ln(), self.max.ln());

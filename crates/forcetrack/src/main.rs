@@ -26,6 +26,7 @@ struct Cli {
 }
 
 #[derive(Debug, Subcommand)]
+#[allow(clippy::large_enum_variant)] // parsed once; boxing buys nothing
 enum Command {
     /// Sampled-data stability check of a gain set, before any simulation.
     ///
@@ -39,6 +40,7 @@ enum Command {
     ///
     /// Every option can also come from a TOML file (--config) with the same names in
     /// snake_case (e.g. `kf = 1000.0`, `inner_loop_hz = 20.0`); flags override the file.
+    #[command(allow_negative_numbers = true)]
     Stability(cli::stability::Args),
     /// Runs the paper's seven simulations (Figs. 5-11) on the exact 1-D continuous-time model.
     ///

@@ -1,0 +1,175 @@
+//! The `forcetrack` binary, as a user or a script calls it.
+
+use std::process::Command;
+
+fn forcetrack(args: &[&str]) -> (bool, String, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_forcetrack"))
+        .args(args)
+        .output()
+        .expect("the binary runs");
+    (
+        out.status.success(),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+fn json(args: &[&str]) -> serde_json::Value {
+    let (ok, out, err) = forcetrack(args);
+    assert!(ok, "forcetrack {args:?} failed: {err}");
+    serde_json::from_str(&out).unwrap_or_else(|e| panic!("not JSON ({e}): {out}"))
+}
+
+#[test]
+fn stability_defaults_are_the_papers_and_stable() {
+    let v = json(&["stability", "--json"]);
+    assert_eq!(v["stable"], true);
+    let rho = v["spectral_radius"].as_f64().expect("number");
+    assert!(rho > 0.0 && rho < 1.0);
+    let ess = v["predicted_steady_error_n"].as_f64().expect("number");
+    assert!((ess - 50.0 / (1.0 + 1e6)).abs() < 1e-15);
+    assert!(v["dominant_time_constant_s"].as_f64().is_some());
+    let range = v["stable_ke_range_n_per_m"].as_array().expect("range");
+    assert_eq!(range.len(), 2);
+    assert_eq!(v["model"]["period"], 0.002);
+}
+
+#[test]
+fn stability_literal_is_unstable() {
+    let v = json(&["stability", "--realization", "literal", "--json"]);
+    assert_eq!(v["stable"], false);
+    assert!(v["spectral_radius"].as_f64().expect("number") > 1.0);
+    assert!(v["stable_ke_range_n_per_m"].is_null());
+    assert!(v["dominant_time_constant_s"].is_null());
+}
+
+#[test]
+fn stability_reads_a_toml_file_and_flags_override_it() {
+    let dir = std::env::temp_dir().join(format!("forcetrack-cli-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("temp dir");
+    let file = dir.join("gains.toml");
+    std::fs::write(
+        &file,
+        "kf = 1000.0\nkv = 26.0\ninner_loop_hz = 20.0\nke_min = 1e3\nke_max = 5e4\n",
+    )
+    .expect("write");
+    let f = file.to_str().expect("utf-8 path");
+    let v = json(&["stability", "--config", f, "--json"]);
+    assert_eq!(v["stable"], true);
+    assert_eq!(v["ke_scan"]["all_stable"], true);
+    assert_eq!(v["model"]["inner_loop"]["natural_frequency_hz"], 20.0);
+    let v = json(&[
+        "stability",
+        "--config",
+        f,
+        "--realization",
+        "literal",
+        "--json",
+    ]);
+    assert_eq!(v["stable"], false);
+
+    std::fs::write(&file, "kf = 1000.0\nk_v = 26.0\n").expect("write");
+    let (ok, _, err) = forcetrack(&["stability", "--config", f]);
+    assert!(!ok);
+    assert!(
+        err.contains("gains.toml") && err.contains("k_v"),
+        "names file and key: {err}"
+    );
+
+    std::fs::write(&file, "kf = \"fast\"\n").expect("write");
+    let (ok, _, err) = forcetrack(&["stability", "--config", f]);
+    assert!(!ok);
+    assert!(
+        err.contains("gains.toml") && err.contains("kf"),
+        "names file and key: {err}"
+    );
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn stability_rejects_bad_numbers_with_the_parameter_name() {
+    for (flag, value, name) in [
+        ("--mass", "-1", "mass"),
+        ("--period", "0", "period"),
+        ("--kf", "NaN", "kf"),
+    ] {
+        let (ok, _, err) = forcetrack(&["stability", flag, value]);
+        assert!(!ok, "{flag} {value} accepted");
+        assert!(err.contains(name), "{flag} {value}: {err}");
+        assert!(!err.contains("panicked"), "{err}");
+    }
+    let (ok, _, err) = forcetrack(&["stability", "--config", "/nonexistent/gains.toml"]);
+    assert!(!ok && err.contains("/nonexistent/gains.toml"), "{err}");
+}
+
+#[test]
+fn stability_table_says_the_verdict() {
+    let (ok, out, _) = forcetrack(&["stability", "--realization", "literal"]);
+    assert!(ok);
+    assert!(out.contains("UNSTABLE"), "{out}");
+    let (ok, out, _) = forcetrack(&["stability"]);
+    assert!(ok);
+    assert!(out.contains("STABLE") && !out.contains("UNSTABLE"), "{out}");
+}
+
+#[test]
+fn reference_json_has_one_object_per_case() {
+    let v = json(&["reference", "--json"]);
+    let cases = v.as_array().expect("array");
+    let ids: Vec<&str> = cases
+        .iter()
+        .map(|c| c["case"].as_str().expect("id"))
+        .collect();
+    assert_eq!(
+        ids,
+        [
+            "fig05", "fig06", "fig07", "fig08", "fig09", "fig10", "fig11"
+        ]
+    );
+    for c in cases {
+        for key in ["steady_force_n", "steady_error_n", "peak_force_n"] {
+            assert!(c[key].as_f64().is_some(), "{key} in {c}");
+        }
+    }
+    assert!(
+        cases[0]["steady_stiffness_n_per_m"].is_null(),
+        "pure impedance has no adapted stiffness"
+    );
+    assert!(
+        cases[2]["steady_stiffness_n_per_m"]
+            .as_f64()
+            .expect("fig07")
+            < 0.0
+    );
+    assert!(cases[1]["recovery_time_s"].is_null());
+    assert!(cases[3]["recovery_time_s"].as_f64().expect("fig08") < 0.3);
+}
+
+#[test]
+fn reference_table_and_csv() {
+    let dir = std::env::temp_dir().join(format!("forcetrack-ref-{}", std::process::id()));
+    let (ok, out, err) = forcetrack(&[
+        "reference",
+        "--case",
+        "fig07",
+        "--out",
+        dir.to_str().expect("utf-8"),
+    ]);
+    assert!(ok, "{err}");
+    assert!(out.contains("| fig07") && out.contains("agrees"), "{out}");
+    let csv = std::fs::read_to_string(dir.join("fig07_reference.csv")).expect("csv written");
+    let mut lines = csv.lines();
+    assert!(lines.next().expect("header").starts_with("t_s,"));
+    assert!(lines.count() > 10_000);
+    std::fs::remove_dir_all(&dir).ok();
+    let (ok, _, err) = forcetrack(&["reference", "--case", "fig99"]);
+    assert!(!ok && err.contains("fig99"), "{err}");
+}
+
+#[test]
+fn help_explains_itself() {
+    let (ok, out, _) = forcetrack(&["--help"]);
+    assert!(ok && out.contains("stability") && out.contains("reference"));
+    let (ok, out, _) = forcetrack(&["stability", "--help"]);
+    assert!(ok && out.contains("--realization") && out.contains("--ke-min"));
+}

@@ -1,0 +1,315 @@
+//! The sampled-data stability check, and what it predicts in sampled simulations.
+
+use forcetrack::control::nalgebra::DVector;
+use forcetrack::control::sampled::SampledLoop;
+use forcetrack::control::stability::{
+    InnerLoop, LoopModel, OperatingPoint, StiffnessScan, analyze, closed_loop,
+};
+use forcetrack::control::{
+    AxisConfig, AxisMode, ControlError, ForceTrackingGains, Realization, TargetImpedance,
+};
+
+use crate::assert_close;
+
+const ESS: f64 = 50.0 / (1.0 + 1e3 * 1e3);
+
+fn literal(cutoff: Option<f64>) -> AxisConfig {
+    AxisConfig {
+        mode: AxisMode::ForceTracking {
+            gains: ForceTrackingGains::default(),
+            realization: Realization::Literal {
+                derivative_cutoff_hz: cutoff,
+            },
+        },
+        ..AxisConfig::paper_force_tracking()
+    }
+}
+
+fn inner_20hz() -> InnerLoop {
+    InnerLoop::SecondOrder {
+        natural_frequency_hz: 20.0,
+        damping_ratio: 1.0,
+    }
+}
+
+#[test]
+fn literal_realization_with_the_papers_gains_is_unstable_at_2ms() {
+    let op = OperatingPoint::default();
+    for inner_loop in [InnerLoop::Ideal, inner_20hz()] {
+        for cutoff in [None, Some(10.0)] {
+            let model = LoopModel {
+                axis: literal(cutoff),
+                inner_loop,
+                ..LoopModel::default()
+            };
+            let r = analyze(&model, 1e4, &op, None).expect("analysis runs");
+            assert!(
+                !r.stable,
+                "{inner_loop:?}, cutoff {cutoff:?}: ρ = {}",
+                r.spectral_radius
+            );
+            assert!(
+                r.spectral_radius > 10.0,
+                "violently: ρ = {}",
+                r.spectral_radius
+            );
+            assert_eq!(r.dominant_time_constant_s, None);
+            // And in a sampled simulation it never settles: it diverges (or, with contact
+            // lost, chatters) instead of reaching e_ss.
+            let trace = SampledLoop::paper(model).simulate(5.0).expect("runs");
+            let late = trace.max_error_after(50.0, 4.0);
+            assert!(late > 1.0, "literal loop settled: max late error {late} N");
+        }
+    }
+}
+
+#[test]
+fn equivalent_damping_is_stable_from_1e3_to_5e4_with_a_20hz_inner_loop() {
+    let model = LoopModel {
+        inner_loop: inner_20hz(),
+        ..LoopModel::default()
+    };
+    let op = OperatingPoint::default();
+    let scan = StiffnessScan {
+        min: 1e3,
+        max: 5e4,
+        points: 60,
+    };
+    let r = analyze(&model, 1e4, &op, Some(&scan)).expect("runs");
+    assert!(r.stable);
+    let s = r.scan.expect("scan");
+    assert!(s.all_stable, "ρ over the scan: {:?}", s.samples);
+    assert_eq!(s.stable_range, Some((1e3, 5e4)));
+    assert_close(r.predicted_steady_error_n, ESS, 1e-15, "predicted e_ss");
+    assert_close(
+        r.fixed_point_steady_error_n.expect("stable"),
+        ESS,
+        1e-10,
+        "fixed point e_ss",
+    );
+    // It settles at e_ss in sampled simulations across the range.
+    for ke in [1e3, 3e3, 1e4, 2.5e4, 5e4] {
+        let sim = SampledLoop {
+            wall_stiffness: ke,
+            ..SampledLoop::paper(model)
+        };
+        let rr = analyze(&model, ke, &op, None).expect("runs");
+        // Simulate 30 dominant time constants past a 1 s approach.
+        let settle = 1.0 + 30.0 * rr.dominant_time_constant_s.expect("stable");
+        let trace = sim.simulate(settle + 0.5).expect("runs");
+        assert!(trace.diverged_at.is_none());
+        for t in trace.ticks.iter().filter(|t| t.t >= settle) {
+            // Within 1e-7 N of e_ss (the bound).
+            assert_close(
+                50.0 - t.force,
+                ESS,
+                1e-7,
+                &format!("e_f at k_e = {ke}, t = {}", t.t),
+            );
+        }
+    }
+}
+
+#[test]
+fn the_stability_map_is_the_sampled_loop() {
+    // Iterating the analysed map from a state reproduces a sampled simulation with the real
+    // controller, tick by tick, while in contact: the analysis models what runs. Tolerance:
+    // round-off of positions of 0.4 m (1e-12 m) times k_e.
+    let models = [
+        LoopModel::default(),
+        LoopModel {
+            inner_loop: inner_20hz(),
+            measurement_delay: true,
+            ..LoopModel::default()
+        },
+        LoopModel {
+            // Over-damped pure impedance (ζ ≈ 9.5), so that the unilateral wall stays closed.
+            axis: AxisConfig {
+                impedance: TargetImpedance {
+                    mass: 1.0,
+                    damping: 2000.0,
+                    stiffness: 1e3,
+                },
+                mode: AxisMode::Impedance,
+            },
+            inner_loop: inner_20hz(),
+            ..LoopModel::default()
+        },
+        LoopModel {
+            // A literal loop that is stable: (1 + k0·k_f) < 2b/(k_e·T). Its ideal inner loop
+            // jumps to x_d on the first tick, so x_d is put near its equilibrium (below).
+            axis: AxisConfig {
+                mode: AxisMode::ForceTracking {
+                    gains: ForceTrackingGains {
+                        kf: 0.003,
+                        kv: 1e-4,
+                    },
+                    realization: Realization::Literal {
+                        derivative_cutoff_hz: Some(30.0),
+                    },
+                },
+                ..AxisConfig::paper_force_tracking()
+            },
+            ..LoopModel::default()
+        },
+    ];
+    for model in models {
+        let ke = 1e4;
+        let literal = matches!(
+            model.axis.mode,
+            AxisMode::ForceTracking {
+                realization: Realization::Literal { .. },
+                ..
+            }
+        );
+        // x_d − x_e and the initial tool position (in contact, filter at rest; the map's wall
+        // is at 0). The literal case: equilibrium force K·f_d/(1 + K) = 37.5 N, 3.75 mm.
+        let (penetration, x0) = if literal {
+            (0.00375, 0.003)
+        } else {
+            (0.02, 0.005)
+        };
+        let op = OperatingPoint {
+            desired_force: 50.0,
+            desired_penetration: penetration,
+        };
+        let cl = closed_loop(&model, ke, &op).expect("builds");
+        let sim = SampledLoop {
+            model,
+            wall_stiffness: ke,
+            wall_position: 0.0,
+            desired_position: op.desired_penetration,
+            desired_force: op.desired_force,
+            initial_position: x0,
+        };
+        let trace = sim.simulate(0.5).expect("runs");
+        let n = cl.labels.len() - 1;
+        let mut z = DVector::zeros(n);
+        z[cl.position_index] = x0;
+        // Previous/delayed measurements as the controller sees them on its first tick.
+        for (i, l) in cl.labels.iter().enumerate() {
+            if *l == "f_prev" || *l == "f_delayed" {
+                z[i] = ke * x0;
+            }
+        }
+        for tick in &trace.ticks {
+            assert_close(
+                cl.force(&z),
+                tick.force,
+                1e-7,
+                &format!("{:?} at t = {}", model.axis.mode, tick.t),
+            );
+            z = cl.step(&z);
+        }
+    }
+}
+
+#[test]
+fn ideal_inner_loop_boundary_matches_the_closed_form_bound() {
+    // With an ideal inner loop and the filter's fast pole e^{−b_eff·T/m} ≈ 0, the loop is
+    // x_dc ← x_dc + Γ·(1 + K)·k_e·(…), stable while Γ·(1 + K)·k_e < 2 with
+    // Γ = (T − τ(1 − e^{−T/τ}))/b_eff, τ = m/b_eff: k_e,max ≈ 2.6e5 N/m (26·k̄_e).
+    let model = LoopModel::default();
+    let scan = StiffnessScan {
+        min: 1e3,
+        max: 1e7,
+        points: 41,
+    };
+    let r = analyze(&model, 1e4, &OperatingPoint::default(), Some(&scan)).expect("runs");
+    let (lo, hi) = r.scan.expect("scan").stable_range.expect("some stable");
+    let b_eff = 100.0 + 1e3 * 26.0 * 1e4;
+    let tau = 1.0 / b_eff;
+    let t: f64 = 2e-3;
+    let gamma = (t - tau * (-(-t / tau).exp_m1())) / b_eff;
+    let bound = 2.0 / (gamma * (1.0 + 1e6));
+    assert_eq!(lo, 1e3);
+    // Bisection stops at 1e-4 relative.
+    assert_close(hi / bound, 1.0, 2e-4, "upper stability edge / closed form");
+}
+
+#[test]
+fn dominant_time_constant_tends_to_the_continuous_slow_pole() {
+    // As T → 0 the sampled loop approaches the continuous one: τ → (b + k0·k_v·k_e)/((1+K)·k_e).
+    let tau_c = ForceTrackingGains::default().slow_time_constant(100.0, 1e3, 1e4);
+    for (t, tol) in [(1e-4, 0.01), (1e-5, 0.001)] {
+        let model = LoopModel {
+            period: t,
+            ..LoopModel::default()
+        };
+        let r = analyze(&model, 1e4, &OperatingPoint::default(), None).expect("runs");
+        let tau = r.dominant_time_constant_s.expect("stable");
+        assert_close(tau / tau_c, 1.0, tol, &format!("τ at T = {t}"));
+    }
+}
+
+#[test]
+fn pure_impedance_fixed_point_is_eq5() {
+    let model = LoopModel {
+        axis: AxisConfig::paper_motion(),
+        ..LoopModel::default()
+    };
+    let op = OperatingPoint::default();
+    let r = analyze(&model, 1e4, &op, None).expect("runs");
+    assert!(r.stable);
+    let f = 1e3 * 1e4 / 1.1e4 * 0.02;
+    assert_close(
+        r.predicted_steady_error_n,
+        50.0 - f,
+        1e-12,
+        "eq. (5) prediction",
+    );
+    assert_close(
+        r.fixed_point_steady_error_n.expect("stable"),
+        50.0 - f,
+        1e-9,
+        "fixed point",
+    );
+}
+
+#[test]
+fn bad_input_is_a_typed_error() {
+    let op = OperatingPoint::default();
+    let mut m = LoopModel::default();
+    m.axis.impedance = TargetImpedance {
+        mass: -1.0,
+        ..TargetImpedance::default()
+    };
+    assert!(matches!(
+        analyze(&m, 1e4, &op, None),
+        Err(ControlError::OutOfRange { name: "mass", .. })
+    ));
+    let mut m = LoopModel::default();
+    m.axis.mode = AxisMode::ForceTracking {
+        gains: ForceTrackingGains {
+            kf: f64::NAN,
+            kv: 26.0,
+        },
+        realization: Realization::default(),
+    };
+    assert!(matches!(
+        analyze(&m, 1e4, &op, None),
+        Err(ControlError::NonFinite { name: "kf", .. })
+    ));
+    let m = LoopModel {
+        period: 0.0,
+        ..LoopModel::default()
+    };
+    assert!(matches!(
+        analyze(&m, 1e4, &op, None),
+        Err(ControlError::OutOfRange { name: "period", .. })
+    ));
+    let m = LoopModel::default();
+    assert!(matches!(
+        analyze(&m, -5.0, &op, None),
+        Err(ControlError::OutOfRange { name: "ke", .. })
+    ));
+    let bad_scan = StiffnessScan {
+        min: 1e4,
+        max: 1e3,
+        points: 10,
+    };
+    assert!(matches!(
+        analyze(&m, 1e4, &op, Some(&bad_scan)),
+        Err(ControlError::Inconsistent(_))
+    ));
+}
