@@ -99,26 +99,26 @@ impl AxisConfig {
 /// What the controller reads at a tick.
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 pub struct AxisMeasurement {
-    /// Measured contact force along the axis [N] (compressive positive).
+    /// Measured contact force along the axis \[N\] (compressive positive).
     pub force: f64,
-    /// Desired force `f_d` at this tick [N]; ignored by [`AxisMode::Impedance`].
+    /// Desired force `f_d` at this tick \[N\]; ignored by [`AxisMode::Impedance`].
     pub desired_force: f64,
 }
 
 /// What the controller outputs at a tick.
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize)]
 pub struct AxisCommand {
-    /// Trajectory modification `x_dc` at the end of the period [m]; the inner loop tracks
+    /// Trajectory modification `x_dc` at the end of the period \[m\]; the inner loop tracks
     /// `x_c = x_d − x_dc`.
     pub offset: f64,
-    /// `ẋ_dc` at the end of the period [m/s] (a feed-forward for the inner loop).
+    /// `ẋ_dc` at the end of the period \[m/s\] (a feed-forward for the inner loop).
     pub offset_rate: f64,
-    /// Force error `e_f = f_d − f` at this tick [N] (0 for impedance axes).
+    /// Force error `e_f = f_d − f` at this tick \[N\] (0 for impedance axes).
     pub force_error: f64,
-    /// The stiffness term `k(t)·x_dc` of eq. (6) [N]: `k·x_dc` for impedance axes, `k0·α` for
+    /// The stiffness term `k(t)·x_dc` of eq. (6) \[N\]: `k·x_dc` for impedance axes, `k0·α` for
     /// force-tracking axes (with the realization's estimate of `ė_f`).
     pub stiffness_term: f64,
-    /// The target stiffness `k(t)` [N/m]: `k0` for impedance axes; `k0·α/x_dc` for
+    /// The target stiffness `k(t)` \[N/m\]: `k0` for impedance axes; `k0·α/x_dc` for
     /// force-tracking axes, `None` where `|x_dc| <` [`MIN_OFFSET_FOR_STIFFNESS`].
     pub stiffness: Option<f64>,
 }

@@ -7,7 +7,7 @@
 //!   m·ẍ_dc + b·ẋ_dc + k·x_dc = f                                    (eq. 2)
 //! ```
 //!
-//! with `m` [kg], `b` [N·s/m], `k` [N/m], `f` [N], `x_dc` [m]. The compliant trajectory
+//! with `m` \[kg\], `b` \[N·s/m\], `k` \[N/m\], `f` \[N\], `x_dc` \[m\]. The compliant trajectory
 //! `x_c = x_d − x_dc` is what the inner position loop tracks.
 //!
 //! [`SecondOrderFilter`] integrates the more general `m·ẍ + b·ẋ + k·x = u` exactly over each
@@ -26,11 +26,11 @@ use crate::expm::zoh;
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct TargetImpedance {
-    /// Target mass `m` [kg], > 0. The paper uses 1 kg.
+    /// Target mass `m` \[kg\], > 0. The paper uses 1 kg.
     pub mass: f64,
-    /// Target damping `b` [N·s/m], ≥ 0. The paper uses 1e2 N·s/m.
+    /// Target damping `b` \[N·s/m\], ≥ 0. The paper uses 1e2 N·s/m.
     pub damping: f64,
-    /// Target (nominal) stiffness `k`, called `k0` in the variable-stiffness law [N/m], ≥ 0.
+    /// Target (nominal) stiffness `k`, called `k0` in the variable-stiffness law \[N/m\], ≥ 0.
     /// The paper uses 1e3 N/m.
     pub stiffness: f64,
 }

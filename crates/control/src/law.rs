@@ -64,7 +64,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::{Result, non_negative, positive};
 
-/// `|x_dc|` [m] below which the adapted stiffness `k(t) = k0·α/x_dc` is reported as undefined.
+/// `|x_dc|` \[m\] below which the adapted stiffness `k(t) = k0·α/x_dc` is reported as undefined.
 pub const MIN_OFFSET_FOR_STIFFNESS: f64 = 1e-9;
 
 /// Gains of the force-tracking law (eq. 9). The nominal stiffness `k0` is the target
@@ -72,10 +72,10 @@ pub const MIN_OFFSET_FOR_STIFFNESS: f64 = 1e-9;
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ForceTrackingGains {
-    /// Proportional gain `k_f` [m/N] (`α` is a length, so that `k0·α` is a force); the paper
+    /// Proportional gain `k_f` \[m/N\] (`α` is a length, so that `k0·α` is a force); the paper
     /// uses 1e3.
     pub kf: f64,
-    /// Derivative gain `k_v` [m·s/N]; the paper uses 26.
+    /// Derivative gain `k_v` \[m·s/N\]; the paper uses 26.
     pub kv: f64,
 }
 
@@ -94,25 +94,25 @@ impl ForceTrackingGains {
         Ok(())
     }
 
-    /// The steady force-tracking error `f_d/(1 + k0·k_f)` of eq. (13) [N].
+    /// The steady force-tracking error `f_d/(1 + k0·k_f)` of eq. (13) \[N\].
     pub fn steady_error(&self, k0: f64, desired_force: f64) -> f64 {
         desired_force / (1.0 + k0 * self.kf)
     }
 
-    /// Time constant `τ = k0·k_v/(1 + k0·k_f)` [s] of the slow force pole in the limit of a
+    /// Time constant `τ = k0·k_v/(1 + k0·k_f)` \[s\] of the slow force pole in the limit of a
     /// stiff wall (`k0·k_v·k_e ≫ b`): ≈ 26 ms for the paper's gains.
     pub fn force_time_constant(&self, k0: f64) -> f64 {
         k0 * self.kv / (1.0 + k0 * self.kf)
     }
 
-    /// Slow closed-loop pole time constant [s] of the continuous law for a wall `k_e` with
+    /// Slow closed-loop pole time constant \[s\] of the continuous law for a wall `k_e` with
     /// damping `b`: `(b + k0·k_v·k_e)/((1 + k0·k_f)·k_e)`.
     pub fn slow_time_constant(&self, damping: f64, k0: f64, wall_stiffness: f64) -> f64 {
         (damping + k0 * self.kv * wall_stiffness) / ((1.0 + k0 * self.kf) * wall_stiffness)
     }
 
-    /// Force lag [N] of the equivalent-damping realization on a wall slope `s` (dimensionless,
-    /// wall-normal displacement per unit travel) crossed at speed `v` [m/s]:
+    /// Force lag \[N\] of the equivalent-damping realization on a wall slope `s` (dimensionless,
+    /// wall-normal displacement per unit travel) crossed at speed `v` \[m/s\]:
     /// `b_eff·s·v/(1 + k0·k_f)` with `b_eff = b + k0·k_v·k̄_e`.
     pub fn slope_lag(
         &self,
@@ -133,7 +133,7 @@ pub enum Realization {
     /// control period, optionally passed through a first-order low-pass. Unstable when sampled
     /// with the paper's gains; offered for fidelity and to show that failure.
     Literal {
-        /// Cut-off [Hz] of a first-order low-pass on the differenced `ė_f`; `None` (the
+        /// Cut-off \[Hz\] of a first-order low-pass on the differenced `ė_f`; `None` (the
         /// default) for the raw difference.
         #[serde(default)]
         derivative_cutoff_hz: Option<f64>,
@@ -141,7 +141,7 @@ pub enum Realization {
     /// The D-term as the equivalent damping `k0·k_v·k̄_e` on `x_dc` (module docs). The
     /// default for full simulations.
     EquivalentDamping {
-        /// The nominal (upper-bound) environment stiffness `k̄_e` [N/m]; 1e4 N/m by default.
+        /// The nominal (upper-bound) environment stiffness `k̄_e` \[N/m\]; 1e4 N/m by default.
         nominal_stiffness: f64,
     },
 }

@@ -21,11 +21,32 @@
 //! - [`stability`]: the sampled-data closed-loop map and its spectral radius, scans over the
 //!   environment stiffness.
 //! - [`sampled`]: a 1-D sampled-data simulation with the real controller.
-//! - [`reference`]: the paper's 1-D continuous-time model, integrated exactly.
+//! - [`mod@reference`]: the paper's 1-D continuous-time model, integrated exactly.
 //! - [`paper`]: the paper's seven simulations on that model, with their claims.
 //! - [`expm`]: the matrix exponential behind every exact discretization.
 //!
 //! Nothing here knows about rigid bodies, contact detection or time: the caller owns the clock.
+//!
+//! # Example
+//!
+//! The paper's force axis (equivalent-damping realization) pressing on a wall of 1e4 N/m
+//! with an ideal inner loop settles at the steady error of eq. (13):
+//!
+//! ```
+//! use forcetrack_control::{AxisConfig, AxisController, AxisMeasurement};
+//!
+//! let mut axis = AxisController::new(AxisConfig::paper_force_tracking())?;
+//! let (x_d, x_e, k_e): (f64, f64, f64) = (0.42, 0.40, 1e4);
+//! let mut x = x_e; // just touching
+//! for _ in 0..2000 {
+//!     let f = k_e * (x - x_e).max(0.0);
+//!     let cmd = axis.update(&AxisMeasurement { force: f, desired_force: 50.0 }, 2e-3)?;
+//!     x = x_d - cmd.offset; // ideal inner loop: the tool reaches x_c by the next tick
+//! }
+//! let error = 50.0 - k_e * (x - x_e);
+//! assert!((error - 50.0 / (1.0 + 1e3 * 1e3)).abs() < 1e-9);
+//! # Ok::<(), forcetrack_control::ControlError>(())
+//! ```
 
 pub mod controller;
 pub mod error;

@@ -17,13 +17,13 @@ use crate::reference::{
     StiffnessStep, TriangularFeature, WallProfile,
 };
 
-/// Flat wall position of every case [m].
+/// Flat wall position of every case \[m\].
 pub const WALL_POSITION: f64 = 0.4;
-/// Desired force of every case [N].
+/// Desired force of every case \[N\].
 pub const DESIRED_FORCE: f64 = 50.0;
-/// Time of the stiffness step in Figs. 8 and 11 [s].
+/// Time of the stiffness step in Figs. 8 and 11 \[s\].
 pub const STEP_TIME: f64 = 5.0;
-/// Tolerance [N] within which the force counts as back to steady after a stiffness step.
+/// Tolerance \[N\] within which the force counts as back to steady after a stiffness step.
 pub const RECOVERY_TOLERANCE: f64 = 1e-3;
 
 /// One of the paper's simulations.
@@ -93,7 +93,7 @@ impl PaperCase {
         }
     }
 
-    /// Desired position `x_d` [m].
+    /// Desired position `x_d` \[m\].
     pub fn desired_position(&self) -> f64 {
         match self {
             PaperCase::Fig05 | PaperCase::Fig06 | PaperCase::Fig11 => 0.42,
@@ -169,20 +169,20 @@ pub struct CaseMetrics {
     pub case: &'static str,
     /// The paper's claim.
     pub claim: &'static str,
-    /// Mean force over the last 0.1 s of the first hold [N].
+    /// Mean force over the last 0.1 s of the first hold \[N\].
     pub steady_force_n: f64,
-    /// `f_d −` that [N].
+    /// `f_d −` that \[N\].
     pub steady_error_n: f64,
-    /// Largest force of the run [N].
+    /// Largest force of the run \[N\].
     pub peak_force_n: f64,
-    /// Mean adapted stiffness over the same window [N/m]; `None` for pure impedance.
+    /// Mean adapted stiffness over the same window \[N/m\]; `None` for pure impedance.
     pub steady_stiffness_n_per_m: Option<f64>,
     /// From a stiffness step until the force stays within [`RECOVERY_TOLERANCE`] of its final
-    /// value [s]; `None` without a step.
+    /// value \[s\]; `None` without a step.
     pub recovery_time_s: Option<f64>,
-    /// Largest `|e_f|` during the motion [N].
+    /// Largest `|e_f|` during the motion \[N\].
     pub max_error_motion_n: f64,
-    /// Mean force error over the last 0.1 s of the run [N].
+    /// Mean force error over the last 0.1 s of the run \[N\].
     pub final_error_n: f64,
     /// Whether contact was ever lost after first contact.
     pub contact_lost: bool,

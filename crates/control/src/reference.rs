@@ -47,11 +47,11 @@ pub enum FeatureKind {
 pub struct TriangularFeature {
     /// Burr or indent.
     pub kind: FeatureKind,
-    /// Height of the apex above (burr) or below (indent) the flat wall [m], > 0.
+    /// Height of the apex above (burr) or below (indent) the flat wall \[m\], > 0.
     pub depth: f64,
-    /// Width of the triangle's base along the motion direction [m], > 0.
+    /// Width of the triangle's base along the motion direction \[m\], > 0.
     pub base_width: f64,
-    /// Position of the apex along the motion direction [m].
+    /// Position of the apex along the motion direction \[m\].
     pub center: f64,
 }
 
@@ -74,7 +74,7 @@ impl TriangularFeature {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct WallProfile {
-    /// Position of the flat wall `x_e` [m].
+    /// Position of the flat wall `x_e` \[m\].
     pub position: f64,
     /// An optional burr or indent.
     pub feature: Option<TriangularFeature>,
@@ -98,7 +98,7 @@ impl WallProfile {
         Ok(())
     }
 
-    /// Surface position `x_e(y)` [m].
+    /// Surface position `x_e(y)` \[m\].
     pub fn surface(&self, y: f64) -> f64 {
         match &self.feature {
             None => self.position,
@@ -129,9 +129,9 @@ impl WallProfile {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct StiffnessStep {
-    /// When [s].
+    /// When \[s\].
     pub time: f64,
-    /// The stiffness from then on [N/m].
+    /// The stiffness from then on \[N/m\].
     pub stiffness: f64,
 }
 
@@ -139,7 +139,7 @@ pub struct StiffnessStep {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct StiffnessSchedule {
-    /// `k_e` before the first step [N/m].
+    /// `k_e` before the first step \[N/m\].
     pub initial: f64,
     /// Steps, in increasing time.
     #[serde(default)]
@@ -187,11 +187,11 @@ impl StiffnessSchedule {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct MotionProfile {
-    /// Start of the move [s], ≥ 0.
+    /// Start of the move \[s\], ≥ 0.
     pub start: f64,
-    /// Duration of the move [s], > 0.
+    /// Duration of the move \[s\], > 0.
     pub duration: f64,
-    /// Distance travelled [m] (the paper's 0.4 m).
+    /// Distance travelled \[m\] (the paper's 0.4 m).
     pub distance: f64,
 }
 
@@ -217,13 +217,13 @@ impl MotionProfile {
         ((t - self.start) / self.duration).clamp(0.0, 1.0)
     }
 
-    /// Position along the wall `y(t)` [m], from 0.
+    /// Position along the wall `y(t)` \[m\], from 0.
     pub fn position(&self, t: f64) -> f64 {
         let s = self.phase(t);
         self.distance * s * s * s * (10.0 + s * (-15.0 + 6.0 * s))
     }
 
-    /// Speed `ẏ(t)` [m/s].
+    /// Speed `ẏ(t)` \[m/s\].
     pub fn velocity(&self, t: f64) -> f64 {
         let s = self.phase(t);
         if s <= 0.0 || s >= 1.0 {
@@ -232,12 +232,12 @@ impl MotionProfile {
         self.distance / self.duration * 30.0 * s * s * (1.0 - s) * (1.0 - s)
     }
 
-    /// Peak speed [m/s], `1.875·distance/duration`.
+    /// Peak speed \[m/s\], `1.875·distance/duration`.
     pub fn peak_speed(&self) -> f64 {
         1.875 * self.distance.abs() / self.duration
     }
 
-    /// End of the move [s].
+    /// End of the move \[s\].
     pub fn end(&self) -> f64 {
         self.start + self.duration
     }
@@ -282,9 +282,9 @@ pub struct ReferenceModel {
     pub impedance: TargetImpedance,
     /// Pure impedance or variable stiffness.
     pub law: ReferenceLaw,
-    /// Desired position on the wall normal `x_d` [m].
+    /// Desired position on the wall normal `x_d` \[m\].
     pub desired_position: f64,
-    /// Desired force `f_d` [N].
+    /// Desired force `f_d` \[N\].
     pub desired_force: f64,
     /// Surface `x_e(y)`.
     pub wall: WallProfile,
@@ -292,12 +292,12 @@ pub struct ReferenceModel {
     pub stiffness: StiffnessSchedule,
     /// `y(t)`.
     pub motion: MotionProfile,
-    /// Simulated time [s].
+    /// Simulated time \[s\].
     pub duration: f64,
-    /// Integration (and output) step [s]; exact for any value, small only to resolve the
-    /// curvature of `x_e(t)` and the output. 1e-4 s by default in [`ReferenceModel::paper`].
+    /// Integration (and output) step \[s\]; exact for any value, small only to resolve the
+    /// curvature of `x_e(t)` and the output. the paper cases use 1e-4 s ([`crate::paper::PaperCase::reference_model`]).
     pub step: f64,
-    /// Initial `x_dc` [m]; 0 (the filter at rest: with the ideal inner loop the tool starts
+    /// Initial `x_dc` \[m\]; 0 (the filter at rest: with the ideal inner loop the tool starts
     /// at `x_d`).
     pub initial_offset: f64,
 }
@@ -305,21 +305,21 @@ pub struct ReferenceModel {
 /// One output sample.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct ReferenceSample {
-    /// Time [s].
+    /// Time \[s\].
     pub t: f64,
-    /// Position along the wall `y` [m].
+    /// Position along the wall `y` \[m\].
     pub y: f64,
-    /// Surface position `x_e(y)` [m].
+    /// Surface position `x_e(y)` \[m\].
     pub surface: f64,
-    /// Tool (= compliant) position `x = x_d − x_dc` [m].
+    /// Tool (= compliant) position `x = x_d − x_dc` \[m\].
     pub position: f64,
-    /// `x_dc` [m].
+    /// `x_dc` \[m\].
     pub offset: f64,
-    /// Contact force [N].
+    /// Contact force \[N\].
     pub force: f64,
-    /// Environment stiffness at this time [N/m].
+    /// Environment stiffness at this time \[N/m\].
     pub wall_stiffness: f64,
-    /// Target stiffness `k(t)` [N/m], undefined where `|x_dc|` is tiny.
+    /// Target stiffness `k(t)` \[N/m\], undefined where `|x_dc|` is tiny.
     pub stiffness: Option<f64>,
 }
 

@@ -17,15 +17,15 @@ use crate::stability::{InnerLoopPlant, LoopModel};
 pub struct SampledLoop {
     /// Controller, period, delay and inner loop.
     pub model: LoopModel,
-    /// Wall stiffness `k_e` [N/m].
+    /// Wall stiffness `k_e` \[N/m\].
     pub wall_stiffness: f64,
-    /// Wall position `x_e` [m].
+    /// Wall position `x_e` \[m\].
     pub wall_position: f64,
-    /// Desired position `x_d` [m].
+    /// Desired position `x_d` \[m\].
     pub desired_position: f64,
-    /// Desired force `f_d` [N].
+    /// Desired force `f_d` \[N\].
     pub desired_force: f64,
-    /// Initial tool position [m] (at rest); the paper starts just touching, `x = x_e`.
+    /// Initial tool position \[m\] (at rest); the paper starts just touching, `x = x_e`.
     pub initial_position: f64,
 }
 
@@ -47,17 +47,17 @@ impl SampledLoop {
 /// One control tick.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct SampledTick {
-    /// Time of the tick [s].
+    /// Time of the tick \[s\].
     pub t: f64,
-    /// Tool position at the tick [m].
+    /// Tool position at the tick \[m\].
     pub position: f64,
-    /// Contact force at the tick [N].
+    /// Contact force at the tick \[N\].
     pub force: f64,
-    /// Force the controller used (delayed or not) [N].
+    /// Force the controller used (delayed or not) \[N\].
     pub measured_force: f64,
-    /// Compliant target sent to the inner loop [m].
+    /// Compliant target sent to the inner loop \[m\].
     pub target: f64,
-    /// Adapted stiffness, when defined [N/m].
+    /// Adapted stiffness, when defined \[N/m\].
     pub stiffness: Option<f64>,
 }
 
@@ -66,7 +66,7 @@ pub struct SampledTick {
 pub struct SampledTrace {
     /// Every tick up to the end or to the divergence.
     pub ticks: Vec<SampledTick>,
-    /// Time [s] at which the state became non-finite or beyond 1e6 m, if it did.
+    /// Time \[s\] at which the state became non-finite or beyond 1e6 m, if it did.
     pub diverged_at: Option<f64>,
 }
 

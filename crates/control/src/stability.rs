@@ -40,7 +40,7 @@ pub enum InnerLoop {
     Ideal,
     /// `ẍ = ω_p²·(x_c − x) − 2ζ_p·ω_p·ẋ`, with `ω_p = 2π·natural_frequency_hz`.
     SecondOrder {
-        /// Natural frequency `ω_p/2π` [Hz], > 0.
+        /// Natural frequency `ω_p/2π` \[Hz\], > 0.
         natural_frequency_hz: f64,
         /// Damping ratio `ζ_p`, ≥ 0 (1 = critically damped).
         damping_ratio: f64,
@@ -103,7 +103,7 @@ impl InnerLoopPlant {
         self.model
     }
 
-    /// Tool position `x` [m].
+    /// Tool position `x` \[m\].
     pub fn position(&self) -> f64 {
         self.state[0]
     }
@@ -130,7 +130,7 @@ impl InnerLoopPlant {
 pub struct LoopModel {
     /// The force-controlled axis.
     pub axis: AxisConfig,
-    /// Control period `T` [s]; the paper's 2 ms.
+    /// Control period `T` \[s\]; the paper's 2 ms.
     pub period: f64,
     /// Whether the force used at tick k is the one sampled at tick k−1.
     pub measurement_delay: bool,
@@ -165,9 +165,9 @@ impl LoopModel {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct OperatingPoint {
-    /// Desired force `f_d` [N]; the paper's 50 N.
+    /// Desired force `f_d` \[N\]; the paper's 50 N.
     pub desired_force: f64,
-    /// `x_d − x_e` [m]; the paper's Fig. 5/6 use 0.02 m.
+    /// `x_d − x_e` \[m\]; the paper's Fig. 5/6 use 0.02 m.
     pub desired_penetration: f64,
 }
 
@@ -383,9 +383,9 @@ pub fn closed_loop(
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct StiffnessScan {
-    /// Lowest `k_e` [N/m], > 0.
+    /// Lowest `k_e` \[N/m\], > 0.
     pub min: f64,
-    /// Highest `k_e` [N/m], ≥ `min`.
+    /// Highest `k_e` \[N/m\], ≥ `min`.
     pub max: f64,
     /// Number of log-spaced points, ≥ 2 (unless `min == max`).
     pub points: usize,
@@ -437,7 +437,7 @@ pub struct ScanReport {
     pub samples: Vec<(f64, f64)>,
     /// Whether every grid point is stable.
     pub all_stable: bool,
-    /// The widest contiguous stable interval `[lo, hi]` [N/m] within the scan, with interior
+    /// The widest contiguous stable interval `[lo, hi]` \[N/m\] within the scan, with interior
     /// edges refined by bisection to 1e-4 relative; `None` if no point is stable.
     pub stable_range: Option<(f64, f64)>,
 }
@@ -445,18 +445,18 @@ pub struct ScanReport {
 /// The verdict on one gain set.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct StabilityReport {
-    /// The environment stiffness analysed [N/m].
+    /// The environment stiffness analysed \[N/m\].
     pub wall_stiffness: f64,
     /// `ρ(A) < 1` at `wall_stiffness`.
     pub stable: bool,
     /// `ρ(A)` at `wall_stiffness`.
     pub spectral_radius: f64,
-    /// `−T/ln ρ` [s] of the slowest mode when stable; `None` when unstable.
+    /// `−T/ln ρ` \[s\] of the slowest mode when stable; `None` when unstable.
     pub dominant_time_constant_s: Option<f64>,
-    /// Steady force error predicted in closed form [N]: `f_d/(1 + k0·k_f)` (eq. 13) for force
+    /// Steady force error predicted in closed form \[N\]: `f_d/(1 + k0·k_f)` (eq. 13) for force
     /// tracking, `f_d − k·k_e/(k + k_e)·(x_d − x_e)` (eq. 5) for pure impedance.
     pub predicted_steady_error_n: f64,
-    /// Steady force error at the fixed point of the sampled map [N], when stable.
+    /// Steady force error at the fixed point of the sampled map \[N\], when stable.
     pub fixed_point_steady_error_n: Option<f64>,
     /// Eigenvalues `(re, im)` of the one-period map.
     pub eigenvalues: Vec<(f64, f64)>,
