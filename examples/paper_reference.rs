@@ -21,7 +21,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         // 3. Against the paper.
         let m = metrics(case.id(), case.claim(), &model, &trace);
         println!("{} ({})", case.id(), case.claim());
-        println!("  steady error   {:.9e} N   eq. (13): {predicted:.9e} N", m.steady_error_n);
+        println!(
+            "  steady error   {:.9e} N   eq. (13): {predicted:.9e} N",
+            m.steady_error_n
+        );
         println!("  peak force     {:.3} N", m.peak_force_n);
         if let Some(k) = m.steady_stiffness_n_per_m {
             println!("  target k(t)    {k:.1} N/m at steady state");

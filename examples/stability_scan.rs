@@ -11,7 +11,9 @@
 //! Run: `cargo run --release --example stability_scan`
 
 use forcetrack::control::sampled::SampledLoop;
-use forcetrack::control::stability::{InnerLoop, LoopModel, OperatingPoint, StiffnessScan, analyze};
+use forcetrack::control::stability::{
+    InnerLoop, LoopModel, OperatingPoint, StiffnessScan, analyze,
+};
 use forcetrack::control::{AxisConfig, AxisMode, ForceTrackingGains, Realization};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
@@ -58,7 +60,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             Some(t) => println!("{:>18}  sampled run diverged at t = {t:.3} s", ""),
             None => {
                 let last = trace.ticks.last().ok_or("no ticks")?;
-                println!("{:>18}  sampled run: e_f = {:.6e} N at t = {:.1} s", "", 50.0 - last.force, last.t);
+                println!(
+                    "{:>18}  sampled run: e_f = {:.6e} N at t = {:.1} s",
+                    "",
+                    50.0 - last.force,
+                    last.t
+                );
             }
         }
     }

@@ -176,8 +176,14 @@ fn help_explains_itself() {
 
 #[test]
 fn bundled_stability_file_is_valid_and_stable() {
-    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/assets/stability/paper_20hz.toml");
+    let path = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/assets/stability/paper_20hz.toml"
+    );
     let v = json(&["stability", "--config", path, "--json"]);
     assert_eq!(v["stable"], true);
-    assert_eq!(v["ke_scan"]["all_stable"], true, "1e3 … 5e4 N/m with the 20 Hz inner loop");
+    assert_eq!(
+        v["ke_scan"]["all_stable"], true,
+        "1e3 … 5e4 N/m with the 20 Hz inner loop"
+    );
 }
