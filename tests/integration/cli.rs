@@ -98,6 +98,11 @@ fn stability_rejects_bad_numbers_with_the_parameter_name() {
         assert!(err.contains(name), "{flag} {value}: {err}");
         assert!(!err.contains("panicked"), "{err}");
     }
+    let (ok, _, err) = forcetrack(&["stability", "--law", "pure-impedance", "--kf", "3"]);
+    assert!(
+        !ok && err.contains("kf"),
+        "gains of another law are not silently ignored: {err}"
+    );
     let (ok, _, err) = forcetrack(&["stability", "--config", "/nonexistent/gains.toml"]);
     assert!(!ok && err.contains("/nonexistent/gains.toml"), "{err}");
 }

@@ -206,7 +206,25 @@ pub fn run(args: Args) -> Result<()> {
         }
     };
     let mode = match law {
-        Law::PureImpedance => AxisMode::Impedance,
+        Law::PureImpedance => {
+            let given: Vec<&str> = [
+                ("kf", args.kf.is_some()),
+                ("kv", args.kv.is_some()),
+                ("realization", args.realization.is_some()),
+                ("nominal_stiffness", args.nominal_stiffness.is_some()),
+                ("derivative_cutoff_hz", args.derivative_cutoff_hz.is_some()),
+            ]
+            .into_iter()
+            .filter_map(|(name, set)| set.then_some(name))
+            .collect();
+            if !given.is_empty() {
+                bail!(
+                    "{} apply to the variable-stiffness law only, not to pure impedance (from {source})",
+                    given.join(", ")
+                );
+            }
+            AxisMode::Impedance
+        }
         Law::VariableStiffness => AxisMode::ForceTracking {
             gains: ForceTrackingGains {
                 kf: args.kf.unwrap_or(1e3),
