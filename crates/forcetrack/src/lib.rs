@@ -8,3 +8,4 @@
 //!   discretization, the sampled-data stability check and the paper's 1-D reference model.
 
 pub use forcetrack_control as control;
+pub use forcetrack_sim as sim;

@@ -1,0 +1,533 @@
+//! The arm in Rapier: a reduced-coordinate multibody with motor-driven joints.
+//!
+//! [`ArmSim`] owns the mutable physics state of one [`RobotModel`]: a Rapier world with the
+//! root body fixed at the model's base pose and one dynamic body per moving model body, joined
+//! by multibody joints. Every actuated joint has a `ForceBased` position motor, implicit in the
+//! constraint solver,
+//!
+//! ```text
+//!   τ_i = k_i·(q_target,i − q_i) + d_i·(q̇_target,i − q̇_i),   |τ_i| ≤ effort limit
+//! ```
+//!
+//! with `k_i` in N·m/rad (N/m for prismatic joints) and `d_i` in N·m·s/rad. Mimic joints are
+//! held to their leader by a holonomic coupling. Rapier's hidden default joint damping is set
+//! to zero, bodies never sleep, and the links do not collide with each other.
+//!
+//! Gravity compensation applies, every step, the force `−m_i·g` at each moving body's centre
+//! of mass. Its generalized force is `Σ_i J_v,iᵀ·(−m_i·g) = τ_g`, exactly the holding torque of
+//! [`RobotModel::gravity_torque`] at the current configuration: it acts as joint torques would,
+//! and it does not consume the motors' effort limits.
+
+use std::sync::Arc;
+
+use nalgebra::{DVector, Isometry3, Matrix3, UnitQuaternion, Vector3};
+use rapier3d_f64::dynamics::{
+    GenericJointBuilder, JointAxesMask, JointAxis, MassProperties, MotorModel,
+    MultibodyDofCoupling, MultibodyJointHandle, RigidBodyBuilder, RigidBodyHandle,
+};
+use rapier3d_f64::math::Matrix;
+use rapier3d_f64::pipeline::PhysicsWorld;
+
+use crate::convert::{from_pose, from_vec, to_pose, to_vec};
+use crate::error::{Result, invalid};
+use crate::model::{JointKind, JointRole, RobotModel, STANDARD_GRAVITY};
+
+/// Options of the physical arm; each default is stated on its field.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ArmOptions {
+    /// Physics time step [s]. Default: 1e-3 (1 kHz).
+    pub timestep: f64,
+    /// Gravity [m/s²]. Default: (0, 0, −9.81).
+    pub gravity: Vector3<f64>,
+    /// Motor stiffness `k` of every actuated joint [N·m/rad or N/m]. Default: 1e5.
+    pub motor_stiffness: f64,
+    /// Motor damping `d` [N·m·s/rad or N·s/m]; `None` (the default) gives each joint the
+    /// critical damping `2·√(k·M_ii(q0))` of its own inertia at the initial configuration.
+    pub motor_damping: Option<f64>,
+    /// Apply gravity compensation every step. Default: true.
+    pub gravity_compensation: bool,
+    /// Enforce the URDF position limits in the solver. Default: true.
+    pub joint_limits: bool,
+}
+
+impl Default for ArmOptions {
+    fn default() -> Self {
+        Self {
+            timestep: 1e-3,
+            gravity: STANDARD_GRAVITY,
+            motor_stiffness: 1e5,
+            motor_damping: None,
+            gravity_compensation: true,
+            joint_limits: true,
+        }
+    }
+}
+
+/// Where a model joint lives in the multibody.
+#[derive(Debug, Clone, Copy)]
+struct JointSlot {
+    /// Multibody link id of the joint's child body.
+    link: usize,
+    /// Index of the joint's coordinate in the multibody's generalized vectors.
+    assembly: usize,
+    /// Rapier axis and its index in the joint's spatial coordinates.
+    axis: JointAxis,
+    coord: usize,
+}
+
+/// A wrench applied to a body for the next step: a force at a world point, and a torque.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AppliedWrench {
+    /// Body index.
+    pub body: usize,
+    /// Force [N], world frame.
+    pub force: Vector3<f64>,
+    /// Point of application [m], world frame.
+    pub point: Vector3<f64>,
+    /// Pure torque [N·m], world frame.
+    pub torque: Vector3<f64>,
+}
+
+/// The arm's physical state: a Rapier world holding the multibody.
+pub struct ArmSim {
+    model: Arc<RobotModel>,
+    /// The Rapier world (public for advanced use: adding walls, colliders, queries).
+    pub world: PhysicsWorld,
+    body_handles: Vec<RigidBodyHandle>,
+    slots: Vec<JointSlot>,
+    handle: MultibodyJointHandle,
+    stiffness: Vec<f64>,
+    damping: Vec<f64>,
+    options: ArmOptions,
+    wrenches: Vec<AppliedWrench>,
+    time: f64,
+}
+
+impl std::fmt::Debug for ArmSim {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("ArmSim")
+            .field("robot", &self.model.name)
+            .field("time", &self.time)
+            .field("positions", &self.positions().as_slice())
+            .finish()
+    }
+}
+
+fn to_mat(m: &Matrix3<f64>) -> Matrix {
+    Matrix::from_cols(
+        to_vec(&m.column(0).into_owned()),
+        to_vec(&m.column(1).into_owned()),
+        to_vec(&m.column(2).into_owned()),
+    )
+}
+
+impl ArmSim {
+    /// Builds the arm at generalized coordinates `q0`, at rest, motors targeting `q0`.
+    pub fn new(model: Arc<RobotModel>, q0: &[f64], options: ArmOptions) -> Result<Self> {
+        let n = model.ndofs();
+        if q0.len() != n {
+            return Err(invalid(
+                "q0",
+                format!(
+                    "has {} entries, the robot has {n} generalized coordinates",
+                    q0.len()
+                ),
+            ));
+        }
+        if let Some((i, _)) = q0.iter().enumerate().find(|(_, v)| !v.is_finite()) {
+            return Err(invalid(
+                "q0",
+                format!("entry {i} ({}) is not finite", model.dof_names()[i]),
+            ));
+        }
+        if !(options.timestep.is_finite() && options.timestep > 0.0) {
+            return Err(invalid("timestep", "must be finite and > 0"));
+        }
+        if !(options.motor_stiffness.is_finite() && options.motor_stiffness > 0.0) {
+            return Err(invalid("motor_stiffness", "must be finite and > 0"));
+        }
+        if let Some(d) = options.motor_damping
+            && !(d.is_finite() && d >= 0.0)
+        {
+            return Err(invalid("motor_damping", "must be finite and >= 0"));
+        }
+        if !options.gravity.iter().all(|g| g.is_finite()) {
+            return Err(invalid("gravity", "must be finite"));
+        }
+        let values = model.joint_values(q0);
+        for (j, joint) in model.joints.iter().enumerate() {
+            if options.joint_limits && !joint.within_limits(values[j]) {
+                return Err(invalid(
+                    "q0",
+                    format!(
+                        "joint '{}' at {} is outside its limits [{}, {}]",
+                        joint.name, values[j], joint.lower, joint.upper
+                    ),
+                ));
+            }
+        }
+
+        let mut world = PhysicsWorld::new();
+        world.gravity = to_vec(&options.gravity);
+        world.integration_parameters.dt = options.timestep;
+
+        let poses0 = model.body_poses(&vec![0.0; n]);
+        let mut body_handles = Vec::with_capacity(model.bodies.len());
+        for (i, body) in model.bodies.iter().enumerate() {
+            let builder = if i == 0 {
+                RigidBodyBuilder::fixed()
+            } else {
+                RigidBodyBuilder::dynamic()
+                    .additional_mass_properties(MassProperties::with_inertia_matrix(
+                        to_vec(&body.com),
+                        body.mass,
+                        to_mat(&body.inertia),
+                    ))
+                    .linear_damping(0.0)
+                    .angular_damping(0.0)
+            };
+            body_handles
+                .push(world.insert_body(builder.pose(to_pose(&poses0[i])).can_sleep(false)));
+        }
+
+        let k = options.motor_stiffness;
+        let mut first = None;
+        for joint in &model.joints {
+            // Rapier's joint frames put the free axis on their x axis: rotate x onto the URDF
+            // axis in both frames, so that X_child = X_parent·origin·M(q).
+            let ra =
+                UnitQuaternion::rotation_between(&Vector3::x(), &joint.axis).unwrap_or_else(|| {
+                    UnitQuaternion::from_axis_angle(&Vector3::z_axis(), std::f64::consts::PI)
+                });
+            let frame1 = joint.origin * Isometry3::from_parts(Default::default(), ra);
+            let frame2 = Isometry3::from_parts(Default::default(), ra);
+            let (mask, axis) = match joint.kind {
+                JointKind::Revolute | JointKind::Continuous => {
+                    (JointAxesMask::LOCKED_REVOLUTE_AXES, JointAxis::AngX)
+                }
+                JointKind::Prismatic => (JointAxesMask::LOCKED_PRISMATIC_AXES, JointAxis::LinX),
+            };
+            let mut b = GenericJointBuilder::new(mask)
+                .local_frame1(to_pose(&frame1))
+                .local_frame2(to_pose(&frame2))
+                .contacts_enabled(false);
+            if options.joint_limits && joint.lower.is_finite() && joint.upper.is_finite() {
+                b = b.limits(axis, [joint.lower, joint.upper]);
+            }
+            if let JointRole::Actuated { .. } = joint.role {
+                b = b
+                    .motor_model(axis, MotorModel::ForceBased)
+                    .set_motor(axis, 0.0, 0.0, k, 0.0);
+                if joint.effort_limit.is_finite() {
+                    b = b.motor_max_force(axis, joint.effort_limit);
+                }
+            }
+            let h = world
+                .multibody_joints
+                .insert(
+                    body_handles[joint.parent],
+                    body_handles[joint.child],
+                    b.build(),
+                    true,
+                )
+                .ok_or_else(|| {
+                    invalid(
+                        "robot",
+                        format!("Rapier refused joint '{}' (a loop?)", joint.name),
+                    )
+                })?;
+            first.get_or_insert(h);
+        }
+        let handle = first
+            .ok_or_else(|| invalid("robot", format!("'{}' has no movable joint", model.name)))?;
+
+        let mut sim = Self {
+            slots: Vec::new(),
+            stiffness: vec![k; n],
+            damping: vec![0.0; n],
+            model: model.clone(),
+            world,
+            body_handles,
+            handle,
+            options,
+            wrenches: Vec::new(),
+            time: 0.0,
+        };
+        sim.finish_setup(&values)?;
+        let damping = match sim.options.motor_damping {
+            Some(d) => vec![d; n],
+            None => {
+                let m = model.mass_matrix(q0);
+                (0..n).map(|i| 2.0 * (k * m[(i, i)]).sqrt()).collect()
+            }
+        };
+        sim.damping = damping;
+        sim.set_targets(q0, &vec![0.0; n])?;
+        Ok(sim)
+    }
+
+    /// Resolves the multibody layout, zeroes the hidden damping, adds mimic couplings and
+    /// puts the joints at `values`.
+    fn finish_setup(&mut self, values: &[f64]) -> Result<()> {
+        let (mb, _) = self
+            .world
+            .multibody_joints
+            .get_mut(self.handle)
+            .ok_or_else(|| invalid("robot", "multibody missing"))?;
+        // Before the first step the root is still a free joint: resolve it now.
+        mb.forward_kinematics(&self.world.bodies, true);
+        mb.damping_mut().fill(0.0);
+        let mut slots = Vec::with_capacity(self.model.joints.len());
+        for joint in &self.model.joints {
+            let link_id = self
+                .world
+                .multibody_joints
+                .rigid_body_link(self.body_handles[joint.child])
+                .ok_or_else(|| {
+                    invalid(
+                        "robot",
+                        format!("joint '{}' is not in the multibody", joint.name),
+                    )
+                })?
+                .id;
+            let (mb, _) = self
+                .world
+                .multibody_joints
+                .get_mut(self.handle)
+                .ok_or_else(|| invalid("robot", "multibody missing"))?;
+            let link = mb
+                .link(link_id)
+                .ok_or_else(|| invalid("robot", "link missing"))?;
+            let (axis, coord) = match joint.kind {
+                JointKind::Prismatic => (JointAxis::LinX, 0),
+                _ => (JointAxis::AngX, 3),
+            };
+            slots.push(JointSlot {
+                link: link_id,
+                assembly: link.assembly_id(),
+                axis,
+                coord,
+            });
+        }
+        let (mb, _) = self
+            .world
+            .multibody_joints
+            .get_mut(self.handle)
+            .ok_or_else(|| invalid("robot", "multibody missing"))?;
+        for (j, joint) in self.model.joints.iter().enumerate() {
+            if let JointRole::Mimic {
+                leader,
+                multiplier,
+                offset,
+            } = joint.role
+            {
+                mb.add_dof_coupling(MultibodyDofCoupling {
+                    link1: slots[leader].link,
+                    dof1: 0,
+                    axis1: slots[leader].coord,
+                    link2: slots[j].link,
+                    dof2: 0,
+                    axis2: slots[j].coord,
+                    coeff: multiplier,
+                    offset,
+                });
+            }
+        }
+        let mut disp = vec![0.0; mb.ndofs()];
+        for (slot, v) in slots.iter().zip(values) {
+            disp[slot.assembly] = *v;
+        }
+        mb.apply_displacements(&disp);
+        mb.forward_kinematics(&self.world.bodies, false);
+        mb.update_rigid_bodies(&mut self.world.bodies, false);
+        self.slots = slots;
+        Ok(())
+    }
+
+    /// The robot model.
+    pub fn model(&self) -> &Arc<RobotModel> {
+        &self.model
+    }
+
+    /// The options it was built with.
+    pub fn options(&self) -> &ArmOptions {
+        &self.options
+    }
+
+    /// Simulated time [s].
+    pub fn time(&self) -> f64 {
+        self.time
+    }
+
+    /// Rapier handle of a model body.
+    pub fn body_handle(&self, body: usize) -> RigidBodyHandle {
+        self.body_handles[body]
+    }
+
+    /// Motor stiffness and damping of each generalized coordinate.
+    pub fn motor_gains(&self) -> (&[f64], &[f64]) {
+        (&self.stiffness, &self.damping)
+    }
+
+    fn multibody(&self) -> &rapier3d_f64::dynamics::Multibody {
+        // The handle was checked at construction and the multibody is never removed.
+        match self.world.multibody_joints.get(self.handle) {
+            Some((mb, _)) => mb,
+            None => unreachable!("the arm's multibody exists for the life of ArmSim"),
+        }
+    }
+
+    fn multibody_mut(&mut self) -> &mut rapier3d_f64::dynamics::Multibody {
+        match self.world.multibody_joints.get_mut(self.handle) {
+            Some((mb, _)) => mb,
+            None => unreachable!("the arm's multibody exists for the life of ArmSim"),
+        }
+    }
+
+    /// Current generalized coordinates `q`.
+    pub fn positions(&self) -> DVector<f64> {
+        let mb = self.multibody();
+        DVector::from_iterator(
+            self.model.ndofs(),
+            self.model.dof_joints.iter().map(|&j| {
+                let s = self.slots[j];
+                mb.link(s.link)
+                    .map_or(f64::NAN, |l| l.joint().coords()[s.coord])
+            }),
+        )
+    }
+
+    /// Current value of every model joint (mimic followers included).
+    pub fn joint_values(&self) -> Vec<f64> {
+        let mb = self.multibody();
+        self.slots
+            .iter()
+            .map(|s| {
+                mb.link(s.link)
+                    .map_or(f64::NAN, |l| l.joint().coords()[s.coord])
+            })
+            .collect()
+    }
+
+    /// Current generalized velocities `q̇`.
+    pub fn velocities(&self) -> DVector<f64> {
+        let v = self.multibody().generalized_velocity();
+        DVector::from_iterator(
+            self.model.ndofs(),
+            self.model
+                .dof_joints
+                .iter()
+                .map(|&j| v[self.slots[j].assembly]),
+        )
+    }
+
+    /// World pose of a model body, as Rapier has it.
+    pub fn body_pose(&self, body: usize) -> Isometry3<f64> {
+        from_pose(self.world.bodies[self.body_handles[body]].position())
+    }
+
+    /// Sets every motor's target position and velocity.
+    pub fn set_targets(&mut self, q: &[f64], qd: &[f64]) -> Result<()> {
+        let n = self.model.ndofs();
+        if q.len() != n || qd.len() != n {
+            return Err(invalid(
+                "motor targets",
+                format!("need {n} positions and velocities"),
+            ));
+        }
+        if !q.iter().chain(qd).all(|v| v.is_finite()) {
+            return Err(invalid("motor targets", "must be finite"));
+        }
+        let items: Vec<(JointSlot, f64, f64, f64, f64)> = self
+            .model
+            .dof_joints
+            .iter()
+            .enumerate()
+            .map(|(dof, &j)| {
+                (
+                    self.slots[j],
+                    q[dof],
+                    qd[dof],
+                    self.stiffness[dof],
+                    self.damping[dof],
+                )
+            })
+            .collect();
+        let mb = self.multibody_mut();
+        for (s, qt, vt, k, d) in items {
+            if let Some(link) = mb.link_mut(s.link) {
+                link.joint.data.set_motor(s.axis, qt, vt, k, d);
+            }
+        }
+        Ok(())
+    }
+
+    /// Adds a wrench to apply during the next step only.
+    pub fn apply_wrench(&mut self, wrench: AppliedWrench) {
+        self.wrenches.push(wrench);
+    }
+
+    /// Advances one physics step: applies gravity compensation and the queued wrenches, steps
+    /// Rapier, and clears the wrenches.
+    pub fn step(&mut self) {
+        let g = self.options.gravity;
+        for (i, body) in self.model.bodies.iter().enumerate().skip(1) {
+            let rb = &mut self.world.bodies[self.body_handles[i]];
+            rb.reset_forces(false);
+            rb.reset_torques(false);
+            if self.options.gravity_compensation {
+                rb.add_force(to_vec(&(-g * body.mass)), false);
+            }
+        }
+        for w in self.wrenches.drain(..) {
+            let rb = &mut self.world.bodies[self.body_handles[w.body]];
+            rb.add_force_at_point(to_vec(&w.force), to_vec(&w.point), false);
+            rb.add_torque(to_vec(&w.torque), false);
+        }
+        self.world.step();
+        self.time += self.options.timestep;
+    }
+
+    /// Rapier's own 6×ndofs Jacobian of a body's centre of mass (rows linear, angular), columns
+    /// in `q` order; for cross-checking the model's kinematics.
+    pub fn rapier_com_jacobian(&self, body: usize) -> nalgebra::Matrix6xX<f64> {
+        let mb = self.multibody();
+        let mut out = nalgebra::Matrix6xX::zeros(self.model.ndofs());
+        let Some(link) = self
+            .world
+            .multibody_joints
+            .rigid_body_link(self.body_handles[body])
+        else {
+            return out;
+        };
+        let jac = mb.body_jacobian(link.id);
+        for (dof, &j) in self.model.dof_joints.iter().enumerate() {
+            out.set_column(dof, &jac.column(self.slots[j].assembly));
+        }
+        out
+    }
+
+    /// Rapier's `diag(M⁻¹)` (its LU factor of the joint-space mass matrix) in `q` order, at the
+    /// current configuration.
+    pub fn rapier_inverse_inertia_diagonal(&mut self) -> DVector<f64> {
+        let slots: Vec<usize> = self
+            .model
+            .dof_joints
+            .iter()
+            .map(|&j| self.slots[j].assembly)
+            .collect();
+        let n = self.model.ndofs();
+        let bodies = &self.world.bodies;
+        let Some((mb, _)) = self.world.multibody_joints.get_mut(self.handle) else {
+            return DVector::from_element(n, f64::NAN);
+        };
+        let d = mb.dof_inverse_inertia(bodies);
+        DVector::from_iterator(n, slots.iter().map(|&a| d[a]))
+    }
+
+    /// World position of a body's centre of mass, as Rapier has it.
+    pub fn body_com(&self, body: usize) -> Vector3<f64> {
+        let rb = &self.world.bodies[self.body_handles[body]];
+        from_vec(rb.center_of_mass())
+    }
+}

@@ -1,0 +1,79 @@
+//! Typed errors of the simulation crate.
+
+use std::path::PathBuf;
+
+use thiserror::Error;
+
+/// Everything that can go wrong when loading a robot or running the arm.
+#[derive(Debug, Error)]
+pub enum SimError {
+    /// A URDF file is malformed or unsupported. `element` names the offending element
+    /// (e.g. `joint 'elbow'`) and `line` its line in the file when known.
+    #[error("{}: {element}: {message}", location(file, *line))]
+    Urdf {
+        /// The URDF file (or `<string>` for in-memory input).
+        file: PathBuf,
+        /// Line of the element, 1-based, when known.
+        line: Option<u32>,
+        /// The element, e.g. `link 'forearm'`.
+        element: String,
+        /// What is wrong.
+        message: String,
+    },
+    /// A mesh referenced by a URDF cannot be found or read.
+    #[error(
+        "{}: link '{link}': mesh '{reference}': {message}",
+        location(file, None)
+    )]
+    Mesh {
+        /// The URDF file.
+        file: PathBuf,
+        /// The link whose geometry references the mesh.
+        link: String,
+        /// The reference as written in the URDF.
+        reference: String,
+        /// What went wrong (including the paths tried).
+        message: String,
+    },
+    /// A file could not be read.
+    #[error("{}: {source}", path.display())]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The I/O error.
+        #[source]
+        source: std::io::Error,
+    },
+    /// An option or argument is out of range.
+    #[error("invalid {name}: {message}")]
+    Invalid {
+        /// The option, e.g. `motor_stiffness`.
+        name: String,
+        /// What is wrong.
+        message: String,
+    },
+    /// Inverse kinematics found no configuration reaching the target.
+    #[error("unreachable target: {message}")]
+    Unreachable {
+        /// Residual errors and what was tried.
+        message: String,
+    },
+}
+
+fn location(file: &std::path::Path, line: Option<u32>) -> String {
+    match line {
+        Some(l) => format!("{}:{l}", file.display()),
+        None => file.display().to_string(),
+    }
+}
+
+/// Result alias of the simulation crate.
+pub type Result<T> = std::result::Result<T, SimError>;
+
+/// Shorthand for [`SimError::Invalid`].
+pub(crate) fn invalid(name: impl Into<String>, message: impl Into<String>) -> SimError {
+    SimError::Invalid {
+        name: name.into(),
+        message: message.into(),
+    }
+}

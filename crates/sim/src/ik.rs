@@ -1,0 +1,310 @@
+//! Damped-least-squares inverse kinematics and the inner position loop.
+//!
+//! Both work on the controlled chain of a tool frame (the generalized coordinates that move
+//! it) and on the *commanded* configuration: the inner loop is the paper's position loop
+//! (Fig. 1/Fig. 3) turning the compliant tool pose `X_c` into joint motor targets, and the
+//! motors make the physical arm follow.
+//!
+//! One differential step, with `J` the 6×m chain Jacobian of the tool frame and `e` the
+//! 6-vector pose error `[p_c − p; log(R_c·Rᵀ)]`:
+//!
+//! ```text
+//!   J⁺_λ = Jᵀ·(J·Jᵀ + λ²·I)⁻¹,   λ² = λ0²·(1 − (w/w0)²) for w < w0, else 0 (w: manipulability)
+//!   Δq   = J⁺_λ·e + (I − J⁺_λ·J)·k_n·(q_posture − q)
+//! ```
+//!
+//! and `Δq` is scaled down so that no joint leaves its limits (minus a margin). The damping
+//! vanishes away from singularities, so steps are exact Gauss-Newton steps there.
+
+use nalgebra::{DMatrix, DVector, Isometry3, Matrix6, Matrix6xX, Vector6};
+
+use crate::error::{Result, SimError, invalid};
+use crate::model::{BodyFrame, RobotModel, pose_error};
+
+/// Options of the IK; each default is stated on its field.
+#[derive(Debug, Clone, PartialEq)]
+pub struct IkOptions {
+    /// Maximum damping `λ0` of the damped least squares [m]. Default: 0.05.
+    pub max_damping: f64,
+    /// Manipulability below which damping sets in, `w0` [m³]. Default: 1e-4.
+    pub manipulability_threshold: f64,
+    /// Null-space posture gain `k_n` per step (0..1). Default: 0.02.
+    pub posture_gain: f64,
+    /// The posture the redundancy is pulled towards; `None` (default): the mid-range of each
+    /// limited joint, 0 for unlimited ones.
+    pub posture: Option<Vec<f64>>,
+    /// Distance kept from each joint limit [rad or m]. Default: 0.01.
+    pub limit_margin: f64,
+    /// Solver: maximum iterations. Default: 500.
+    pub max_iterations: usize,
+    /// Solver: position tolerance [m]. Default: 1e-10.
+    pub position_tolerance: f64,
+    /// Solver: orientation tolerance [rad]. Default: 1e-9.
+    pub orientation_tolerance: f64,
+}
+
+impl Default for IkOptions {
+    fn default() -> Self {
+        Self {
+            max_damping: 0.05,
+            manipulability_threshold: 1e-4,
+            posture_gain: 0.02,
+            posture: None,
+            limit_margin: 0.01,
+            max_iterations: 500,
+            position_tolerance: 1e-10,
+            orientation_tolerance: 1e-9,
+        }
+    }
+}
+
+/// The kinematic problem: a model, a tool frame and the chain that moves it.
+#[derive(Debug, Clone)]
+pub struct Chain {
+    /// The tool frame.
+    pub tool: BodyFrame,
+    /// Generalized coordinates moved by the IK (the chain to the tool), in `q` order.
+    pub dofs: Vec<usize>,
+    limits: Vec<(f64, f64)>,
+    posture: Vec<f64>,
+}
+
+impl Chain {
+    /// The chain of `tool` on `model`, with the posture from `options`.
+    pub fn new(model: &RobotModel, tool: BodyFrame, options: &IkOptions) -> Result<Self> {
+        let dofs = model.chain_dofs(tool.body);
+        if dofs.is_empty() {
+            return Err(invalid("tool", "no movable joint moves the tool frame"));
+        }
+        let all = model.dof_limits();
+        let limits: Vec<(f64, f64)> = dofs.iter().map(|&d| all[d]).collect();
+        let posture = match &options.posture {
+            Some(p) if p.len() == model.ndofs() => dofs.iter().map(|&d| p[d]).collect(),
+            Some(p) => {
+                return Err(invalid(
+                    "posture",
+                    format!("has {} entries, the robot has {}", p.len(), model.ndofs()),
+                ));
+            }
+            None => limits
+                .iter()
+                .map(|&(lo, hi)| {
+                    if lo.is_finite() && hi.is_finite() {
+                        0.5 * (lo + hi)
+                    } else {
+                        0.0
+                    }
+                })
+                .collect(),
+        };
+        Ok(Self {
+            tool,
+            dofs,
+            limits,
+            posture,
+        })
+    }
+
+    /// Tool pose and the 6×m chain Jacobian at `q` (full generalized coordinates).
+    pub fn pose_and_jacobian(
+        &self,
+        model: &RobotModel,
+        q: &[f64],
+    ) -> (Isometry3<f64>, Matrix6xX<f64>) {
+        let (pose, full) = model.frame_jacobian(q, &self.tool);
+        let mut jac = Matrix6xX::zeros(self.dofs.len());
+        for (c, &d) in self.dofs.iter().enumerate() {
+            jac.set_column(c, &full.column(d));
+        }
+        (pose, jac)
+    }
+
+    /// One damped-least-squares step towards `target` from `q`, in place; returns the pose
+    /// error before the step.
+    pub fn step(
+        &self,
+        model: &RobotModel,
+        q: &mut [f64],
+        target: &Isometry3<f64>,
+        options: &IkOptions,
+    ) -> Vector6<f64> {
+        let (pose, jac) = self.pose_and_jacobian(model, q);
+        let e = pose_error(target, &pose);
+        let m = self.dofs.len();
+        let jjt: Matrix6<f64> = &jac * jac.transpose();
+        let w = jjt.determinant().max(0.0).sqrt();
+        let w0 = options.manipulability_threshold;
+        let lambda2 = if w < w0 {
+            options.max_damping.powi(2) * (1.0 - (w / w0).powi(2))
+        } else {
+            0.0
+        };
+        let reg = jjt + Matrix6::identity() * lambda2;
+        let Some(inv) = reg.try_inverse() else {
+            return e;
+        };
+        let pinv: DMatrix<f64> =
+            DMatrix::from_iterator(m, 6, (jac.transpose() * inv).iter().copied());
+        let jd = DMatrix::from_iterator(6, m, jac.iter().copied());
+        let mut dq: DVector<f64> = &pinv * DVector::from_column_slice(e.as_slice());
+        if options.posture_gain > 0.0 {
+            let null = DMatrix::<f64>::identity(m, m) - &pinv * &jd;
+            let pull = DVector::from_iterator(
+                m,
+                self.dofs
+                    .iter()
+                    .zip(&self.posture)
+                    .map(|(&d, &p)| options.posture_gain * (p - q[d])),
+            );
+            dq += null * pull;
+        }
+        // Scale the step so that every joint stays inside its limits minus the margin.
+        let mut scale: f64 = 1.0;
+        for (c, &d) in self.dofs.iter().enumerate() {
+            let (lo, hi) = self.limits[c];
+            let (lo, hi) = (lo + options.limit_margin, hi - options.limit_margin);
+            let next = q[d] + dq[c];
+            if dq[c] > 0.0 && next > hi && hi.is_finite() {
+                scale = scale.min(((hi - q[d]) / dq[c]).max(0.0));
+            } else if dq[c] < 0.0 && next < lo && lo.is_finite() {
+                scale = scale.min(((lo - q[d]) / dq[c]).max(0.0));
+            }
+        }
+        for (c, &d) in self.dofs.iter().enumerate() {
+            q[d] += scale * dq[c];
+        }
+        e
+    }
+}
+
+/// Solves for a configuration putting the tool at `target`, starting from `seed`.
+///
+/// Iterates [`Chain::step`] until the position error is below `position_tolerance` and the
+/// orientation error below `orientation_tolerance`, with the posture task off in the last
+/// iterations so that it cannot hold the solution off target. Fails with
+/// [`SimError::Unreachable`] (naming the residual) if the target is out of reach or the
+/// limits forbid it.
+pub fn solve(
+    model: &RobotModel,
+    chain: &Chain,
+    target: &Isometry3<f64>,
+    seed: &[f64],
+    options: &IkOptions,
+) -> Result<Vec<f64>> {
+    if seed.len() != model.ndofs() {
+        return Err(invalid(
+            "seed",
+            format!(
+                "has {} entries, the robot has {}",
+                seed.len(),
+                model.ndofs()
+            ),
+        ));
+    }
+    if !(target.translation.vector.iter().all(|v| v.is_finite())
+        && target.rotation.coords.iter().all(|v| v.is_finite()))
+    {
+        return Err(invalid("target", "is not finite"));
+    }
+    let mut q = seed.to_vec();
+    let mut last = Vector6::zeros();
+    let half = options.max_iterations / 2;
+    for it in 0..options.max_iterations {
+        let opts = if it < half {
+            options.clone()
+        } else {
+            IkOptions {
+                posture_gain: 0.0,
+                ..options.clone()
+            }
+        };
+        last = chain.step(model, &mut q, target, &opts);
+        let (dp, dr) = (
+            last.fixed_rows::<3>(0).norm(),
+            last.fixed_rows::<3>(3).norm(),
+        );
+        if dp <= options.position_tolerance
+            && dr <= options.orientation_tolerance
+            && it >= half.min(10)
+        {
+            return Ok(q);
+        }
+    }
+    let (pose, _) = chain.pose_and_jacobian(model, &q);
+    let e = pose_error(target, &pose);
+    let (dp, dr) = (e.fixed_rows::<3>(0).norm(), e.fixed_rows::<3>(3).norm());
+    if dp <= options.position_tolerance && dr <= options.orientation_tolerance {
+        return Ok(q);
+    }
+    let _ = last;
+    Err(SimError::Unreachable {
+        message: format!(
+            "tool target at [{:.4}, {:.4}, {:.4}] m: best residual {dp:.3e} m, {dr:.3e} rad after {} iterations (out of reach or beyond the joint limits)",
+            target.translation.x,
+            target.translation.y,
+            target.translation.z,
+            options.max_iterations
+        ),
+    })
+}
+
+/// The inner position loop: each physics step, one IK step from the commanded configuration
+/// towards the (held) compliant tool pose; the commanded configuration and its rate become
+/// the joint motor targets.
+#[derive(Debug, Clone)]
+pub struct InnerLoop {
+    chain: Chain,
+    options: IkOptions,
+    command: Vec<f64>,
+}
+
+/// Joint motor targets for one physics step.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MotorTargets {
+    /// Target positions (all generalized coordinates).
+    pub positions: Vec<f64>,
+    /// Target velocities (velocity feed-forward).
+    pub velocities: Vec<f64>,
+    /// Pose error of the commanded configuration before this step.
+    pub error: Vector6<f64>,
+}
+
+impl InnerLoop {
+    /// Starts commanding `q0`.
+    pub fn new(chain: Chain, options: IkOptions, q0: &[f64]) -> Self {
+        Self {
+            chain,
+            options,
+            command: q0.to_vec(),
+        }
+    }
+
+    /// The chain.
+    pub fn chain(&self) -> &Chain {
+        &self.chain
+    }
+
+    /// The commanded configuration.
+    pub fn command(&self) -> &[f64] {
+        &self.command
+    }
+
+    /// One physics step of length `dt` towards `target`: returns the motor targets.
+    pub fn update(&mut self, model: &RobotModel, target: &Isometry3<f64>, dt: f64) -> MotorTargets {
+        let before = self.command.clone();
+        let error = self
+            .chain
+            .step(model, &mut self.command, target, &self.options);
+        let velocities = self
+            .command
+            .iter()
+            .zip(&before)
+            .map(|(a, b)| (a - b) / dt)
+            .collect();
+        MotorTargets {
+            positions: self.command.clone(),
+            velocities,
+            error,
+        }
+    }
+}

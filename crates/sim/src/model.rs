@@ -1,0 +1,457 @@
+//! The immutable robot model and its kinematics.
+//!
+//! A [`RobotModel`] is built once from a URDF ([`crate::urdf`]) and never changes: bodies
+//! (URDF links merged across fixed joints), the movable joints between them, named frames for
+//! every URDF link, and the generalized coordinates `q` (one per actuated joint; mimic joints
+//! follow their leader). The simulation state lives elsewhere ([`crate::arm::ArmSim`]).
+//!
+//! Kinematics here are plain nalgebra, independent of Rapier, and checked against Rapier's
+//! multibody in the tests:
+//!
+//! ```text
+//!   X_b(q) = X_parent(q) · origin_j · M_j(q_j),   M_j = Rot(axis_j, q_j) or Trans(axis_j·q_j)
+//!   J_p(q) = [ a_j × (p − o_j)  (revolute) | a_j (prismatic) ]   rows 0..3, linear velocity
+//!            [ a_j              (revolute) | 0   (prismatic) ]   rows 3..6, angular velocity
+//! ```
+//!
+//! in the world frame, summed over the joints between the root and the point, each weighted by
+//! `∂q_j/∂q_dof` (1 for the joint's own coordinate, the multiplier for a mimic follower).
+
+use std::path::PathBuf;
+
+use nalgebra::{
+    DMatrix, DVector, Isometry3, Matrix3, Matrix6xX, Point3, Translation3, Unit, UnitQuaternion,
+    Vector3,
+};
+
+/// Geometry of a visual or collision element, in SI units.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Geometry {
+    /// A box with full edge lengths `size` [m], centred on its frame.
+    Box {
+        /// Edge lengths along x, y, z [m].
+        size: Vector3<f64>,
+    },
+    /// A cylinder along its frame's z axis, centred on its frame.
+    Cylinder {
+        /// Radius [m].
+        radius: f64,
+        /// Length along z [m].
+        length: f64,
+    },
+    /// A sphere centred on its frame.
+    Sphere {
+        /// Radius [m].
+        radius: f64,
+    },
+    /// A triangle mesh loaded from a file, already scaled.
+    Mesh {
+        /// The reference as written in the URDF (e.g. `package://arm/meshes/link1.stl`).
+        reference: String,
+        /// The file it resolved to.
+        path: PathBuf,
+        /// The URDF scale applied to the vertices.
+        scale: Vector3<f64>,
+        /// Vertices in the element's frame [m].
+        vertices: Vec<Point3<f64>>,
+        /// Triangles (indices into `vertices`).
+        triangles: Vec<[u32; 3]>,
+    },
+}
+
+/// A visual or collision element attached to a body.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Shape {
+    /// The URDF link it came from.
+    pub link: String,
+    /// Pose of the element in the body frame.
+    pub pose: Isometry3<f64>,
+    /// The geometry.
+    pub geometry: Geometry,
+    /// RGBA colour from the URDF material, if any.
+    pub rgba: Option<[f64; 4]>,
+}
+
+/// A rigid body: one URDF link plus every link attached to it by fixed (or locked) joints.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Body {
+    /// Name of the URDF link whose frame is the body frame.
+    pub name: String,
+    /// All URDF links merged into this body, the body's own first.
+    pub links: Vec<String>,
+    /// Mass [kg].
+    pub mass: f64,
+    /// Centre of mass in the body frame [m].
+    pub com: Vector3<f64>,
+    /// Inertia tensor about the centre of mass, in body-frame axes [kg·m²].
+    pub inertia: Matrix3<f64>,
+    /// Visual elements.
+    pub visuals: Vec<Shape>,
+    /// Collision elements.
+    pub collisions: Vec<Shape>,
+    /// The joint connecting this body to its parent (`None` for the root).
+    pub parent_joint: Option<usize>,
+}
+
+/// What a movable joint does.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum JointKind {
+    /// Rotation about the axis, with limits.
+    Revolute,
+    /// Rotation about the axis, unlimited.
+    Continuous,
+    /// Translation along the axis.
+    Prismatic,
+}
+
+/// How a joint's coordinate is set.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum JointRole {
+    /// The joint has its own generalized coordinate `q[dof]` and a motor.
+    Actuated {
+        /// Index in `q`.
+        dof: usize,
+    },
+    /// `q_joint = multiplier·q_leader + offset` (URDF `<mimic>`), enforced by a constraint.
+    Mimic {
+        /// Index of the leader joint in [`RobotModel::joints`].
+        leader: usize,
+        /// Multiplier.
+        multiplier: f64,
+        /// Offset [rad or m].
+        offset: f64,
+    },
+}
+
+/// A movable joint between two bodies.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Joint {
+    /// URDF joint name.
+    pub name: String,
+    /// Revolute, continuous or prismatic.
+    pub kind: JointKind,
+    /// Parent body index.
+    pub parent: usize,
+    /// Child body index.
+    pub child: usize,
+    /// Pose of the joint frame (= the child body frame at q = 0) in the parent body frame.
+    pub origin: Isometry3<f64>,
+    /// Unit axis in the joint frame.
+    pub axis: Unit<Vector3<f64>>,
+    /// Lower position limit [rad or m] (−∞ for continuous joints).
+    pub lower: f64,
+    /// Upper position limit [rad or m] (+∞ for continuous joints).
+    pub upper: f64,
+    /// Velocity limit [rad/s or m/s] (+∞ when the URDF gives none).
+    pub velocity_limit: f64,
+    /// Effort limit [N·m or N] (+∞ when the URDF gives none or 0).
+    pub effort_limit: f64,
+    /// Actuated or mimic.
+    pub role: JointRole,
+}
+
+impl Joint {
+    /// The child body pose relative to the joint frame for joint value `value`.
+    pub fn motion(&self, value: f64) -> Isometry3<f64> {
+        joint_motion(self.kind, &self.axis, value)
+    }
+
+    /// Whether `value` lies within the limits (always for continuous joints).
+    pub fn within_limits(&self, value: f64) -> bool {
+        value >= self.lower && value <= self.upper
+    }
+}
+
+/// The motion of a joint of `kind` about (or along) `axis` by `value` [rad or m].
+pub fn joint_motion(kind: JointKind, axis: &Unit<Vector3<f64>>, value: f64) -> Isometry3<f64> {
+    match kind {
+        JointKind::Revolute | JointKind::Continuous => Isometry3::from_parts(
+            Translation3::identity(),
+            UnitQuaternion::from_axis_angle(axis, value),
+        ),
+        JointKind::Prismatic => Isometry3::from_parts(
+            Translation3::from(axis.into_inner() * value),
+            UnitQuaternion::identity(),
+        ),
+    }
+}
+
+/// A named frame: a URDF link's frame on the body it was merged into.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Frame {
+    /// URDF link name.
+    pub name: String,
+    /// Body index.
+    pub body: usize,
+    /// Pose of the frame in the body frame.
+    pub pose: Isometry3<f64>,
+}
+
+/// A point (and orientation) rigidly attached to a body: the tool centre point, the F/T sensor.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BodyFrame {
+    /// Body index.
+    pub body: usize,
+    /// Pose in the body frame.
+    pub pose: Isometry3<f64>,
+}
+
+/// The immutable robot model.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RobotModel {
+    /// `<robot name>`.
+    pub name: String,
+    /// The URDF it was loaded from (`<string>` for in-memory input).
+    pub source: PathBuf,
+    /// World pose of the root body.
+    pub base_pose: Isometry3<f64>,
+    /// Bodies; index 0 is the root, fixed to the world; parents come before children.
+    pub bodies: Vec<Body>,
+    /// Movable joints, parents before children.
+    pub joints: Vec<Joint>,
+    /// Every URDF link's frame.
+    pub frames: Vec<Frame>,
+    /// For each generalized coordinate, its joint index.
+    pub dof_joints: Vec<usize>,
+    /// Non-fatal findings of the loader (mimic joints locked, effort limits missing, …).
+    pub warnings: Vec<String>,
+}
+
+/// Gravity used when none is given [m/s²].
+pub const STANDARD_GRAVITY: Vector3<f64> = Vector3::new(0.0, 0.0, -9.81);
+
+impl RobotModel {
+    /// Number of generalized coordinates.
+    pub fn ndofs(&self) -> usize {
+        self.dof_joints.len()
+    }
+
+    /// Names of the generalized coordinates' joints.
+    pub fn dof_names(&self) -> Vec<&str> {
+        self.dof_joints
+            .iter()
+            .map(|&j| self.joints[j].name.as_str())
+            .collect()
+    }
+
+    /// The joint with this URDF name.
+    pub fn joint_index(&self, name: &str) -> Option<usize> {
+        self.joints.iter().position(|j| j.name == name)
+    }
+
+    /// The frame with this URDF link name.
+    pub fn frame(&self, name: &str) -> Option<&Frame> {
+        self.frames.iter().find(|f| f.name == name)
+    }
+
+    /// A point attached to a URDF link, at `offset` in the link's frame.
+    pub fn body_frame(&self, link: &str, offset: Isometry3<f64>) -> Option<BodyFrame> {
+        self.frame(link).map(|f| BodyFrame {
+            body: f.body,
+            pose: f.pose * offset,
+        })
+    }
+
+    /// Total mass of the moving bodies (every body but the root) [kg].
+    pub fn moving_mass(&self) -> f64 {
+        self.bodies.iter().skip(1).map(|b| b.mass).sum()
+    }
+
+    /// Value of every joint for generalized coordinates `q` (mimic joints from their leader).
+    ///
+    /// # Panics
+    /// If `q.len() != self.ndofs()`.
+    pub fn joint_values(&self, q: &[f64]) -> Vec<f64> {
+        assert_eq!(q.len(), self.ndofs(), "q has the wrong length");
+        let mut values = vec![0.0; self.joints.len()];
+        for (i, j) in self.joints.iter().enumerate() {
+            if let JointRole::Actuated { dof } = j.role {
+                values[i] = q[dof];
+            }
+        }
+        for (i, j) in self.joints.iter().enumerate() {
+            if let JointRole::Mimic {
+                leader,
+                multiplier,
+                offset,
+            } = j.role
+            {
+                values[i] = multiplier * values[leader] + offset;
+            }
+        }
+        values
+    }
+
+    /// `∂q_joint/∂q_dof` for every joint: the generalized coordinate the joint follows and the
+    /// factor.
+    fn joint_dof(&self, joint: usize) -> (usize, f64) {
+        match self.joints[joint].role {
+            JointRole::Actuated { dof } => (dof, 1.0),
+            JointRole::Mimic {
+                leader, multiplier, ..
+            } => match self.joints[leader].role {
+                JointRole::Actuated { dof } => (dof, multiplier),
+                // The loader never chains mimics (it resolves them to the actuated leader).
+                JointRole::Mimic { .. } => (usize::MAX, 0.0),
+            },
+        }
+    }
+
+    /// World poses of all bodies at `q`.
+    pub fn body_poses(&self, q: &[f64]) -> Vec<Isometry3<f64>> {
+        let values = self.joint_values(q);
+        let mut poses = vec![self.base_pose; self.bodies.len()];
+        for (i, body) in self.bodies.iter().enumerate().skip(1) {
+            if let Some(j) = body.parent_joint {
+                let joint = &self.joints[j];
+                poses[i] = poses[joint.parent] * joint.origin * joint.motion(values[j]);
+            }
+        }
+        poses
+    }
+
+    /// World pose of a body-attached frame at `q`.
+    pub fn frame_pose(&self, q: &[f64], frame: &BodyFrame) -> Isometry3<f64> {
+        self.body_poses(q)[frame.body] * frame.pose
+    }
+
+    /// Joints between the root and `body`, root first.
+    pub fn chain_joints(&self, body: usize) -> Vec<usize> {
+        let mut out = Vec::new();
+        let mut b = body;
+        while let Some(j) = self.bodies[b].parent_joint {
+            out.push(j);
+            b = self.joints[j].parent;
+        }
+        out.reverse();
+        out
+    }
+
+    /// Generalized coordinates that move `body` (the controlled chain to it), in `q` order.
+    pub fn chain_dofs(&self, body: usize) -> Vec<usize> {
+        let mut dofs: Vec<usize> = self
+            .chain_joints(body)
+            .into_iter()
+            .map(|j| self.joint_dof(j).0)
+            .filter(|&d| d != usize::MAX)
+            .collect();
+        dofs.sort_unstable();
+        dofs.dedup();
+        dofs
+    }
+
+    /// The 6×n Jacobian (rows: linear velocity, angular velocity; world frame) of a point
+    /// `point` \[world\] rigidly attached to `body`, given the body poses (from
+    /// [`RobotModel::body_poses`]).
+    pub fn point_jacobian(
+        &self,
+        poses: &[Isometry3<f64>],
+        body: usize,
+        point: &Point3<f64>,
+    ) -> Matrix6xX<f64> {
+        let mut jac = Matrix6xX::zeros(self.ndofs());
+        for j in self.chain_joints(body) {
+            let joint = &self.joints[j];
+            let (dof, factor) = self.joint_dof(j);
+            if dof == usize::MAX {
+                continue;
+            }
+            // Joint frame in the world: the parent's pose times the origin (the axis is fixed
+            // in it whatever the joint's own value).
+            let frame = poses[joint.parent] * joint.origin;
+            let axis = frame.rotation * joint.axis.into_inner();
+            let (lin, ang) = match joint.kind {
+                JointKind::Revolute | JointKind::Continuous => {
+                    (axis.cross(&(point.coords - frame.translation.vector)), axis)
+                }
+                JointKind::Prismatic => (axis, Vector3::zeros()),
+            };
+            for r in 0..3 {
+                jac[(r, dof)] += factor * lin[r];
+                jac[(r + 3, dof)] += factor * ang[r];
+            }
+        }
+        jac
+    }
+
+    /// Pose and 6×n Jacobian of a body-attached frame at `q`.
+    pub fn frame_jacobian(&self, q: &[f64], frame: &BodyFrame) -> (Isometry3<f64>, Matrix6xX<f64>) {
+        let poses = self.body_poses(q);
+        let pose = poses[frame.body] * frame.pose;
+        let jac = self.point_jacobian(&poses, frame.body, &Point3::from(pose.translation.vector));
+        (pose, jac)
+    }
+
+    /// Jacobians of every body's centre of mass at `q` (index 0, the root, is zero).
+    pub fn com_jacobians(&self, q: &[f64]) -> Vec<Matrix6xX<f64>> {
+        let poses = self.body_poses(q);
+        self.bodies
+            .iter()
+            .enumerate()
+            .map(|(i, b)| self.point_jacobian(&poses, i, &(poses[i] * Point3::from(b.com))))
+            .collect()
+    }
+
+    /// Joint-space mass matrix `M(q) = Σ_i J_v,iᵀ·m_i·J_v,i + J_ω,iᵀ·R_i·I_i·R_iᵀ·J_ω,i`.
+    pub fn mass_matrix(&self, q: &[f64]) -> DMatrix<f64> {
+        let poses = self.body_poses(q);
+        let jacs = self.com_jacobians(q);
+        let n = self.ndofs();
+        let mut m = DMatrix::zeros(n, n);
+        for (i, (body, jac)) in self.bodies.iter().zip(&jacs).enumerate().skip(1) {
+            let jv = jac.fixed_rows::<3>(0);
+            let jw = jac.fixed_rows::<3>(3);
+            let r = poses[i].rotation.to_rotation_matrix();
+            let inertia_world = r.matrix() * body.inertia * r.matrix().transpose();
+            m += jv.transpose() * jv * body.mass + jw.transpose() * inertia_world * jw;
+        }
+        m
+    }
+
+    /// The joint torques that hold the arm against gravity `g` at `q`:
+    /// `τ_g = −Σ_i J_v,iᵀ·m_i·g` (applying `τ_g` at the joints cancels gravity exactly).
+    pub fn gravity_torque(&self, q: &[f64], gravity: &Vector3<f64>) -> DVector<f64> {
+        let jacs = self.com_jacobians(q);
+        let mut tau = DVector::zeros(self.ndofs());
+        for (body, jac) in self.bodies.iter().zip(&jacs).skip(1) {
+            tau -= jac.fixed_rows::<3>(0).transpose() * (gravity * body.mass);
+        }
+        tau
+    }
+
+    /// Limits of every generalized coordinate, `(lower, upper)`.
+    pub fn dof_limits(&self) -> Vec<(f64, f64)> {
+        self.dof_joints
+            .iter()
+            .map(|&j| (self.joints[j].lower, self.joints[j].upper))
+            .collect()
+    }
+}
+
+/// Yoshikawa's manipulability `√det(J·Jᵀ)` of a Jacobian (0 at a singularity).
+pub fn manipulability(jacobian: &Matrix6xX<f64>) -> f64 {
+    (jacobian * jacobian.transpose())
+        .determinant()
+        .max(0.0)
+        .sqrt()
+}
+
+/// Orientation error `log(R_target·R⁻¹)` as a rotation vector [rad] in the world frame, taken
+/// the short way round (the error quaternion is flipped when its scalar part is negative).
+pub fn orientation_error(
+    target: &UnitQuaternion<f64>,
+    current: &UnitQuaternion<f64>,
+) -> Vector3<f64> {
+    let mut e = target * current.inverse();
+    if e.w < 0.0 {
+        e = UnitQuaternion::new_unchecked(-e.into_inner());
+    }
+    e.scaled_axis()
+}
+
+/// The 6-vector pose error `[p_target − p; log(R_target·R⁻¹)]`.
+pub fn pose_error(target: &Isometry3<f64>, current: &Isometry3<f64>) -> nalgebra::Vector6<f64> {
+    let dp = target.translation.vector - current.translation.vector;
+    let dr = orientation_error(&target.rotation, &current.rotation);
+    nalgebra::Vector6::new(dp.x, dp.y, dp.z, dr.x, dr.y, dr.z)
+}
