@@ -6,6 +6,7 @@
 
 #![allow(clippy::float_cmp)]
 
+mod arm;
 mod cli;
 mod controller;
 mod filter;

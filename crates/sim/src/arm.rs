@@ -48,6 +48,11 @@ pub struct ArmOptions {
     pub gravity_compensation: bool,
     /// Enforce the URDF position limits in the solver. Default: true.
     pub joint_limits: bool,
+    /// Rapier's inner PGS iterations per solver iteration. Default: 8. The motors of a chain
+    /// are coupled through the mass matrix, and Rapier's default (1) leaves the static
+    /// deflection under gravity 2 % off `K⁻¹·τ_g` on the srs7 arm; 8 brings it to 1e-11 rad,
+    /// at no measurable cost (≈ 40 µs a step either way).
+    pub pgs_iterations: usize,
 }
 
 impl Default for ArmOptions {
@@ -59,6 +64,7 @@ impl Default for ArmOptions {
             motor_damping: None,
             gravity_compensation: true,
             joint_limits: true,
+            pgs_iterations: 8,
         }
     }
 }
@@ -170,6 +176,10 @@ impl ArmSim {
         let mut world = PhysicsWorld::new();
         world.gravity = to_vec(&options.gravity);
         world.integration_parameters.dt = options.timestep;
+        if options.pgs_iterations == 0 {
+            return Err(invalid("pgs_iterations", "must be >= 1"));
+        }
+        world.integration_parameters.num_internal_pgs_iterations = options.pgs_iterations;
 
         let poses0 = model.body_poses(&vec![0.0; n]);
         let mut body_handles = Vec::with_capacity(model.bodies.len());
@@ -340,6 +350,12 @@ impl ArmSim {
         mb.apply_displacements(&disp);
         mb.forward_kinematics(&self.world.bodies, false);
         mb.update_rigid_bodies(&mut self.world.bodies, false);
+        // Rapier derives the bodies' effective masses during its first step; do it now so that
+        // the multibody's mass matrix is right before any step (queries, the first solve).
+        for &h in &self.body_handles {
+            let colliders = &self.world.colliders;
+            self.world.bodies[h].recompute_mass_properties_from_colliders(colliders);
+        }
         self.slots = slots;
         Ok(())
     }
@@ -523,6 +539,34 @@ impl ArmSim {
         };
         let d = mb.dof_inverse_inertia(bodies);
         DVector::from_iterator(n, slots.iter().map(|&a| d[a]))
+    }
+
+    /// Rapier's inverse joint-space mass matrix `M⁻¹` (solved with its LU factor, assembled at
+    /// the current configuration with no damping terms), rows and columns in `q` order.
+    pub fn rapier_inverse_mass_matrix(&mut self) -> nalgebra::DMatrix<f64> {
+        // Refreshes the factorization at dt = 0 (M without dt·damping terms).
+        let _ = self.rapier_inverse_inertia_diagonal();
+        let n = self.model.ndofs();
+        let slots: Vec<usize> = self
+            .model
+            .dof_joints
+            .iter()
+            .map(|&j| self.slots[j].assembly)
+            .collect();
+        let mb = self.multibody();
+        let total = mb.ndofs();
+        let lu = mb.inv_augmented_mass();
+        let mut out = nalgebra::DMatrix::from_element(n, n, f64::NAN);
+        for (c, &a) in slots.iter().enumerate() {
+            let mut e = DVector::zeros(total);
+            e[a] = 1.0;
+            if lu.solve_mut(&mut e) {
+                for (r, &b) in slots.iter().enumerate() {
+                    out[(r, c)] = e[b];
+                }
+            }
+        }
+        out
     }
 
     /// World position of a body's centre of mass, as Rapier has it.

@@ -13,8 +13,8 @@
 //!   Δq   = J⁺_λ·e + (I − J⁺_λ·J)·k_n·(q_posture − q)
 //! ```
 //!
-//! and `Δq` is scaled down so that no joint leaves its limits (minus a margin). The damping
-//! vanishes away from singularities, so steps are exact Gauss-Newton steps there.
+//! and each joint is clamped to its limits (minus a margin). The damping vanishes away from
+//! singularities, so steps are exact Gauss-Newton steps there.
 
 use nalgebra::{DMatrix, DVector, Isometry3, Matrix6, Matrix6xX, Vector6};
 
@@ -30,8 +30,8 @@ pub struct IkOptions {
     pub manipulability_threshold: f64,
     /// Null-space posture gain `k_n` per step (0..1). Default: 0.02.
     pub posture_gain: f64,
-    /// The posture the redundancy is pulled towards; `None` (default): the mid-range of each
-    /// limited joint, 0 for unlimited ones.
+    /// The posture (all generalized coordinates) the redundancy is pulled towards; `None`
+    /// (default): the seed of [`solve`], the initial configuration of [`InnerLoop`].
     pub posture: Option<Vec<f64>>,
     /// Distance kept from each joint limit [rad or m]. Default: 0.01.
     pub limit_margin: f64,
@@ -78,33 +78,31 @@ impl Chain {
         }
         let all = model.dof_limits();
         let limits: Vec<(f64, f64)> = dofs.iter().map(|&d| all[d]).collect();
-        let posture = match &options.posture {
-            Some(p) if p.len() == model.ndofs() => dofs.iter().map(|&d| p[d]).collect(),
-            Some(p) => {
-                return Err(invalid(
-                    "posture",
-                    format!("has {} entries, the robot has {}", p.len(), model.ndofs()),
-                ));
-            }
-            None => limits
-                .iter()
-                .map(|&(lo, hi)| {
-                    if lo.is_finite() && hi.is_finite() {
-                        0.5 * (lo + hi)
-                    } else {
-                        0.0
-                    }
-                })
-                .collect(),
-        };
-        Ok(Self {
+        let mut chain = Self {
             tool,
             dofs,
             limits,
-            posture,
-        })
+            posture: Vec::new(),
+        };
+        match &options.posture {
+            Some(p) => chain.set_posture(p)?,
+            None => chain.posture = chain.limits.iter().map(|_| 0.0).collect(),
+        }
+        Ok(chain)
     }
 
+    /// Sets the null-space posture from a full configuration.
+    pub fn set_posture(&mut self, q: &[f64]) -> Result<()> {
+        let needed = self.dofs.iter().max().map_or(0, |m| m + 1);
+        if q.len() < needed {
+            return Err(invalid(
+                "posture",
+                format!("has {} entries, needs {needed}", q.len()),
+            ));
+        }
+        self.posture = self.dofs.iter().map(|&d| q[d]).collect();
+        Ok(())
+    }
     /// Tool pose and the 6×m chain Jacobian at `q` (full generalized coordinates).
     pub fn pose_and_jacobian(
         &self,
@@ -158,20 +156,19 @@ impl Chain {
             );
             dq += null * pull;
         }
-        // Scale the step so that every joint stays inside its limits minus the margin.
-        let mut scale: f64 = 1.0;
+        // Keep every joint inside its limits minus the margin (a joint at its limit stops
+        // there; the others go on, and the next step re-plans around it).
         for (c, &d) in self.dofs.iter().enumerate() {
             let (lo, hi) = self.limits[c];
             let (lo, hi) = (lo + options.limit_margin, hi - options.limit_margin);
             let next = q[d] + dq[c];
-            if dq[c] > 0.0 && next > hi && hi.is_finite() {
-                scale = scale.min(((hi - q[d]) / dq[c]).max(0.0));
-            } else if dq[c] < 0.0 && next < lo && lo.is_finite() {
-                scale = scale.min(((lo - q[d]) / dq[c]).max(0.0));
-            }
-        }
-        for (c, &d) in self.dofs.iter().enumerate() {
-            q[d] += scale * dq[c];
+            q[d] = if next > hi {
+                hi.max(q[d].min(next))
+            } else if next < lo {
+                lo.min(q[d].max(next))
+            } else {
+                next
+            };
         }
         e
     }
@@ -206,8 +203,11 @@ pub fn solve(
     {
         return Err(invalid("target", "is not finite"));
     }
+    let mut chain = chain.clone();
+    if options.posture.is_none() {
+        chain.set_posture(seed)?;
+    }
     let mut q = seed.to_vec();
-    let mut last = Vector6::zeros();
     let half = options.max_iterations / 2;
     for it in 0..options.max_iterations {
         let opts = if it < half {
@@ -218,7 +218,7 @@ pub fn solve(
                 ..options.clone()
             }
         };
-        last = chain.step(model, &mut q, target, &opts);
+        let last = chain.step(model, &mut q, target, &opts);
         let (dp, dr) = (
             last.fixed_rows::<3>(0).norm(),
             last.fixed_rows::<3>(3).norm(),
@@ -236,7 +236,6 @@ pub fn solve(
     if dp <= options.position_tolerance && dr <= options.orientation_tolerance {
         return Ok(q);
     }
-    let _ = last;
     Err(SimError::Unreachable {
         message: format!(
             "tool target at [{:.4}, {:.4}, {:.4}] m: best residual {dp:.3e} m, {dr:.3e} rad after {} iterations (out of reach or beyond the joint limits)",
@@ -270,13 +269,16 @@ pub struct MotorTargets {
 }
 
 impl InnerLoop {
-    /// Starts commanding `q0`.
-    pub fn new(chain: Chain, options: IkOptions, q0: &[f64]) -> Self {
-        Self {
+    /// Starts commanding `q0` (also the null-space posture unless `options.posture` is set).
+    pub fn new(mut chain: Chain, options: IkOptions, q0: &[f64]) -> Result<Self> {
+        if options.posture.is_none() {
+            chain.set_posture(q0)?;
+        }
+        Ok(Self {
             chain,
             options,
             command: q0.to_vec(),
-        }
+        })
     }
 
     /// The chain.

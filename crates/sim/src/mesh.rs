@@ -4,12 +4,12 @@ use std::path::Path;
 
 use nalgebra::{Point3, Vector3};
 
+/// Vertices [m] and triangles (indices into the vertices).
+pub type TriangleMesh = (Vec<Point3<f64>>, Vec<[u32; 3]>);
+
 /// Loads every mesh of a file, merged, with `scale` applied per axis. Fails with a message
 /// on unreadable files, unknown formats, empty meshes or out-of-range indices.
-pub fn load(
-    path: &Path,
-    scale: &Vector3<f64>,
-) -> Result<(Vec<Point3<f64>>, Vec<[u32; 3]>), String> {
+pub fn load(path: &Path, scale: &Vector3<f64>) -> Result<TriangleMesh, String> {
     let scene = mesh_loader::Loader::default()
         .load(path)
         .map_err(|e| e.to_string())?;

@@ -825,9 +825,9 @@ impl Builder<'_> {
             .enumerate()
             .map(|(i, j)| (j.name.clone(), i))
             .collect();
-        for i in 0..model_joints.len() {
-            if !mimic.contains_key(&model_joints[i].name) {
-                model_joints[i].role = JointRole::Actuated {
+        for (i, joint) in model_joints.iter_mut().enumerate() {
+            if !mimic.contains_key(&joint.name) {
+                joint.role = JointRole::Actuated {
                     dof: dof_joints.len(),
                 };
                 dof_joints.push(i);
@@ -857,7 +857,7 @@ impl Builder<'_> {
             if i == 0 {
                 continue;
             }
-            if !(mp.mass > 0.0) {
+            if mp.mass.partial_cmp(&0.0) != Some(std::cmp::Ordering::Greater) {
                 return Err(self.scan.link_err(
                     &body.name,
                     format!(
@@ -867,7 +867,10 @@ impl Builder<'_> {
                 ));
             }
             let min_moment = mp.inertia.symmetric_eigenvalues().min();
-            if !(min_moment > 1e-12 * mp.inertia.trace()) || mp.inertia.trace() <= 0.0 {
+            if min_moment.is_nan()
+                || min_moment <= 1e-12 * mp.inertia.trace()
+                || mp.inertia.trace() <= 0.0
+            {
                 return Err(self.scan.link_err(
                     &body.name,
                     format!("moves but its inertia tensor is singular (smallest principal moment {min_moment:e} kg·m²)"),
