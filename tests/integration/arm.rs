@@ -7,7 +7,9 @@ use std::sync::Arc;
 use forcetrack::control::reference::MotionProfile;
 use forcetrack::sim::ik::{Chain, IkOptions, InnerLoop, solve};
 use forcetrack::sim::model::{manipulability, orientation_error};
-use forcetrack::sim::nalgebra::{DVector, Isometry3, Translation3, UnitQuaternion, Vector3};
+use forcetrack::sim::nalgebra::{
+    DVector, Isometry3, Point3, Translation3, UnitQuaternion, Vector3,
+};
 use forcetrack::sim::robots::{SRS7_TOOL_FRAME, srs7, srs7_tool};
 use forcetrack::sim::{ArmOptions, ArmSim, LoaderOptions, RobotModel};
 
@@ -170,11 +172,32 @@ fn model_kinematics_and_mass_matrix_agree_with_rapier() {
         let poses = m.body_poses(&q);
         let jacs = m.com_jacobians(&q);
         for b in 1..m.bodies.len() {
-            // Poses and COM Jacobians: round-off of ~1 m lengths.
+            // Poses: round-off of ~1 m lengths.
             let dp = (poses[b].translation.vector - sim.body_pose(b).translation.vector).norm();
             assert!(dp < 1e-12, "body {b} position differs by {dp:e} m");
             assert!(poses[b].rotation.angle_to(&sim.body_pose(b).rotation) < 1e-12);
-            let dj = (&jacs[b] - sim.rapier_com_jacobian(b)).abs().max();
+            // Rapier's body Jacobian is that of the body frame origin o; shifted to the centre
+            // of mass c (v_c = v_o + ω × (c − o)) it is the model's COM Jacobian.
+            let rapier = sim.rapier_body_jacobian(b);
+            let origin = Point3::from(poses[b].translation.vector);
+            let dj = (&m.point_jacobian(&poses, b, &origin) - &rapier)
+                .abs()
+                .max();
+            assert!(dj < 1e-12, "body {b} origin Jacobian differs by {dj:e}");
+            let c = poses[b] * Point3::from(m.bodies[b].com);
+            assert!(
+                (c.coords - sim.body_com(b)).norm() < 1e-12,
+                "body {b} COM differs"
+            );
+            let mut shifted = rapier.clone();
+            for d in 0..m.ndofs() {
+                let w = Vector3::new(rapier[(3, d)], rapier[(4, d)], rapier[(5, d)]);
+                let v = w.cross(&(c - origin));
+                for r in 0..3 {
+                    shifted[(r, d)] += v[r];
+                }
+            }
+            let dj = (&jacs[b] - shifted).abs().max();
             assert!(dj < 1e-12, "body {b} COM Jacobian differs by {dj:e}");
         }
         // The mass matrix Σ Jᵀ M J is symmetric positive definite …

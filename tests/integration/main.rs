@@ -12,6 +12,7 @@ mod controller;
 mod filter;
 mod reference;
 mod stability;
+mod urdf;
 
 /// Asserts `|actual − expected| ≤ tol`, naming the quantity.
 #[track_caller]

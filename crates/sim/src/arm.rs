@@ -504,9 +504,11 @@ impl ArmSim {
         self.time += self.options.timestep;
     }
 
-    /// Rapier's own 6×ndofs Jacobian of a body's centre of mass (rows linear, angular), columns
-    /// in `q` order; for cross-checking the model's kinematics.
-    pub fn rapier_com_jacobian(&self, body: usize) -> nalgebra::Matrix6xX<f64> {
+    /// Rapier's own 6×ndofs body Jacobian (rows linear, angular; columns in `q` order), for
+    /// cross-checking the model's kinematics. Measured on rapier3d-f64 0.36.1: it is the
+    /// Jacobian of the link's joint anchor (here the body frame origin), not of its centre of
+    /// mass; shift it with `J_lin − [c − o]×·J_ω` for the COM.
+    pub fn rapier_body_jacobian(&self, body: usize) -> nalgebra::Matrix6xX<f64> {
         let mb = self.multibody();
         let mut out = nalgebra::Matrix6xX::zeros(self.model.ndofs());
         let Some(link) = self

@@ -391,7 +391,7 @@ impl MassProps {
         let r = t.rotation.to_rotation_matrix();
         Self {
             mass: self.mass,
-            com: t * self.com,
+            com: (t * nalgebra::Point3::from(self.com)).coords,
             inertia: r.matrix() * self.inertia * r.matrix().transpose(),
         }
     }
