@@ -338,3 +338,59 @@ fn free_space_tracking_of_a_vertical_line() {
     assert!(worst_r < 1e-3, "orientation error {worst_r:e} rad");
     let _ = SRS7_TOOL_FRAME;
 }
+
+#[test]
+fn link_colliders_are_massless_and_adjacent_links_do_not_collide() {
+    let m = arm();
+    let q0 = [0.4, 0.7, -0.3, 1.2, 0.5, -0.8, 0.3];
+    let options = ArmOptions {
+        link_colliders: true,
+        ..ArmOptions::default()
+    };
+    let mut sim = ArmSim::new(m.clone(), &q0, options).expect("builds");
+    let expected: usize = m.bodies.iter().map(|b| b.collisions.len()).sum();
+    assert!(expected >= 4);
+    assert_eq!(sim.world.colliders.len(), expected);
+    // Massless: Rapier's mass matrix is still the model's.
+    let inv = sim.rapier_inverse_mass_matrix();
+    let model_inv = m.mass_matrix(&q0).try_inverse().expect("invertible");
+    assert!((&inv - &model_inv).abs().max() <= 1e-9 * model_inv.abs().max());
+    // Touching neighbours (the shoulder housing and the upper arm overlap at the joint) push
+    // nothing: the arm holds as without colliders.
+    for _ in 0..1000 {
+        sim.step();
+    }
+    let drift = (sim.positions() - DVector::from_column_slice(&q0))
+        .abs()
+        .max();
+    assert!(drift < 1e-6, "drift {drift:e} rad with link colliders");
+}
+
+#[test]
+fn inner_loop_respects_joint_velocity_limits() {
+    // A target 0.5 m away in one step: the commanded joint rates stay within the URDF limits.
+    let m = arm();
+    let tool = srs7_tool(&m).expect("tool");
+    let ik = IkOptions::default();
+    let chain = Chain::new(&m, tool, &ik).expect("chain");
+    let q0 = solve(
+        &m,
+        &chain,
+        &line_pose(0.3),
+        &[0.0, 0.3, 0.0, 1.4, 0.0, 1.0, 0.0],
+        &ik,
+    )
+    .expect("start");
+    let mut inner = InnerLoop::new(chain, ik, &q0).expect("inner loop");
+    let far = line_pose(0.8);
+    for _ in 0..100 {
+        let cmd = inner.update(&m, &far, 1e-3);
+        for (d, v) in cmd.velocities.iter().enumerate() {
+            let limit = m.joints[m.dof_joints[d]].velocity_limit;
+            assert!(
+                v.abs() <= limit * (1.0 + 1e-12),
+                "joint {d}: {v} rad/s > {limit}"
+            );
+        }
+    }
+}

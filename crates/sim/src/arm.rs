@@ -48,6 +48,14 @@ pub struct ArmOptions {
     pub gravity_compensation: bool,
     /// Enforce the URDF position limits in the solver. Default: true.
     pub joint_limits: bool,
+    /// Give each body colliders from its URDF `<collision>` elements (boxes, cylinders, spheres;
+    /// meshes as their convex hulls), massless (density 0). Default: false — only the tool's
+    /// contact matters to the force loop, and links brushing the wall would add rigid contacts
+    /// the paper's model does not have.
+    pub link_colliders: bool,
+    /// Collisions between non-adjacent links of the arm (adjacent links never collide).
+    /// Default: false.
+    pub self_collisions: bool,
     /// Rapier's inner PGS iterations per solver iteration. Default: 8. The motors of a chain
     /// are coupled through the mass matrix, and Rapier's default (1) leaves the static
     /// deflection under gravity 2 % off `K⁻¹·τ_g` on the srs7 arm; 8 brings it to 1e-11 rad,
@@ -64,6 +72,8 @@ impl Default for ArmOptions {
             motor_damping: None,
             gravity_compensation: true,
             joint_limits: true,
+            link_colliders: false,
+            self_collisions: false,
             pgs_iterations: 8,
         }
     }
@@ -125,6 +135,31 @@ fn to_mat(m: &Matrix3<f64>) -> Matrix {
         to_vec(&m.column(1).into_owned()),
         to_vec(&m.column(2).into_owned()),
     )
+}
+
+/// A massless Rapier collider for a URDF collision element (meshes as convex hulls); `None`
+/// for a degenerate mesh whose hull cannot be built.
+fn collider_for(shape: &crate::model::Shape) -> Option<rapier3d_f64::geometry::Collider> {
+    use crate::model::Geometry;
+    use rapier3d_f64::geometry::ColliderBuilder;
+    let (builder, pose) = match &shape.geometry {
+        Geometry::Box { size } => (
+            ColliderBuilder::cuboid(size.x / 2.0, size.y / 2.0, size.z / 2.0),
+            shape.pose,
+        ),
+        // Rapier's cylinders run along y, URDF's along z.
+        Geometry::Cylinder { radius, length } => (
+            ColliderBuilder::cylinder(length / 2.0, *radius),
+            shape.pose
+                * UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::FRAC_PI_2),
+        ),
+        Geometry::Sphere { radius } => (ColliderBuilder::ball(*radius), shape.pose),
+        Geometry::Mesh { vertices, .. } => {
+            let points: Vec<_> = vertices.iter().map(|v| to_vec(&v.coords)).collect();
+            (ColliderBuilder::convex_hull(&points)?, shape.pose)
+        }
+    };
+    Some(builder.position(to_pose(&pose)).density(0.0).build())
 }
 
 impl ArmSim {
@@ -251,6 +286,16 @@ impl ArmSim {
         let handle = first
             .ok_or_else(|| invalid("robot", format!("'{}' has no movable joint", model.name)))?;
 
+        if options.link_colliders {
+            for (i, body) in model.bodies.iter().enumerate() {
+                for shape in &body.collisions {
+                    if let Some(c) = collider_for(shape) {
+                        world.insert_collider(c, Some(body_handles[i]));
+                    }
+                }
+            }
+        }
+
         let mut sim = Self {
             slots: Vec::new(),
             stiffness: vec![k; n],
@@ -287,6 +332,7 @@ impl ArmSim {
         // Before the first step the root is still a free joint: resolve it now.
         mb.forward_kinematics(&self.world.bodies, true);
         mb.damping_mut().fill(0.0);
+        mb.set_self_contacts_enabled(self.options.self_collisions);
         let mut slots = Vec::with_capacity(self.model.joints.len());
         for joint in &self.model.joints {
             let link_id = self

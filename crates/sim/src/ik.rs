@@ -291,12 +291,27 @@ impl InnerLoop {
         &self.command
     }
 
-    /// One physics step of length `dt` towards `target`: returns the motor targets.
+    /// One physics step of length `dt` towards `target`: returns the motor targets. The step
+    /// is scaled down, direction kept, so that no joint exceeds its URDF velocity limit.
     pub fn update(&mut self, model: &RobotModel, target: &Isometry3<f64>, dt: f64) -> MotorTargets {
         let before = self.command.clone();
         let error = self
             .chain
             .step(model, &mut self.command, target, &self.options);
+        let excess = self
+            .chain
+            .dofs
+            .iter()
+            .map(|&d| {
+                let limit = model.joints[model.dof_joints[d]].velocity_limit;
+                (self.command[d] - before[d]).abs() / (limit * dt)
+            })
+            .fold(0.0, f64::max);
+        if excess > 1.0 {
+            for &d in &self.chain.dofs {
+                self.command[d] = before[d] + (self.command[d] - before[d]) / excess;
+            }
+        }
         let velocities = self
             .command
             .iter()
