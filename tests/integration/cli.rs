@@ -192,3 +192,25 @@ fn bundled_stability_file_is_valid_and_stable() {
         "1e3 … 5e4 N/m with the 20 Hz inner loop"
     );
 }
+
+#[test]
+fn robot_lists_the_bundled_arm_and_names_bad_files() {
+    let v = json(&["robot", "--json"]);
+    assert_eq!(v["name"], "srs7");
+    assert_eq!(v["dofs"].as_array().expect("dofs").len(), 7);
+    assert!((v["moving_mass_kg"].as_f64().expect("mass") - 13.5).abs() < 1e-12);
+    let (ok, out, _) = forcetrack(&["robot", "--lock", "flange_roll=0.5"]);
+    assert!(ok && out.contains("6 generalized coordinates"), "{out}");
+    let dir = std::env::temp_dir().join(format!("forcetrack-robot-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("dir");
+    let bad = dir.join("bad.urdf");
+    std::fs::write(&bad, "<robot name=\"x\"><link name=\"a\"/><joint name=\"j\" type=\"hinge\"><parent link=\"a\"/><child link=\"a\"/></joint></robot>").expect("write");
+    let (ok, _, err) = forcetrack(&["robot", bad.to_str().expect("utf-8")]);
+    assert!(
+        !ok && err.contains("bad.urdf:1") && err.contains("joint 'j'"),
+        "{err}"
+    );
+    let (ok, _, err) = forcetrack(&["robot", "--lock", "elbow"]);
+    assert!(!ok && err.contains("JOINT=VALUE"), "{err}");
+    std::fs::remove_dir_all(&dir).ok();
+}

@@ -48,6 +48,12 @@ enum Command {
     /// Fig. 2-(a): ideal inner loop, unilateral linear wall with stiffness steps and
     /// triangular burr/indent profiles, the continuous-time law integrated exactly.
     Reference(cli::reference::Args),
+    /// Loads a URDF (or the bundled srs7 arm) and lists its bodies, joints and warnings.
+    ///
+    /// Shows what the simulator will build: URDF links merged into bodies across fixed joints,
+    /// the generalized coordinates, limits and efforts, mimic couplings. Use it to check a
+    /// third-party URDF (meshes found through --package-path) before writing a scenario.
+    Robot(cli::robot::Args),
 }
 
 fn main() -> ExitCode {
@@ -55,6 +61,7 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Stability(args) => cli::stability::run(args),
         Command::Reference(args) => cli::reference::run(args),
+        Command::Robot(args) => cli::robot::run(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -35,13 +35,13 @@ use crate::model::{JointKind, JointRole, RobotModel, STANDARD_GRAVITY};
 /// Options of the physical arm; each default is stated on its field.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ArmOptions {
-    /// Physics time step [s]. Default: 1e-3 (1 kHz).
+    /// Physics time step \[s\]. Default: 1e-3 (1 kHz).
     pub timestep: f64,
-    /// Gravity [m/s²]. Default: (0, 0, −9.81).
+    /// Gravity \[m/s²\]. Default: (0, 0, −9.81).
     pub gravity: Vector3<f64>,
-    /// Motor stiffness `k` of every actuated joint [N·m/rad or N/m]. Default: 1e5.
+    /// Motor stiffness `k` of every actuated joint \[N·m/rad or N/m\]. Default: 1e5.
     pub motor_stiffness: f64,
-    /// Motor damping `d` [N·m·s/rad or N·s/m]; `None` (the default) gives each joint the
+    /// Motor damping `d` \[N·m·s/rad or N·s/m\]; `None` (the default) gives each joint the
     /// critical damping `2·√(k·M_ii(q0))` of its own inertia at the initial configuration.
     pub motor_damping: Option<f64>,
     /// Apply gravity compensation every step. Default: true.
@@ -96,11 +96,11 @@ struct JointSlot {
 pub struct AppliedWrench {
     /// Body index.
     pub body: usize,
-    /// Force [N], world frame.
+    /// Force \[N\], world frame.
     pub force: Vector3<f64>,
-    /// Point of application [m], world frame.
+    /// Point of application \[m\], world frame.
     pub point: Vector3<f64>,
-    /// Pure torque [N·m], world frame.
+    /// Pure torque \[N·m\], world frame.
     pub torque: Vector3<f64>,
 }
 
@@ -416,7 +416,7 @@ impl ArmSim {
         &self.options
     }
 
-    /// Simulated time [s].
+    /// Simulated time \[s\].
     pub fn time(&self) -> f64 {
         self.time
     }

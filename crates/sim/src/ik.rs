@@ -24,22 +24,22 @@ use crate::model::{BodyFrame, RobotModel, pose_error};
 /// Options of the IK; each default is stated on its field.
 #[derive(Debug, Clone, PartialEq)]
 pub struct IkOptions {
-    /// Maximum damping `λ0` of the damped least squares [m]. Default: 0.05.
+    /// Maximum damping `λ0` of the damped least squares \[m\]. Default: 0.05.
     pub max_damping: f64,
-    /// Manipulability below which damping sets in, `w0` [m³]. Default: 1e-4.
+    /// Manipulability below which damping sets in, `w0` \[m³\]. Default: 1e-4.
     pub manipulability_threshold: f64,
     /// Null-space posture gain `k_n` per step (0..1). Default: 0.02.
     pub posture_gain: f64,
     /// The posture (all generalized coordinates) the redundancy is pulled towards; `None`
     /// (default): the seed of [`solve`], the initial configuration of [`InnerLoop`].
     pub posture: Option<Vec<f64>>,
-    /// Distance kept from each joint limit [rad or m]. Default: 0.01.
+    /// Distance kept from each joint limit \[rad or m\]. Default: 0.01.
     pub limit_margin: f64,
     /// Solver: maximum iterations. Default: 500.
     pub max_iterations: usize,
-    /// Solver: position tolerance [m]. Default: 1e-10.
+    /// Solver: position tolerance \[m\]. Default: 1e-10.
     pub position_tolerance: f64,
-    /// Solver: orientation tolerance [rad]. Default: 1e-9.
+    /// Solver: orientation tolerance \[rad\]. Default: 1e-9.
     pub orientation_tolerance: f64,
 }
 

@@ -4,7 +4,7 @@ use std::path::Path;
 
 use nalgebra::{Point3, Vector3};
 
-/// Vertices [m] and triangles (indices into the vertices).
+/// Vertices \[m\] and triangles (indices into the vertices).
 pub type TriangleMesh = (Vec<Point3<f64>>, Vec<[u32; 3]>);
 
 /// Loads every mesh of a file, merged, with `scale` applied per axis. Fails with a message

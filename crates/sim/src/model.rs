@@ -27,21 +27,21 @@ use nalgebra::{
 /// Geometry of a visual or collision element, in SI units.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Geometry {
-    /// A box with full edge lengths `size` [m], centred on its frame.
+    /// A box with full edge lengths `size` \[m\], centred on its frame.
     Box {
-        /// Edge lengths along x, y, z [m].
+        /// Edge lengths along x, y, z \[m\].
         size: Vector3<f64>,
     },
     /// A cylinder along its frame's z axis, centred on its frame.
     Cylinder {
-        /// Radius [m].
+        /// Radius \[m\].
         radius: f64,
-        /// Length along z [m].
+        /// Length along z \[m\].
         length: f64,
     },
     /// A sphere centred on its frame.
     Sphere {
-        /// Radius [m].
+        /// Radius \[m\].
         radius: f64,
     },
     /// A triangle mesh loaded from a file, already scaled.
@@ -52,7 +52,7 @@ pub enum Geometry {
         path: PathBuf,
         /// The URDF scale applied to the vertices.
         scale: Vector3<f64>,
-        /// Vertices in the element's frame [m].
+        /// Vertices in the element's frame \[m\].
         vertices: Vec<Point3<f64>>,
         /// Triangles (indices into `vertices`).
         triangles: Vec<[u32; 3]>,
@@ -79,11 +79,11 @@ pub struct Body {
     pub name: String,
     /// All URDF links merged into this body, the body's own first.
     pub links: Vec<String>,
-    /// Mass [kg].
+    /// Mass \[kg\].
     pub mass: f64,
-    /// Centre of mass in the body frame [m].
+    /// Centre of mass in the body frame \[m\].
     pub com: Vector3<f64>,
-    /// Inertia tensor about the centre of mass, in body-frame axes [kg·m²].
+    /// Inertia tensor about the centre of mass, in body-frame axes \[kg·m²\].
     pub inertia: Matrix3<f64>,
     /// Visual elements.
     pub visuals: Vec<Shape>,
@@ -118,7 +118,7 @@ pub enum JointRole {
         leader: usize,
         /// Multiplier.
         multiplier: f64,
-        /// Offset [rad or m].
+        /// Offset \[rad or m\].
         offset: f64,
     },
 }
@@ -138,13 +138,13 @@ pub struct Joint {
     pub origin: Isometry3<f64>,
     /// Unit axis in the joint frame.
     pub axis: Unit<Vector3<f64>>,
-    /// Lower position limit [rad or m] (−∞ for continuous joints).
+    /// Lower position limit \[rad or m\] (−∞ for continuous joints).
     pub lower: f64,
-    /// Upper position limit [rad or m] (+∞ for continuous joints).
+    /// Upper position limit \[rad or m\] (+∞ for continuous joints).
     pub upper: f64,
-    /// Velocity limit [rad/s or m/s] (+∞ when the URDF gives none).
+    /// Velocity limit \[rad/s or m/s\] (+∞ when the URDF gives none).
     pub velocity_limit: f64,
-    /// Effort limit [N·m or N] (+∞ when the URDF gives none or 0).
+    /// Effort limit \[N·m or N\] (+∞ when the URDF gives none or 0).
     pub effort_limit: f64,
     /// Actuated or mimic.
     pub role: JointRole,
@@ -162,7 +162,7 @@ impl Joint {
     }
 }
 
-/// The motion of a joint of `kind` about (or along) `axis` by `value` [rad or m].
+/// The motion of a joint of `kind` about (or along) `axis` by `value` \[rad or m\].
 pub fn joint_motion(kind: JointKind, axis: &Unit<Vector3<f64>>, value: f64) -> Isometry3<f64> {
     match kind {
         JointKind::Revolute | JointKind::Continuous => Isometry3::from_parts(
@@ -217,7 +217,7 @@ pub struct RobotModel {
     pub warnings: Vec<String>,
 }
 
-/// Gravity used when none is given [m/s²].
+/// Gravity used when none is given \[m/s²\].
 pub const STANDARD_GRAVITY: Vector3<f64> = Vector3::new(0.0, 0.0, -9.81);
 
 impl RobotModel {
@@ -252,7 +252,7 @@ impl RobotModel {
         })
     }
 
-    /// Total mass of the moving bodies (every body but the root) [kg].
+    /// Total mass of the moving bodies (every body but the root) \[kg\].
     pub fn moving_mass(&self) -> f64 {
         self.bodies.iter().skip(1).map(|b| b.mass).sum()
     }
@@ -436,7 +436,7 @@ pub fn manipulability(jacobian: &Matrix6xX<f64>) -> f64 {
         .sqrt()
 }
 
-/// Orientation error `log(R_target·R⁻¹)` as a rotation vector [rad] in the world frame, taken
+/// Orientation error `log(R_target·R⁻¹)` as a rotation vector \[rad\] in the world frame, taken
 /// the short way round (the error quaternion is flipped when its scalar part is negative).
 pub fn orientation_error(
     target: &UnitQuaternion<f64>,

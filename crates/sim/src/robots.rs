@@ -20,7 +20,7 @@ pub const SRS7_URDF: &str = include_str!("../../../assets/robots/srs7.urdf");
 pub const SRS7_SENSOR_FRAME: &str = "ft_sensor";
 /// Name of the bundled arm's tool-tip frame (the ball centre).
 pub const SRS7_TOOL_FRAME: &str = "tool_tip";
-/// Ball-tip radius of the bundled tool [m].
+/// Ball-tip radius of the bundled tool \[m\].
 pub const SRS7_TIP_RADIUS: f64 = 0.01;
 
 /// Loads the bundled arm with `options` (its base pose, for instance).

@@ -34,11 +34,11 @@ pub enum MissingInertial {
     Massless,
     /// Every link without `<inertial>` is an error.
     Error,
-    /// They get this mass [kg], as a solid sphere of this radius [m] at the link origin.
+    /// They get this mass \[kg\], as a solid sphere of this radius \[m\] at the link origin.
     Default {
-        /// Mass [kg], > 0.
+        /// Mass \[kg\], > 0.
         mass: f64,
-        /// Radius of the equivalent solid sphere [m], > 0.
+        /// Radius of the equivalent solid sphere \[m\], > 0.
         radius: f64,
     },
 }
@@ -63,7 +63,7 @@ pub struct LoaderOptions {
     pub package_paths: Vec<PathBuf>,
     /// World pose of the root link. Default: identity.
     pub base_pose: Isometry3<f64>,
-    /// Joints to lock, by name, at the given position [rad or m]. Default: none.
+    /// Joints to lock, by name, at the given position \[rad or m\]. Default: none.
     pub locked_joints: Vec<(String, f64)>,
     /// Mimic joints: coupled (default) or locked.
     pub mimic: MimicPolicy,

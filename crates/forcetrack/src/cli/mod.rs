@@ -1,6 +1,7 @@
 //! Subcommands.
 
 pub mod reference;
+pub mod robot;
 pub mod stability;
 
 /// Formats a number compactly for tables: plain for moderate magnitudes, else scientific.
