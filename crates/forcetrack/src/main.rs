@@ -54,6 +54,9 @@ enum Command {
     /// the generalized coordinates, limits and efforts, mimic couplings. Use it to check a
     /// third-party URDF (meshes found through --package-path) before writing a scenario.
     Robot(cli::robot::Args),
+    /// Wall files: export a wall's mesh as OBJ, or inspect a wall.
+    #[command(subcommand)]
+    Wall(cli::wall::Command),
 }
 
 fn main() -> ExitCode {
@@ -62,6 +65,7 @@ fn main() -> ExitCode {
         Command::Stability(args) => cli::stability::run(args),
         Command::Reference(args) => cli::reference::run(args),
         Command::Robot(args) => cli::robot::run(args),
+        Command::Wall(command) => cli::wall::run(command),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

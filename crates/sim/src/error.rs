@@ -35,6 +35,16 @@ pub enum SimError {
         /// What went wrong (including the paths tried).
         message: String,
     },
+    /// A wall file is malformed; `field` names the offending key (e.g. `feature.depth`).
+    #[error("{}: {field}: {message}", file.display())]
+    Wall {
+        /// The wall file.
+        file: PathBuf,
+        /// The field, dotted (`plane.normal`), or `toml` for a syntax error.
+        field: String,
+        /// What is wrong.
+        message: String,
+    },
     /// A file could not be read.
     #[error("{}: {source}", path.display())]
     Io {

@@ -16,13 +16,16 @@
 //! Units are SI, the world frame is z-up.
 
 pub mod arm;
+pub mod contact;
 pub mod convert;
 pub mod error;
 pub mod ik;
 pub mod mesh;
 pub mod model;
 pub mod robots;
+pub mod sensor;
 pub mod urdf;
+pub mod wall;
 
 pub use arm::{ArmOptions, ArmSim};
 pub use error::{Result, SimError};

@@ -3,6 +3,7 @@
 pub mod reference;
 pub mod robot;
 pub mod stability;
+pub mod wall;
 
 /// Formats a number compactly for tables: plain for moderate magnitudes, else scientific.
 pub fn num(v: f64) -> String {

@@ -1,0 +1,494 @@
+//! Compliant ball-tool contact against wall meshes: the paper's `f = k_e·(x − x_e)` (eq. 4)
+//! generalised to a triangle mesh.
+//!
+//! The force comes from the *true penetration* of the ball (DESIGN §3): with `d` the distance
+//! from the ball centre `c` to the mesh (the nearest surface point `p`, exact, over every
+//! triangle near the ball), the depth is `δ = r − d` and
+//!
+//! ```text
+//!   f_n = max(k_e(t)·δ + c_n·δ̇, 0),     δ̇ = −v·n
+//!   F   = f_n·n − μ·f_n·v_t/√(|v_t|² + v_ε²)     (regularised Coulomb friction)
+//! ```
+//!
+//! applied at the ball's surface point `c − r·n`, on the line through the centre. Each
+//! penetration is counted once, whatever the triangulation: flat walls split into many
+//! triangles, edges and vertices shared by several triangles, convex and concave edges.
+//!
+//! The normal `n` is `(c − p)/d`, the gradient of the distance, exact on faces and continuous
+//! across convex edges. At a concave corner (the feet of a burr, the bottom of an indent) the
+//! nearest point jumps from one face to the other on the bisecting (medial) plane, and so
+//! would the force direction, by the corner angle. Within `blend_width` of that plane the
+//! normals of the faces the centre lies over are blended, with weights
+//! `(1 − (d_i − d)/blend_width)²`, so that the force turns continuously. The depth, and so the
+//! magnitude, is always the true one. With `blend_width = 0` the normal is the plain gradient.
+
+use nalgebra::{Point3, Unit, Vector3};
+use rapier3d_f64::parry::bounding_volume::Aabb;
+use serde::{Deserialize, Serialize};
+
+use crate::convert::to_vec;
+use crate::wall::{ContactProperties, Wall};
+
+/// Options of the contact model; each default is stated on its field.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ContactModel {
+    /// Width of the normal blending band at concave corners [m]. Default: 1e-3. 0 disables.
+    #[serde(default = "default_blend")]
+    pub blend_width: f64,
+    /// Velocity scale `v_ε` of the regularised friction [m/s]. Default: 1e-3.
+    #[serde(default = "default_friction_velocity")]
+    pub friction_velocity: f64,
+}
+
+fn default_blend() -> f64 {
+    1e-3
+}
+
+fn default_friction_velocity() -> f64 {
+    1e-3
+}
+
+impl Default for ContactModel {
+    fn default() -> Self {
+        Self {
+            blend_width: default_blend(),
+            friction_velocity: default_friction_velocity(),
+        }
+    }
+}
+
+/// Geometry of a ball touching a wall.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BallContact {
+    /// Penetration depth `δ` [m] (> 0 when touching).
+    pub depth: f64,
+    /// Unit direction of the force on the ball (out of the wall).
+    pub normal: Unit<Vector3<f64>>,
+    /// Nearest surface point [m].
+    pub surface_point: Point3<f64>,
+    /// Where the force acts: the ball's surface point `c − r·n` [m].
+    pub point: Point3<f64>,
+    /// The triangle holding the nearest point.
+    pub triangle: u32,
+    /// Number of faces whose normals were blended (1 away from concave corners).
+    pub blended: usize,
+    /// The ball centre is behind the surface: the tool has gone through the wall.
+    pub through: bool,
+}
+
+/// Closest point of triangle `abc` to `p` (Ericson, Real-Time Collision Detection, §5.1.5),
+/// and whether `p` projects inside the triangle.
+fn closest_on_triangle(
+    p: &Point3<f64>,
+    a: &Point3<f64>,
+    b: &Point3<f64>,
+    c: &Point3<f64>,
+) -> (Point3<f64>, bool) {
+    let ab = b - a;
+    let ac = c - a;
+    let ap = p - a;
+    let d1 = ab.dot(&ap);
+    let d2 = ac.dot(&ap);
+    if d1 <= 0.0 && d2 <= 0.0 {
+        return (*a, false);
+    }
+    let bp = p - b;
+    let d3 = ab.dot(&bp);
+    let d4 = ac.dot(&bp);
+    if d3 >= 0.0 && d4 <= d3 {
+        return (*b, false);
+    }
+    let vc = d1 * d4 - d3 * d2;
+    if vc <= 0.0 && d1 >= 0.0 && d3 <= 0.0 {
+        let v = d1 / (d1 - d3);
+        return (a + ab * v, false);
+    }
+    let cp = p - c;
+    let d5 = ab.dot(&cp);
+    let d6 = ac.dot(&cp);
+    if d6 >= 0.0 && d5 <= d6 {
+        return (*c, false);
+    }
+    let vb = d5 * d2 - d1 * d6;
+    if vb <= 0.0 && d2 >= 0.0 && d6 <= 0.0 {
+        let w = d2 / (d2 - d6);
+        return (a + ac * w, false);
+    }
+    let va = d3 * d6 - d5 * d4;
+    if va <= 0.0 && (d4 - d3) >= 0.0 && (d5 - d6) >= 0.0 {
+        let w = (d4 - d3) / ((d4 - d3) + (d5 - d6));
+        return (b + (c - b) * w, false);
+    }
+    let denom = 1.0 / (va + vb + vc);
+    let v = vb * denom;
+    let w = vc * denom;
+    (a + ab * v + ac * w, true)
+}
+
+/// The contact of a ball (centre `center`, radius `radius`) with `wall`, if they touch.
+pub fn ball_contact(
+    wall: &Wall,
+    center: &Point3<f64>,
+    radius: f64,
+    blend_width: f64,
+) -> Option<BallContact> {
+    let reach = radius + blend_width.max(0.0);
+    let r = Vector3::repeat(reach);
+    let aabb = Aabb::new(to_vec(&(center.coords - r)), to_vec(&(center.coords + r)));
+    struct Candidate {
+        tri: u32,
+        point: Point3<f64>,
+        dist: f64,
+        inside: bool,
+    }
+    let mut cands: Vec<Candidate> = Vec::new();
+    for tri in wall.mesh.bvh().intersect_aabb(&aabb) {
+        let [a, b, c] = wall.triangles[tri as usize].map(|i| wall.vertices[i as usize]);
+        let (point, inside) = closest_on_triangle(center, &a, &b, &c);
+        cands.push(Candidate {
+            tri,
+            point,
+            dist: (center - point).norm(),
+            inside,
+        });
+    }
+    let nearest = cands
+        .iter()
+        .min_by(|x, y| x.dist.total_cmp(&y.dist).then(x.tri.cmp(&y.tri)))?;
+    if nearest.dist >= radius {
+        return None;
+    }
+    let d = nearest.dist;
+    // Which side of the surface is the centre on? The mean normal of the triangles sharing
+    // the nearest point (one triangle on a face, several on an edge or vertex).
+    let tol = 1e-12 * (1.0 + d);
+    let shared: Vector3<f64> = cands
+        .iter()
+        .filter(|c| (c.point - nearest.point).norm() <= tol)
+        .map(|c| wall.normals[c.tri as usize].into_inner())
+        .sum();
+    let side = (center - nearest.point).dot(&shared);
+    let through = side < 0.0;
+    let (depth, normal, blended) = if through || d <= 1e-15 {
+        // On or behind the surface: push out along the local normal.
+        let n = Unit::try_new(shared, 1e-12).unwrap_or(wall.normals[nearest.tri as usize]);
+        (if through { radius + d } else { radius }, n, 1)
+    } else {
+        let mut sum = (center - nearest.point) / d;
+        let mut used = 1;
+        if blend_width > 0.0 {
+            // Faces the centre lies over, within the band: blend their normals. The nearest one
+            // (if it is a face's interior) is among them with weight 1 already.
+            sum = Vector3::zeros();
+            used = 0;
+            let mut nearest_counted = false;
+            for c in cands
+                .iter()
+                .filter(|c| c.inside && c.dist < d + blend_width)
+            {
+                let w = (1.0 - (c.dist - d) / blend_width).powi(2);
+                sum += wall.normals[c.tri as usize].into_inner() * w;
+                used += 1;
+                if (c.point - nearest.point).norm() <= tol {
+                    nearest_counted = true;
+                }
+            }
+            if !nearest_counted {
+                sum += (center - nearest.point) / d;
+                used += 1;
+            }
+            // Coplanar triangles of one face count once in spirit: equal normals blend to the
+            // same direction whatever their number.
+        }
+        (radius - d, Unit::new_normalize(sum), used)
+    };
+    Some(BallContact {
+        depth,
+        normal,
+        surface_point: nearest.point,
+        point: center - normal.into_inner() * radius,
+        triangle: nearest.tri,
+        blended,
+        through,
+    })
+}
+
+/// The contact force on the ball [N, world frame] for contact geometry `contact`, surface
+/// properties `props` with the current stiffness `stiffness`, and the ball's velocity at the
+/// contact point `velocity` [m/s].
+pub fn contact_force(
+    contact: &BallContact,
+    props: &ContactProperties,
+    stiffness: f64,
+    velocity: &Vector3<f64>,
+    model: &ContactModel,
+) -> Vector3<f64> {
+    let n = contact.normal.into_inner();
+    let depth_rate = -velocity.dot(&n);
+    let f_n = (stiffness * contact.depth + props.damping * depth_rate).max(0.0);
+    let mut f = n * f_n;
+    if props.friction > 0.0 && f_n > 0.0 {
+        let v_t = velocity - n * velocity.dot(&n);
+        let scale = (v_t.norm_squared() + model.friction_velocity.powi(2)).sqrt();
+        f -= v_t * (props.friction * f_n / scale);
+    }
+    f
+}
+
+/// A change of the environment stiffness: from `time`, ramping linearly over `ramp` seconds
+/// (0: a step) to `value`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StiffnessChange {
+    /// Start of the change [s].
+    pub time: f64,
+    /// The stiffness reached [N/m].
+    pub value: f64,
+    /// Duration of the linear ramp [s]; 0 (the default) for a step.
+    #[serde(default)]
+    pub ramp: f64,
+}
+
+/// The environment stiffness in time: constant, steps and ramps.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StiffnessProfile {
+    /// Stiffness before the first change [N/m].
+    pub initial: f64,
+    /// Changes, in time order, not overlapping.
+    #[serde(default)]
+    pub changes: Vec<StiffnessChange>,
+}
+
+impl StiffnessProfile {
+    /// A constant stiffness.
+    pub fn constant(value: f64) -> Self {
+        Self {
+            initial: value,
+            changes: Vec::new(),
+        }
+    }
+
+    /// Checks values (finite, > 0), times (finite, increasing) and ramps (≥ 0, not overlapping
+    /// the next change); the error names the offending change.
+    pub fn validate(&self) -> std::result::Result<(), String> {
+        if !(self.initial.is_finite() && self.initial > 0.0) {
+            return Err(format!(
+                "initial stiffness {} must be finite and > 0",
+                self.initial
+            ));
+        }
+        let mut free_from = f64::NEG_INFINITY;
+        for (i, c) in self.changes.iter().enumerate() {
+            if !(c.value.is_finite() && c.value > 0.0) {
+                return Err(format!(
+                    "change {}: value {} must be finite and > 0",
+                    i + 1,
+                    c.value
+                ));
+            }
+            if !(c.ramp.is_finite() && c.ramp >= 0.0) || !c.time.is_finite() {
+                return Err(format!(
+                    "change {}: time and ramp must be finite, ramp >= 0",
+                    i + 1
+                ));
+            }
+            if c.time < free_from {
+                return Err(format!(
+                    "change {} starts at {} s, before the previous one ends",
+                    i + 1,
+                    c.time
+                ));
+            }
+            free_from = c.time + c.ramp;
+        }
+        Ok(())
+    }
+
+    /// `k_e(t)`; a step takes effect at its own time.
+    pub fn at(&self, t: f64) -> f64 {
+        let mut value = self.initial;
+        for c in &self.changes {
+            if t < c.time {
+                break;
+            }
+            if c.ramp > 0.0 && t < c.time + c.ramp {
+                return value + (c.value - value) * (t - c.time) / c.ramp;
+            }
+            value = c.value;
+        }
+        value
+    }
+
+    /// The times at which the stiffness starts changing.
+    pub fn change_times(&self) -> Vec<f64> {
+        self.changes.iter().map(|c| c.time).collect()
+    }
+}
+
+/// A wall's contact with the tool during one evaluation.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct WallContact {
+    /// Index of the wall in [`ToolContact::walls`].
+    pub wall: usize,
+    /// The geometry.
+    pub contact: BallContact,
+    /// The force on the tool [N, world].
+    pub force: Vector3<f64>,
+    /// The stiffness used [N/m].
+    pub stiffness: f64,
+}
+
+/// The tool's contact state before a physics step.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct ContactSample {
+    /// Ball centre [m, world].
+    pub center: Point3<f64>,
+    /// Total force on the tool [N, world].
+    pub force: Vector3<f64>,
+    /// Each touching wall.
+    pub contacts: Vec<WallContact>,
+    /// Walls for which Rapier's narrow phase reported contact points with the tool.
+    pub narrow_phase: Vec<usize>,
+}
+
+impl ContactSample {
+    /// The deepest penetration [m] (0 without contact).
+    pub fn depth(&self) -> f64 {
+        self.contacts
+            .iter()
+            .map(|c| c.contact.depth)
+            .fold(0.0, f64::max)
+    }
+
+    /// Whether the ball centre has crossed a wall surface.
+    pub fn through(&self) -> bool {
+        self.contacts.iter().any(|c| c.contact.through)
+    }
+}
+
+/// The ball tool and the walls it can touch, in an [`crate::ArmSim`]'s world.
+///
+/// The walls are fixed Rapier colliders; the tool is a ball collider on its body with the
+/// solver's rigid response disabled (`solver_groups` none), so that the narrow phase computes
+/// its contacts but the solver never acts on them: the compliant force of this module does,
+/// applied to the tool body each step. Contact recycling is turned off, so that manifolds are
+/// never stale.
+#[derive(Debug)]
+pub struct ToolContact {
+    /// The tool centre (ball centre) frame.
+    pub tool: crate::model::BodyFrame,
+    /// Ball radius [m].
+    pub radius: f64,
+    /// The walls.
+    pub walls: Vec<Wall>,
+    /// Contact model options.
+    pub model: ContactModel,
+    tool_collider: rapier3d_f64::geometry::ColliderHandle,
+    wall_colliders: Vec<rapier3d_f64::geometry::ColliderHandle>,
+}
+
+impl ToolContact {
+    /// Adds the tool ball and the walls to `arm`'s world.
+    pub fn new(
+        arm: &mut crate::ArmSim,
+        tool: crate::model::BodyFrame,
+        radius: f64,
+        walls: Vec<Wall>,
+        model: ContactModel,
+    ) -> crate::Result<Self> {
+        use rapier3d_f64::dynamics::RigidBodyBuilder;
+        use rapier3d_f64::geometry::{ColliderBuilder, InteractionGroups};
+        if !(radius.is_finite() && radius > 0.0) {
+            return Err(crate::error::invalid(
+                "tool radius",
+                "must be finite and > 0",
+            ));
+        }
+        if tool.body >= arm.model().bodies.len() {
+            return Err(crate::error::invalid("tool", "no such body"));
+        }
+        if !(model.blend_width.is_finite() && model.blend_width >= 0.0)
+            || !(model.friction_velocity.is_finite() && model.friction_velocity > 0.0)
+        {
+            return Err(crate::error::invalid(
+                "contact model",
+                "blend_width must be >= 0 and friction_velocity > 0",
+            ));
+        }
+        arm.world.integration_parameters.contact_recycling = false;
+        let ball = ColliderBuilder::ball(radius)
+            .position(crate::convert::to_pose(&tool.pose))
+            .density(0.0)
+            .solver_groups(InteractionGroups::none())
+            .build();
+        let body = arm.body_handle(tool.body);
+        let tool_collider = arm.world.insert_collider(ball, Some(body));
+        let mut wall_colliders = Vec::new();
+        for wall in &walls {
+            let fixed = arm.world.insert_body(RigidBodyBuilder::fixed());
+            let c =
+                ColliderBuilder::new(rapier3d_f64::geometry::SharedShape::new(wall.mesh.clone()))
+                    .solver_groups(InteractionGroups::none())
+                    .build();
+            wall_colliders.push(arm.world.insert_collider(c, Some(fixed)));
+        }
+        Ok(Self {
+            tool,
+            radius,
+            walls,
+            model,
+            tool_collider,
+            wall_colliders,
+        })
+    }
+
+    /// Evaluates the contact at the arm's current state with the walls' current stiffnesses
+    /// (one per wall), runs the narrow phase, and returns the sample (nothing is applied).
+    pub fn evaluate(&self, arm: &mut crate::ArmSim, stiffness: &[f64]) -> ContactSample {
+        arm.world.detect_collisions(&(), &());
+        let pose = arm.body_pose(self.tool.body) * self.tool.pose;
+        let center = Point3::from(pose.translation.vector);
+        let mut sample = ContactSample {
+            center,
+            ..ContactSample::default()
+        };
+        for (i, (wall, &collider)) in self.walls.iter().zip(&self.wall_colliders).enumerate() {
+            if let Some(pair) = arm.world.contact_pair(self.tool_collider, collider)
+                && pair.manifolds().iter().any(|m| !m.points.is_empty())
+            {
+                sample.narrow_phase.push(i);
+            }
+            let Some(contact) = ball_contact(wall, &center, self.radius, self.model.blend_width)
+            else {
+                continue;
+            };
+            let k = stiffness.get(i).copied().unwrap_or(wall.contact.stiffness);
+            let rb = &arm.world.bodies[arm.body_handle(self.tool.body)];
+            let v = rb.velocity_at_point(to_vec(&contact.point.coords));
+            let velocity = Vector3::new(v.x, v.y, v.z);
+            let force = contact_force(&contact, &wall.contact, k, &velocity, &self.model);
+            sample.force += force;
+            sample.contacts.push(WallContact {
+                wall: i,
+                contact,
+                force,
+                stiffness: k,
+            });
+        }
+        sample
+    }
+
+    /// Queues the sample's forces on the tool body for the next physics step.
+    pub fn apply(&self, arm: &mut crate::ArmSim, sample: &ContactSample) {
+        for c in &sample.contacts {
+            arm.apply_wrench(crate::arm::AppliedWrench {
+                body: self.tool.body,
+                force: c.force,
+                point: c.contact.point.coords,
+                torque: Vector3::zeros(),
+            });
+        }
+    }
+}

@@ -1,0 +1,630 @@
+//! Walls: parametric descriptions and mesh files → triangle meshes (parry), and their files.
+//!
+//! A wall file is TOML, `kind = "parametric"` or `kind = "mesh"`:
+//!
+//! ```toml
+//! kind = "parametric"
+//! name = "burr"
+//! [plane]
+//! point  = [0.4, 0.0, 0.5]     # a point of the flat surface [m], world frame
+//! normal = [-1.0, 0.0, 0.0]    # out of the wall, toward the robot (unit)
+//! along  = [0.0, 0.0, 1.0]     # the motion direction (the paper's y), in the plane (unit)
+//! length = 0.8                 # extent along `along`, centred on `point` [m]
+//! width  = 0.3                 # extent across [m]
+//! [feature]                    # optional
+//! kind = "burr"                # "burr" (toward the robot) or "indent" (into the wall)
+//! depth = 0.01                 # apex height [m]
+//! base_width = 0.1             # along `along` [m]
+//! center = 0.0                 # apex position along `along`, from `point` [m]
+//! [contact]                    # optional, defaults shown
+//! stiffness = 1e4              # k_e [N/m]
+//! damping = 0.0                # [N·s/m]
+//! friction = 0.0               # Coulomb coefficient μ
+//! ```
+//!
+//! ```toml
+//! kind = "mesh"
+//! name = "burr (OBJ)"
+//! [mesh]
+//! file = "burr.obj"            # OBJ or STL, relative to this file
+//! scale = [1.0, 1.0, 1.0]      # optional
+//! translation = [0.0, 0.0, 0.0]  # optional pose of the mesh in the world [m]
+//! rpy = [0.0, 0.0, 0.0]          # optional [rad]
+//! [contact]
+//! stiffness = 1e4
+//! ```
+//!
+//! Triangles are wound counter-clockwise seen from the free side (their normals point out of
+//! the wall). Mesh files are validated: non-finite vertices, edges shared by more than two
+//! triangles (non-manifold) and inconsistent winding are errors; degenerate (zero-area)
+//! triangles are removed with a warning. OBJ files are read in full f64 precision.
+
+use std::collections::HashMap;
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+use nalgebra::{Isometry3, Point3, Translation3, Unit, UnitQuaternion, Vector3};
+use rapier3d_f64::parry::shape::{TriMesh, TriMeshFlags};
+use serde::{Deserialize, Serialize};
+
+use crate::convert::to_vec;
+use crate::error::{Result, SimError};
+
+/// Burr or indent.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum FeatureKind {
+    /// Protrudes out of the wall, toward the robot.
+    Burr,
+    /// Recessed into the wall.
+    Indent,
+}
+
+/// A symmetric triangular profile feature across the whole width of the wall.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Feature {
+    /// Burr or indent.
+    pub kind: FeatureKind,
+    /// Apex height above (burr) or below (indent) the flat surface [m], > 0.
+    pub depth: f64,
+    /// Base width along the motion direction [m], > 0.
+    pub base_width: f64,
+    /// Apex position along the motion direction, from the plane's `point` [m].
+    #[serde(default)]
+    pub center: f64,
+}
+
+/// The flat plane of a parametric wall.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Plane {
+    /// A point of the flat surface [m].
+    pub point: [f64; 3],
+    /// Unit normal out of the wall (toward the robot).
+    pub normal: [f64; 3],
+    /// Unit motion direction in the plane.
+    pub along: [f64; 3],
+    /// Extent along `along` [m].
+    pub length: f64,
+    /// Extent across [m].
+    pub width: f64,
+}
+
+/// Contact properties of the wall's surface.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ContactProperties {
+    /// Environment stiffness `k_e` [N/m]. Default: 1e4 (the paper's).
+    #[serde(default = "default_stiffness")]
+    pub stiffness: f64,
+    /// Normal damping [N·s/m]. Default: 0 (the paper's spring-only wall, eq. 4).
+    #[serde(default)]
+    pub damping: f64,
+    /// Coulomb friction coefficient. Default: 0 (the paper's frictionless wall).
+    #[serde(default)]
+    pub friction: f64,
+}
+
+fn default_stiffness() -> f64 {
+    1e4
+}
+
+impl Default for ContactProperties {
+    fn default() -> Self {
+        Self {
+            stiffness: default_stiffness(),
+            damping: 0.0,
+            friction: 0.0,
+        }
+    }
+}
+
+/// A mesh file reference.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MeshSource {
+    /// OBJ or STL file, relative to the wall file.
+    pub file: PathBuf,
+    /// Per-axis scale. Default: 1.
+    #[serde(default = "unit_scale")]
+    pub scale: [f64; 3],
+    /// Translation of the mesh frame in the world [m]. Default: 0.
+    #[serde(default)]
+    pub translation: [f64; 3],
+    /// Roll, pitch, yaw of the mesh frame [rad]. Default: 0.
+    #[serde(default)]
+    pub rpy: [f64; 3],
+}
+
+fn unit_scale() -> [f64; 3] {
+    [1.0; 3]
+}
+
+/// A wall file.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
+pub enum WallDescription {
+    /// A flat plane with an optional triangular feature, generated into a mesh.
+    Parametric {
+        /// Display name.
+        #[serde(default)]
+        name: String,
+        /// The plane.
+        plane: Plane,
+        /// An optional burr or indent.
+        #[serde(default)]
+        feature: Option<Feature>,
+        /// Surface contact properties.
+        #[serde(default)]
+        contact: ContactProperties,
+    },
+    /// A triangle mesh from a file.
+    Mesh {
+        /// Display name.
+        #[serde(default)]
+        name: String,
+        /// The file and its pose.
+        mesh: MeshSource,
+        /// Surface contact properties.
+        #[serde(default)]
+        contact: ContactProperties,
+    },
+}
+
+/// A loaded wall: world-frame triangles (wound so that normals point out of the wall), the
+/// parry mesh built from them, and the contact properties.
+#[derive(Debug, Clone)]
+pub struct Wall {
+    /// Display name.
+    pub name: String,
+    /// The file it came from (`<inline>` when built in code).
+    pub source: PathBuf,
+    /// The parry mesh (world frame, `FIX_INTERNAL_EDGES`).
+    pub mesh: TriMesh,
+    /// Vertices [m], world frame (after parry's duplicate merging).
+    pub vertices: Vec<Point3<f64>>,
+    /// Triangles.
+    pub triangles: Vec<[u32; 3]>,
+    /// Unit outward normal of each triangle.
+    pub normals: Vec<Unit<Vector3<f64>>>,
+    /// Contact properties.
+    pub contact: ContactProperties,
+    /// The parametric description, when there is one (for 1-D reference runs).
+    pub parametric: Option<(Plane, Option<Feature>)>,
+    /// Non-fatal findings (repaired triangles, …).
+    pub warnings: Vec<String>,
+}
+
+fn wall_err(file: &Path, field: &str, message: impl Into<String>) -> SimError {
+    SimError::Wall {
+        file: file.to_path_buf(),
+        field: field.to_string(),
+        message: message.into(),
+    }
+}
+
+fn unit(file: &Path, field: &str, v: [f64; 3]) -> Result<Unit<Vector3<f64>>> {
+    let v = Vector3::from(v);
+    if !v.iter().all(|c| c.is_finite()) {
+        return Err(wall_err(file, field, "must be finite"));
+    }
+    if (v.norm() - 1.0).abs() > 1e-9 {
+        return Err(wall_err(
+            file,
+            field,
+            format!("must be a unit vector (norm {})", v.norm()),
+        ));
+    }
+    Ok(Unit::new_normalize(v))
+}
+
+fn positive(file: &Path, field: &str, v: f64) -> Result<f64> {
+    if v.is_finite() && v > 0.0 {
+        Ok(v)
+    } else {
+        Err(wall_err(
+            file,
+            field,
+            format!("must be finite and > 0, got {v}"),
+        ))
+    }
+}
+
+fn non_negative(file: &Path, field: &str, v: f64) -> Result<f64> {
+    if v.is_finite() && v >= 0.0 {
+        Ok(v)
+    } else {
+        Err(wall_err(
+            file,
+            field,
+            format!("must be finite and >= 0, got {v}"),
+        ))
+    }
+}
+
+impl ContactProperties {
+    fn validate(&self, file: &Path) -> Result<()> {
+        positive(file, "contact.stiffness", self.stiffness)?;
+        non_negative(file, "contact.damping", self.damping)?;
+        non_negative(file, "contact.friction", self.friction)?;
+        Ok(())
+    }
+}
+
+/// Reads and builds a wall file.
+pub fn load(path: &Path) -> Result<Wall> {
+    let text = std::fs::read_to_string(path).map_err(|source| SimError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    let description: WallDescription = toml::from_str(&text).map_err(|e| {
+        let field = e
+            .message()
+            .split('`')
+            .nth(1)
+            .map_or_else(|| "toml".to_string(), str::to_string);
+        wall_err(path, &field, e.to_string().trim_end().to_string())
+    })?;
+    build(&description, path)
+}
+
+/// Builds a wall from its description; `source` names it in errors and anchors relative paths.
+pub fn build(description: &WallDescription, source: &Path) -> Result<Wall> {
+    match description {
+        WallDescription::Parametric {
+            name,
+            plane,
+            feature,
+            contact,
+        } => {
+            contact.validate(source)?;
+            let (vertices, triangles) = generate(plane, feature.as_ref(), source)?;
+            finish(
+                name,
+                source,
+                vertices,
+                triangles,
+                *contact,
+                Some((*plane, *feature)),
+                Vec::new(),
+            )
+        }
+        WallDescription::Mesh {
+            name,
+            mesh,
+            contact,
+        } => {
+            contact.validate(source)?;
+            let base = source.parent().unwrap_or(Path::new("."));
+            let file = base.join(&mesh.file);
+            if !file.is_file() {
+                return Err(wall_err(
+                    source,
+                    "mesh.file",
+                    format!("{} does not exist", file.display()),
+                ));
+            }
+            for (i, s) in mesh.scale.iter().enumerate() {
+                if !(s.is_finite() && *s != 0.0) {
+                    return Err(wall_err(
+                        source,
+                        "mesh.scale",
+                        format!("component {i} must be finite and non-zero"),
+                    ));
+                }
+            }
+            if !mesh
+                .translation
+                .iter()
+                .chain(&mesh.rpy)
+                .all(|v| v.is_finite())
+            {
+                return Err(wall_err(source, "mesh.translation/rpy", "must be finite"));
+            }
+            let (local, tris) = read_mesh(&file)
+                .map_err(|m| wall_err(source, "mesh.file", format!("{}: {m}", file.display())))?;
+            let pose = Isometry3::from_parts(
+                Translation3::from(Vector3::from(mesh.translation)),
+                UnitQuaternion::from_euler_angles(mesh.rpy[0], mesh.rpy[1], mesh.rpy[2]),
+            );
+            let s = Vector3::from(mesh.scale);
+            let mut vertices: Vec<Point3<f64>> = local
+                .iter()
+                .map(|p| pose * Point3::from(p.coords.component_mul(&s)))
+                .collect();
+            // A mirroring scale flips the winding: undo it so normals keep pointing out.
+            let mut triangles = tris;
+            if s.x * s.y * s.z < 0.0 {
+                for t in &mut triangles {
+                    t.swap(1, 2);
+                }
+            }
+            let (tris, warnings) = validate_mesh(&mut vertices, triangles)
+                .map_err(|m| wall_err(source, "mesh.file", format!("{}: {m}", file.display())))?;
+            finish(name, source, vertices, tris, *contact, None, warnings)
+        }
+    }
+}
+
+/// Generates the parametric wall's vertices and triangles (outward normals).
+fn generate(
+    plane: &Plane,
+    feature: Option<&Feature>,
+    file: &Path,
+) -> Result<(Vec<Point3<f64>>, Vec<[u32; 3]>)> {
+    let normal = unit(file, "plane.normal", plane.normal)?;
+    let along = unit(file, "plane.along", plane.along)?;
+    if normal.dot(&along).abs() > 1e-9 {
+        return Err(wall_err(
+            file,
+            "plane.along",
+            "must be perpendicular to plane.normal",
+        ));
+    }
+    let point = Vector3::from(plane.point);
+    if !point.iter().all(|v| v.is_finite()) {
+        return Err(wall_err(file, "plane.point", "must be finite"));
+    }
+    let length = positive(file, "plane.length", plane.length)?;
+    let width = positive(file, "plane.width", plane.width)?;
+    let across = along.cross(&normal);
+    // Breakpoints of the profile along `along`, with their heights along `normal`.
+    let mut profile: Vec<(f64, f64)> = vec![(-length / 2.0, 0.0)];
+    if let Some(f) = feature {
+        positive(file, "feature.depth", f.depth)?;
+        positive(file, "feature.base_width", f.base_width)?;
+        if !f.center.is_finite() {
+            return Err(wall_err(file, "feature.center", "must be finite"));
+        }
+        let (a, c, b) = (
+            f.center - f.base_width / 2.0,
+            f.center,
+            f.center + f.base_width / 2.0,
+        );
+        if a <= -length / 2.0 || b >= length / 2.0 {
+            return Err(wall_err(
+                file,
+                "feature.center",
+                "the feature must lie inside the wall's length",
+            ));
+        }
+        let h = match f.kind {
+            FeatureKind::Burr => f.depth,
+            FeatureKind::Indent => -f.depth,
+        };
+        profile.extend([(a, 0.0), (c, h), (b, 0.0)]);
+    }
+    profile.push((length / 2.0, 0.0));
+    let mut vertices = Vec::new();
+    for &(s, h) in &profile {
+        for w in [-width / 2.0, width / 2.0] {
+            vertices.push(Point3::from(
+                point + along.into_inner() * s + across * w + normal.into_inner() * h,
+            ));
+        }
+    }
+    let mut triangles = Vec::new();
+    for i in 0..profile.len() - 1 {
+        let (a, b, c, d) = (
+            2 * i as u32,
+            2 * i as u32 + 1,
+            2 * i as u32 + 2,
+            2 * i as u32 + 3,
+        );
+        for t in [[a, c, b], [b, c, d]] {
+            // Wind so that the normal points out of the wall (its flat part's normal side).
+            let n = (vertices[t[1] as usize] - vertices[t[0] as usize])
+                .cross(&(vertices[t[2] as usize] - vertices[t[0] as usize]));
+            triangles.push(if n.dot(&normal) > 0.0 {
+                t
+            } else {
+                [t[0], t[2], t[1]]
+            });
+        }
+    }
+    Ok((vertices, triangles))
+}
+
+/// Checks a mesh: finite vertices, no edge shared by more than two triangles, consistent
+/// winding; removes zero-area triangles with a warning.
+fn validate_mesh(
+    vertices: &mut [Point3<f64>],
+    triangles: Vec<[u32; 3]>,
+) -> std::result::Result<(Vec<[u32; 3]>, Vec<String>), String> {
+    if let Some(i) = vertices
+        .iter()
+        .position(|v| !v.coords.iter().all(|c| c.is_finite()))
+    {
+        return Err(format!("vertex {} is not finite", i + 1));
+    }
+    let n = vertices.len();
+    if let Some(t) = triangles
+        .iter()
+        .find(|t| t.iter().any(|&i| i as usize >= n))
+    {
+        return Err(format!("triangle {t:?} indexes past the {n} vertices"));
+    }
+    let extent = vertices.iter().fold(
+        (
+            Vector3::repeat(f64::INFINITY),
+            Vector3::repeat(f64::NEG_INFINITY),
+        ),
+        |(lo, hi), v| (lo.inf(&v.coords), hi.sup(&v.coords)),
+    );
+    let diag = (extent.1 - extent.0).norm();
+    let mut warnings = Vec::new();
+    let mut kept = Vec::new();
+    for (k, t) in triangles.into_iter().enumerate() {
+        let [a, b, c] = t.map(|i| vertices[i as usize]);
+        if (b - a).cross(&(c - a)).norm() <= 1e-12 * diag * diag {
+            warnings.push(format!("triangle {} ({t:?}) has zero area: removed", k + 1));
+        } else {
+            kept.push(t);
+        }
+    }
+    if kept.is_empty() {
+        return Err("no triangle with a non-zero area".into());
+    }
+    // Edges by vertex position (files often duplicate vertices per face).
+    let key = |i: u32| {
+        let p = vertices[i as usize];
+        (p.x.to_bits(), p.y.to_bits(), p.z.to_bits())
+    };
+    let mut directed: HashMap<((u64, u64, u64), (u64, u64, u64)), usize> = HashMap::new();
+    let mut undirected: HashMap<((u64, u64, u64), (u64, u64, u64)), usize> = HashMap::new();
+    for (k, t) in kept.iter().enumerate() {
+        for e in 0..3 {
+            let (a, b) = (key(t[e]), key(t[(e + 1) % 3]));
+            if let Some(other) = directed.insert((a, b), k) {
+                return Err(format!(
+                    "triangles {} and {} run along a shared edge in the same direction: inconsistent winding (wind every triangle counter-clockwise seen from the free side)",
+                    other + 1,
+                    k + 1
+                ));
+            }
+            let u = if a < b { (a, b) } else { (b, a) };
+            let count = undirected.entry(u).or_insert(0);
+            *count += 1;
+            if *count > 2 {
+                return Err(format!(
+                    "an edge of triangle {} is shared by more than two triangles (non-manifold)",
+                    k + 1
+                ));
+            }
+        }
+    }
+    Ok((kept, warnings))
+}
+
+fn finish(
+    name: &str,
+    source: &Path,
+    vertices: Vec<Point3<f64>>,
+    triangles: Vec<[u32; 3]>,
+    contact: ContactProperties,
+    parametric: Option<(Plane, Option<Feature>)>,
+    warnings: Vec<String>,
+) -> Result<Wall> {
+    let verts: Vec<_> = vertices.iter().map(|p| to_vec(&p.coords)).collect();
+    let mesh = TriMesh::with_flags(verts, triangles, TriMeshFlags::FIX_INTERNAL_EDGES)
+        .map_err(|e| wall_err(source, "mesh", format!("parry rejected the mesh: {e:?}")))?;
+    let vertices: Vec<Point3<f64>> = mesh
+        .vertices()
+        .iter()
+        .map(|v| Point3::new(v.x, v.y, v.z))
+        .collect();
+    let triangles = mesh.indices().to_vec();
+    let normals = triangles
+        .iter()
+        .map(|t| {
+            let [a, b, c] = t.map(|i| vertices[i as usize]);
+            Unit::new_normalize((b - a).cross(&(c - a)))
+        })
+        .collect();
+    Ok(Wall {
+        name: if name.is_empty() {
+            source
+                .file_stem()
+                .map_or_else(|| "wall".into(), |s| s.to_string_lossy().into_owned())
+        } else {
+            name.to_string()
+        },
+        source: source.to_path_buf(),
+        mesh,
+        vertices,
+        triangles,
+        normals,
+        contact,
+        parametric,
+        warnings,
+    })
+}
+
+/// Reads an OBJ (in f64) or STL file into vertices and triangles (polygons fanned).
+pub fn read_mesh(path: &Path) -> std::result::Result<(Vec<Point3<f64>>, Vec<[u32; 3]>), String> {
+    let ext = path
+        .extension()
+        .map(|e| e.to_string_lossy().to_ascii_lowercase());
+    if ext.as_deref() == Some("obj") {
+        let text = std::fs::read_to_string(path).map_err(|e| e.to_string())?;
+        return parse_obj(&text);
+    }
+    crate::mesh::load(path, &Vector3::repeat(1.0))
+}
+
+/// Parses the geometry of an OBJ file (`v` and `f` lines; `f` entries may be `i`, `i/t`,
+/// `i/t/n`, `i//n`, negative for relative indices; polygons are fanned).
+pub fn parse_obj(text: &str) -> std::result::Result<(Vec<Point3<f64>>, Vec<[u32; 3]>), String> {
+    let mut vertices = Vec::new();
+    let mut triangles = Vec::new();
+    for (lineno, line) in text.lines().enumerate() {
+        let mut it = line.split_whitespace();
+        match it.next() {
+            Some("v") => {
+                let c: Vec<f64> = it
+                    .take(3)
+                    .map(|s| {
+                        s.parse::<f64>().map_err(|_| {
+                            format!("line {}: bad vertex coordinate `{s}`", lineno + 1)
+                        })
+                    })
+                    .collect::<std::result::Result<_, _>>()?;
+                if c.len() != 3 {
+                    return Err(format!("line {}: a vertex needs x y z", lineno + 1));
+                }
+                vertices.push(Point3::new(c[0], c[1], c[2]));
+            }
+            Some("f") => {
+                let idx: Vec<u32> = it
+                    .map(|s| {
+                        let first = s.split('/').next().unwrap_or("");
+                        let i: i64 = first
+                            .parse()
+                            .map_err(|_| format!("line {}: bad face index `{s}`", lineno + 1))?;
+                        let n = vertices.len() as i64;
+                        let abs = if i < 0 { n + i } else { i - 1 };
+                        if abs < 0 || abs >= n {
+                            return Err(format!(
+                                "line {}: face index {i} out of range (1..={n})",
+                                lineno + 1
+                            ));
+                        }
+                        Ok(abs as u32)
+                    })
+                    .collect::<std::result::Result<_, _>>()?;
+                if idx.len() < 3 {
+                    return Err(format!(
+                        "line {}: a face needs at least 3 vertices",
+                        lineno + 1
+                    ));
+                }
+                for k in 1..idx.len() - 1 {
+                    triangles.push([idx[0], idx[k], idx[k + 1]]);
+                }
+            }
+            _ => {}
+        }
+    }
+    if triangles.is_empty() {
+        return Err("no faces".into());
+    }
+    Ok((vertices, triangles))
+}
+
+impl Wall {
+    /// The mesh as an OBJ file (17 significant digits: reading it back is exact).
+    pub fn to_obj(&self) -> String {
+        let mut s = format!(
+            "# forcetrack wall '{}', metres, world frame\n# triangles wound counter-clockwise seen from the free side\n",
+            self.name
+        );
+        for v in &self.vertices {
+            let _ = writeln!(s, "v {:?} {:?} {:?}", v.x, v.y, v.z);
+        }
+        for t in &self.triangles {
+            let _ = writeln!(s, "f {} {} {}", t[0] + 1, t[1] + 1, t[2] + 1);
+        }
+        s
+    }
+}
