@@ -8,6 +8,7 @@
 
 mod arm;
 mod cli;
+mod contact;
 mod controller;
 mod filter;
 mod reference;

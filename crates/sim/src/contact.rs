@@ -33,10 +33,10 @@ use crate::wall::{ContactProperties, Wall};
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ContactModel {
-    /// Width of the normal blending band at concave corners [m]. Default: 1e-3. 0 disables.
+    /// Width of the normal blending band at concave corners \[m\]. Default: 1e-3. 0 disables.
     #[serde(default = "default_blend")]
     pub blend_width: f64,
-    /// Velocity scale `v_ε` of the regularised friction [m/s]. Default: 1e-3.
+    /// Velocity scale `v_ε` of the regularised friction \[m/s\]. Default: 1e-3.
     #[serde(default = "default_friction_velocity")]
     pub friction_velocity: f64,
 }
@@ -61,13 +61,13 @@ impl Default for ContactModel {
 /// Geometry of a ball touching a wall.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct BallContact {
-    /// Penetration depth `δ` [m] (> 0 when touching).
+    /// Penetration depth `δ` \[m\] (> 0 when touching).
     pub depth: f64,
     /// Unit direction of the force on the ball (out of the wall).
     pub normal: Unit<Vector3<f64>>,
-    /// Nearest surface point [m].
+    /// Nearest surface point \[m\].
     pub surface_point: Point3<f64>,
-    /// Where the force acts: the ball's surface point `c − r·n` [m].
+    /// Where the force acts: the ball's surface point `c − r·n` \[m\].
     pub point: Point3<f64>,
     /// The triangle holding the nearest point.
     pub triangle: u32,
@@ -126,6 +126,13 @@ fn closest_on_triangle(
     (a + ab * v + ac * w, true)
 }
 
+/// Distance from `p` to the segment `ab`.
+fn segment_distance(p: &Point3<f64>, a: &Point3<f64>, b: &Point3<f64>) -> f64 {
+    let ab = b - a;
+    let t = ((p - a).dot(&ab) / ab.norm_squared()).clamp(0.0, 1.0);
+    (p - (a + ab * t)).norm()
+}
+
 /// The contact of a ball (centre `center`, radius `radius`) with `wall`, if they touch.
 pub fn ball_contact(
     wall: &Wall,
@@ -175,33 +182,57 @@ pub fn ball_contact(
         let n = Unit::try_new(shared, 1e-12).unwrap_or(wall.normals[nearest.tri as usize]);
         (if through { radius + d } else { radius }, n, 1)
     } else {
-        let mut sum = (center - nearest.point) / d;
-        let mut used = 1;
+        let u0 = (center - nearest.point) / d;
+        let mut sum = Vector3::zeros();
+        let mut used = 0;
         if blend_width > 0.0 {
-            // Faces the centre lies over, within the band: blend their normals. The nearest one
-            // (if it is a face's interior) is among them with weight 1 already.
-            sum = Vector3::zeros();
-            used = 0;
-            let mut nearest_counted = false;
+            // Faces the centre lies over, within the band of the nearest distance. Each weight
+            // also fades in over `blend_width` from the face's creases (its boundary edges
+            // and the edges it shares with other planes), so that a face entering the set
+            // (the centre crossing over its edge) starts from zero weight.
             for c in cands
                 .iter()
                 .filter(|c| c.inside && c.dist < d + blend_width)
             {
-                let w = (1.0 - (c.dist - d) / blend_width).powi(2);
-                sum += wall.normals[c.tri as usize].into_inner() * w;
-                used += 1;
-                if (c.point - nearest.point).norm() <= tol {
-                    nearest_counted = true;
+                let n = wall.normals[c.tri as usize];
+                let mut sigma = f64::INFINITY;
+                for o in cands.iter() {
+                    let on = wall.normals[o.tri as usize];
+                    let t = wall.triangles[o.tri as usize];
+                    // Coplanar with c's face: same normal, same plane.
+                    if on.dot(&n) < 1.0 - 1e-12
+                        || (wall.vertices[t[0] as usize] - c.point).dot(&n).abs() > 1e-12
+                    {
+                        continue;
+                    }
+                    for e in 0..3 {
+                        if wall.creases[o.tri as usize][e] {
+                            let (a, b) = (
+                                wall.vertices[t[e] as usize],
+                                wall.vertices[t[(e + 1) % 3] as usize],
+                            );
+                            sigma = sigma.min(segment_distance(&c.point, &a, &b));
+                        }
+                    }
+                }
+                let w = (1.0 - (c.dist - d) / blend_width).powi(2) * (sigma / blend_width).min(1.0);
+                if w > 0.0 {
+                    sum += n.into_inner() * w;
+                    used += 1;
                 }
             }
-            if !nearest_counted {
-                sum += (center - nearest.point) / d;
-                used += 1;
-            }
-            // Coplanar triangles of one face count once in spirit: equal normals blend to the
-            // same direction whatever their number.
         }
-        (radius - d, Unit::new_normalize(sum), used)
+        let normal = if used == 0 {
+            Unit::new_normalize(u0)
+        } else {
+            Unit::try_new(sum, 1e-300).unwrap_or(Unit::new_normalize(u0))
+        };
+        let normal = if used <= 1 && !nearest.inside {
+            Unit::new_normalize(u0)
+        } else {
+            normal
+        };
+        (radius - d, normal, used.max(1))
     };
     Some(BallContact {
         depth,
@@ -214,9 +245,9 @@ pub fn ball_contact(
     })
 }
 
-/// The contact force on the ball [N, world frame] for contact geometry `contact`, surface
+/// The contact force on the ball \[N, world frame\] for contact geometry `contact`, surface
 /// properties `props` with the current stiffness `stiffness`, and the ball's velocity at the
-/// contact point `velocity` [m/s].
+/// contact point `velocity` \[m/s\].
 pub fn contact_force(
     contact: &BallContact,
     props: &ContactProperties,
@@ -241,11 +272,11 @@ pub fn contact_force(
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct StiffnessChange {
-    /// Start of the change [s].
+    /// Start of the change \[s\].
     pub time: f64,
-    /// The stiffness reached [N/m].
+    /// The stiffness reached \[N/m\].
     pub value: f64,
-    /// Duration of the linear ramp [s]; 0 (the default) for a step.
+    /// Duration of the linear ramp \[s\]; 0 (the default) for a step.
     #[serde(default)]
     pub ramp: f64,
 }
@@ -254,7 +285,7 @@ pub struct StiffnessChange {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct StiffnessProfile {
-    /// Stiffness before the first change [N/m].
+    /// Stiffness before the first change \[N/m\].
     pub initial: f64,
     /// Changes, in time order, not overlapping.
     #[serde(default)]
@@ -288,7 +319,7 @@ impl StiffnessProfile {
                     c.value
                 ));
             }
-            if !(c.ramp.is_finite() && c.ramp >= 0.0) || !c.time.is_finite() {
+            if !(c.ramp.is_finite() && c.ramp >= 0.0 && c.time.is_finite()) {
                 return Err(format!(
                     "change {}: time and ramp must be finite, ramp >= 0",
                     i + 1
@@ -334,27 +365,29 @@ pub struct WallContact {
     pub wall: usize,
     /// The geometry.
     pub contact: BallContact,
-    /// The force on the tool [N, world].
+    /// The force on the tool \[N, world\].
     pub force: Vector3<f64>,
-    /// The stiffness used [N/m].
+    /// The stiffness used \[N/m\].
     pub stiffness: f64,
 }
 
 /// The tool's contact state before a physics step.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct ContactSample {
-    /// Ball centre [m, world].
+    /// Ball centre \[m, world\].
     pub center: Point3<f64>,
-    /// Total force on the tool [N, world].
+    /// Total force on the tool \[N, world\].
     pub force: Vector3<f64>,
     /// Each touching wall.
     pub contacts: Vec<WallContact>,
-    /// Walls for which Rapier's narrow phase reported contact points with the tool.
-    pub narrow_phase: Vec<usize>,
+    /// Walls for which Rapier's narrow phase reported penetrating contact points with the
+    /// tool, with the deepest penetration it reported \[m\] (a cross-check of the exact depth;
+    /// the narrow phase also reports points up to its prediction distance away, ignored here).
+    pub narrow_phase: Vec<(usize, f64)>,
 }
 
 impl ContactSample {
-    /// The deepest penetration [m] (0 without contact).
+    /// The deepest penetration \[m\] (0 without contact).
     pub fn depth(&self) -> f64 {
         self.contacts
             .iter()
@@ -379,7 +412,7 @@ impl ContactSample {
 pub struct ToolContact {
     /// The tool centre (ball centre) frame.
     pub tool: crate::model::BodyFrame,
-    /// Ball radius [m].
+    /// Ball radius \[m\].
     pub radius: f64,
     /// The walls.
     pub walls: Vec<Wall>,
@@ -409,8 +442,10 @@ impl ToolContact {
         if tool.body >= arm.model().bodies.len() {
             return Err(crate::error::invalid("tool", "no such body"));
         }
-        if !(model.blend_width.is_finite() && model.blend_width >= 0.0)
-            || !(model.friction_velocity.is_finite() && model.friction_velocity > 0.0)
+        if !(model.blend_width.is_finite()
+            && model.blend_width >= 0.0
+            && model.friction_velocity.is_finite()
+            && model.friction_velocity > 0.0)
         {
             return Err(crate::error::invalid(
                 "contact model",
@@ -455,10 +490,16 @@ impl ToolContact {
             ..ContactSample::default()
         };
         for (i, (wall, &collider)) in self.walls.iter().zip(&self.wall_colliders).enumerate() {
-            if let Some(pair) = arm.world.contact_pair(self.tool_collider, collider)
-                && pair.manifolds().iter().any(|m| !m.points.is_empty())
-            {
-                sample.narrow_phase.push(i);
+            if let Some(pair) = arm.world.contact_pair(self.tool_collider, collider) {
+                let deepest = pair
+                    .manifolds()
+                    .iter()
+                    .flat_map(|m| m.points.iter())
+                    .map(|p| -p.dist)
+                    .fold(f64::NEG_INFINITY, f64::max);
+                if deepest > 0.0 {
+                    sample.narrow_phase.push((i, deepest));
+                }
             }
             let Some(contact) = ball_contact(wall, &center, self.radius, self.model.blend_width)
             else {

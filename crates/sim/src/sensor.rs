@@ -22,20 +22,20 @@ use crate::error::{Result, invalid};
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct SensorOptions {
-    /// Bias added to the reading, `[Fx, Fy, Fz, τx, τy, τz]` in sensor axes [N, N·m].
+    /// Bias added to the reading, `[Fx, Fy, Fz, τx, τy, τz]` in sensor axes \[N, N·m\].
     /// Default: zeros.
     pub bias: [f64; 6],
-    /// Standard deviation of the force and torque noise [N, N·m]. Default: 0, 0.
+    /// Standard deviation of the force and torque noise \[N, N·m\]. Default: 0, 0.
     pub noise_std: [f64; 2],
     /// Seed of the noise. Default: 0.
     pub seed: u64,
-    /// Resolution (quantization step) of force and torque [N, N·m]; 0 for none. Default: 0, 0.
+    /// Resolution (quantization step) of force and torque \[N, N·m\]; 0 for none. Default: 0, 0.
     pub resolution: [f64; 2],
-    /// Low-pass cut-off [Hz]; `None` (default) for none.
+    /// Low-pass cut-off \[Hz\]; `None` (default) for none.
     pub cutoff_hz: Option<f64>,
-    /// Saturation limits of force and torque [N, N·m]. Default: +∞.
+    /// Saturation limits of force and torque \[N, N·m\]. Default: +∞.
     pub saturation: [f64; 2],
-    /// Reading rate [Hz]; `None` (default): every physics step.
+    /// Reading rate \[Hz\]; `None` (default): every physics step.
     pub rate_hz: Option<f64>,
 }
 
@@ -87,11 +87,11 @@ impl SensorOptions {
 /// One reading.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct Reading {
-    /// When it was taken [s].
+    /// When it was taken \[s\].
     pub time: f64,
-    /// `[F; τ]` in sensor axes, about the sensor origin [N, N·m].
+    /// `[F; τ]` in sensor axes, about the sensor origin \[N, N·m\].
     pub sensor: Vector6<f64>,
-    /// `[F; τ]` in world axes, about the sensor origin [N, N·m].
+    /// `[F; τ]` in world axes, about the sensor origin \[N, N·m\].
     pub world: Vector6<f64>,
     /// Whether any component hit the saturation limit.
     pub saturated: bool,

@@ -48,6 +48,10 @@ use rapier3d_f64::parry::shape::{TriMesh, TriMeshFlags};
 use serde::{Deserialize, Serialize};
 
 use crate::convert::to_vec;
+use crate::mesh::TriangleMesh;
+
+/// A vertex position as exact bits, to find shared edges whatever the vertex numbering.
+type VertexKey = (u64, u64, u64);
 use crate::error::{Result, SimError};
 
 /// Burr or indent.
@@ -66,11 +70,11 @@ pub enum FeatureKind {
 pub struct Feature {
     /// Burr or indent.
     pub kind: FeatureKind,
-    /// Apex height above (burr) or below (indent) the flat surface [m], > 0.
+    /// Apex height above (burr) or below (indent) the flat surface \[m\], > 0.
     pub depth: f64,
-    /// Base width along the motion direction [m], > 0.
+    /// Base width along the motion direction \[m\], > 0.
     pub base_width: f64,
-    /// Apex position along the motion direction, from the plane's `point` [m].
+    /// Apex position along the motion direction, from the plane's `point` \[m\].
     #[serde(default)]
     pub center: f64,
 }
@@ -79,15 +83,15 @@ pub struct Feature {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Plane {
-    /// A point of the flat surface [m].
+    /// A point of the flat surface \[m\].
     pub point: [f64; 3],
     /// Unit normal out of the wall (toward the robot).
     pub normal: [f64; 3],
     /// Unit motion direction in the plane.
     pub along: [f64; 3],
-    /// Extent along `along` [m].
+    /// Extent along `along` \[m\].
     pub length: f64,
-    /// Extent across [m].
+    /// Extent across \[m\].
     pub width: f64,
 }
 
@@ -95,10 +99,10 @@ pub struct Plane {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ContactProperties {
-    /// Environment stiffness `k_e` [N/m]. Default: 1e4 (the paper's).
+    /// Environment stiffness `k_e` \[N/m\]. Default: 1e4 (the paper's).
     #[serde(default = "default_stiffness")]
     pub stiffness: f64,
-    /// Normal damping [N·s/m]. Default: 0 (the paper's spring-only wall, eq. 4).
+    /// Normal damping \[N·s/m\]. Default: 0 (the paper's spring-only wall, eq. 4).
     #[serde(default)]
     pub damping: f64,
     /// Coulomb friction coefficient. Default: 0 (the paper's frictionless wall).
@@ -129,10 +133,10 @@ pub struct MeshSource {
     /// Per-axis scale. Default: 1.
     #[serde(default = "unit_scale")]
     pub scale: [f64; 3],
-    /// Translation of the mesh frame in the world [m]. Default: 0.
+    /// Translation of the mesh frame in the world \[m\]. Default: 0.
     #[serde(default)]
     pub translation: [f64; 3],
-    /// Roll, pitch, yaw of the mesh frame [rad]. Default: 0.
+    /// Roll, pitch, yaw of the mesh frame \[rad\]. Default: 0.
     #[serde(default)]
     pub rpy: [f64; 3],
 }
@@ -182,12 +186,15 @@ pub struct Wall {
     pub source: PathBuf,
     /// The parry mesh (world frame, `FIX_INTERNAL_EDGES`).
     pub mesh: TriMesh,
-    /// Vertices [m], world frame (after parry's duplicate merging).
+    /// Vertices \[m\], world frame (after parry's duplicate merging).
     pub vertices: Vec<Point3<f64>>,
     /// Triangles.
     pub triangles: Vec<[u32; 3]>,
     /// Unit outward normal of each triangle.
     pub normals: Vec<Unit<Vector3<f64>>>,
+    /// For each triangle edge (`[v0v1, v1v2, v2v0]`): whether it is a crease — on the mesh
+    /// boundary or between triangles of different planes (not an internal edge of a face).
+    pub creases: Vec<[bool; 3]>,
     /// Contact properties.
     pub contact: ContactProperties,
     /// The parametric description, when there is one (for 1-D reference runs).
@@ -348,11 +355,7 @@ pub fn build(description: &WallDescription, source: &Path) -> Result<Wall> {
 }
 
 /// Generates the parametric wall's vertices and triangles (outward normals).
-fn generate(
-    plane: &Plane,
-    feature: Option<&Feature>,
-    file: &Path,
-) -> Result<(Vec<Point3<f64>>, Vec<[u32; 3]>)> {
+fn generate(plane: &Plane, feature: Option<&Feature>, file: &Path) -> Result<TriangleMesh> {
     let normal = unit(file, "plane.normal", plane.normal)?;
     let along = unit(file, "plane.along", plane.along)?;
     if normal.dot(&along).abs() > 1e-9 {
@@ -471,8 +474,22 @@ fn validate_mesh(
         let p = vertices[i as usize];
         (p.x.to_bits(), p.y.to_bits(), p.z.to_bits())
     };
-    let mut directed: HashMap<((u64, u64, u64), (u64, u64, u64)), usize> = HashMap::new();
-    let mut undirected: HashMap<((u64, u64, u64), (u64, u64, u64)), usize> = HashMap::new();
+    let mut undirected: HashMap<(VertexKey, VertexKey), usize> = HashMap::new();
+    for (k, t) in kept.iter().enumerate() {
+        for e in 0..3 {
+            let (a, b) = (key(t[e]), key(t[(e + 1) % 3]));
+            let u = if a < b { (a, b) } else { (b, a) };
+            let count = undirected.entry(u).or_insert(0);
+            *count += 1;
+            if *count > 2 {
+                return Err(format!(
+                    "an edge of triangle {} is shared by more than two triangles (non-manifold)",
+                    k + 1
+                ));
+            }
+        }
+    }
+    let mut directed: HashMap<(VertexKey, VertexKey), usize> = HashMap::new();
     for (k, t) in kept.iter().enumerate() {
         for e in 0..3 {
             let (a, b) = (key(t[e]), key(t[(e + 1) % 3]));
@@ -480,15 +497,6 @@ fn validate_mesh(
                 return Err(format!(
                     "triangles {} and {} run along a shared edge in the same direction: inconsistent winding (wind every triangle counter-clockwise seen from the free side)",
                     other + 1,
-                    k + 1
-                ));
-            }
-            let u = if a < b { (a, b) } else { (b, a) };
-            let count = undirected.entry(u).or_insert(0);
-            *count += 1;
-            if *count > 2 {
-                return Err(format!(
-                    "an edge of triangle {} is shared by more than two triangles (non-manifold)",
                     k + 1
                 ));
             }
@@ -515,14 +523,16 @@ fn finish(
         .map(|v| Point3::new(v.x, v.y, v.z))
         .collect();
     let triangles = mesh.indices().to_vec();
-    let normals = triangles
+    let normals: Vec<Unit<Vector3<f64>>> = triangles
         .iter()
         .map(|t| {
             let [a, b, c] = t.map(|i| vertices[i as usize]);
             Unit::new_normalize((b - a).cross(&(c - a)))
         })
         .collect();
+    let creases = creases(&triangles, &normals);
     Ok(Wall {
+        creases,
         name: if name.is_empty() {
             source
                 .file_stem()
@@ -541,8 +551,35 @@ fn finish(
     })
 }
 
+/// Marks the crease edges: boundary edges and edges between non-coplanar triangles.
+fn creases(triangles: &[[u32; 3]], normals: &[Unit<Vector3<f64>>]) -> Vec<[bool; 3]> {
+    let mut by_edge: HashMap<(u32, u32), Vec<usize>> = HashMap::new();
+    for (k, t) in triangles.iter().enumerate() {
+        for e in 0..3 {
+            let (a, b) = (t[e], t[(e + 1) % 3]);
+            by_edge.entry((a.min(b), a.max(b))).or_default().push(k);
+        }
+    }
+    triangles
+        .iter()
+        .enumerate()
+        .map(|(k, t)| {
+            let mut c = [true; 3];
+            for (e, ce) in c.iter_mut().enumerate() {
+                let (a, b) = (t[e], t[(e + 1) % 3]);
+                let shared = &by_edge[&(a.min(b), a.max(b))];
+                *ce = shared.len() != 2
+                    || shared
+                        .iter()
+                        .any(|&o| o != k && normals[o].dot(&normals[k]) < 1.0 - 1e-12);
+            }
+            c
+        })
+        .collect()
+}
+
 /// Reads an OBJ (in f64) or STL file into vertices and triangles (polygons fanned).
-pub fn read_mesh(path: &Path) -> std::result::Result<(Vec<Point3<f64>>, Vec<[u32; 3]>), String> {
+pub fn read_mesh(path: &Path) -> std::result::Result<TriangleMesh, String> {
     let ext = path
         .extension()
         .map(|e| e.to_string_lossy().to_ascii_lowercase());
@@ -555,7 +592,7 @@ pub fn read_mesh(path: &Path) -> std::result::Result<(Vec<Point3<f64>>, Vec<[u32
 
 /// Parses the geometry of an OBJ file (`v` and `f` lines; `f` entries may be `i`, `i/t`,
 /// `i/t/n`, `i//n`, negative for relative indices; polygons are fanned).
-pub fn parse_obj(text: &str) -> std::result::Result<(Vec<Point3<f64>>, Vec<[u32; 3]>), String> {
+pub fn parse_obj(text: &str) -> std::result::Result<TriangleMesh, String> {
     let mut vertices = Vec::new();
     let mut triangles = Vec::new();
     for (lineno, line) in text.lines().enumerate() {
