@@ -221,12 +221,21 @@ fn wall_export_writes_an_obj_that_loads_back() {
     std::fs::create_dir_all(&dir).expect("dir");
     let src = concat!(env!("CARGO_MANIFEST_DIR"), "/assets/walls/indent.toml");
     let out = dir.join("indent.obj");
-    let (ok, stdout, err) = forcetrack(&["wall", "export", src, "--out", out.to_str().expect("utf-8")]);
+    let (ok, stdout, err) =
+        forcetrack(&["wall", "export", src, "--out", out.to_str().expect("utf-8")]);
     assert!(ok, "{err}");
     assert!(stdout.contains("8 triangles"), "{stdout}");
-    let committed = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/assets/walls/indent.obj")).expect("asset");
+    let committed = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/assets/walls/indent.obj"
+    ))
+    .expect("asset");
     assert_eq!(std::fs::read_to_string(&out).expect("written"), committed);
-    let (ok, stdout, _) = forcetrack(&["wall", "info", concat!(env!("CARGO_MANIFEST_DIR"), "/assets/walls/indent_obj.toml")]);
+    let (ok, stdout, _) = forcetrack(&[
+        "wall",
+        "info",
+        concat!(env!("CARGO_MANIFEST_DIR"), "/assets/walls/indent_obj.toml"),
+    ]);
     assert!(ok && stdout.contains("8 triangles"), "{stdout}");
     let bad = dir.join("bad.toml");
     std::fs::write(&bad, "kind = \"parametric\"\n[plane]\npoint = [0, 0, 0]\n").expect("write");

@@ -6,6 +6,11 @@
 //!
 //! - [`control`] (`forcetrack-control`): the physics-free controller, its exact
 //!   discretization, the sampled-data stability check and the paper's 1-D reference model.
+//! - [`sim`] (`forcetrack-sim`): URDF arms as Rapier multibodies, walls, contact, the F/T
+//!   sensor, scenarios and the closed loop.
+//! - [`report`]: a run's CSV, summary and paper-style figures, and the paper targets.
+
+pub mod report;
 
 pub use forcetrack_control as control;
 pub use forcetrack_sim as sim;

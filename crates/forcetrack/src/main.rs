@@ -28,6 +28,23 @@ struct Cli {
 #[derive(Debug, Subcommand)]
 #[allow(clippy::large_enum_variant)] // parsed once; boxing buys nothing
 enum Command {
+    /// Runs the paper's seven simulations on the 7-DoF arm (and the literal law) in parallel,
+    /// with the 1-D reference for each, and prints: scenario | the paper's claim | 1-D
+    /// reference | 7-DoF simulation | verdict. Writes each run (CSV, summary, figures) and a
+    /// markdown report with the plots into the output folder. This is the main job.
+    Reproduce(cli::run::ReproduceArgs),
+    /// Runs one scenario: writes run.csv, summary.json, figure.png and figure.svg.
+    ///
+    /// Refuses gains that the stability check rejects, unless the scenario sets
+    /// `expect_unstable = true`. A run the watchdog stops keeps its log, and its summary says
+    /// `complete: false` with the reason.
+    Run(cli::run::RunArgs),
+    /// Validates a scenario file (and everything it names) and runs the stability check,
+    /// without simulating.
+    Check(cli::run::CheckArgs),
+    /// Times a scenario headless: µs per physics step, split into physics, contact, control
+    /// and inner loop, and the real-time factor.
+    Bench(cli::run::BenchArgs),
     /// Sampled-data stability check of a gain set, before any simulation.
     ///
     /// Builds the exact one-period map of the 1-D loop (impedance filter + realization of the
@@ -62,6 +79,10 @@ enum Command {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
+        Command::Reproduce(args) => cli::run::reproduce(args),
+        Command::Run(args) => cli::run::run_one(args),
+        Command::Check(args) => cli::run::check(args),
+        Command::Bench(args) => cli::run::bench(args),
         Command::Stability(args) => cli::stability::run(args),
         Command::Reference(args) => cli::reference::run(args),
         Command::Robot(args) => cli::robot::run(args),

@@ -39,6 +39,14 @@ pub struct ContactModel {
     /// Velocity scale `v_ε` of the regularised friction \[m/s\]. Default: 1e-3.
     #[serde(default = "default_friction_velocity")]
     pub friction_velocity: f64,
+    /// How far behind the surface the ball centre may be and still be found \[m\] (deep
+    /// penetrations during impacts keep pushing back instead of vanishing). Default: 0.05.
+    #[serde(default = "default_search")]
+    pub search_depth: f64,
+}
+
+fn default_search() -> f64 {
+    0.05
 }
 
 fn default_blend() -> f64 {
@@ -54,6 +62,7 @@ impl Default for ContactModel {
         Self {
             blend_width: default_blend(),
             friction_velocity: default_friction_velocity(),
+            search_depth: default_search(),
         }
     }
 }
@@ -133,14 +142,26 @@ fn segment_distance(p: &Point3<f64>, a: &Point3<f64>, b: &Point3<f64>) -> f64 {
     (p - (a + ab * t)).norm()
 }
 
-/// The contact of a ball (centre `center`, radius `radius`) with `wall`, if they touch.
+/// The contact of a ball (centre `center`, radius `radius`) with `wall`, if they touch, with
+/// the default search depth of [`ContactModel`].
 pub fn ball_contact(
     wall: &Wall,
     center: &Point3<f64>,
     radius: f64,
     blend_width: f64,
 ) -> Option<BallContact> {
-    let reach = radius + blend_width.max(0.0);
+    ball_contact_within(wall, center, radius, blend_width, default_search())
+}
+
+/// [`ball_contact`], finding the surface up to `search_depth` behind the ball centre.
+pub fn ball_contact_within(
+    wall: &Wall,
+    center: &Point3<f64>,
+    radius: f64,
+    blend_width: f64,
+    search_depth: f64,
+) -> Option<BallContact> {
+    let reach = radius + blend_width.max(0.0) + search_depth.max(0.0);
     let r = Vector3::repeat(reach);
     let aabb = Aabb::new(to_vec(&(center.coords - r)), to_vec(&(center.coords + r)));
     struct Candidate {
@@ -163,10 +184,10 @@ pub fn ball_contact(
     let nearest = cands
         .iter()
         .min_by(|x, y| x.dist.total_cmp(&y.dist).then(x.tri.cmp(&y.tri)))?;
-    if nearest.dist >= radius {
+    let d = nearest.dist;
+    if d >= radius + blend_width.max(0.0) + search_depth.max(0.0) {
         return None;
     }
-    let d = nearest.dist;
     // Which side of the surface is the centre on? The mean normal of the triangles sharing
     // the nearest point (one triangle on a face, several on an edge or vertex).
     let tol = 1e-12 * (1.0 + d);
@@ -177,6 +198,9 @@ pub fn ball_contact(
         .sum();
     let side = (center - nearest.point).dot(&shared);
     let through = side < 0.0;
+    if !through && d >= radius {
+        return None;
+    }
     let (depth, normal, blended) = if through || d <= 1e-15 {
         // On or behind the surface: push out along the local normal.
         let n = Unit::try_new(shared, 1e-12).unwrap_or(wall.normals[nearest.tri as usize]);
@@ -444,12 +468,14 @@ impl ToolContact {
         }
         if !(model.blend_width.is_finite()
             && model.blend_width >= 0.0
+            && model.search_depth.is_finite()
+            && model.search_depth >= 0.0
             && model.friction_velocity.is_finite()
             && model.friction_velocity > 0.0)
         {
             return Err(crate::error::invalid(
                 "contact model",
-                "blend_width must be >= 0 and friction_velocity > 0",
+                "blend_width and search_depth must be >= 0, friction_velocity > 0",
             ));
         }
         arm.world.integration_parameters.contact_recycling = false;
@@ -501,8 +527,13 @@ impl ToolContact {
                     sample.narrow_phase.push((i, deepest));
                 }
             }
-            let Some(contact) = ball_contact(wall, &center, self.radius, self.model.blend_width)
-            else {
+            let Some(contact) = ball_contact_within(
+                wall,
+                &center,
+                self.radius,
+                self.model.blend_width,
+                self.model.search_depth,
+            ) else {
                 continue;
             };
             let k = stiffness.get(i).copied().unwrap_or(wall.contact.stiffness);

@@ -45,6 +45,19 @@ pub enum SimError {
         /// What is wrong.
         message: String,
     },
+    /// A scenario file is malformed or inconsistent; `field` names the key.
+    #[error("{}: {field}: {message}", file.display())]
+    Scenario {
+        /// The scenario file.
+        file: PathBuf,
+        /// The key, dotted (`controller.kf`), or `toml` for a syntax error.
+        field: String,
+        /// What is wrong.
+        message: String,
+    },
+    /// A controller parameter is invalid.
+    #[error(transparent)]
+    Control(#[from] forcetrack_control::ControlError),
     /// A file could not be read.
     #[error("{}: {source}", path.display())]
     Io {

@@ -2,6 +2,7 @@
 
 pub mod reference;
 pub mod robot;
+pub mod run;
 pub mod stability;
 pub mod wall;
 

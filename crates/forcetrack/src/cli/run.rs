@@ -1,0 +1,357 @@
+//! `forcetrack run`, `reproduce`, `check` and `bench`: scenarios end to end.
+
+use std::io::IsTerminal;
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result, bail};
+use forcetrack::report::{self, Reference};
+use forcetrack::sim::metrics::{Metrics, compute};
+use forcetrack::sim::runner::{RunLog, run};
+use forcetrack::sim::scenario::{LoadedScenario, Scenario};
+use indicatif::{ProgressBar, ProgressStyle};
+use rayon::prelude::*;
+use serde_json::json;
+
+use super::num;
+
+/// Options of `forcetrack run`.
+#[derive(Debug, clap::Args)]
+pub struct RunArgs {
+    /// The scenario file (TOML).
+    scenario: PathBuf,
+    /// Output folder [default: out/<scenario name>].
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// No progress bar even on a terminal.
+    #[arg(long)]
+    quiet: bool,
+}
+
+/// Options of `forcetrack reproduce`.
+#[derive(Debug, clap::Args)]
+pub struct ReproduceArgs {
+    /// Output folder for the runs and report.md [default: out/reproduce].
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Folder of the scenarios [default: the bundled assets/scenarios].
+    #[arg(long)]
+    scenarios: Option<PathBuf>,
+    /// Print the array of summaries as JSON instead of the table.
+    #[arg(long)]
+    json: bool,
+}
+
+/// Options of `forcetrack check`.
+#[derive(Debug, clap::Args)]
+pub struct CheckArgs {
+    /// The scenario file (TOML).
+    scenario: PathBuf,
+    /// Print JSON.
+    #[arg(long)]
+    json: bool,
+}
+
+/// Options of `forcetrack bench`.
+#[derive(Debug, clap::Args)]
+pub struct BenchArgs {
+    /// The scenario file [default: the bundled fig06].
+    scenario: Option<PathBuf>,
+    /// Print JSON.
+    #[arg(long)]
+    json: bool,
+}
+
+fn bundled(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("assets")
+        .join(name)
+}
+
+/// Loads and checks a scenario; refuses gains the stability check rejects unless the scenario
+/// expects instability.
+fn prepare(path: &Path) -> Result<LoadedScenario> {
+    let loaded = Scenario::load(path)?;
+    let report = loaded
+        .stability()
+        .with_context(|| format!("stability check of {}", path.display()))?;
+    if !loaded.predicted_stable(&report) && !loaded.scenario.expect_unstable {
+        bail!(
+            "{}: the stability check rejects these gains (spectral radius {} at k_e = {} N/m, control period {} s, inner loop {} Hz): \
+             the run would diverge. Fix the gains (see `forcetrack stability`), or set `expect_unstable = true` to run it anyway.",
+            path.display(),
+            num(report.spectral_radius),
+            num(report.wall_stiffness),
+            num(loaded.scenario.control_period),
+            num(loaded.scenario.stability.inner_loop_hz)
+        );
+    }
+    Ok(loaded)
+}
+
+fn execute(
+    loaded: &LoadedScenario,
+    bar: Option<&ProgressBar>,
+) -> Result<(RunLog, Metrics, Option<Reference>)> {
+    let mut progress = |f: f64| {
+        if let Some(b) = bar {
+            b.set_position((f * 1000.0) as u64);
+        }
+    };
+    let log = run(loaded, &mut progress)?;
+    let metrics = compute(loaded, &log);
+    Ok((log, metrics, report::reference(loaded)))
+}
+
+fn bar(name: &str, quiet: bool) -> Option<ProgressBar> {
+    if quiet || !std::io::stderr().is_terminal() || std::env::var_os("CI").is_some() {
+        return None;
+    }
+    let b = ProgressBar::new(1000);
+    if let Ok(style) = ProgressStyle::with_template(
+        "{prefix:>12} [{bar:40}] {percent:>3}% {elapsed_precise} eta {eta}",
+    ) {
+        b.set_style(style.progress_chars("=> "));
+    }
+    b.set_prefix(name.to_string());
+    Some(b)
+}
+
+fn line(m: &Metrics) -> String {
+    let o = |v: Option<f64>, unit: &str| v.map_or("—".into(), |x| format!("{} {unit}", num(x)));
+    format!(
+        "e_ss {}, motion RMS {} max {}, peak {}, recovery {}, k {}",
+        o(m.steady_force_error_n, "N"),
+        o(m.rms_force_error_motion_n, "N"),
+        o(m.max_force_error_motion_n, "N"),
+        num(m.peak_force_n),
+        o(m.recovery_time_after_stiffness_step_s, "s"),
+        o(m.adapted_stiffness_steady_n_per_m, "N/m")
+    )
+}
+
+/// `forcetrack run`.
+pub fn run_one(args: RunArgs) -> Result<()> {
+    let loaded = prepare(&args.scenario)?;
+    let out = args
+        .out
+        .unwrap_or_else(|| PathBuf::from("out").join(&loaded.scenario.name));
+    let b = bar(&loaded.scenario.name, args.quiet);
+    let (log, metrics, reference) = execute(&loaded, b.as_ref())?;
+    if let Some(b) = b {
+        b.finish_and_clear();
+    }
+    report::write_outputs(&out, &loaded, &log, &metrics, reference.as_ref())?;
+    if metrics.complete {
+        println!(
+            "{}: complete, {} steps in {:.2} s",
+            loaded.scenario.name, metrics.physics_steps, metrics.wall_time_s
+        );
+    } else {
+        println!(
+            "{}: STOPPED — {}; the log up to the stop is in {} (summary.json: complete = false)",
+            loaded.scenario.name,
+            metrics.stop_reason.as_deref().unwrap_or("?"),
+            out.display()
+        );
+    }
+    println!("  {}", line(&metrics));
+    if let Some((ok, why)) = report::verdict(&loaded.scenario.name, &metrics) {
+        println!(
+            "  paper targets: {} ({why})",
+            if ok { "met" } else { "NOT met" }
+        );
+    }
+    println!(
+        "  outputs: {}/{{run.csv, summary.json, figure.png, figure.svg}}",
+        out.display()
+    );
+    Ok(())
+}
+
+/// `forcetrack reproduce`.
+pub fn reproduce(args: ReproduceArgs) -> Result<()> {
+    let dir = args.scenarios.unwrap_or_else(|| bundled("scenarios"));
+    let out = args.out.unwrap_or_else(|| PathBuf::from("out/reproduce"));
+    let mut files: Vec<PathBuf> = std::fs::read_dir(&dir)
+        .with_context(|| format!("reading {}", dir.display()))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().is_some_and(|x| x == "toml"))
+        .collect();
+    files.sort();
+    if files.is_empty() {
+        bail!("no scenario (*.toml) in {}", dir.display());
+    }
+    let loaded: Vec<LoadedScenario> = files.iter().map(|f| prepare(f)).collect::<Result<_>>()?;
+    let results: Vec<(Metrics, Option<Reference>)> = loaded
+        .par_iter()
+        .map(|l| {
+            let (log, metrics, reference) = execute(l, None)?;
+            report::write_outputs(
+                &out.join(&l.scenario.name),
+                l,
+                &log,
+                &metrics,
+                reference.as_ref(),
+            )?;
+            Ok((metrics, reference))
+        })
+        .collect::<Result<_>>()?;
+    if args.json {
+        let all: Vec<_> = results
+            .iter()
+            .zip(&loaded)
+            .map(|((m, r), l)| {
+                let mut v = serde_json::to_value(m).unwrap_or_default();
+                v["reference_1d"] =
+                    serde_json::to_value(r.as_ref().map(|r| &r.metrics)).unwrap_or_default();
+                v["verdict"] = json!(report::verdict(&l.scenario.name, m));
+                v["scenario_hash"] = json!(l.hash);
+                v
+            })
+            .collect();
+        println!("{}", serde_json::to_string_pretty(&all)?);
+        return Ok(());
+    }
+    let mut rows = Vec::new();
+    let mut md = String::from(
+        "# forcetrack reproduce\n\nThe paper's seven simulations (and the literal law), on the exact 1-D continuous-time model and on the 7-DoF Rapier arm.\n\n| scenario | the paper's claim | 1-D reference | 7-DoF simulation | verdict |\n|---|---|---|---|---|\n",
+    );
+    for ((m, r), l) in results.iter().zip(&loaded) {
+        let name = &l.scenario.name;
+        let claim = report::claim(name).unwrap_or("");
+        let ref_text = r.as_ref().map_or("—".into(), |r| {
+            format!(
+                "e_ss {}, peak {} N, max motion {} N{}",
+                num(r.metrics.steady_error_n),
+                num(r.metrics.peak_force_n),
+                num(r.metrics.max_error_motion_n),
+                r.metrics
+                    .recovery_time_s
+                    .map_or(String::new(), |t| format!(", recovery {} s", num(t)))
+            )
+        });
+        let sim_text = if m.complete {
+            line(m)
+        } else {
+            format!("stopped: {}", m.stop_reason.as_deref().unwrap_or("?"))
+        };
+        let verdict = report::verdict(name, m).map_or("—".into(), |(ok, why)| {
+            format!("{} ({why})", if ok { "agrees" } else { "DIFFERS" })
+        });
+        md += &format!("| {name} | {claim} | {ref_text} | {sim_text} | {verdict} |\n");
+        rows.push([name.clone(), claim.to_string(), ref_text, sim_text, verdict]);
+    }
+    md += "\nOn the 1-D reference the continuous-time law tracks the moving wall exactly (its D-term follows the wall), so the burr and the indent cost it ~1e-6 N. The sampled 7-DoF loop uses the equivalent-damping realization, which damps x_dc relative to the world, not to the wall: crossing a slope s at speed v it lags by b_eff·s·v/(1 + k0·k_f) ≈ 4.9 N at the paper's peak speed (DESIGN §1). That is the price of being stable at 2 ms, where the law as written (fig06_literal) diverges within one sample.\n\n";
+    for l in &loaded {
+        md += &format!(
+            "## {}\n\n{}\n\n![{}]({}/figure.png)\n\n",
+            l.scenario.name, l.scenario.description, l.scenario.name, l.scenario.name
+        );
+    }
+    std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
+    std::fs::write(out.join("report.md"), md)
+        .with_context(|| format!("writing {}", out.join("report.md").display()))?;
+    let header = [
+        "scenario",
+        "the paper's claim",
+        "1-D reference",
+        "7-DoF simulation",
+        "verdict",
+    ];
+    for r in &rows {
+        println!(
+            "{}",
+            header
+                .iter()
+                .zip(r)
+                .map(|(h, v)| format!("{h}: {v}"))
+                .collect::<Vec<_>>()
+                .join("\n  ")
+        );
+        println!();
+    }
+    println!("report: {}", out.join("report.md").display());
+    Ok(())
+}
+
+/// `forcetrack check`.
+pub fn check(args: CheckArgs) -> Result<()> {
+    let loaded = Scenario::load(&args.scenario)?;
+    let rep = loaded.stability()?;
+    let stable = loaded.predicted_stable(&rep);
+    if args.json {
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&json!({
+                "scenario": loaded.scenario.name,
+                "valid": true,
+                "stable": stable,
+                "expect_unstable": loaded.scenario.expect_unstable,
+                "spectral_radius": rep.spectral_radius,
+                "stable_ke_range_n_per_m": rep.scan.as_ref().and_then(|s| s.stable_range).map(|(a, b)| [a, b]),
+                "predicted_steady_error_n": rep.predicted_steady_error_n,
+                "dominant_time_constant_s": rep.dominant_time_constant_s,
+                "initial_configuration_rad": loaded.q0,
+            }))?
+        );
+    } else {
+        println!(
+            "{}: valid ({} joints, wall '{}', {} s)",
+            args.scenario.display(),
+            loaded.q0.len(),
+            loaded.wall.name,
+            num(loaded.scenario.duration)
+        );
+        println!(
+            "  stability check: {} (spectral radius {} at k_e = {} N/m; predicted e_ss {} N)",
+            if stable { "stable" } else { "UNSTABLE" },
+            num(rep.spectral_radius),
+            num(rep.wall_stiffness),
+            num(rep.predicted_steady_error_n)
+        );
+        if !stable && !loaded.scenario.expect_unstable {
+            println!(
+                "  `forcetrack run` will refuse it (set expect_unstable = true to run it anyway)"
+            );
+        }
+    }
+    Ok(())
+}
+
+/// `forcetrack bench`.
+pub fn bench(args: BenchArgs) -> Result<()> {
+    let path = args
+        .scenario
+        .unwrap_or_else(|| bundled("scenarios/fig06.toml"));
+    let loaded = prepare(&path)?;
+    let log = run(&loaded, &mut |_| {})?;
+    let steps = log.physics_steps.max(1) as f64;
+    let us = log.wall_time_s * 1e6 / steps;
+    let rtf = loaded.scenario.physics_dt * steps / log.wall_time_s;
+    let b = log.breakdown_us;
+    if args.json {
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&json!({
+                "scenario": loaded.scenario.name,
+                "physics_steps": log.physics_steps,
+                "us_per_step": us,
+                "real_time_factor": rtf,
+                "breakdown_us": b,
+            }))?
+        );
+    } else {
+        println!(
+            "{}: {} physics steps of {} s",
+            loaded.scenario.name,
+            log.physics_steps,
+            num(loaded.scenario.physics_dt)
+        );
+        println!("  {:.1} µs per step, real-time factor {:.1}", us, rtf);
+        println!(
+            "  physics {:.1} µs, contact + sensor {:.1} µs, control {:.2} µs, inner loop {:.1} µs",
+            b.physics, b.contact, b.control, b.inner_loop
+        );
+    }
+    Ok(())
+}

@@ -1,0 +1,348 @@
+//! The closed loop of one scenario: observe → control → inner loop → physics, with a
+//! divergence watchdog, a time-series log and the figures of merit.
+//!
+//! Each physics step `k` (time `t = k·dt`):
+//! 1. **observe**: the compliant contact at the current state, the F/T sensor reading, the
+//!    force along each task axis `f_i = −F·e_i` (compressive positive on the constrained
+//!    axis);
+//! 2. **control**, at every control tick (`control_period`, a multiple of `dt`): one update of
+//!    each axis controller; its outputs `x_dc` are held until the next tick (zero-order hold);
+//! 3. **inner loop**: the compliant tip target `X_c(t+dt) = X_d(t+dt) − Σ x_dc,i·e_i` (the
+//!    desired trajectory runs continuously, the controller's modification is held), the ball
+//!    centre one radius behind it, the orientation held; one IK step gives the motor targets;
+//! 4. **physics**: the contact force is applied to the tool body and Rapier steps.
+//!
+//! The watchdog stops the run, keeping the log, on a non-finite state, a contact force above
+//! `watchdog.max_force`, a filter offset above `watchdog.max_offset` (a diverging
+//! controller), a joint outside its limits, or a penetration deeper than `watchdog.max_depth`
+//! (default: the ball's diameter, the whole ball inside the wall). The ball centre may cross
+//! the surface during an impact: the contact's signed distance handles that continuously.
+
+use std::time::Instant;
+
+use forcetrack_control::{AxisCommand, AxisMeasurement, ImpedanceController};
+use nalgebra::{Isometry3, Translation3, Vector3, Vector6};
+use serde::Serialize;
+
+use crate::arm::{ArmOptions, ArmSim};
+use crate::contact::ToolContact;
+use crate::error::Result;
+use crate::ik::{Chain, IkOptions, InnerLoop};
+use crate::scenario::LoadedScenario;
+use crate::sensor::{FtSensor, wrench_about};
+
+/// One logged physics step. Positions are world coordinates along the task axes: `x` along
+/// `into_wall` (the paper's x), `y` along the motion (the paper's y), `z` across.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Row {
+    /// Time [s].
+    pub t: f64,
+    /// Desired tip position `X_d` on (x, y, z) [m].
+    pub desired: [f64; 3],
+    /// Compliant tip target `X_c` [m].
+    pub compliant: [f64; 3],
+    /// Actual tip position (ball surface point along x) [m].
+    pub actual: [f64; 3],
+    /// Desired force `f_d` [N].
+    pub desired_force: f64,
+    /// Measured force along x [N] (compressive positive).
+    pub force: f64,
+    /// `e_f = f_d − f` [N].
+    pub force_error: f64,
+    /// Adapted target stiffness `k(t)` [N/m], when defined.
+    pub stiffness: Option<f64>,
+    /// Filter offsets `x_dc` on (x, y, z) [m] (held values).
+    pub offset: [f64; 3],
+    /// Penetration depth [m].
+    pub depth: f64,
+    /// Environment stiffness `k_e(t)` [N/m].
+    pub wall_stiffness: f64,
+    /// Joint positions [rad].
+    pub q: Vec<f64>,
+    /// Joint motor targets [rad].
+    pub q_target: Vec<f64>,
+}
+
+/// A finished (or stopped) run.
+#[derive(Debug, Clone)]
+pub struct RunLog {
+    /// The rows, one per physics step.
+    pub rows: Vec<Row>,
+    /// Joint names, for the CSV header.
+    pub joints: Vec<String>,
+    /// Whether the run reached its duration.
+    pub complete: bool,
+    /// Why it stopped early.
+    pub stop_reason: Option<String>,
+    /// Physics steps taken.
+    pub physics_steps: usize,
+    /// Wall-clock time [s].
+    pub wall_time_s: f64,
+    /// Wall-clock split per step [µs]: contact, control, inner loop, physics.
+    pub breakdown_us: Breakdown,
+}
+
+/// Wall-clock time per physics step of each stage [µs].
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize)]
+pub struct Breakdown {
+    /// Contact (narrow phase and the exact geometry) and the sensor.
+    pub contact: f64,
+    /// The controller.
+    pub control: f64,
+    /// The inner loop (IK).
+    pub inner_loop: f64,
+    /// The Rapier step.
+    pub physics: f64,
+}
+
+impl RunLog {
+    /// The CSV text. Columns: `t_s, x_d_m, y_d_m, z_d_m, x_c_m, y_c_m, z_c_m, x_m, y_m, z_m,
+    /// f_d_n, f_n, e_f_n, k_n_per_m, x_dc_m, y_dc_m, z_dc_m, depth_m, k_e_n_per_m`, then
+    /// `q_<joint>_rad` and `q_target_<joint>_rad` for every joint. `k_n_per_m` is empty
+    /// where undefined. Numbers are written in shortest round-trip form: the same run gives
+    /// the same bytes.
+    pub fn to_csv(&self) -> String {
+        let mut s = String::from(
+            "t_s,x_d_m,y_d_m,z_d_m,x_c_m,y_c_m,z_c_m,x_m,y_m,z_m,f_d_n,f_n,e_f_n,k_n_per_m,x_dc_m,y_dc_m,z_dc_m,depth_m,k_e_n_per_m",
+        );
+        for j in &self.joints {
+            s += &format!(",q_{j}_rad");
+        }
+        for j in &self.joints {
+            s += &format!(",q_target_{j}_rad");
+        }
+        s.push('\n');
+        for r in &self.rows {
+            let mut fields: Vec<String> = vec![r.t.to_string()];
+            for v in r.desired.iter().chain(&r.compliant).chain(&r.actual) {
+                fields.push(v.to_string());
+            }
+            fields.push(r.desired_force.to_string());
+            fields.push(r.force.to_string());
+            fields.push(r.force_error.to_string());
+            fields.push(r.stiffness.map_or(String::new(), |k| k.to_string()));
+            for v in &r.offset {
+                fields.push(v.to_string());
+            }
+            fields.push(r.depth.to_string());
+            fields.push(r.wall_stiffness.to_string());
+            fields.extend(r.q.iter().chain(&r.q_target).map(f64::to_string));
+            s += &fields.join(",");
+            s.push('\n');
+        }
+        s
+    }
+}
+
+/// Runs the scenario. `progress` is called with the fraction done (0..1) now and then.
+pub fn run(loaded: &LoadedScenario, progress: &mut dyn FnMut(f64)) -> Result<RunLog> {
+    let s = &loaded.scenario;
+    let model = loaded.model.clone();
+    let dt = s.physics_dt;
+    let mut arm = ArmSim::new(
+        model.clone(),
+        &loaded.q0,
+        ArmOptions {
+            timestep: dt,
+            motor_stiffness: s.robot.motor_stiffness,
+            motor_damping: s.robot.motor_damping,
+            ..ArmOptions::default()
+        },
+    )?;
+    let contact = ToolContact::new(
+        &mut arm,
+        loaded.tool,
+        s.tool.radius,
+        vec![loaded.wall.clone()],
+        s.contact,
+    )?;
+    let mut sensor = FtSensor::new(s.sensor)?;
+    // The seed of the scenario drives the sensor noise unless the sensor section sets one.
+    if s.sensor.seed == 0 && s.seed != 0 {
+        sensor = FtSensor::new(crate::sensor::SensorOptions {
+            seed: s.seed,
+            ..s.sensor
+        })?;
+    }
+    let mut controller = ImpedanceController::new([
+        s.controller.force_axis(),
+        s.controller.motion_axis(),
+        s.controller.motion_axis(),
+    ])?;
+    let ik = IkOptions::default();
+    let chain = Chain::new(&model, loaded.tool, &ik)?;
+    let mut inner = InnerLoop::new(chain, ik, &loaded.q0)?;
+    let [ex, ey, ez] = loaded.axes.map(|a| a.into_inner());
+    let r = s.tool.radius;
+    let start = Vector3::from(s.task.start);
+    let motion = forcetrack_control::reference::MotionProfile {
+        start: s.task.motion.start,
+        duration: s.task.motion.duration,
+        distance: s.task.motion.distance,
+    };
+    let desired = |t: f64| -> Vector3<f64> {
+        start + ex * (s.task.desired_position - start.dot(&ex)) + ey * motion.position(t)
+    };
+    let per_tick = (s.control_period / dt).round() as usize;
+    let steps = (s.duration / dt).round() as usize;
+    let coords = |v: &Vector3<f64>| [v.dot(&ex), v.dot(&ey), v.dot(&ez)];
+    let limits = model.dof_limits();
+    let max_depth = s.watchdog.max_depth;
+    let prediction = match loaded.stability() {
+        Ok(rep) => format!(
+            "the stability check predicted {} (spectral radius {:.4} at k_e = {} N/m)",
+            if loaded.predicted_stable(&rep) {
+                "a stable loop"
+            } else {
+                "instability"
+            },
+            rep.spectral_radius,
+            rep.wall_stiffness
+        ),
+        Err(e) => format!("the stability check failed: {e}"),
+    };
+
+    let mut rows = Vec::with_capacity(steps);
+    let mut command = [AxisCommand::default(); 3];
+    let mut q_target = loaded.q0.clone();
+    let mut stop_reason = None;
+    let mut bd = Breakdown::default();
+    let clock = Instant::now();
+    let report_every = (steps / 100).max(1);
+    for k in 0..steps {
+        let t = k as f64 * dt;
+        // 1. Observe.
+        let t0 = Instant::now();
+        let k_e = loaded.stiffness.at(t);
+        let sample = contact.evaluate(&mut arm, &[k_e]);
+        let sensor_pose = arm.body_pose(loaded.sensor_frame.body) * loaded.sensor_frame.pose;
+        let origin = sensor_pose.translation.vector;
+        let wrench = sample.contacts.iter().fold(Vector6::zeros(), |w, c| {
+            w + wrench_about(&origin, &c.force, &c.contact.point.coords)
+        });
+        let reading = sensor.measure(t, dt, &wrench, &sensor_pose);
+        let f_world = Vector3::new(reading.world[0], reading.world[1], reading.world[2]);
+        let forces = [-f_world.dot(&ex), -f_world.dot(&ey), -f_world.dot(&ez)];
+        let t1 = Instant::now();
+        // 2. Control at the ticks.
+        if k % per_tick == 0 {
+            let m = [
+                AxisMeasurement {
+                    force: forces[0],
+                    desired_force: s.task.desired_force,
+                },
+                AxisMeasurement {
+                    force: forces[1],
+                    desired_force: 0.0,
+                },
+                AxisMeasurement {
+                    force: forces[2],
+                    desired_force: 0.0,
+                },
+            ];
+            match controller.update(&m, s.control_period) {
+                Ok(c) => command = c,
+                Err(e) => {
+                    stop_reason = Some(format!("controller stopped at t = {t:.4} s: {e}"));
+                }
+            }
+        }
+        let t2 = Instant::now();
+        // Log the observation at t with the command in force.
+        let q = arm.positions();
+        let centre = sample.center.coords;
+        let tip = centre + ex * r;
+        let xd = desired(t);
+        let offset = command.map(|c| c.offset);
+        let xc = xd - ex * offset[0] - ey * offset[1] - ez * offset[2];
+        rows.push(Row {
+            t,
+            desired: coords(&xd),
+            compliant: coords(&xc),
+            actual: coords(&tip),
+            desired_force: s.task.desired_force,
+            force: forces[0],
+            force_error: s.task.desired_force - forces[0],
+            stiffness: command[0].stiffness,
+            offset,
+            depth: sample.depth(),
+            wall_stiffness: k_e,
+            q: q.iter().copied().collect(),
+            q_target: q_target.clone(),
+        });
+        // Watchdog.
+        if stop_reason.is_none() {
+            let force = sample.force.norm();
+            if !q.iter().all(|v| v.is_finite())
+                || !force.is_finite()
+                || !offset.iter().all(|v| v.is_finite())
+            {
+                stop_reason = Some(format!("non-finite state at t = {t:.4} s"));
+            } else if force > s.watchdog.max_force {
+                stop_reason = Some(format!(
+                    "contact force {force:.1} N above watchdog.max_force = {} N at t = {t:.4} s",
+                    s.watchdog.max_force
+                ));
+            } else if let Some(o) = offset.iter().find(|o| o.abs() > s.watchdog.max_offset) {
+                stop_reason = Some(format!(
+                    "controller diverged: |x_dc| = {:.3e} m above watchdog.max_offset = {} m at t = {t:.4} s",
+                    o.abs(),
+                    s.watchdog.max_offset
+                ));
+            } else if sample.depth() > max_depth {
+                stop_reason = Some(format!(
+                    "tool through the wall: penetration {:.4} m beyond watchdog.max_depth = {max_depth} m at t = {t:.4} s",
+                    sample.depth()
+                ));
+            } else if let Some(i) =
+                (0..q.len()).find(|&i| q[i] < limits[i].0 - 1e-3 || q[i] > limits[i].1 + 1e-3)
+            {
+                stop_reason = Some(format!(
+                    "joint '{}' at {:.4} rad beyond its limits at t = {t:.4} s",
+                    model.dof_names()[i],
+                    q[i]
+                ));
+            }
+        }
+        if stop_reason.is_some() {
+            break;
+        }
+        // 3. Inner loop towards X_c(t + dt).
+        let xd_next = desired(t + dt);
+        let xc_next = xd_next - ex * offset[0] - ey * offset[1] - ez * offset[2];
+        let target =
+            Isometry3::from_parts(Translation3::from(xc_next - ex * r), loaded.orientation);
+        let cmd = inner.update(&model, &target, dt);
+        arm.set_targets(&cmd.positions, &cmd.velocities)?;
+        q_target = cmd.positions;
+        let t3 = Instant::now();
+        // 4. Physics.
+        contact.apply(&mut arm, &sample);
+        arm.step();
+        let t4 = Instant::now();
+        bd.contact += (t1 - t0).as_secs_f64();
+        bd.control += (t2 - t1).as_secs_f64();
+        bd.inner_loop += (t3 - t2).as_secs_f64();
+        bd.physics += (t4 - t3).as_secs_f64();
+        if k % report_every == 0 {
+            progress(k as f64 / steps as f64);
+        }
+    }
+    progress(1.0);
+    let stop_reason = stop_reason.map(|m| format!("{m}; {prediction}"));
+    let n = rows.len().max(1) as f64 / 1e6;
+    Ok(RunLog {
+        complete: stop_reason.is_none() && rows.len() == steps,
+        stop_reason,
+        physics_steps: rows.len(),
+        wall_time_s: clock.elapsed().as_secs_f64(),
+        breakdown_us: Breakdown {
+            contact: bd.contact / n,
+            control: bd.control / n,
+            inner_loop: bd.inner_loop / n,
+            physics: bd.physics / n,
+        },
+        joints: model.dof_names().into_iter().map(str::to_string).collect(),
+        rows,
+    })
+}

@@ -1,0 +1,887 @@
+//! Scenario files: everything one simulation run needs, in TOML, SI units.
+//!
+//! Paths are relative to the scenario file. Unknown keys are errors (a typo must not silently
+//! use a default). Every key with a default may be left out; the defaults are the paper's.
+//!
+//! ```toml
+//! name = "fig06"                      # required
+//! description = "…"                   # optional text for reports
+//! duration = 10.0                     # required [s]
+//! seed = 0                            # seeds the F/T sensor noise (default 0)
+//! physics_dt = 0.001                  # physics step [s] (default 1 kHz)
+//! control_period = 0.002              # controller period [s] (default the paper's 2 ms)
+//! expect_unstable = false             # run even if the stability check rejects the gains
+//!
+//! [robot]                             # optional: the bundled srs7 arm
+//! urdf = "../robots/srs7.urdf"        # default: the bundled srs7 (compiled in)
+//! base_xyz = [-0.35, 0.0, 0.0]        # world pose of the root link [m] (default shown)
+//! base_rpy = [0.0, 0.0, 0.0]          # [rad]
+//! package_paths = []                  # folders searched for package:// meshes
+//! locked_joints = {}                  # e.g. { finger_joint1 = 0.0 }
+//! motor_stiffness = 1e5               # joint motor stiffness [N·m/rad] (default 1e5)
+//! motor_damping = 600.0               # [N·m·s/rad] (default: critical per joint)
+//! ik_seed = [0.0, 0.3, 0.0, 1.4, 0.0, 1.0, 0.0]   # start of the initial IK (default: srs7's)
+//!
+//! [tool]                              # optional
+//! link = "tool_tip"                   # URDF link at the ball centre (default tool_tip)
+//! offset = [0.0, 0.0, 0.0]            # ball centre in that link's frame [m]
+//! radius = 0.01                       # ball radius [m] (default 0.01)
+//! sensor_link = "ft_sensor"           # F/T sensor frame (default ft_sensor)
+//!
+//! [wall]
+//! file = "../walls/flat.toml"         # the wall: swap it by editing this line
+//! stiffness = { initial = 2e4, changes = [{ time = 5.0, value = 1e4 }] }  # optional schedule
+//!
+//! [task]
+//! start = [0.4, 0.0, 0.3]             # tool tip (ball surface point) at t = 0 [m]
+//! into_wall = [1.0, 0.0, 0.0]         # the constrained axis, the paper's x (unit)
+//! desired_position = 0.42             # x_d along into_wall [m] (world coordinate)
+//! desired_force = 50.0                # f_d [N]
+//! motion = { along = [0.0, 0.0, 1.0], distance = 0.4, start = 1.0, duration = 8.0 }
+//!
+//! [controller]                        # optional, the paper's values shown
+//! law = "variable-stiffness"          # or "pure-impedance"
+//! mass = 1.0                          # M [kg]
+//! damping = 100.0                     # B [N·s/m]
+//! stiffness = 1000.0                  # K0 [N/m]
+//! kf = 1000.0                         # k_f
+//! kv = 26.0                           # k_v
+//! realization = "equivalent-damping"  # or "literal"
+//! nominal_stiffness = 1e4             # k̄_e of the equivalent damping [N/m]
+//! derivative_cutoff_hz = 50.0         # literal only: low-pass on ė_f (default none)
+//! motion_mass = 1.0                   # impedance of the two motion axes
+//! motion_damping = 100.0
+//! motion_stiffness = 1000.0
+//!
+//! [sensor]                            # optional: forcetrack_sim::sensor::SensorOptions
+//! [contact]                           # optional: forcetrack_sim::contact::ContactModel
+//! [watchdog]                          # optional
+//! max_force = 1000.0                  # stop above this contact force [N]
+//! max_offset = 0.1                    # stop when |x_dc| exceeds this [m] (a diverging filter)
+//! max_depth = 0.05                    # tool through the wall beyond this depth [m]
+//! [stability]                         # optional: the inner-loop model of the pre-run check
+//! inner_loop_hz = 20.0
+//! inner_loop_damping = 1.0
+//! measurement_delay = false
+//! ```
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use forcetrack_control::reference::{
+    FeatureKind as RefFeatureKind, MotionProfile, ReferenceLaw, ReferenceModel, StiffnessSchedule,
+    StiffnessStep, TriangularFeature, WallProfile,
+};
+use forcetrack_control::stability::{
+    InnerLoop, LoopModel, OperatingPoint, StabilityReport, StiffnessScan, analyze,
+};
+use forcetrack_control::{AxisConfig, AxisMode, ForceTrackingGains, Realization, TargetImpedance};
+use nalgebra::{Isometry3, Translation3, Unit, UnitQuaternion, Vector3};
+use serde::{Deserialize, Serialize};
+
+use crate::contact::{ContactModel, StiffnessProfile};
+use crate::error::{Result, SimError};
+use crate::ik::{Chain, IkOptions, solve};
+use crate::model::{BodyFrame, RobotModel};
+use crate::sensor::SensorOptions;
+use crate::urdf::LoaderOptions;
+use crate::wall::{FeatureKind, Wall};
+
+fn d_physics() -> f64 {
+    1e-3
+}
+fn d_control() -> f64 {
+    2e-3
+}
+fn d_base() -> [f64; 3] {
+    [-0.35, 0.0, 0.0]
+}
+fn d_motor() -> f64 {
+    1e5
+}
+fn d_tool_link() -> String {
+    "tool_tip".into()
+}
+fn d_sensor_link() -> String {
+    "ft_sensor".into()
+}
+fn d_radius() -> f64 {
+    0.01
+}
+
+/// The robot.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RobotSpec {
+    /// URDF file; `None`: the bundled srs7.
+    #[serde(default)]
+    pub urdf: Option<PathBuf>,
+    /// World position of the root link [m]. Default: (−0.35, 0, 0).
+    #[serde(default = "d_base")]
+    pub base_xyz: [f64; 3],
+    /// World orientation of the root link (roll, pitch, yaw) [rad]. Default: 0.
+    #[serde(default)]
+    pub base_rpy: [f64; 3],
+    /// `package://` search folders. Default: none.
+    #[serde(default)]
+    pub package_paths: Vec<PathBuf>,
+    /// Joints locked at a position. Default: none.
+    #[serde(default)]
+    pub locked_joints: BTreeMap<String, f64>,
+    /// Motor stiffness [N·m/rad]. Default: 1e5.
+    #[serde(default = "d_motor")]
+    pub motor_stiffness: f64,
+    /// Motor damping [N·m·s/rad]. Default: critical per joint.
+    #[serde(default)]
+    pub motor_damping: Option<f64>,
+    /// Seed configuration of the initial IK. Default: srs7's elbow-up posture (or zeros).
+    #[serde(default)]
+    pub ik_seed: Option<Vec<f64>>,
+}
+
+impl Default for RobotSpec {
+    fn default() -> Self {
+        Self {
+            urdf: None,
+            base_xyz: d_base(),
+            base_rpy: [0.0; 3],
+            package_paths: Vec::new(),
+            locked_joints: BTreeMap::new(),
+            motor_stiffness: d_motor(),
+            motor_damping: None,
+            ik_seed: None,
+        }
+    }
+}
+
+/// The ball tool and the F/T sensor.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ToolSpec {
+    /// URDF link whose frame (plus `offset`) is the ball centre. Default: `tool_tip`.
+    #[serde(default = "d_tool_link")]
+    pub link: String,
+    /// Ball centre in the link frame [m]. Default: 0.
+    #[serde(default)]
+    pub offset: [f64; 3],
+    /// Ball radius [m]. Default: 0.01.
+    #[serde(default = "d_radius")]
+    pub radius: f64,
+    /// URDF link of the F/T sensor frame. Default: `ft_sensor`.
+    #[serde(default = "d_sensor_link")]
+    pub sensor_link: String,
+}
+
+impl Default for ToolSpec {
+    fn default() -> Self {
+        Self {
+            link: d_tool_link(),
+            offset: [0.0; 3],
+            radius: d_radius(),
+            sensor_link: d_sensor_link(),
+        }
+    }
+}
+
+/// The wall.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct WallSpec {
+    /// Wall file (TOML).
+    pub file: PathBuf,
+    /// Stiffness schedule; default: the wall file's constant stiffness.
+    #[serde(default)]
+    pub stiffness: Option<StiffnessProfile>,
+}
+
+/// Motion along the wall: minimum jerk.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MotionSpec {
+    /// Unit direction, perpendicular to `into_wall` (the paper's y).
+    pub along: [f64; 3],
+    /// Distance [m].
+    pub distance: f64,
+    /// Start [s].
+    pub start: f64,
+    /// Duration [s].
+    pub duration: f64,
+}
+
+/// The task.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TaskSpec {
+    /// Tool tip (the ball's surface point along `into_wall`) at t = 0 [m].
+    pub start: [f64; 3],
+    /// Unit constrained axis, into the wall (the paper's x).
+    pub into_wall: [f64; 3],
+    /// Desired position `x_d` along `into_wall` [m] (world coordinate).
+    pub desired_position: f64,
+    /// Desired force `f_d` [N].
+    pub desired_force: f64,
+    /// The motion along the wall.
+    pub motion: MotionSpec,
+}
+
+/// Which law runs on the constrained axis.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum LawSpec {
+    /// Variable target stiffness (eqs. 6-9).
+    #[default]
+    VariableStiffness,
+    /// Classic impedance (eq. 2).
+    PureImpedance,
+}
+
+/// The realization of the D-term.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum RealizationSpec {
+    /// The D-term as an equivalent damping (sampled-data stable).
+    #[default]
+    EquivalentDamping,
+    /// ė_f by a backward difference (the law as written).
+    Literal,
+}
+
+fn d_m() -> f64 {
+    1.0
+}
+fn d_b() -> f64 {
+    100.0
+}
+fn d_k() -> f64 {
+    1000.0
+}
+fn d_kf() -> f64 {
+    1000.0
+}
+fn d_kv() -> f64 {
+    26.0
+}
+fn d_kbar() -> f64 {
+    1e4
+}
+
+/// The controller.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ControllerSpec {
+    /// Law on the constrained axis. Default: variable stiffness.
+    #[serde(default)]
+    pub law: LawSpec,
+    /// Target mass [kg]. Default: 1.
+    #[serde(default = "d_m")]
+    pub mass: f64,
+    /// Target damping [N·s/m]. Default: 100.
+    #[serde(default = "d_b")]
+    pub damping: f64,
+    /// Nominal target stiffness k0 [N/m]. Default: 1000.
+    #[serde(default = "d_k")]
+    pub stiffness: f64,
+    /// k_f. Default: 1000.
+    #[serde(default = "d_kf")]
+    pub kf: f64,
+    /// k_v. Default: 26.
+    #[serde(default = "d_kv")]
+    pub kv: f64,
+    /// Realization. Default: equivalent damping.
+    #[serde(default)]
+    pub realization: RealizationSpec,
+    /// k̄_e [N/m]. Default: 1e4.
+    #[serde(default = "d_kbar")]
+    pub nominal_stiffness: f64,
+    /// Literal only: low-pass on ė_f [Hz]. Default: none.
+    #[serde(default)]
+    pub derivative_cutoff_hz: Option<f64>,
+    /// Motion axes: target mass [kg]. Default: 1.
+    #[serde(default = "d_m")]
+    pub motion_mass: f64,
+    /// Motion axes: target damping [N·s/m]. Default: 100.
+    #[serde(default = "d_b")]
+    pub motion_damping: f64,
+    /// Motion axes: target stiffness [N/m]. Default: 1000.
+    #[serde(default = "d_k")]
+    pub motion_stiffness: f64,
+}
+
+impl Default for ControllerSpec {
+    fn default() -> Self {
+        Self {
+            law: LawSpec::VariableStiffness,
+            mass: 1.0,
+            damping: 100.0,
+            stiffness: 1000.0,
+            kf: 1000.0,
+            kv: 26.0,
+            realization: RealizationSpec::EquivalentDamping,
+            nominal_stiffness: 1e4,
+            derivative_cutoff_hz: None,
+            motion_mass: 1.0,
+            motion_damping: 100.0,
+            motion_stiffness: 1000.0,
+        }
+    }
+}
+
+impl ControllerSpec {
+    /// The constrained axis's configuration.
+    pub fn force_axis(&self) -> AxisConfig {
+        AxisConfig {
+            impedance: TargetImpedance {
+                mass: self.mass,
+                damping: self.damping,
+                stiffness: self.stiffness,
+            },
+            mode: match self.law {
+                LawSpec::PureImpedance => AxisMode::Impedance,
+                LawSpec::VariableStiffness => AxisMode::ForceTracking {
+                    gains: ForceTrackingGains {
+                        kf: self.kf,
+                        kv: self.kv,
+                    },
+                    realization: match self.realization {
+                        RealizationSpec::EquivalentDamping => Realization::EquivalentDamping {
+                            nominal_stiffness: self.nominal_stiffness,
+                        },
+                        RealizationSpec::Literal => Realization::Literal {
+                            derivative_cutoff_hz: self.derivative_cutoff_hz,
+                        },
+                    },
+                },
+            },
+        }
+    }
+
+    /// A motion axis's configuration.
+    pub fn motion_axis(&self) -> AxisConfig {
+        AxisConfig {
+            impedance: TargetImpedance {
+                mass: self.motion_mass,
+                damping: self.motion_damping,
+                stiffness: self.motion_stiffness,
+            },
+            mode: AxisMode::Impedance,
+        }
+    }
+}
+
+fn d_max_force() -> f64 {
+    1000.0
+}
+fn d_max_offset() -> f64 {
+    0.1
+}
+fn d_max_depth() -> f64 {
+    0.05
+}
+
+/// Divergence watchdog.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct WatchdogSpec {
+    /// Largest admissible contact force [N]. Default: 1000.
+    #[serde(default = "d_max_force")]
+    pub max_force: f64,
+    /// Largest admissible |x_dc| on any axis [m]. Default: 0.1.
+    #[serde(default = "d_max_offset")]
+    pub max_offset: f64,
+    /// Deepest admissible penetration [m]; the tool counts as through the wall beyond it.
+    /// Default: 0.05 (the contact's search depth: deeper, the wall could not be found).
+    #[serde(default = "d_max_depth")]
+    pub max_depth: f64,
+}
+
+impl Default for WatchdogSpec {
+    fn default() -> Self {
+        Self {
+            max_force: d_max_force(),
+            max_offset: d_max_offset(),
+            max_depth: d_max_depth(),
+        }
+    }
+}
+
+fn d_inner_hz() -> f64 {
+    20.0
+}
+fn d_zeta() -> f64 {
+    1.0
+}
+
+/// The inner-loop model used by the pre-run stability check.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StabilitySpec {
+    /// Natural frequency [Hz]. Default: 20.
+    #[serde(default = "d_inner_hz")]
+    pub inner_loop_hz: f64,
+    /// Damping ratio. Default: 1.
+    #[serde(default = "d_zeta")]
+    pub inner_loop_damping: f64,
+    /// One-period measurement delay. Default: false.
+    #[serde(default)]
+    pub measurement_delay: bool,
+}
+
+impl Default for StabilitySpec {
+    fn default() -> Self {
+        Self {
+            inner_loop_hz: d_inner_hz(),
+            inner_loop_damping: d_zeta(),
+            measurement_delay: false,
+        }
+    }
+}
+
+/// A scenario file.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Scenario {
+    /// Name (the output folder's name in `reproduce`).
+    pub name: String,
+    /// Free text.
+    #[serde(default)]
+    pub description: String,
+    /// Simulated time [s].
+    pub duration: f64,
+    /// Seed of the sensor noise. Default: 0.
+    #[serde(default)]
+    pub seed: u64,
+    /// Physics step [s]. Default: 1e-3.
+    #[serde(default = "d_physics")]
+    pub physics_dt: f64,
+    /// Control period [s]. Default: 2e-3.
+    #[serde(default = "d_control")]
+    pub control_period: f64,
+    /// Run even if the stability check predicts instability. Default: false.
+    #[serde(default)]
+    pub expect_unstable: bool,
+    /// The robot. Default: the bundled srs7.
+    #[serde(default)]
+    pub robot: RobotSpec,
+    /// The tool. Default: srs7's ball tip.
+    #[serde(default)]
+    pub tool: ToolSpec,
+    /// The wall.
+    pub wall: WallSpec,
+    /// The task.
+    pub task: TaskSpec,
+    /// The controller. Default: the paper's.
+    #[serde(default)]
+    pub controller: ControllerSpec,
+    /// The F/T sensor. Default: ideal.
+    #[serde(default)]
+    pub sensor: SensorOptions,
+    /// Contact model options.
+    #[serde(default)]
+    pub contact: ContactModel,
+    /// Divergence watchdog.
+    #[serde(default)]
+    pub watchdog: WatchdogSpec,
+    /// Inner-loop model of the stability check.
+    #[serde(default)]
+    pub stability: StabilitySpec,
+}
+
+/// A scenario with everything it refers to loaded and checked.
+#[derive(Debug, Clone)]
+pub struct LoadedScenario {
+    /// The file.
+    pub path: PathBuf,
+    /// Its text's FNV-1a 64-bit hash, hex (identifies the exact input of a run).
+    pub hash: String,
+    /// The parsed file.
+    pub scenario: Scenario,
+    /// The robot model.
+    pub model: Arc<RobotModel>,
+    /// Ball centre frame.
+    pub tool: BodyFrame,
+    /// F/T sensor frame.
+    pub sensor_frame: BodyFrame,
+    /// The wall.
+    pub wall: Wall,
+    /// Its stiffness in time.
+    pub stiffness: StiffnessProfile,
+    /// Initial configuration (tool at `task.start`, axis along `into_wall`).
+    pub q0: Vec<f64>,
+    /// The constrained axis (into the wall), the motion axis, and their cross product.
+    pub axes: [Unit<Vector3<f64>>; 3],
+    /// Tool orientation held throughout.
+    pub orientation: UnitQuaternion<f64>,
+}
+
+fn sc_err(file: &Path, field: &str, message: impl Into<String>) -> SimError {
+    SimError::Scenario {
+        file: file.to_path_buf(),
+        field: field.into(),
+        message: message.into(),
+    }
+}
+
+/// FNV-1a, 64 bit.
+pub fn fnv1a(bytes: &[u8]) -> u64 {
+    bytes.iter().fold(0xcbf2_9ce4_8422_2325u64, |h, b| {
+        (h ^ u64::from(*b)).wrapping_mul(0x0100_0000_01b3)
+    })
+}
+
+/// The srs7's default IK seed: elbow up, wrist bent back toward a wall in front.
+pub const SRS7_SEED: [f64; 7] = [0.0, 0.3, 0.0, 1.4, 0.0, 1.0, 0.0];
+
+impl Scenario {
+    /// Reads, parses, validates and loads a scenario file and everything it names.
+    pub fn load(path: &Path) -> Result<LoadedScenario> {
+        let text = std::fs::read_to_string(path).map_err(|source| SimError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        let scenario: Scenario = toml::from_str(&text).map_err(|e| {
+            let field = e
+                .message()
+                .split('`')
+                .nth(1)
+                .map_or_else(|| "toml".to_string(), str::to_string);
+            sc_err(path, &field, e.to_string().trim_end().to_string())
+        })?;
+        let mut loaded = scenario.resolve(path)?;
+        loaded.hash = format!("{:016x}", fnv1a(text.as_bytes()));
+        Ok(loaded)
+    }
+
+    /// Validates the values and loads the robot, tool, wall and initial configuration.
+    pub fn resolve(&self, path: &Path) -> Result<LoadedScenario> {
+        let e = |field: &str, m: String| sc_err(path, field, m);
+        let pos = |field: &str, v: f64| {
+            if v.is_finite() && v > 0.0 {
+                Ok(v)
+            } else {
+                Err(e(field, format!("must be finite and > 0, got {v}")))
+            }
+        };
+        pos("duration", self.duration)?;
+        pos("physics_dt", self.physics_dt)?;
+        pos("control_period", self.control_period)?;
+        let ratio = self.control_period / self.physics_dt;
+        if (ratio - ratio.round()).abs() > 1e-9 || ratio.round() < 1.0 {
+            return Err(e(
+                "control_period",
+                format!(
+                    "must be a whole multiple of physics_dt ({} s)",
+                    self.physics_dt
+                ),
+            ));
+        }
+        pos("tool.radius", self.tool.radius)?;
+        pos("robot.motor_stiffness", self.robot.motor_stiffness)?;
+        pos("watchdog.max_force", self.watchdog.max_force)?;
+        pos("watchdog.max_offset", self.watchdog.max_offset)?;
+        pos("watchdog.max_depth", self.watchdog.max_depth)?;
+        if self.watchdog.max_depth > self.contact.search_depth + self.tool.radius {
+            return Err(e(
+                "watchdog.max_depth",
+                format!(
+                    "must not exceed contact.search_depth + tool.radius = {} m (deeper, the wall is not found)",
+                    self.contact.search_depth + self.tool.radius
+                ),
+            ));
+        }
+        let t = &self.task;
+        let unit = |field: &str, v: [f64; 3]| {
+            let v = Vector3::from(v);
+            if v.iter().all(|c| c.is_finite()) && (v.norm() - 1.0).abs() <= 1e-9 {
+                Ok(Unit::new_normalize(v))
+            } else {
+                Err(e(field, format!("must be a finite unit vector, got {v:?}")))
+            }
+        };
+        let into = unit("task.into_wall", t.into_wall)?;
+        let along = unit("task.motion.along", t.motion.along)?;
+        if into.dot(&along).abs() > 1e-9 {
+            return Err(e(
+                "task.motion.along",
+                "must be perpendicular to task.into_wall".into(),
+            ));
+        }
+        let third = Unit::new_normalize(into.cross(&along));
+        for (f, v) in [
+            ("task.desired_position", t.desired_position),
+            ("task.desired_force", t.desired_force),
+            ("task.motion.distance", t.motion.distance),
+            ("task.motion.start", t.motion.start),
+        ] {
+            if !v.is_finite() {
+                return Err(e(f, format!("must be finite, got {v}")));
+            }
+        }
+        if !t.start.iter().all(|v| v.is_finite()) {
+            return Err(e("task.start", "must be finite".into()));
+        }
+        pos("task.motion.duration", t.motion.duration)?;
+        self.controller
+            .force_axis()
+            .validate()
+            .map_err(|c| e("controller", c.to_string()))?;
+        self.controller
+            .motion_axis()
+            .validate()
+            .map_err(|c| e("controller", c.to_string()))?;
+        self.sensor
+            .validate()
+            .map_err(|c| e("sensor", c.to_string()))?;
+
+        // Robot.
+        let base = path.parent().unwrap_or(Path::new("."));
+        let [rx, ry, rz] = self.robot.base_rpy;
+        let options = LoaderOptions {
+            package_paths: self
+                .robot
+                .package_paths
+                .iter()
+                .map(|p| base.join(p))
+                .collect(),
+            base_pose: Isometry3::from_parts(
+                Translation3::from(Vector3::from(self.robot.base_xyz)),
+                UnitQuaternion::from_euler_angles(rx, ry, rz),
+            ),
+            locked_joints: self
+                .robot
+                .locked_joints
+                .iter()
+                .map(|(k, v)| (k.clone(), *v))
+                .collect(),
+            ..LoaderOptions::default()
+        };
+        let model = match &self.robot.urdf {
+            Some(u) => crate::urdf::load_file(&base.join(u), &options)?,
+            None => crate::robots::srs7(&options)?,
+        };
+        let model = Arc::new(model);
+        let tool = model
+            .body_frame(
+                &self.tool.link,
+                Isometry3::translation(
+                    self.tool.offset[0],
+                    self.tool.offset[1],
+                    self.tool.offset[2],
+                ),
+            )
+            .ok_or_else(|| {
+                e(
+                    "tool.link",
+                    format!("the robot has no link '{}'", self.tool.link),
+                )
+            })?;
+        let sensor_frame = model
+            .body_frame(&self.tool.sensor_link, Isometry3::identity())
+            .ok_or_else(|| {
+                e(
+                    "tool.sensor_link",
+                    format!("the robot has no link '{}'", self.tool.sensor_link),
+                )
+            })?;
+        if model.chain_joints(sensor_frame.body) != model.chain_joints(tool.body) {
+            return Err(e(
+                "tool.sensor_link",
+                "the sensor must be on the same body as the tool (no joint between them)".into(),
+            ));
+        }
+
+        // Wall and stiffness.
+        let wall_path = base.join(&self.wall.file);
+        if !wall_path.is_file() {
+            return Err(e(
+                "wall.file",
+                format!("{} does not exist", wall_path.display()),
+            ));
+        }
+        let wall = crate::wall::load(&wall_path)?;
+        let stiffness = self
+            .wall
+            .stiffness
+            .clone()
+            .unwrap_or_else(|| StiffnessProfile::constant(wall.contact.stiffness));
+        stiffness.validate().map_err(|m| e("wall.stiffness", m))?;
+
+        // Initial configuration: the ball centre one radius behind the tip, tool z into the wall.
+        let orientation =
+            UnitQuaternion::rotation_between(&Vector3::z(), &into).unwrap_or_else(|| {
+                UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI)
+            });
+        let centre = Vector3::from(t.start) - into.into_inner() * self.tool.radius;
+        let target = Isometry3::from_parts(Translation3::from(centre), orientation);
+        let ik = IkOptions::default();
+        let chain = Chain::new(&model, tool, &ik).map_err(|m| e("tool.link", m.to_string()))?;
+        let seed = match &self.robot.ik_seed {
+            Some(s) if s.len() == model.ndofs() => s.clone(),
+            Some(s) => {
+                return Err(e(
+                    "robot.ik_seed",
+                    format!(
+                        "has {} entries, the robot has {} joints",
+                        s.len(),
+                        model.ndofs()
+                    ),
+                ));
+            }
+            None if model.ndofs() == 7 && self.robot.urdf.is_none() => SRS7_SEED.to_vec(),
+            None => model
+                .dof_limits()
+                .iter()
+                .map(|&(lo, hi)| {
+                    if lo.is_finite() && hi.is_finite() {
+                        0.5 * (lo + hi)
+                    } else {
+                        0.0
+                    }
+                })
+                .collect(),
+        };
+        let q0 = solve(&model, &chain, &target, &seed, &ik)
+            .map_err(|m| e("task.start", m.to_string()))?;
+        Ok(LoadedScenario {
+            path: path.to_path_buf(),
+            hash: String::new(),
+            scenario: self.clone(),
+            model,
+            tool,
+            sensor_frame,
+            wall,
+            stiffness,
+            q0,
+            axes: [into, along, third],
+            orientation,
+        })
+    }
+}
+
+impl LoadedScenario {
+    /// The 1-D sampled loop that the pre-run stability check analyses.
+    pub fn loop_model(&self) -> LoopModel {
+        let s = &self.scenario;
+        LoopModel {
+            axis: s.controller.force_axis(),
+            period: s.control_period,
+            measurement_delay: s.stability.measurement_delay,
+            inner_loop: InnerLoop::SecondOrder {
+                natural_frequency_hz: s.stability.inner_loop_hz,
+                damping_ratio: s.stability.inner_loop_damping,
+            },
+        }
+    }
+
+    /// The stability check over the range of wall stiffness the run will see.
+    pub fn stability(&self) -> Result<StabilityReport> {
+        let mut ks: Vec<f64> = vec![self.stiffness.initial];
+        ks.extend(self.stiffness.changes.iter().map(|c| c.value));
+        let (lo, hi) = ks
+            .iter()
+            .fold((f64::INFINITY, 0.0f64), |(a, b), &k| (a.min(k), b.max(k)));
+        let op = OperatingPoint {
+            desired_force: self.scenario.task.desired_force,
+            desired_penetration: (self.scenario.task.desired_position - self.wall_position())
+                .max(0.0),
+        };
+        let scan = StiffnessScan {
+            min: lo,
+            max: hi,
+            points: if hi > lo { 21 } else { 1 },
+        };
+        Ok(analyze(
+            &self.loop_model(),
+            self.stiffness.initial,
+            &op,
+            Some(&scan),
+        )?)
+    }
+
+    /// Whether the check passes over the whole stiffness range.
+    pub fn predicted_stable(&self, report: &StabilityReport) -> bool {
+        report.stable && report.scan.as_ref().is_none_or(|s| s.all_stable)
+    }
+
+    /// The wall's flat position `x_e` along the constrained axis [m] (the plane of a
+    /// parametric wall; for a mesh wall, the surface point under the start).
+    pub fn wall_position(&self) -> f64 {
+        let into = self.axes[0].into_inner();
+        match &self.wall.parametric {
+            Some((plane, _)) => Vector3::from(plane.point).dot(&into),
+            None => Vector3::from(self.scenario.task.start).dot(&into),
+        }
+    }
+
+    /// The paper's 1-D continuous-time reference for this scenario (same wall profile,
+    /// stiffness schedule, timing and gains), when the wall is parametric and the stiffness
+    /// has no ramps; `None` otherwise.
+    pub fn reference(&self) -> Option<ReferenceModel> {
+        let (plane, feature) = self.wall.parametric?;
+        if self.stiffness.changes.iter().any(|c| c.ramp > 0.0) {
+            return None;
+        }
+        let s = &self.scenario;
+        let into = self.axes[0].into_inner();
+        let along = self.axes[1].into_inner();
+        let plane_normal = Vector3::from(plane.normal);
+        if (plane_normal + into).norm() > 1e-9 {
+            return None;
+        }
+        let feature = feature.map(|f| {
+            let apex = Vector3::from(plane.point) + Vector3::from(plane.along) * f.center;
+            TriangularFeature {
+                kind: match f.kind {
+                    FeatureKind::Burr => RefFeatureKind::Burr,
+                    FeatureKind::Indent => RefFeatureKind::Indent,
+                },
+                depth: f.depth,
+                base_width: f.base_width,
+                center: (apex - Vector3::from(s.task.start)).dot(&along),
+            }
+        });
+        let law = match s.controller.law {
+            LawSpec::PureImpedance => ReferenceLaw::PureImpedance,
+            LawSpec::VariableStiffness => ReferenceLaw::VariableStiffness {
+                gains: ForceTrackingGains {
+                    kf: s.controller.kf,
+                    kv: s.controller.kv,
+                },
+            },
+        };
+        Some(ReferenceModel {
+            impedance: TargetImpedance {
+                mass: s.controller.mass,
+                damping: s.controller.damping,
+                stiffness: s.controller.stiffness,
+            },
+            law,
+            desired_position: s.task.desired_position,
+            desired_force: s.task.desired_force,
+            wall: WallProfile {
+                position: self.wall_position(),
+                feature,
+            },
+            stiffness: StiffnessSchedule {
+                initial: self.stiffness.initial,
+                steps: self
+                    .stiffness
+                    .changes
+                    .iter()
+                    .map(|c| StiffnessStep {
+                        time: c.time,
+                        stiffness: c.value,
+                    })
+                    .collect(),
+            },
+            motion: MotionProfile {
+                start: s.task.motion.start,
+                duration: s.task.motion.duration,
+                distance: s.task.motion.distance,
+            },
+            duration: s.duration,
+            step: 1e-4,
+            initial_offset: 0.0,
+        })
+    }
+}
