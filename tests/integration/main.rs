@@ -12,6 +12,7 @@ mod contact;
 mod controller;
 mod filter;
 mod reference;
+mod scenarios;
 mod stability;
 mod urdf;
 

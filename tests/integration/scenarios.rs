@@ -1,0 +1,298 @@
+//! The paper's simulations on the 7-DoF arm, end to end (release mode: ~0.5 s each).
+//!
+//! Targets are the reproduction issue's, reached by a prototype of this loop; each test
+//! states the number and checks it through `forcetrack::report::verdict`, the function the
+//! `reproduce` table uses, plus the figures that matter explicitly.
+
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+use std::sync::{Mutex, OnceLock};
+
+use forcetrack::report::{PAPER_STEADY_ERROR, verdict};
+use forcetrack::sim::metrics::{Metrics, compute};
+use forcetrack::sim::runner::run;
+use forcetrack::sim::scenario::Scenario;
+
+fn scenario(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("assets/scenarios")
+        .join(format!("{name}.toml"))
+}
+
+/// Each bundled scenario is run once per test binary.
+fn metrics(name: &str) -> Metrics {
+    static CACHE: OnceLock<Mutex<HashMap<String, Metrics>>> = OnceLock::new();
+    let cache = CACHE.get_or_init(|| Mutex::new(HashMap::new()));
+    if let Some(m) = cache.lock().expect("cache").get(name) {
+        return m.clone();
+    }
+    let loaded = Scenario::load(&scenario(name)).expect("bundled scenario loads");
+    let log = run(&loaded, &mut |_| {}).expect("runs");
+    let m = compute(&loaded, &log);
+    cache
+        .lock()
+        .expect("cache")
+        .insert(name.to_string(), m.clone());
+    m
+}
+
+fn check(name: &str) -> Metrics {
+    let m = metrics(name);
+    let (ok, why) = verdict(name, &m).expect("a paper scenario");
+    assert!(ok, "{name}: targets not met: {why}\n{m:#?}");
+    m
+}
+
+#[test]
+fn fig05_pure_impedance_steady_error_is_eq5() {
+    let m = check("fig05");
+    // Within 0.5 N of k·k_e/(k + k_e)·(x_d − x_e) = 18.18 N against 50 N.
+    assert!((m.steady_force_error_n.expect("hold") - 31.818).abs() <= 0.5);
+}
+
+#[test]
+fn fig06_flat_wall_hold_and_slide() {
+    let m = check("fig06");
+    assert!((m.steady_force_error_n.expect("hold") - PAPER_STEADY_ERROR).abs() <= 1e-6);
+    assert!(m.rms_force_error_motion_n.expect("motion") <= 5e-3);
+    assert!(m.max_force_error_motion_n.expect("motion") <= 1e-2);
+    assert!(m.max_motion_tracking_error_m.expect("motion") <= 1e-4);
+    assert_eq!(m.contact_lost_s, 0.0);
+}
+
+#[test]
+fn fig07_negative_stiffness_no_overshoot() {
+    let m = check("fig07");
+    let k = m.adapted_stiffness_steady_n_per_m.expect("defined");
+    // ≈ −1.25e4 N/m: x_dc = 0.001 − 0.005 m at 50 N.
+    assert!((k + 1.25e4).abs() < 0.01 * 1.25e4, "k = {k}");
+    assert!(m.peak_force_n <= 50.5);
+}
+
+#[test]
+fn fig08_recovers_from_the_stiffness_step() {
+    let m = check("fig08");
+    // Theory: τ·ln(25 N / 0.01 N) ≈ 0.20 s; target 0.25 s.
+    assert!(m.recovery_time_after_stiffness_step_s.expect("a step") <= 0.25);
+}
+
+#[test]
+fn fig09_fig10_slopes_cost_the_predicted_lag() {
+    for name in ["fig09", "fig10"] {
+        let m = check(name);
+        let pred = m.slope_error_prediction_n.expect("a feature");
+        // k̄_e·τ·max|s·v| ≈ 4.9 N for 1 cm × 10 cm at 0.094 m/s.
+        assert!((pred - 4.87).abs() < 0.05, "{name}: prediction {pred}");
+        assert!(m.max_force_error_motion_n.expect("motion") <= 1.25 * pred);
+        assert_eq!(m.contact_lost_motion_s, 0.0);
+    }
+}
+
+#[test]
+fn fig11_recovers_while_crossing_the_burr() {
+    let m = check("fig11");
+    assert!(m.recovery_time_after_stiffness_step_s.expect("a step") <= 0.9);
+    assert_eq!(m.contact_lost_motion_s, 0.0);
+}
+
+#[test]
+fn literal_law_is_stopped_by_the_watchdog() {
+    let m = metrics("fig06_literal");
+    assert!(!m.complete);
+    let reason = m.stop_reason.expect("a reason");
+    assert!(
+        reason.contains("diverged") && reason.contains("predicted instability"),
+        "{reason}"
+    );
+    assert!(
+        verdict("fig06_literal", &metrics("fig06_literal"))
+            .expect("known")
+            .0
+    );
+}
+
+#[test]
+fn runs_are_bit_identical_and_the_wall_swaps_in_one_line() {
+    let loaded = Scenario::load(&scenario("fig10")).expect("loads");
+    let a = run(&loaded, &mut |_| {}).expect("runs").to_csv();
+    let b = run(&loaded, &mut |_| {}).expect("runs").to_csv();
+    assert!(a == b, "two runs of fig10 differ");
+    // The burr as its exported OBJ: the same mesh, so the same run, byte for byte.
+    let dir = std::env::temp_dir().join(format!("forcetrack-swap-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("dir");
+    let text = std::fs::read_to_string(scenario("fig10"))
+        .expect("read")
+        .replace(
+            "file = \"../walls/burr.toml\"",
+            &format!(
+                "file = \"{}\"",
+                Path::new(env!("CARGO_MANIFEST_DIR"))
+                    .join("assets/walls/burr_obj.toml")
+                    .display()
+            ),
+        );
+    let swapped = dir.join("fig10_obj.toml");
+    std::fs::write(&swapped, text).expect("write");
+    let l2 = Scenario::load(&swapped).expect("loads");
+    assert_eq!(l2.wall.name, "burr (OBJ)");
+    let c = run(&l2, &mut |_| {}).expect("runs").to_csv();
+    assert!(
+        a == c,
+        "the OBJ burr runs differently from the parametric one"
+    );
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+fn forcetrack(args: &[&str]) -> (bool, String, String) {
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_forcetrack"))
+        .args(args)
+        .output()
+        .expect("runs");
+    (
+        out.status.success(),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+#[test]
+fn bad_scenarios_fail_clearly_and_write_nothing_complete() {
+    let dir = std::env::temp_dir().join(format!("forcetrack-badsc-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("dir");
+    let good = std::fs::read_to_string(scenario("fig06"))
+        .expect("read")
+        .replace(
+            "../walls/",
+            &format!(
+                "{}/",
+                Path::new(env!("CARGO_MANIFEST_DIR"))
+                    .join("assets/walls")
+                    .display()
+            ),
+        );
+    let cases = [
+        (
+            "typo",
+            good.replace(
+                "desired_force = 50.0",
+                "desired_force = 50.0\ndesired_forse = 5.0",
+            ),
+            "desired_forse",
+        ),
+        (
+            "nowall",
+            good.replace("flat.toml", "no_such_wall.toml"),
+            "wall.file",
+        ),
+        (
+            "far",
+            good.replace("start = [0.4, 0.0, 0.3]", "start = [2.0, 0.0, 0.3]"),
+            "unreachable",
+        ),
+        ("nan", good.replace("kf = 1000.0", "kf = nan"), "kf"),
+        (
+            "period",
+            good.replace("control_period = 0.002", "control_period = 0.0025"),
+            "control_period",
+        ),
+    ];
+    for (name, text, needle) in cases {
+        let path = dir.join(format!("{name}.toml"));
+        std::fs::write(&path, text).expect("write");
+        let out = dir.join(format!("out_{name}"));
+        let (ok, _, err) = forcetrack(&[
+            "run",
+            path.to_str().expect("utf-8"),
+            "--out",
+            out.to_str().expect("utf-8"),
+        ]);
+        assert!(!ok, "{name} accepted");
+        assert!(
+            err.contains(&format!("{name}.toml")) && err.contains(needle),
+            "{name}: {err}"
+        );
+        assert!(
+            !out.join("summary.json").exists(),
+            "{name}: wrote a summary"
+        );
+    }
+    // Gains the check rejects are refused unless the scenario expects instability.
+    let literal = std::fs::read_to_string(scenario("fig06_literal"))
+        .expect("read")
+        .replace("expect_unstable = true", "")
+        .replace(
+            "../walls/",
+            &format!(
+                "{}/",
+                Path::new(env!("CARGO_MANIFEST_DIR"))
+                    .join("assets/walls")
+                    .display()
+            ),
+        );
+    let path = dir.join("literal.toml");
+    std::fs::write(&path, literal).expect("write");
+    let (ok, _, err) = forcetrack(&[
+        "run",
+        path.to_str().expect("utf-8"),
+        "--out",
+        dir.join("o").to_str().expect("utf-8"),
+    ]);
+    assert!(
+        !ok && err.contains("stability check rejects") && err.contains("expect_unstable"),
+        "{err}"
+    );
+    let (ok, out, _) = forcetrack(&["check", path.to_str().expect("utf-8")]);
+    assert!(
+        ok && out.contains("UNSTABLE") && out.contains("refuse"),
+        "{out}"
+    );
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn run_writes_csv_summary_and_figures() {
+    let dir = std::env::temp_dir().join(format!("forcetrack-runout-{}", std::process::id()));
+    let (ok, out, err) = forcetrack(&[
+        "run",
+        scenario("fig06_literal").to_str().expect("utf-8"),
+        "--out",
+        dir.to_str().expect("utf-8"),
+    ]);
+    assert!(ok, "{err}");
+    assert!(out.contains("STOPPED"), "{out}");
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).expect("summary"))
+            .expect("json");
+    for key in [
+        "scenario",
+        "complete",
+        "stop_reason",
+        "steady_force_error_n",
+        "rms_force_error_motion_n",
+        "max_force_error_motion_n",
+        "peak_force_n",
+        "settling_time_s",
+        "recovery_time_after_stiffness_step_s",
+        "max_motion_tracking_error_m",
+        "contact_lost_s",
+        "adapted_stiffness_steady_n_per_m",
+        "physics_steps",
+        "wall_time_s",
+        "version",
+        "scenario_hash",
+    ] {
+        assert!(summary.get(key).is_some(), "summary.json lacks {key}");
+    }
+    assert_eq!(summary["complete"], false);
+    let csv = std::fs::read_to_string(dir.join("run.csv")).expect("csv");
+    assert!(csv.starts_with("t_s,x_d_m,"));
+    for f in ["figure.png", "figure.svg"] {
+        assert!(std::fs::metadata(dir.join(f)).expect(f).len() > 1000, "{f}");
+    }
+    let (ok, out, _) = forcetrack(&["bench", "--json"]);
+    assert!(ok);
+    let v: serde_json::Value = serde_json::from_str(&out).expect("json");
+    assert!(v["us_per_step"].as_f64().expect("number") > 0.0);
+    assert!(v["breakdown_us"]["physics"].as_f64().is_some());
+    std::fs::remove_dir_all(&dir).ok();
+}
