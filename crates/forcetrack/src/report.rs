@@ -278,7 +278,7 @@ fn draw<DB: DrawingBackend>(
     Ok(())
 }
 
-/// f_d/(1 + k0·k_f) for the paper's gains [N].
+/// f_d/(1 + k0·k_f) for the paper's gains \[N\].
 pub const PAPER_STEADY_ERROR: f64 = 50.0 / (1.0 + 1e6);
 
 /// The paper's claim for a scenario name (`fig05` … `fig11`, `fig06_literal`).

@@ -9,7 +9,7 @@ use serde::Serialize;
 use crate::runner::RunLog;
 use crate::scenario::LoadedScenario;
 
-/// Band [N] within which the force counts as settled / recovered.
+/// Band \[N\] within which the force counts as settled / recovered.
 pub const SETTLED_BAND_N: f64 = 0.01;
 
 /// The metrics of `summary.json`.

@@ -35,31 +35,31 @@ use crate::sensor::{FtSensor, wrench_about};
 /// `into_wall` (the paper's x), `y` along the motion (the paper's y), `z` across.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Row {
-    /// Time [s].
+    /// Time \[s\].
     pub t: f64,
-    /// Desired tip position `X_d` on (x, y, z) [m].
+    /// Desired tip position `X_d` on (x, y, z) \[m\].
     pub desired: [f64; 3],
-    /// Compliant tip target `X_c` [m].
+    /// Compliant tip target `X_c` \[m\].
     pub compliant: [f64; 3],
-    /// Actual tip position (ball surface point along x) [m].
+    /// Actual tip position (ball surface point along x) \[m\].
     pub actual: [f64; 3],
-    /// Desired force `f_d` [N].
+    /// Desired force `f_d` \[N\].
     pub desired_force: f64,
-    /// Measured force along x [N] (compressive positive).
+    /// Measured force along x \[N\] (compressive positive).
     pub force: f64,
-    /// `e_f = f_d − f` [N].
+    /// `e_f = f_d − f` \[N\].
     pub force_error: f64,
-    /// Adapted target stiffness `k(t)` [N/m], when defined.
+    /// Adapted target stiffness `k(t)` \[N/m\], when defined.
     pub stiffness: Option<f64>,
-    /// Filter offsets `x_dc` on (x, y, z) [m] (held values).
+    /// Filter offsets `x_dc` on (x, y, z) \[m\] (held values).
     pub offset: [f64; 3],
-    /// Penetration depth [m].
+    /// Penetration depth \[m\].
     pub depth: f64,
-    /// Environment stiffness `k_e(t)` [N/m].
+    /// Environment stiffness `k_e(t)` \[N/m\].
     pub wall_stiffness: f64,
-    /// Joint positions [rad].
+    /// Joint positions \[rad\].
     pub q: Vec<f64>,
-    /// Joint motor targets [rad].
+    /// Joint motor targets \[rad\].
     pub q_target: Vec<f64>,
 }
 
@@ -76,13 +76,13 @@ pub struct RunLog {
     pub stop_reason: Option<String>,
     /// Physics steps taken.
     pub physics_steps: usize,
-    /// Wall-clock time [s].
+    /// Wall-clock time \[s\].
     pub wall_time_s: f64,
-    /// Wall-clock split per step [µs]: contact, control, inner loop, physics.
+    /// Wall-clock split per step \[µs\]: contact, control, inner loop, physics.
     pub breakdown_us: Breakdown,
 }
 
-/// Wall-clock time per physics step of each stage [µs].
+/// Wall-clock time per physics step of each stage \[µs\].
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize)]
 pub struct Breakdown {
     /// Contact (narrow phase and the exact geometry) and the sensor.

@@ -117,10 +117,10 @@ pub struct RobotSpec {
     /// URDF file; `None`: the bundled srs7.
     #[serde(default)]
     pub urdf: Option<PathBuf>,
-    /// World position of the root link [m]. Default: (−0.35, 0, 0).
+    /// World position of the root link \[m\]. Default: (−0.35, 0, 0).
     #[serde(default = "d_base")]
     pub base_xyz: [f64; 3],
-    /// World orientation of the root link (roll, pitch, yaw) [rad]. Default: 0.
+    /// World orientation of the root link (roll, pitch, yaw) \[rad\]. Default: 0.
     #[serde(default)]
     pub base_rpy: [f64; 3],
     /// `package://` search folders. Default: none.
@@ -129,10 +129,10 @@ pub struct RobotSpec {
     /// Joints locked at a position. Default: none.
     #[serde(default)]
     pub locked_joints: BTreeMap<String, f64>,
-    /// Motor stiffness [N·m/rad]. Default: 1e5.
+    /// Motor stiffness \[N·m/rad\]. Default: 1e5.
     #[serde(default = "d_motor")]
     pub motor_stiffness: f64,
-    /// Motor damping [N·m·s/rad]. Default: critical per joint.
+    /// Motor damping \[N·m·s/rad\]. Default: critical per joint.
     #[serde(default)]
     pub motor_damping: Option<f64>,
     /// Seed configuration of the initial IK. Default: srs7's elbow-up posture (or zeros).
@@ -162,10 +162,10 @@ pub struct ToolSpec {
     /// URDF link whose frame (plus `offset`) is the ball centre. Default: `tool_tip`.
     #[serde(default = "d_tool_link")]
     pub link: String,
-    /// Ball centre in the link frame [m]. Default: 0.
+    /// Ball centre in the link frame \[m\]. Default: 0.
     #[serde(default)]
     pub offset: [f64; 3],
-    /// Ball radius [m]. Default: 0.01.
+    /// Ball radius \[m\]. Default: 0.01.
     #[serde(default = "d_radius")]
     pub radius: f64,
     /// URDF link of the F/T sensor frame. Default: `ft_sensor`.
@@ -201,11 +201,11 @@ pub struct WallSpec {
 pub struct MotionSpec {
     /// Unit direction, perpendicular to `into_wall` (the paper's y).
     pub along: [f64; 3],
-    /// Distance [m].
+    /// Distance \[m\].
     pub distance: f64,
-    /// Start [s].
+    /// Start \[s\].
     pub start: f64,
-    /// Duration [s].
+    /// Duration \[s\].
     pub duration: f64,
 }
 
@@ -213,13 +213,13 @@ pub struct MotionSpec {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct TaskSpec {
-    /// Tool tip (the ball's surface point along `into_wall`) at t = 0 [m].
+    /// Tool tip (the ball's surface point along `into_wall`) at t = 0 \[m\].
     pub start: [f64; 3],
     /// Unit constrained axis, into the wall (the paper's x).
     pub into_wall: [f64; 3],
-    /// Desired position `x_d` along `into_wall` [m] (world coordinate).
+    /// Desired position `x_d` along `into_wall` \[m\] (world coordinate).
     pub desired_position: f64,
-    /// Desired force `f_d` [N].
+    /// Desired force `f_d` \[N\].
     pub desired_force: f64,
     /// The motion along the wall.
     pub motion: MotionSpec,
@@ -273,13 +273,13 @@ pub struct ControllerSpec {
     /// Law on the constrained axis. Default: variable stiffness.
     #[serde(default)]
     pub law: LawSpec,
-    /// Target mass [kg]. Default: 1.
+    /// Target mass \[kg\]. Default: 1.
     #[serde(default = "d_m")]
     pub mass: f64,
-    /// Target damping [N·s/m]. Default: 100.
+    /// Target damping \[N·s/m\]. Default: 100.
     #[serde(default = "d_b")]
     pub damping: f64,
-    /// Nominal target stiffness k0 [N/m]. Default: 1000.
+    /// Nominal target stiffness k0 \[N/m\]. Default: 1000.
     #[serde(default = "d_k")]
     pub stiffness: f64,
     /// k_f. Default: 1000.
@@ -291,19 +291,19 @@ pub struct ControllerSpec {
     /// Realization. Default: equivalent damping.
     #[serde(default)]
     pub realization: RealizationSpec,
-    /// k̄_e [N/m]. Default: 1e4.
+    /// k̄_e \[N/m\]. Default: 1e4.
     #[serde(default = "d_kbar")]
     pub nominal_stiffness: f64,
-    /// Literal only: low-pass on ė_f [Hz]. Default: none.
+    /// Literal only: low-pass on ė_f \[Hz\]. Default: none.
     #[serde(default)]
     pub derivative_cutoff_hz: Option<f64>,
-    /// Motion axes: target mass [kg]. Default: 1.
+    /// Motion axes: target mass \[kg\]. Default: 1.
     #[serde(default = "d_m")]
     pub motion_mass: f64,
-    /// Motion axes: target damping [N·s/m]. Default: 100.
+    /// Motion axes: target damping \[N·s/m\]. Default: 100.
     #[serde(default = "d_b")]
     pub motion_damping: f64,
-    /// Motion axes: target stiffness [N/m]. Default: 1000.
+    /// Motion axes: target stiffness \[N/m\]. Default: 1000.
     #[serde(default = "d_k")]
     pub motion_stiffness: f64,
 }
@@ -383,13 +383,13 @@ fn d_max_depth() -> f64 {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct WatchdogSpec {
-    /// Largest admissible contact force [N]. Default: 1000.
+    /// Largest admissible contact force \[N\]. Default: 1000.
     #[serde(default = "d_max_force")]
     pub max_force: f64,
-    /// Largest admissible |x_dc| on any axis [m]. Default: 0.1.
+    /// Largest admissible |x_dc| on any axis \[m\]. Default: 0.1.
     #[serde(default = "d_max_offset")]
     pub max_offset: f64,
-    /// Deepest admissible penetration [m]; the tool counts as through the wall beyond it.
+    /// Deepest admissible penetration \[m\]; the tool counts as through the wall beyond it.
     /// Default: 0.05 (the contact's search depth: deeper, the wall could not be found).
     #[serde(default = "d_max_depth")]
     pub max_depth: f64,
@@ -416,7 +416,7 @@ fn d_zeta() -> f64 {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct StabilitySpec {
-    /// Natural frequency [Hz]. Default: 20.
+    /// Natural frequency \[Hz\]. Default: 20.
     #[serde(default = "d_inner_hz")]
     pub inner_loop_hz: f64,
     /// Damping ratio. Default: 1.
@@ -446,15 +446,15 @@ pub struct Scenario {
     /// Free text.
     #[serde(default)]
     pub description: String,
-    /// Simulated time [s].
+    /// Simulated time \[s\].
     pub duration: f64,
     /// Seed of the sensor noise. Default: 0.
     #[serde(default)]
     pub seed: u64,
-    /// Physics step [s]. Default: 1e-3.
+    /// Physics step \[s\]. Default: 1e-3.
     #[serde(default = "d_physics")]
     pub physics_dt: f64,
-    /// Control period [s]. Default: 2e-3.
+    /// Control period \[s\]. Default: 2e-3.
     #[serde(default = "d_control")]
     pub control_period: f64,
     /// Run even if the stability check predicts instability. Default: false.
@@ -803,7 +803,7 @@ impl LoadedScenario {
         report.stable && report.scan.as_ref().is_none_or(|s| s.all_stable)
     }
 
-    /// The wall's flat position `x_e` along the constrained axis [m] (the plane of a
+    /// The wall's flat position `x_e` along the constrained axis \[m\] (the plane of a
     /// parametric wall; for a mesh wall, the surface point under the start).
     pub fn wall_position(&self) -> f64 {
         let into = self.axes[0].into_inner();
