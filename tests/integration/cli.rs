@@ -2,17 +2,7 @@
 
 use std::process::Command;
 
-fn forcetrack(args: &[&str]) -> (bool, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_forcetrack"))
-        .args(args)
-        .output()
-        .expect("the binary runs");
-    (
-        out.status.success(),
-        String::from_utf8_lossy(&out.stdout).into_owned(),
-        String::from_utf8_lossy(&out.stderr).into_owned(),
-    )
-}
+use crate::forcetrack;
 
 fn json(args: &[&str]) -> serde_json::Value {
     let (ok, out, err) = forcetrack(args);

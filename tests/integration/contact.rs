@@ -17,7 +17,7 @@ use forcetrack::sim::wall::{
 };
 use forcetrack::sim::{ArmOptions, ArmSim, LoaderOptions, SimError};
 
-use crate::assert_close;
+use crate::{assert_close, temp_dir};
 
 const R: f64 = 0.01;
 const KE: f64 = 1e4;
@@ -26,13 +26,6 @@ fn assets(name: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("assets/walls")
         .join(name)
-}
-
-fn temp_dir(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("forcetrack-contact-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).expect("temp dir");
-    d
 }
 
 /// A wall in the paper's frame: the plane x = 0.4 facing −x, motion along +z around z = 0.5.

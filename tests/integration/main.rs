@@ -25,3 +25,24 @@ pub fn assert_close(actual: f64, expected: f64, tol: f64, what: &str) {
         (actual - expected).abs()
     );
 }
+
+/// A fresh temporary folder for one test (`name` unique across the tests).
+pub fn temp_dir(name: &str) -> std::path::PathBuf {
+    let d = std::env::temp_dir().join(format!("forcetrack-test-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).expect("temp dir");
+    d
+}
+
+/// Runs the `forcetrack` binary: (success, stdout, stderr).
+pub fn forcetrack(args: &[&str]) -> (bool, String, String) {
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_forcetrack"))
+        .args(args)
+        .output()
+        .expect("the binary runs");
+    (
+        out.status.success(),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}

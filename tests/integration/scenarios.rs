@@ -8,6 +8,8 @@ use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 use std::sync::{Mutex, OnceLock};
 
+use crate::forcetrack;
+
 use forcetrack::report::{PAPER_STEADY_ERROR, verdict};
 use forcetrack::sim::metrics::{Metrics, compute};
 use forcetrack::sim::runner::run;
@@ -141,18 +143,6 @@ fn runs_are_bit_identical_and_the_wall_swaps_in_one_line() {
         "the OBJ burr runs differently from the parametric one"
     );
     std::fs::remove_dir_all(&dir).ok();
-}
-
-fn forcetrack(args: &[&str]) -> (bool, String, String) {
-    let out = std::process::Command::new(env!("CARGO_BIN_EXE_forcetrack"))
-        .args(args)
-        .output()
-        .expect("runs");
-    (
-        out.status.success(),
-        String::from_utf8_lossy(&out.stdout).into_owned(),
-        String::from_utf8_lossy(&out.stderr).into_owned(),
-    )
 }
 
 #[test]

@@ -10,15 +10,7 @@ use forcetrack::sim::nalgebra::{Isometry3, Matrix3, Vector3};
 use forcetrack::sim::urdf::{LoaderOptions, MimicPolicy, load_file, load_str};
 use forcetrack::sim::{ArmOptions, ArmSim, SimError};
 
-use crate::assert_close;
-
-/// A fresh temporary folder for one test.
-fn temp_dir(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("forcetrack-urdf-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).expect("temp dir");
-    d
-}
+use crate::{assert_close, temp_dir};
 
 /// An ASCII STL tetrahedron with unit edges along the axes.
 const TETRA_STL: &str = "solid t

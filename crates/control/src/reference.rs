@@ -51,7 +51,8 @@ pub struct TriangularFeature {
     pub depth: f64,
     /// Width of the triangle's base along the motion direction \[m\], > 0.
     pub base_width: f64,
-    /// Position of the apex along the motion direction \[m\].
+    /// Position of the apex along the motion direction \[m\]. Default: 0.
+    #[serde(default)]
     pub center: f64,
 }
 

@@ -571,15 +571,19 @@ impl ArmSim {
         out
     }
 
-    /// Rapier's `diag(M⁻¹)` (its LU factor of the joint-space mass matrix) in `q` order, at the
-    /// current configuration.
-    pub fn rapier_inverse_inertia_diagonal(&mut self) -> DVector<f64> {
-        let slots: Vec<usize> = self
-            .model
+    /// Index of each generalized coordinate in the multibody's generalized vectors.
+    fn dof_assemblies(&self) -> Vec<usize> {
+        self.model
             .dof_joints
             .iter()
             .map(|&j| self.slots[j].assembly)
-            .collect();
+            .collect()
+    }
+
+    /// Rapier's `diag(M⁻¹)` (its LU factor of the joint-space mass matrix) in `q` order, at the
+    /// current configuration.
+    pub fn rapier_inverse_inertia_diagonal(&mut self) -> DVector<f64> {
+        let slots = self.dof_assemblies();
         let n = self.model.ndofs();
         let bodies = &self.world.bodies;
         let Some((mb, _)) = self.world.multibody_joints.get_mut(self.handle) else {
@@ -595,12 +599,7 @@ impl ArmSim {
         // Refreshes the factorization at dt = 0 (M without dt·damping terms).
         let _ = self.rapier_inverse_inertia_diagonal();
         let n = self.model.ndofs();
-        let slots: Vec<usize> = self
-            .model
-            .dof_joints
-            .iter()
-            .map(|&j| self.slots[j].assembly)
-            .collect();
+        let slots = self.dof_assemblies();
         let mb = self.multibody();
         let total = mb.ndofs();
         let lu = mb.inv_augmented_mass();

@@ -70,8 +70,7 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 use forcetrack_control::reference::{
-    FeatureKind as RefFeatureKind, MotionProfile, ReferenceLaw, ReferenceModel, StiffnessSchedule,
-    StiffnessStep, TriangularFeature, WallProfile,
+    MotionProfile, ReferenceLaw, ReferenceModel, StiffnessSchedule, StiffnessStep, WallProfile,
 };
 use forcetrack_control::stability::{
     InnerLoop, LoopModel, OperatingPoint, StabilityReport, StiffnessScan, analyze,
@@ -86,7 +85,7 @@ use crate::ik::{Chain, IkOptions, solve};
 use crate::model::{BodyFrame, RobotModel};
 use crate::sensor::SensorOptions;
 use crate::urdf::LoaderOptions;
-use crate::wall::{FeatureKind, Wall};
+use crate::wall::{Feature, Wall};
 
 fn d_physics() -> f64 {
     1e-3
@@ -828,16 +827,12 @@ impl LoadedScenario {
         if (plane_normal + into).norm() > 1e-9 {
             return None;
         }
+        // The reference measures the apex from the start of the motion.
         let feature = feature.map(|f| {
             let apex = Vector3::from(plane.point) + Vector3::from(plane.along) * f.center;
-            TriangularFeature {
-                kind: match f.kind {
-                    FeatureKind::Burr => RefFeatureKind::Burr,
-                    FeatureKind::Indent => RefFeatureKind::Indent,
-                },
-                depth: f.depth,
-                base_width: f.base_width,
+            Feature {
                 center: (apex - Vector3::from(s.task.start)).dot(&along),
+                ..f
             }
         });
         let law = match s.controller.law {

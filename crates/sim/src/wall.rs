@@ -54,30 +54,11 @@ use crate::mesh::TriangleMesh;
 type VertexKey = (u64, u64, u64);
 use crate::error::{Result, SimError};
 
-/// Burr or indent.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum FeatureKind {
-    /// Protrudes out of the wall, toward the robot.
-    Burr,
-    /// Recessed into the wall.
-    Indent,
-}
-
-/// A symmetric triangular profile feature across the whole width of the wall.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct Feature {
-    /// Burr or indent.
-    pub kind: FeatureKind,
-    /// Apex height above (burr) or below (indent) the flat surface \[m\], > 0.
-    pub depth: f64,
-    /// Base width along the motion direction \[m\], > 0.
-    pub base_width: f64,
-    /// Apex position along the motion direction, from the plane's `point` \[m\].
-    #[serde(default)]
-    pub center: f64,
-}
+/// A triangular burr or indent across the whole width of the wall, along the motion
+/// direction: the same description as the 1-D reference model's, so that a wall file and the
+/// reference run of a scenario share it (`center` is measured along `plane.along` from
+/// `plane.point`).
+pub use forcetrack_control::reference::{FeatureKind, TriangularFeature as Feature};
 
 /// The flat plane of a parametric wall.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
