@@ -1,7 +1,5 @@
 //! The `forcetrack` binary, as a user or a script calls it.
 
-use std::process::Command;
-
 use crate::forcetrack;
 
 fn json(args: &[&str]) -> serde_json::Value {
