@@ -13,4 +13,7 @@
 pub mod report;
 
 pub use forcetrack_control as control;
+/// The wgpu view (cargo feature `render`, on by default).
+#[cfg(feature = "render")]
+pub use forcetrack_render as render;
 pub use forcetrack_sim as sim;

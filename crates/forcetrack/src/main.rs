@@ -39,6 +39,14 @@ enum Command {
     /// `expect_unstable = true`. A run the watchdog stops keeps its log, and its summary says
     /// `complete: false` with the reason.
     Run(cli::run::RunArgs),
+    /// Renders a scenario offscreen (wgpu) into an MP4 and/or PNG frames, with a progress bar.
+    ///
+    /// Lit geometry of the arm and the wall, the contact force as an arrow coloured by the
+    /// force error, markers at the desired (grey), compliant (blue) and actual (red) tool
+    /// positions, and a live plot of f and f_d. Needs a graphics adapter (Mesa's lavapipe or
+    /// llvmpipe work headless) and, for MP4, ffmpeg on PATH.
+    #[cfg(feature = "render")]
+    Render(cli::render::RenderArgs),
     /// Validates a scenario file (and everything it names) and runs the stability check,
     /// without simulating.
     Check(cli::run::CheckArgs),
@@ -82,6 +90,8 @@ fn main() -> ExitCode {
         Command::Reproduce(args) => cli::run::reproduce(args),
         Command::Run(args) => cli::run::run_one(args),
         Command::Check(args) => cli::run::check(args),
+        #[cfg(feature = "render")]
+        Command::Render(args) => cli::render::run(args),
         Command::Bench(args) => cli::run::bench(args),
         Command::Stability(args) => cli::stability::run(args),
         Command::Reference(args) => cli::reference::run(args),

@@ -134,8 +134,28 @@ impl RunLog {
     }
 }
 
+/// What an observer sees after each logged step: the row just logged, the contact force on
+/// the tool, and the arm (read-only) for poses. Observing never changes the run.
+pub struct Observation<'a> {
+    /// The logged row.
+    pub row: &'a Row,
+    /// Contact force on the tool [N, world].
+    pub force: Vector3<f64>,
+    /// The physical arm, before this step's physics.
+    pub arm: &'a ArmSim,
+}
+
 /// Runs the scenario. `progress` is called with the fraction done (0..1) now and then.
 pub fn run(loaded: &LoadedScenario, progress: &mut dyn FnMut(f64)) -> Result<RunLog> {
+    run_observed(loaded, progress, &mut |_| {})
+}
+
+/// [`run`], calling `observer` after every logged step (e.g. to render frames).
+pub fn run_observed(
+    loaded: &LoadedScenario,
+    progress: &mut dyn FnMut(f64),
+    observer: &mut dyn FnMut(&Observation<'_>),
+) -> Result<RunLog> {
     let s = &loaded.scenario;
     let model = loaded.model.clone();
     let dt = s.physics_dt;
@@ -270,6 +290,13 @@ pub fn run(loaded: &LoadedScenario, progress: &mut dyn FnMut(f64)) -> Result<Run
             q: q.iter().copied().collect(),
             q_target: q_target.clone(),
         });
+        if let Some(row) = rows.last() {
+            observer(&Observation {
+                row,
+                force: sample.force,
+                arm: &arm,
+            });
+        }
         // Watchdog.
         if stop_reason.is_none() {
             let force = sample.force.norm();

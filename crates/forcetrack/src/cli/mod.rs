@@ -1,6 +1,8 @@
 //! Subcommands.
 
 pub mod reference;
+#[cfg(feature = "render")]
+pub mod render;
 pub mod robot;
 pub mod run;
 pub mod stability;

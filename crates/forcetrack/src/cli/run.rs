@@ -25,6 +25,9 @@ pub struct RunArgs {
     /// No progress bar even on a terminal.
     #[arg(long)]
     quiet: bool,
+    /// Simulate only the first SECONDS of the scenario.
+    #[arg(long, value_name = "SECONDS")]
+    duration: Option<f64>,
 }
 
 /// Options of `forcetrack reproduce`.
@@ -70,7 +73,18 @@ fn bundled(name: &str) -> PathBuf {
 /// Loads and checks a scenario; refuses gains the stability check rejects unless the scenario
 /// expects instability.
 fn prepare(path: &Path) -> Result<LoadedScenario> {
-    let loaded = Scenario::load(path)?;
+    prepare_with(path, None)
+}
+
+/// [`prepare`], optionally cutting the scenario to its first `duration` seconds.
+pub fn prepare_with(path: &Path, duration: Option<f64>) -> Result<LoadedScenario> {
+    let mut loaded = Scenario::load(path)?;
+    if let Some(d) = duration {
+        if !(d.is_finite() && d > 0.0) {
+            bail!("--duration {d}: must be a positive number of seconds");
+        }
+        loaded.scenario.duration = d.min(loaded.scenario.duration);
+    }
     let report = loaded
         .stability()
         .with_context(|| format!("stability check of {}", path.display()))?;
@@ -102,7 +116,8 @@ fn execute(
     Ok((log, metrics, report::reference(loaded)))
 }
 
-fn bar(name: &str, quiet: bool) -> Option<ProgressBar> {
+/// A progress bar on a terminal (none in CI, with --quiet, or when stderr is not a TTY).
+pub fn bar(name: &str, quiet: bool) -> Option<ProgressBar> {
     if quiet || !std::io::stderr().is_terminal() || std::env::var_os("CI").is_some() {
         return None;
     }
@@ -131,7 +146,7 @@ fn line(m: &Metrics) -> String {
 
 /// `forcetrack run`.
 pub fn run_one(args: RunArgs) -> Result<()> {
-    let loaded = prepare(&args.scenario)?;
+    let loaded = prepare_with(&args.scenario, args.duration)?;
     let out = args
         .out
         .unwrap_or_else(|| PathBuf::from("out").join(&loaded.scenario.name));

@@ -1,0 +1,206 @@
+//! `forcetrack render`: a scenario into a video (or PNG frames) through the wgpu view.
+
+use std::path::PathBuf;
+
+use anyhow::{Context, Result, bail};
+use forcetrack::render::video::{Mp4Writer, rgba_to_rgb, write_png};
+use forcetrack::render::{Camera, Renderer, Scene, Snapshot, View, overlay};
+use forcetrack::sim::nalgebra::{Point3, Vector3};
+use forcetrack::sim::runner::run_observed;
+
+use super::run::{bar, prepare_with};
+
+/// The camera preset.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum CameraArg {
+    /// The paper's side view: the wall edge-on, the motion upward.
+    Side,
+    /// A 3/4 view from the robot's side, above.
+    ThreeQuarter,
+}
+
+/// Options of `forcetrack render`.
+#[derive(Debug, clap::Args)]
+pub struct RenderArgs {
+    /// The scenario file (TOML).
+    scenario: PathBuf,
+    /// The MP4 to write (H.264 through ffmpeg).
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Also (or only, without --out) write PNG frames into this folder.
+    #[arg(long, value_name = "DIR")]
+    frames: Option<PathBuf>,
+    /// Frames per second of the video.
+    #[arg(long, default_value_t = 30)]
+    fps: u32,
+    /// Frame size WIDTHxHEIGHT in pixels.
+    #[arg(long, default_value = "1280x720")]
+    size: String,
+    /// Camera preset.
+    #[arg(long, value_enum, default_value_t = CameraArg::ThreeQuarter)]
+    camera: CameraArg,
+    /// Simulate only the first SECONDS of the scenario.
+    #[arg(long, value_name = "SECONDS")]
+    duration: Option<f64>,
+    /// Also write the run's CSV here (it is the same run as `forcetrack run`'s).
+    #[arg(long, value_name = "FILE")]
+    csv: Option<PathBuf>,
+    /// No progress bar even on a terminal.
+    #[arg(long)]
+    quiet: bool,
+}
+
+/// Parses `WxH`.
+pub fn parse_size(s: &str) -> Result<(u32, u32)> {
+    let (w, h) = s
+        .split_once(['x', 'X'])
+        .with_context(|| format!("--size {s}: expected WIDTHxHEIGHT, e.g. 1280x720"))?;
+    let w: u32 = w
+        .trim()
+        .parse()
+        .with_context(|| format!("--size {s}: bad width"))?;
+    let h: u32 = h
+        .trim()
+        .parse()
+        .with_context(|| format!("--size {s}: bad height"))?;
+    if w < 16 || h < 16 || w > 8192 || h > 8192 {
+        bail!("--size {s}: each side must be between 16 and 8192 pixels");
+    }
+    Ok((w, h))
+}
+
+/// Runs the command.
+pub fn run(args: RenderArgs) -> Result<()> {
+    if args.out.is_none() && args.frames.is_none() {
+        bail!("nothing to write: give --out VIDEO.mp4 and/or --frames DIR");
+    }
+    if args.fps == 0 || args.fps > 240 {
+        bail!("--fps {} must be between 1 and 240", args.fps);
+    }
+    let (w, h) = parse_size(&args.size)?;
+    let loaded = prepare_with(&args.scenario, args.duration)?;
+    let mut renderer = Renderer::new(w, h)?;
+    let scene = Scene::from_model(&loaded.model, std::slice::from_ref(&loaded.wall));
+    let first = renderer.load_scene(&scene);
+    let (center, extent) = scene.bounds(&loaded.model.body_poses(&loaded.q0));
+    let view = match args.camera {
+        CameraArg::Side => View::Side,
+        CameraArg::ThreeQuarter => View::ThreeQuarter,
+    };
+    // Frame the arm, the wall and the tool's path.
+    let start = Point3::from(loaded.scenario.task.start);
+    let along =
+        Vector3::from(loaded.scenario.task.motion.along) * loaded.scenario.task.motion.distance;
+    let focus = Point3::from((start.coords + along / 2.0) * 0.6 + center.coords * 0.4);
+    let camera = Camera::framing(view, focus, extent.clamp(0.3, 1.5) * 0.8);
+    let mut video = match &args.out {
+        Some(p) => {
+            if let Some(d) = p.parent().filter(|d| !d.as_os_str().is_empty()) {
+                std::fs::create_dir_all(d).with_context(|| format!("creating {}", d.display()))?;
+            }
+            Some(Mp4Writer::new(p, w, h, args.fps)?)
+        }
+        None => None,
+    };
+    if let Some(d) = &args.frames {
+        std::fs::create_dir_all(d).with_context(|| format!("creating {}", d.display()))?;
+    }
+    let dt = loaded.scenario.physics_dt;
+    let frame_every = ((1.0 / f64::from(args.fps)) / dt).round().max(1.0) as usize;
+    let title = loaded.scenario.name.clone();
+    let b = bar(&title, args.quiet);
+    let mut step = 0usize;
+    let mut frame = 0usize;
+    let mut history: Vec<(f64, f64, f64)> = Vec::new();
+    let mut failure: Option<anyhow::Error> = None;
+    let ex = loaded.axes[0].into_inner();
+    let ey = loaded.axes[1].into_inner();
+    let ez = loaded.axes[2].into_inner();
+    let world = |c: [f64; 3]| Point3::from(ex * c[0] + ey * c[1] + ez * c[2]);
+    let log = run_observed(
+        &loaded,
+        &mut |f| {
+            if let Some(b) = &b {
+                b.set_position((f * 1000.0) as u64);
+            }
+        },
+        &mut |obs| {
+            let r = obs.row;
+            if step % 10 == 0 {
+                history.push((r.t, r.force, r.desired_force));
+                let keep = (3.0 / (10.0 * dt)) as usize;
+                if history.len() > keep {
+                    history.remove(0);
+                }
+            }
+            if step % frame_every == 0 && failure.is_none() {
+                let snapshot = Snapshot {
+                    time: r.t,
+                    body_poses: (0..loaded.model.bodies.len())
+                        .map(|i| obs.arm.body_pose(i))
+                        .collect(),
+                    tool_tip: world(r.actual),
+                    desired: world(r.desired),
+                    compliant: world(r.compliant),
+                    force: obs.force,
+                    measured_force: r.force,
+                    desired_force: r.desired_force,
+                    stiffness: r.stiffness,
+                    history: history.clone(),
+                };
+                let result = (|| -> Result<()> {
+                    let rgba = renderer.render(&scene, first, &snapshot, &camera, 0.002, 5.0)?;
+                    let mut rgb = rgba_to_rgb(&rgba);
+                    overlay::draw(&mut rgb, w, h, &snapshot, &title)
+                        .map_err(|e| anyhow::anyhow!("overlay: {e}"))?;
+                    if let Some(v) = video.as_mut() {
+                        v.write(&rgb)?;
+                    }
+                    if let Some(d) = &args.frames {
+                        write_png(&d.join(format!("frame_{frame:05}.png")), &rgb, w, h)?;
+                    }
+                    Ok(())
+                })();
+                if let Err(e) = result {
+                    failure = Some(e);
+                }
+                frame += 1;
+            }
+            step += 1;
+        },
+    )?;
+    if let Some(b) = b {
+        b.finish_and_clear();
+    }
+    if let Some(e) = failure {
+        return Err(e);
+    }
+    if let Some(csv) = &args.csv {
+        std::fs::write(csv, log.to_csv()).with_context(|| format!("writing {}", csv.display()))?;
+    }
+    let frames = match video {
+        Some(v) => v.finish()?,
+        None => frame,
+    };
+    println!(
+        "{}: {} frames of {w}×{h} at {} fps on {}{}{}",
+        loaded.scenario.name,
+        frames,
+        args.fps,
+        renderer.adapter(),
+        args.out
+            .as_ref()
+            .map_or(String::new(), |p| format!(" → {}", p.display())),
+        args.frames.as_ref().map_or(String::new(), |p| format!(
+            " + PNG frames in {}",
+            p.display()
+        ))
+    );
+    if !log.complete {
+        println!(
+            "  the run STOPPED: {}",
+            log.stop_reason.as_deref().unwrap_or("?")
+        );
+    }
+    Ok(())
+}

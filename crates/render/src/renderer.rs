@@ -1,0 +1,616 @@
+//! The wgpu renderer: offscreen, 4× MSAA, depth buffer, read back as RGBA8.
+
+use nalgebra::{Matrix3, Matrix4, Point3, Vector3};
+use wgpu::util::DeviceExt;
+
+use crate::camera::Camera;
+use crate::mesh::Mesh;
+use crate::scene::{Scene, Snapshot, arrow_pose};
+
+/// What can go wrong.
+#[derive(Debug, thiserror::Error)]
+pub enum RenderError {
+    /// No GPU or software adapter.
+    #[error(
+        "no graphics adapter found ({0}). Headless machines need a software one: on Debian/Ubuntu `apt-get install mesa-vulkan-drivers libvulkan1` (Vulkan lavapipe) or `libegl1 libegl-mesa0 libgl1-mesa-dri` (GL llvmpipe)"
+    )]
+    NoAdapter(String),
+    /// The adapter refused a device.
+    #[error("the graphics adapter refused a device: {0}")]
+    Device(String),
+    /// Reading a frame back failed.
+    #[error("reading the frame back failed: {0}")]
+    Readback(String),
+    /// Writing a file or running the encoder failed.
+    #[error("{0}")]
+    Output(String),
+}
+
+const COLOR_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8UnormSrgb;
+const DEPTH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
+const SAMPLES: u32 = 4;
+/// Stride of the per-object uniforms (the minimum dynamic-offset alignment everywhere).
+const OBJECT_STRIDE: u64 = 256;
+
+const SHADER: &str = r#"
+struct Globals { view_proj: mat4x4<f32>, light_dir: vec4<f32>, eye: vec4<f32> };
+struct Object { model: mat4x4<f32>, normal: mat4x4<f32>, color: vec4<f32> };
+@group(0) @binding(0) var<uniform> g: Globals;
+@group(1) @binding(0) var<uniform> o: Object;
+struct VOut { @builtin(position) pos: vec4<f32>, @location(0) n: vec3<f32>, @location(1) w: vec3<f32> };
+@vertex fn vs(@location(0) p: vec3<f32>, @location(1) n: vec3<f32>) -> VOut {
+    let wp = o.model * vec4<f32>(p, 1.0);
+    var out: VOut;
+    out.pos = g.view_proj * wp;
+    out.n = (o.normal * vec4<f32>(n, 0.0)).xyz;
+    out.w = wp.xyz;
+    return out;
+}
+@fragment fn fs_lit(v: VOut) -> @location(0) vec4<f32> {
+    var n = normalize(v.n);
+    let view = normalize(g.eye.xyz - v.w);
+    if (dot(n, view) < 0.0) { n = -n; }
+    let l = normalize(-g.light_dir.xyz);
+    let diffuse = max(dot(n, l), 0.0);
+    let fill = max(dot(n, normalize(vec3<f32>(0.3, 0.5, 0.6))), 0.0);
+    let h = normalize(l + view);
+    let spec = pow(max(dot(n, h), 0.0), 40.0) * 0.25;
+    let c = o.color.rgb * (0.18 + 0.65 * diffuse + 0.2 * fill) + vec3<f32>(spec);
+    return vec4<f32>(c, o.color.a);
+}
+@fragment fn fs_flat(v: VOut) -> @location(0) vec4<f32> {
+    return o.color;
+}
+"#;
+
+struct GpuMesh {
+    vertices: wgpu::Buffer,
+    indices: wgpu::Buffer,
+    count: u32,
+}
+
+/// An offscreen renderer of one size.
+pub struct Renderer {
+    device: wgpu::Device,
+    queue: wgpu::Queue,
+    width: u32,
+    height: u32,
+    lit: wgpu::RenderPipeline,
+    lines: wgpu::RenderPipeline,
+    globals: wgpu::Buffer,
+    globals_group: wgpu::BindGroup,
+    objects: wgpu::Buffer,
+    objects_group: wgpu::BindGroup,
+    object_layout: wgpu::BindGroupLayout,
+    capacity: u64,
+    msaa: wgpu::TextureView,
+    resolve: wgpu::Texture,
+    resolve_view: wgpu::TextureView,
+    depth: wgpu::TextureView,
+    readback: wgpu::Buffer,
+    row: u32,
+    meshes: Vec<GpuMesh>,
+    builtin: [usize; 3],
+    grid: (wgpu::Buffer, u32),
+    adapter: String,
+}
+
+impl std::fmt::Debug for Renderer {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Renderer")
+            .field("adapter", &self.adapter)
+            .field("size", &(self.width, self.height))
+            .finish()
+    }
+}
+
+fn vertex_bytes(m: &Mesh) -> Vec<f32> {
+    m.positions
+        .iter()
+        .zip(&m.normals)
+        .flat_map(|(p, n)| [p[0], p[1], p[2], n[0], n[1], n[2]])
+        .collect()
+}
+
+fn mat4(m: &Matrix4<f64>) -> [f32; 16] {
+    let mut a = [0f32; 16];
+    for (i, v) in m.iter().enumerate() {
+        a[i] = *v as f32;
+    }
+    a
+}
+
+impl Renderer {
+    /// A renderer of `width`×`height` pixels on the first adapter found (Vulkan, then GL).
+    pub fn new(width: u32, height: u32) -> Result<Self, RenderError> {
+        if width == 0 || height == 0 || width > 8192 || height > 8192 {
+            return Err(RenderError::Output(format!(
+                "image size {width}×{height} must be between 1 and 8192"
+            )));
+        }
+        // Vulkan first (lavapipe on headless machines), then GL (llvmpipe through EGL).
+        let mut adapter = Err(RenderError::NoAdapter("no backend tried".into()));
+        for backends in [wgpu::Backends::VULKAN, wgpu::Backends::GL] {
+            let mut desc = wgpu::InstanceDescriptor::new_without_display_handle();
+            desc.backends = backends;
+            let instance = wgpu::Instance::new(desc);
+            adapter = pollster::block_on(instance.request_adapter(&wgpu::RequestAdapterOptions {
+                power_preference: wgpu::PowerPreference::default(),
+                force_fallback_adapter: false,
+                compatible_surface: None,
+                ..Default::default()
+            }))
+            .map_err(|e| RenderError::NoAdapter(e.to_string()));
+            if adapter.is_ok() {
+                break;
+            }
+        }
+        let adapter = adapter?;
+        let info = adapter.get_info();
+        let adapter_name = format!("{} ({:?}, {:?})", info.name, info.backend, info.device_type);
+        let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
+            label: Some("forcetrack"),
+            required_features: wgpu::Features::empty(),
+            required_limits: wgpu::Limits::downlevel_defaults().using_resolution(adapter.limits()),
+            ..Default::default()
+        }))
+        .map_err(|e| RenderError::Device(e.to_string()))?;
+        let shader = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+            label: Some("forcetrack shader"),
+            source: wgpu::ShaderSource::Wgsl(SHADER.into()),
+        });
+        let uniform_layout = |dynamic: bool| {
+            device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+                label: None,
+                entries: &[wgpu::BindGroupLayoutEntry {
+                    binding: 0,
+                    visibility: wgpu::ShaderStages::VERTEX_FRAGMENT,
+                    ty: wgpu::BindingType::Buffer {
+                        ty: wgpu::BufferBindingType::Uniform,
+                        has_dynamic_offset: dynamic,
+                        min_binding_size: None,
+                    },
+                    count: None,
+                }],
+            })
+        };
+        let global_layout = uniform_layout(false);
+        let object_layout = uniform_layout(true);
+        let layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+            label: None,
+            bind_group_layouts: &[Some(&global_layout), Some(&object_layout)],
+            immediate_size: 0,
+        });
+        let attributes = wgpu::vertex_attr_array![0 => Float32x3, 1 => Float32x3];
+        let buffers = [Some(wgpu::VertexBufferLayout {
+            array_stride: 24,
+            step_mode: wgpu::VertexStepMode::Vertex,
+            attributes: &attributes,
+        })];
+        let pipeline = |topology: wgpu::PrimitiveTopology, fs: &str| {
+            device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+                label: None,
+                layout: Some(&layout),
+                vertex: wgpu::VertexState {
+                    module: &shader,
+                    entry_point: Some("vs"),
+                    compilation_options: Default::default(),
+                    buffers: &buffers,
+                },
+                primitive: wgpu::PrimitiveState {
+                    topology,
+                    ..Default::default()
+                },
+                depth_stencil: Some(wgpu::DepthStencilState {
+                    format: DEPTH_FORMAT,
+                    depth_write_enabled: Some(true),
+                    depth_compare: Some(wgpu::CompareFunction::LessEqual),
+                    stencil: Default::default(),
+                    bias: Default::default(),
+                }),
+                multisample: wgpu::MultisampleState {
+                    count: SAMPLES,
+                    ..Default::default()
+                },
+                fragment: Some(wgpu::FragmentState {
+                    module: &shader,
+                    entry_point: Some(fs),
+                    compilation_options: Default::default(),
+                    targets: &[Some(wgpu::ColorTargetState {
+                        format: COLOR_FORMAT,
+                        blend: Some(wgpu::BlendState::ALPHA_BLENDING),
+                        write_mask: wgpu::ColorWrites::ALL,
+                    })],
+                }),
+                multiview_mask: None,
+                cache: None,
+            })
+        };
+        let lit = pipeline(wgpu::PrimitiveTopology::TriangleList, "fs_lit");
+        let lines = pipeline(wgpu::PrimitiveTopology::LineList, "fs_flat");
+        let globals = device.create_buffer(&wgpu::BufferDescriptor {
+            label: None,
+            size: 96,
+            usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        let globals_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: None,
+            layout: &global_layout,
+            entries: &[wgpu::BindGroupEntry {
+                binding: 0,
+                resource: globals.as_entire_binding(),
+            }],
+        });
+        let capacity = 256;
+        let (objects, objects_group) = Self::object_buffer(&device, &object_layout, capacity);
+        let target = |samples: u32, format: wgpu::TextureFormat, usage: wgpu::TextureUsages| {
+            device.create_texture(&wgpu::TextureDescriptor {
+                label: None,
+                size: wgpu::Extent3d {
+                    width,
+                    height,
+                    depth_or_array_layers: 1,
+                },
+                mip_level_count: 1,
+                sample_count: samples,
+                dimension: wgpu::TextureDimension::D2,
+                format,
+                usage,
+                view_formats: &[],
+            })
+        };
+        let msaa = target(
+            SAMPLES,
+            COLOR_FORMAT,
+            wgpu::TextureUsages::RENDER_ATTACHMENT,
+        )
+        .create_view(&Default::default());
+        let resolve = target(
+            1,
+            COLOR_FORMAT,
+            wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC,
+        );
+        let resolve_view = resolve.create_view(&Default::default());
+        let depth = target(
+            SAMPLES,
+            DEPTH_FORMAT,
+            wgpu::TextureUsages::RENDER_ATTACHMENT,
+        )
+        .create_view(&Default::default());
+        let row = (width * 4).div_ceil(256) * 256;
+        let readback = device.create_buffer(&wgpu::BufferDescriptor {
+            label: None,
+            size: u64::from(row) * u64::from(height),
+            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        // The ground grid: 0.1 m squares over 3 m × 3 m around the origin, at z = 0.
+        let mut grid = Vec::new();
+        for k in -15..=15 {
+            let v = f64::from(k) * 0.1;
+            for (a, b) in [([v, -1.5], [v, 1.5]), ([-1.5, v], [1.5, v])] {
+                grid.extend([
+                    a[0] as f32,
+                    a[1] as f32,
+                    0.0,
+                    0.0,
+                    0.0,
+                    1.0,
+                    b[0] as f32,
+                    b[1] as f32,
+                    0.0,
+                    0.0,
+                    0.0,
+                    1.0,
+                ]);
+            }
+        }
+        let grid_buffer = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: None,
+            contents: bytemuck::cast_slice(&grid),
+            usage: wgpu::BufferUsages::VERTEX,
+        });
+        let mut r = Self {
+            device,
+            queue,
+            width,
+            height,
+            lit,
+            lines,
+            globals,
+            globals_group,
+            objects,
+            objects_group,
+            object_layout,
+            capacity,
+            msaa,
+            resolve,
+            resolve_view,
+            depth,
+            readback,
+            row,
+            meshes: Vec::new(),
+            builtin: [0; 3],
+            grid: (grid_buffer, (grid.len() / 6) as u32),
+            adapter: adapter_name,
+        };
+        // Built-in overlay meshes: unit sphere (markers), arrow shaft and head along +z.
+        let shaft = {
+            let mut m = Mesh::cylinder(1.0, 1.0, 16);
+            for p in &mut m.positions {
+                p[2] += 0.5;
+            }
+            m
+        };
+        r.builtin = [
+            r.upload(&Mesh::sphere(1.0, 12, 16)),
+            r.upload(&shaft),
+            r.upload(&Mesh::cone(1.0, 1.0, 16)),
+        ];
+        Ok(r)
+    }
+
+    fn object_buffer(
+        device: &wgpu::Device,
+        layout: &wgpu::BindGroupLayout,
+        capacity: u64,
+    ) -> (wgpu::Buffer, wgpu::BindGroup) {
+        let buffer = device.create_buffer(&wgpu::BufferDescriptor {
+            label: None,
+            size: capacity * OBJECT_STRIDE,
+            usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        let group = device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: None,
+            layout,
+            entries: &[wgpu::BindGroupEntry {
+                binding: 0,
+                resource: wgpu::BindingResource::Buffer(wgpu::BufferBinding {
+                    buffer: &buffer,
+                    offset: 0,
+                    size: wgpu::BufferSize::new(144),
+                }),
+            }],
+        });
+        (buffer, group)
+    }
+
+    /// The adapter in use, e.g. `llvmpipe (LLVM 15.0.6, 256 bits) (Vulkan, Cpu)`.
+    pub fn adapter(&self) -> &str {
+        &self.adapter
+    }
+
+    /// Image size.
+    pub fn size(&self) -> (u32, u32) {
+        (self.width, self.height)
+    }
+
+    fn upload(&mut self, m: &Mesh) -> usize {
+        let v = vertex_bytes(m);
+        let vertices = self
+            .device
+            .create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                label: None,
+                contents: bytemuck::cast_slice(&v),
+                usage: wgpu::BufferUsages::VERTEX,
+            });
+        let indices = self
+            .device
+            .create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                label: None,
+                contents: bytemuck::cast_slice(&m.indices),
+                usage: wgpu::BufferUsages::INDEX,
+            });
+        self.meshes.push(GpuMesh {
+            vertices,
+            indices,
+            count: m.indices.len() as u32,
+        });
+        self.meshes.len() - 1
+    }
+
+    /// Uploads a scene's meshes; returns the index of its first mesh (pass it to `render`).
+    pub fn load_scene(&mut self, scene: &Scene) -> usize {
+        let first = self.meshes.len();
+        for m in &scene.meshes {
+            self.upload(m);
+        }
+        first
+    }
+
+    /// Renders `scene` (loaded at `first_mesh`) at `snapshot` seen by `camera`; returns the
+    /// image as RGBA8, rows top to bottom. `force_scale` is the arrow length per newton [m/N]
+    /// and `error_scale` the force error [N] that turns the arrow fully red.
+    pub fn render(
+        &mut self,
+        scene: &Scene,
+        first_mesh: usize,
+        snapshot: &Snapshot,
+        camera: &Camera,
+        force_scale: f64,
+        error_scale: f64,
+    ) -> Result<Vec<u8>, RenderError> {
+        // (mesh, model matrix, colour, lines?)
+        let mut draws: Vec<(usize, Matrix4<f64>, [f32; 4])> = Vec::new();
+        for o in &scene.objects {
+            let pose = match o.body {
+                Some(b) => snapshot.body_poses.get(b).copied().unwrap_or_default() * o.pose,
+                None => o.pose,
+            };
+            draws.push((first_mesh + o.mesh, pose.to_homogeneous(), o.color));
+        }
+        let scaled = |p: &Point3<f64>, s: Vector3<f64>| {
+            Matrix4::new_translation(&p.coords) * Matrix4::new_nonuniform_scaling(&s)
+        };
+        for (p, c) in [
+            (snapshot.desired, [0.45, 0.45, 0.45, 1.0]),
+            (snapshot.compliant, [0.10, 0.30, 0.85, 1.0]),
+            (snapshot.tool_tip, [0.85, 0.10, 0.10, 1.0]),
+        ] {
+            draws.push((self.builtin[0], scaled(&p, Vector3::repeat(0.004)), c));
+        }
+        // The force on the tool, drawn beside the tool (offset across the view) so that the
+        // tool does not hide it.
+        let f = snapshot.force;
+        let length = f.norm() * force_scale;
+        if length > 1e-4 {
+            let err = ((snapshot.desired_force - snapshot.measured_force).abs() / error_scale)
+                .min(1.0) as f32;
+            let color = [0.1 + 0.85 * err, 0.75 * (1.0 - err) + 0.1, 0.1, 1.0];
+            let to_eye = (camera.eye - snapshot.tool_tip).normalize();
+            let side = f.cross(&to_eye);
+            let side = if side.norm() > 1e-9 {
+                side.normalize() * 0.03
+            } else {
+                Vector3::zeros()
+            };
+            let pose = arrow_pose(&(snapshot.tool_tip + side), &f).to_homogeneous();
+            let head = (0.25 * length).min(0.03);
+            draws.push((
+                self.builtin[1],
+                pose * Matrix4::new_nonuniform_scaling(&Vector3::new(0.005, 0.005, length - head)),
+                color,
+            ));
+            draws.push((
+                self.builtin[2],
+                pose * Matrix4::new_translation(&Vector3::new(0.0, 0.0, length - head))
+                    * Matrix4::new_nonuniform_scaling(&Vector3::new(0.012, 0.012, head)),
+                color,
+            ));
+        }
+        let count = draws.len() as u64 + 1;
+        if count > self.capacity {
+            self.capacity = count.next_power_of_two();
+            let (b, g) = Self::object_buffer(&self.device, &self.object_layout, self.capacity);
+            self.objects = b;
+            self.objects_group = g;
+        }
+        let mut data = vec![0u8; (count * OBJECT_STRIDE) as usize];
+        let mut put = |i: usize, model: &Matrix4<f64>, color: [f32; 4]| {
+            let lin: Matrix3<f64> = model.fixed_view::<3, 3>(0, 0).into_owned();
+            let normal = lin
+                .try_inverse()
+                .map_or(Matrix4::identity(), |inv| inv.transpose().to_homogeneous());
+            let mut v = Vec::with_capacity(36);
+            v.extend(mat4(model));
+            v.extend(mat4(&normal));
+            v.extend(color);
+            let bytes: &[u8] = bytemuck::cast_slice(&v);
+            let at = i * OBJECT_STRIDE as usize;
+            data[at..at + bytes.len()].copy_from_slice(bytes);
+        };
+        for (i, (_, m, c)) in draws.iter().enumerate() {
+            put(i, m, *c);
+        }
+        put(draws.len(), &Matrix4::identity(), [0.62, 0.62, 0.62, 1.0]);
+        self.queue.write_buffer(&self.objects, 0, &data);
+        let aspect = f64::from(self.width) / f64::from(self.height);
+        let mut g = Vec::with_capacity(24);
+        g.extend(mat4(&camera.view_projection(aspect)));
+        g.extend([0.55f32, 0.45, -0.7, 0.0]);
+        g.extend([
+            camera.eye.x as f32,
+            camera.eye.y as f32,
+            camera.eye.z as f32,
+            1.0,
+        ]);
+        self.queue
+            .write_buffer(&self.globals, 0, bytemuck::cast_slice(&g));
+
+        let mut encoder = self.device.create_command_encoder(&Default::default());
+        {
+            let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
+                label: None,
+                color_attachments: &[Some(wgpu::RenderPassColorAttachment {
+                    view: &self.msaa,
+                    depth_slice: None,
+                    resolve_target: Some(&self.resolve_view),
+                    ops: wgpu::Operations {
+                        load: wgpu::LoadOp::Clear(wgpu::Color {
+                            r: 0.93,
+                            g: 0.94,
+                            b: 0.96,
+                            a: 1.0,
+                        }),
+                        store: wgpu::StoreOp::Discard,
+                    },
+                })],
+                depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
+                    view: &self.depth,
+                    depth_ops: Some(wgpu::Operations {
+                        load: wgpu::LoadOp::Clear(1.0),
+                        store: wgpu::StoreOp::Discard,
+                    }),
+                    stencil_ops: None,
+                }),
+                timestamp_writes: None,
+                occlusion_query_set: None,
+                multiview_mask: None,
+            });
+            pass.set_bind_group(0, &self.globals_group, &[]);
+            pass.set_pipeline(&self.lines);
+            pass.set_bind_group(
+                1,
+                &self.objects_group,
+                &[(draws.len() as u64 * OBJECT_STRIDE) as u32],
+            );
+            pass.set_vertex_buffer(0, self.grid.0.slice(..));
+            pass.draw(0..self.grid.1, 0..1);
+            pass.set_pipeline(&self.lit);
+            for (i, (mesh, _, _)) in draws.iter().enumerate() {
+                let m = &self.meshes[*mesh];
+                pass.set_bind_group(1, &self.objects_group, &[(i as u64 * OBJECT_STRIDE) as u32]);
+                pass.set_vertex_buffer(0, m.vertices.slice(..));
+                pass.set_index_buffer(m.indices.slice(..), wgpu::IndexFormat::Uint32);
+                pass.draw_indexed(0..m.count, 0, 0..1);
+            }
+        }
+        encoder.copy_texture_to_buffer(
+            wgpu::TexelCopyTextureInfo {
+                texture: &self.resolve,
+                mip_level: 0,
+                origin: wgpu::Origin3d::ZERO,
+                aspect: wgpu::TextureAspect::All,
+            },
+            wgpu::TexelCopyBufferInfo {
+                buffer: &self.readback,
+                layout: wgpu::TexelCopyBufferLayout {
+                    offset: 0,
+                    bytes_per_row: Some(self.row),
+                    rows_per_image: Some(self.height),
+                },
+            },
+            wgpu::Extent3d {
+                width: self.width,
+                height: self.height,
+                depth_or_array_layers: 1,
+            },
+        );
+        self.queue.submit([encoder.finish()]);
+        let slice = self.readback.slice(..);
+        let (tx, rx) = std::sync::mpsc::channel();
+        slice.map_async(wgpu::MapMode::Read, move |r| {
+            let _ = tx.send(r);
+        });
+        self.device
+            .poll(wgpu::PollType::wait_indefinitely())
+            .map_err(|e| RenderError::Readback(e.to_string()))?;
+        rx.recv()
+            .map_err(|e| RenderError::Readback(e.to_string()))?
+            .map_err(|e| RenderError::Readback(e.to_string()))?;
+        let mut out = Vec::with_capacity((self.width * self.height * 4) as usize);
+        {
+            let view = slice
+                .get_mapped_range()
+                .map_err(|e| RenderError::Readback(e.to_string()))?;
+            for y in 0..self.height as usize {
+                let start = y * self.row as usize;
+                out.extend_from_slice(&view[start..start + self.width as usize * 4]);
+            }
+        }
+        self.readback.unmap();
+        Ok(out)
+    }
+}
