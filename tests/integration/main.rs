@@ -12,6 +12,8 @@ mod contact;
 mod controller;
 mod filter;
 mod reference;
+#[cfg(feature = "render")]
+mod render;
 mod scenarios;
 mod stability;
 mod urdf;

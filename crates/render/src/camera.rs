@@ -5,17 +5,17 @@ use nalgebra::{Matrix4, Point3, Vector3};
 /// A perspective camera.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Camera {
-    /// Eye position [m].
+    /// Eye position \[m\].
     pub eye: Point3<f64>,
-    /// Point looked at [m].
+    /// Point looked at \[m\].
     pub target: Point3<f64>,
     /// Up direction.
     pub up: Vector3<f64>,
-    /// Vertical field of view [rad].
+    /// Vertical field of view \[rad\].
     pub fov_y: f64,
-    /// Near and far planes [m].
+    /// Near and far planes \[m\].
     pub near: f64,
-    /// Far plane [m].
+    /// Far plane \[m\].
     pub far: f64,
 }
 
@@ -30,7 +30,7 @@ pub enum View {
 }
 
 impl Camera {
-    /// A camera framing the region around `center` of size `extent` [m] from `view`, for a
+    /// A camera framing the region around `center` of size `extent` \[m\] from `view`, for a
     /// wall normal along x and motion along z (the paper's layout).
     pub fn framing(view: View, center: Point3<f64>, extent: f64) -> Self {
         let d = extent * 2.4;
@@ -65,7 +65,7 @@ impl Camera {
     }
 
     /// The pixel (x right, y down, from the top-left corner) where `p` projects in a
-    /// `width`×`height` image, and its depth in [0, 1]; `None` behind the camera.
+    /// `width`×`height` image, and its depth in \[0, 1\]; `None` behind the camera.
     pub fn project(&self, p: &Point3<f64>, width: u32, height: u32) -> Option<(f64, f64, f64)> {
         let m = self.view_projection(f64::from(width) / f64::from(height));
         let c = m * p.to_homogeneous();

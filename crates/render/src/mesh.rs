@@ -5,7 +5,7 @@ use nalgebra::{Point3, Vector3};
 /// A mesh in its own frame: positions, per-vertex normals, triangle indices.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct Mesh {
-    /// Vertex positions [m].
+    /// Vertex positions \[m\].
     pub positions: Vec<[f32; 3]>,
     /// Unit vertex normals.
     pub normals: Vec<[f32; 3]>,

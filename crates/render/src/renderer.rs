@@ -121,16 +121,23 @@ fn mat4(m: &Matrix4<f64>) -> [f32; 16] {
 }
 
 impl Renderer {
-    /// A renderer of `width`×`height` pixels on the first adapter found (Vulkan, then GL).
+    /// A renderer of `width`×`height` pixels on the first adapter found (Vulkan, then GL; the
+    /// environment variable `FORCETRACK_BACKEND=vulkan|gl` restricts the choice).
     pub fn new(width: u32, height: u32) -> Result<Self, RenderError> {
         if width == 0 || height == 0 || width > 8192 || height > 8192 {
             return Err(RenderError::Output(format!(
                 "image size {width}×{height} must be between 1 and 8192"
             )));
         }
-        // Vulkan first (lavapipe on headless machines), then GL (llvmpipe through EGL).
+        // Vulkan first (lavapipe on headless machines), then GL (llvmpipe through EGL);
+        // FORCETRACK_BACKEND=vulkan|gl picks one.
         let mut adapter = Err(RenderError::NoAdapter("no backend tried".into()));
-        for backends in [wgpu::Backends::VULKAN, wgpu::Backends::GL] {
+        let order = match std::env::var("FORCETRACK_BACKEND").as_deref() {
+            Ok("vulkan") => vec![wgpu::Backends::VULKAN],
+            Ok("gl") => vec![wgpu::Backends::GL],
+            _ => vec![wgpu::Backends::VULKAN, wgpu::Backends::GL],
+        };
+        for backends in order {
             let mut desc = wgpu::InstanceDescriptor::new_without_display_handle();
             desc.backends = backends;
             let instance = wgpu::Instance::new(desc);
@@ -421,8 +428,8 @@ impl Renderer {
     }
 
     /// Renders `scene` (loaded at `first_mesh`) at `snapshot` seen by `camera`; returns the
-    /// image as RGBA8, rows top to bottom. `force_scale` is the arrow length per newton [m/N]
-    /// and `error_scale` the force error [N] that turns the arrow fully red.
+    /// image as RGBA8, rows top to bottom. `force_scale` is the arrow length per newton \[m/N\]
+    /// and `error_scale` the force error \[N\] that turns the arrow fully red.
     pub fn render(
         &mut self,
         scene: &Scene,

@@ -33,23 +33,23 @@ pub struct Scene {
 /// One frame's state.
 #[derive(Debug, Clone, Default)]
 pub struct Snapshot {
-    /// Time [s].
+    /// Time \[s\].
     pub time: f64,
     /// World pose of every body.
     pub body_poses: Vec<Isometry3<f64>>,
-    /// Tool tip (ball surface point) [m].
+    /// Tool tip (ball surface point) \[m\].
     pub tool_tip: Point3<f64>,
-    /// Desired tip position `X_d` [m].
+    /// Desired tip position `X_d` \[m\].
     pub desired: Point3<f64>,
-    /// Compliant tip target `X_c` [m].
+    /// Compliant tip target `X_c` \[m\].
     pub compliant: Point3<f64>,
-    /// Contact force on the tool [N, world].
+    /// Contact force on the tool \[N, world\].
     pub force: Vector3<f64>,
-    /// Measured force along the constrained axis [N].
+    /// Measured force along the constrained axis \[N\].
     pub measured_force: f64,
-    /// Desired force [N].
+    /// Desired force \[N\].
     pub desired_force: f64,
-    /// Adapted stiffness [N/m], when defined.
+    /// Adapted stiffness \[N/m\], when defined.
     pub stiffness: Option<f64>,
     /// Recent history `(t, f, f_d)` for the live plot.
     pub history: Vec<(f64, f64, f64)>,

@@ -64,7 +64,7 @@ impl Mp4Writer {
     /// Starts ffmpeg writing `path` at `fps` frames per second. Fails with what to install
     /// when ffmpeg is not on PATH.
     pub fn new(path: &Path, width: u32, height: u32, fps: u32) -> Result<Self, RenderError> {
-        if width % 2 != 0 || height % 2 != 0 {
+        if !width.is_multiple_of(2) || !height.is_multiple_of(2) {
             return Err(RenderError::Output(format!(
                 "H.264 (yuv420p) needs even dimensions, got {width}×{height}"
             )));

@@ -139,7 +139,7 @@ impl RunLog {
 pub struct Observation<'a> {
     /// The logged row.
     pub row: &'a Row,
-    /// Contact force on the tool [N, world].
+    /// Contact force on the tool \[N, world\].
     pub force: Vector3<f64>,
     /// The physical arm, before this step's physics.
     pub arm: &'a ArmSim,

@@ -106,7 +106,8 @@ pub fn run(args: RenderArgs) -> Result<()> {
         std::fs::create_dir_all(d).with_context(|| format!("creating {}", d.display()))?;
     }
     let dt = loaded.scenario.physics_dt;
-    let frame_every = ((1.0 / f64::from(args.fps)) / dt).round().max(1.0) as usize;
+    // Frame i shows the state at t = i/fps: exactly duration·fps frames.
+    let total_frames = (loaded.scenario.duration * f64::from(args.fps) + 1e-9).floor() as usize;
     let title = loaded.scenario.name.clone();
     let b = bar(&title, args.quiet);
     let mut step = 0usize;
@@ -126,14 +127,17 @@ pub fn run(args: RenderArgs) -> Result<()> {
         },
         &mut |obs| {
             let r = obs.row;
-            if step % 10 == 0 {
+            if step.is_multiple_of(10) {
                 history.push((r.t, r.force, r.desired_force));
                 let keep = (3.0 / (10.0 * dt)) as usize;
                 if history.len() > keep {
                     history.remove(0);
                 }
             }
-            if step % frame_every == 0 && failure.is_none() {
+            if frame < total_frames
+                && r.t + 0.5 * dt >= frame as f64 / f64::from(args.fps)
+                && failure.is_none()
+            {
                 let snapshot = Snapshot {
                     time: r.t,
                     body_poses: (0..loaded.model.bodies.len())
@@ -203,4 +207,43 @@ pub fn run(args: RenderArgs) -> Result<()> {
         );
     }
     Ok(())
+}
+
+/// Times `frames` frames of the scenario's initial state: ms per frame (draw, read back,
+/// overlay), and the adapter.
+pub fn bench(
+    loaded: &forcetrack::sim::scenario::LoadedScenario,
+    frames: u32,
+    size: &str,
+) -> Result<(f64, String)> {
+    let (w, h) = parse_size(size)?;
+    let mut renderer = Renderer::new(w, h)?;
+    let scene = Scene::from_model(&loaded.model, std::slice::from_ref(&loaded.wall));
+    let first = renderer.load_scene(&scene);
+    let poses = loaded.model.body_poses(&loaded.q0);
+    let (center, extent) = scene.bounds(&poses);
+    let camera = Camera::framing(View::ThreeQuarter, center, extent);
+    let snapshot = Snapshot {
+        body_poses: poses,
+        tool_tip: Point3::from(loaded.scenario.task.start),
+        desired: Point3::from(loaded.scenario.task.start),
+        compliant: Point3::from(loaded.scenario.task.start),
+        force: -loaded.axes[0].into_inner() * loaded.scenario.task.desired_force,
+        measured_force: loaded.scenario.task.desired_force,
+        desired_force: loaded.scenario.task.desired_force,
+        ..Snapshot::default()
+    };
+    // One warm-up frame (pipeline and shader compilation).
+    renderer.render(&scene, first, &snapshot, &camera, 0.002, 5.0)?;
+    let clock = std::time::Instant::now();
+    for _ in 0..frames {
+        let rgba = renderer.render(&scene, first, &snapshot, &camera, 0.002, 5.0)?;
+        let mut rgb = rgba_to_rgb(&rgba);
+        overlay::draw(&mut rgb, w, h, &snapshot, &loaded.scenario.name)
+            .map_err(|e| anyhow::anyhow!("overlay: {e}"))?;
+    }
+    Ok((
+        clock.elapsed().as_secs_f64() * 1e3 / f64::from(frames),
+        renderer.adapter().to_string(),
+    ))
 }

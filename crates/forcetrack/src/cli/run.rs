@@ -62,6 +62,14 @@ pub struct BenchArgs {
     /// Print JSON.
     #[arg(long)]
     json: bool,
+    /// Also time the wgpu view: render FRAMES frames of the scenario's start.
+    #[cfg(feature = "render")]
+    #[arg(long, value_name = "FRAMES")]
+    render: Option<u32>,
+    /// Frame size for --render, WIDTHxHEIGHT.
+    #[cfg(feature = "render")]
+    #[arg(long, default_value = "1280x720")]
+    size: String,
 }
 
 fn bundled(name: &str) -> PathBuf {
@@ -344,6 +352,13 @@ pub fn bench(args: BenchArgs) -> Result<()> {
     let us = log.wall_time_s * 1e6 / steps;
     let rtf = loaded.scenario.physics_dt * steps / log.wall_time_s;
     let b = log.breakdown_us;
+    #[cfg(feature = "render")]
+    let render_ms = match args.render {
+        Some(n) => Some(super::render::bench(&loaded, n.max(1), &args.size)?),
+        None => None,
+    };
+    #[cfg(not(feature = "render"))]
+    let render_ms: Option<(f64, String)> = None;
     if args.json {
         println!(
             "{}",
@@ -353,6 +368,8 @@ pub fn bench(args: BenchArgs) -> Result<()> {
                 "us_per_step": us,
                 "real_time_factor": rtf,
                 "breakdown_us": b,
+                "render_ms_per_frame": render_ms.as_ref().map(|r| r.0),
+                "render_adapter": render_ms.as_ref().map(|r| r.1.clone()),
             }))?
         );
     } else {
@@ -367,6 +384,9 @@ pub fn bench(args: BenchArgs) -> Result<()> {
             "  physics {:.1} µs, contact + sensor {:.1} µs, control {:.2} µs, inner loop {:.1} µs",
             b.physics, b.contact, b.control, b.inner_loop
         );
+        if let Some((ms, adapter)) = render_ms {
+            println!("  render: {ms:.2} ms per frame (draw, read back, overlay) on {adapter}");
+        }
     }
     Ok(())
 }

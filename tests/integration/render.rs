@@ -1,0 +1,241 @@
+//! The wgpu view. These tests need a graphics adapter (Mesa's lavapipe or llvmpipe headless)
+//! and ffmpeg: CI installs both and the tests must run there (they fail when `CI` is set and
+//! no adapter is found); on a developer machine without an adapter they skip, loudly.
+
+use std::path::{Path, PathBuf};
+
+use forcetrack::render::video::{read_png, rgba_to_rgb, write_png};
+use forcetrack::render::{Camera, RenderError, Renderer, Scene, Snapshot, View};
+use forcetrack::sim::nalgebra::{Isometry3, Point3, Vector3};
+use forcetrack::sim::robots::{srs7, srs7_tool};
+use forcetrack::sim::urdf::LoaderOptions;
+
+use crate::{forcetrack, temp_dir};
+
+fn renderer(w: u32, h: u32) -> Option<Renderer> {
+    match Renderer::new(w, h) {
+        Ok(r) => Some(r),
+        Err(e @ RenderError::NoAdapter(_)) if std::env::var_os("CI").is_none() => {
+            eprintln!("\n*** SKIPPED render test: {e} ***\n");
+            None
+        }
+        Err(e) => panic!("render test cannot run in CI: {e}"),
+    }
+}
+
+fn golden_path() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/golden/srs7_wall_160x120.png")
+}
+
+/// A fixed picture: srs7 pressing on the flat paper wall, markers and the force arrow.
+fn fixed_frame(r: &mut Renderer) -> Vec<u8> {
+    let model = srs7(&LoaderOptions {
+        base_pose: Isometry3::translation(-0.35, 0.0, 0.0),
+        ..LoaderOptions::default()
+    })
+    .expect("arm");
+    let wall = forcetrack::sim::wall::load(
+        &Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/walls/flat.toml"),
+    )
+    .expect("wall");
+    let q = [0.0, 0.7745, 0.0, 1.6191, 0.0, -0.8229, 0.0];
+    let tool = srs7_tool(&model).expect("tool");
+    let tip = model.frame_pose(&q, &tool) * Point3::new(0.0, 0.0, 0.01);
+    let scene = Scene::from_model(&model, std::slice::from_ref(&wall));
+    let first = r.load_scene(&scene);
+    let poses = model.body_poses(&q);
+    let (center, extent) = scene.bounds(&poses);
+    let camera = Camera::framing(View::ThreeQuarter, center, extent);
+    let snapshot = Snapshot {
+        body_poses: poses,
+        tool_tip: tip,
+        desired: tip + Vector3::new(0.02, 0.0, 0.0),
+        compliant: tip + Vector3::new(0.015, 0.0, 0.0),
+        force: Vector3::new(-50.0, 0.0, 0.0),
+        measured_force: 50.0,
+        desired_force: 50.0,
+        ..Snapshot::default()
+    };
+    rgba_to_rgb(
+        &r.render(&scene, first, &snapshot, &camera, 0.002, 5.0)
+            .expect("renders"),
+    )
+}
+
+#[test]
+fn golden_image_of_a_fixed_snapshot() {
+    let Some(mut r) = renderer(160, 120) else {
+        return;
+    };
+    let rgb = fixed_frame(&mut r);
+    let golden = golden_path();
+    if std::env::var_os("FORCETRACK_UPDATE_GOLDEN").is_some() {
+        write_png(&golden, &rgb, 160, 120).expect("write golden");
+    }
+    let (expected, w, h) =
+        read_png(&golden).expect("golden image (set FORCETRACK_UPDATE_GOLDEN=1 to write it)");
+    assert_eq!((w, h), (160, 120));
+    // Tolerance: Mesa versions and backends (lavapipe/llvmpipe) differ in rasterization and
+    // MSAA resolve by a few levels on edges. At most 1 % of the channel values may differ by
+    // more than 24 levels, and the mean absolute difference must stay below 2 levels.
+    let diffs: Vec<u8> = rgb
+        .iter()
+        .zip(&expected)
+        .map(|(a, b)| a.abs_diff(*b))
+        .collect();
+    let big = diffs.iter().filter(|&&d| d > 24).count();
+    let mean = diffs.iter().map(|&d| f64::from(d)).sum::<f64>() / diffs.len() as f64;
+    assert!(
+        big <= diffs.len() / 100 && mean < 2.0,
+        "image differs from the golden one on {} of {} values (mean {mean:.2}) with {}",
+        big,
+        diffs.len(),
+        r.adapter()
+    );
+}
+
+#[test]
+fn markers_land_where_their_points_project() {
+    // Close up (0.24 m away, 0.7 mm a pixel), so that the 4 mm marker covers ~11 pixels.
+    let Some(mut r) = renderer(320, 240) else {
+        return;
+    };
+    let scene = Scene::default();
+    let first = r.load_scene(&scene);
+    let camera = Camera::framing(View::ThreeQuarter, Point3::new(0.3, 0.0, 0.4), 0.1);
+    let far_behind = camera.eye + (camera.eye - camera.target) * 10.0;
+    for p in [
+        Point3::new(0.3, 0.0, 0.4),
+        Point3::new(0.33, 0.01, 0.42),
+        Point3::new(0.28, -0.02, 0.39),
+    ] {
+        let snapshot = Snapshot {
+            tool_tip: p,
+            desired: far_behind,
+            compliant: far_behind,
+            ..Snapshot::default()
+        };
+        let rgba = r
+            .render(&scene, first, &snapshot, &camera, 0.002, 5.0)
+            .expect("renders");
+        let (x, y, _) = camera
+            .project(&p, 320, 240)
+            .expect("in front of the camera");
+        let px = |x: f64, y: f64| {
+            let i = (y as usize * 320 + x as usize) * 4;
+            [rgba[i], rgba[i + 1], rgba[i + 2]]
+        };
+        let c = px(x, y);
+        // Red dominant (the lit sphere has a specular highlight at its centre).
+        let red = c[0] > 150 && c[0] > c[1].saturating_add(60) && c[0] > c[2].saturating_add(60);
+        assert!(
+            red,
+            "no red marker at the projection ({x:.1}, {y:.1}) of {p}: {c:?}"
+        );
+        let bg = px((x + 25.0).min(319.0), y);
+        assert!(
+            bg[0] < 250 && bg[1] > 200,
+            "background expected 25 px away: {bg:?}"
+        );
+    }
+}
+
+fn ffprobe(path: &Path, entry: &str) -> Option<String> {
+    let out = std::process::Command::new("ffprobe")
+        .args([
+            "-v",
+            "error",
+            "-count_frames",
+            "-select_streams",
+            "v:0",
+            "-show_entries",
+            entry,
+            "-of",
+            "default=noprint_wrappers=1:nokey=1",
+        ])
+        .arg(path)
+        .output()
+        .ok()?;
+    out.status
+        .success()
+        .then(|| String::from_utf8_lossy(&out.stdout).trim().to_string())
+}
+
+#[test]
+fn a_two_second_render_makes_a_decodable_mp4_and_leaves_the_run_unchanged() {
+    if renderer(16, 16).is_none() {
+        return;
+    }
+    if std::process::Command::new("ffprobe")
+        .arg("-version")
+        .output()
+        .is_err()
+    {
+        assert!(
+            std::env::var_os("CI").is_none(),
+            "ffmpeg/ffprobe must be installed in CI"
+        );
+        eprintln!("\n*** SKIPPED mp4 test: ffprobe not found (apt-get install ffmpeg) ***\n");
+        return;
+    }
+    let dir = temp_dir("mp4");
+    let scenario = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/scenarios/fig06.toml");
+    let (video, csv) = (dir.join("fig06.mp4"), dir.join("render.csv"));
+    let (ok, out, err) = forcetrack(&[
+        "render",
+        scenario.to_str().expect("utf-8"),
+        "--duration",
+        "2",
+        "--size",
+        "160x120",
+        "--fps",
+        "30",
+        "--out",
+        video.to_str().expect("utf-8"),
+        "--csv",
+        csv.to_str().expect("utf-8"),
+        "--quiet",
+    ]);
+    assert!(ok, "{out}{err}");
+    assert_eq!(
+        ffprobe(&video, "stream=nb_read_frames").as_deref(),
+        Some("60")
+    );
+    assert_eq!(
+        ffprobe(&video, "stream=width,height").as_deref(),
+        Some("160\n120")
+    );
+    let duration: f64 = ffprobe(&video, "format=duration")
+        .expect("duration")
+        .parse()
+        .expect("number");
+    assert!((duration - 2.0).abs() < 0.05, "duration {duration} s");
+    // The same 2 s without rendering: the CSV is byte-identical.
+    let (ok, _, err) = forcetrack(&[
+        "run",
+        scenario.to_str().expect("utf-8"),
+        "--duration",
+        "2",
+        "--out",
+        dir.join("plain").to_str().expect("utf-8"),
+        "--quiet",
+    ]);
+    assert!(ok, "{err}");
+    let plain = std::fs::read(dir.join("plain/run.csv")).expect("csv");
+    assert!(
+        plain == std::fs::read(&csv).expect("render csv"),
+        "rendering changed the simulation"
+    );
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn bench_reports_the_render_cost() {
+    if renderer(16, 16).is_none() {
+        return;
+    }
+    let (ok, out, err) = forcetrack(&["bench", "--json", "--render", "3", "--size", "320x180"]);
+    assert!(ok, "{err}");
+    let v: serde_json::Value = serde_json::from_str(&out).expect("json");
+    assert!(v["render_ms_per_frame"].as_f64().expect("timed") > 0.0);
+}
