@@ -268,6 +268,8 @@ fn malformed_urdfs_name_the_file_and_the_element() {
         (GOOD.replace("<mass value=\"1\"/><inertia", "<mass value=\"1\"/><!-- --><inertia").replace("<inertial>", "<inertial><origin xyz=\"0 0 0\"/>"), vec![]),
         ("<robot name=\"empty\"></robot>".to_string(), vec!["no <link>"]),
         ("<model/>".to_string(), vec!["root element must be <robot>"]),
+        (GOOD.replace("</robot>", "<link name=\"l1\"/></robot>"), vec!["link 'l1'", "defined twice"]),
+        (GOOD.replace("<link name=\"base\"/>", "<link/>"), vec!["<link>", "missing attribute `name`"]),
     ];
     for (text, needles) in cases {
         if needles.is_empty() {

@@ -115,6 +115,13 @@ pub fn load_str(text: &str, source: &Path, options: &LoaderOptions) -> Result<Ro
     .build()
 }
 
+/// The two kinds of named URDF elements.
+#[derive(Clone, Copy)]
+enum Element {
+    Link,
+    Joint,
+}
+
 /// What the structural pass found: element lines, `<inertial>` and `<limit>` presence, the
 /// tree.
 struct Scan {
@@ -152,6 +159,31 @@ impl Scan {
         )
     }
 
+    /// Reads the `name` of a `<link>` or `<joint>` and records its line; a missing or
+    /// repeated name is an error.
+    fn register<'d>(
+        &mut self,
+        node: roxmltree::Node<'d, '_>,
+        line: u32,
+        kind: Element,
+    ) -> Result<&'d str> {
+        let tag = match kind {
+            Element::Link => "link",
+            Element::Joint => "joint",
+        };
+        let Some(name) = node.attribute("name") else {
+            return Err(self.err(Some(line), format!("<{tag}>"), "missing attribute `name`"));
+        };
+        let lines = match kind {
+            Element::Link => &mut self.link_line,
+            Element::Joint => &mut self.joint_line,
+        };
+        if lines.insert(name.to_string(), line).is_some() {
+            return Err(self.err(Some(line), format!("{tag} '{name}'"), "defined twice"));
+        }
+        Ok(name)
+    }
+
     fn new(text: &str, file: &Path) -> Result<Self> {
         let file = file.to_path_buf();
         let doc = roxmltree::Document::parse(text).map_err(|e| SimError::Urdf {
@@ -179,20 +211,7 @@ impl Scan {
         }
         let mut links = Vec::new();
         for link in robot.children().filter(|n| n.has_tag_name("link")) {
-            let Some(name) = link.attribute("name") else {
-                return Err(scan.err(
-                    Some(line(link)),
-                    "<link>".into(),
-                    "missing attribute `name`",
-                ));
-            };
-            if scan
-                .link_line
-                .insert(name.to_string(), line(link))
-                .is_some()
-            {
-                return Err(scan.link_err(name, "defined twice"));
-            }
+            let name = scan.register(link, line(link), Element::Link)?;
             links.push(name.to_string());
             let inertial = link.children().find(|n| n.has_tag_name("inertial"));
             scan.has_inertial
@@ -227,20 +246,7 @@ impl Scan {
         let mut joint_names = Vec::new();
         let mut mimics = Vec::new();
         for joint in robot.children().filter(|n| n.has_tag_name("joint")) {
-            let Some(name) = joint.attribute("name") else {
-                return Err(scan.err(
-                    Some(line(joint)),
-                    "<joint>".into(),
-                    "missing attribute `name`",
-                ));
-            };
-            if scan
-                .joint_line
-                .insert(name.to_string(), line(joint))
-                .is_some()
-            {
-                return Err(scan.joint_err(name, "defined twice"));
-            }
+            let name = scan.register(joint, line(joint), Element::Joint)?;
             joint_names.push(name.to_string());
             let kind = joint.attribute("type").unwrap_or("");
             match kind {
