@@ -176,14 +176,15 @@ pub fn run_observed(
         vec![loaded.wall.clone()],
         s.contact,
     )?;
-    let mut sensor = FtSensor::new(s.sensor)?;
-    // The seed of the scenario drives the sensor noise unless the sensor section sets one.
-    if s.sensor.seed == 0 && s.seed != 0 {
-        sensor = FtSensor::new(crate::sensor::SensorOptions {
-            seed: s.seed,
-            ..s.sensor
-        })?;
-    }
+    // The scenario's seed drives the sensor noise unless the sensor section sets its own.
+    let mut sensor = FtSensor::new(crate::sensor::SensorOptions {
+        seed: if s.sensor.seed == 0 {
+            s.seed
+        } else {
+            s.sensor.seed
+        },
+        ..s.sensor
+    })?;
     let mut controller = ImpedanceController::new([
         s.controller.force_axis(),
         s.controller.motion_axis(),
@@ -195,11 +196,7 @@ pub fn run_observed(
     let [ex, ey, ez] = loaded.axes.map(|a| a.into_inner());
     let r = s.tool.radius;
     let start = Vector3::from(s.task.start);
-    let motion = forcetrack_control::reference::MotionProfile {
-        start: s.task.motion.start,
-        duration: s.task.motion.duration,
-        distance: s.task.motion.distance,
-    };
+    let motion = s.task.motion.profile();
     let desired = |t: f64| -> Vector3<f64> {
         start + ex * (s.task.desired_position - start.dot(&ex)) + ey * motion.position(t)
     };
@@ -274,7 +271,8 @@ pub fn run_observed(
         let tip = centre + ex * r;
         let xd = desired(t);
         let offset = command.map(|c| c.offset);
-        let xc = xd - ex * offset[0] - ey * offset[1] - ez * offset[2];
+        let compliant = |xd: Vector3<f64>| xd - ex * offset[0] - ey * offset[1] - ez * offset[2];
+        let xc = compliant(xd);
         rows.push(Row {
             t,
             desired: coords(&xd),
@@ -335,8 +333,7 @@ pub fn run_observed(
             break;
         }
         // 3. Inner loop towards X_c(t + dt).
-        let xd_next = desired(t + dt);
-        let xc_next = xd_next - ex * offset[0] - ey * offset[1] - ez * offset[2];
+        let xc_next = compliant(desired(t + dt));
         let target =
             Isometry3::from_parts(Translation3::from(xc_next - ex * r), loaded.orientation);
         let cmd = inner.update(&model, &target, dt);

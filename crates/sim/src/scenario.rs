@@ -208,6 +208,17 @@ pub struct MotionSpec {
     pub duration: f64,
 }
 
+impl MotionSpec {
+    /// The minimum-jerk profile `y(t)` of this motion.
+    pub fn profile(&self) -> MotionProfile {
+        MotionProfile {
+            start: self.start,
+            duration: self.duration,
+            distance: self.distance,
+        }
+    }
+}
+
 /// The task.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -869,11 +880,7 @@ impl LoadedScenario {
                     })
                     .collect(),
             },
-            motion: MotionProfile {
-                start: s.task.motion.start,
-                duration: s.task.motion.duration,
-                distance: s.task.motion.distance,
-            },
+            motion: s.task.motion.profile(),
             duration: s.duration,
             step: 1e-4,
             initial_offset: 0.0,
