@@ -239,3 +239,33 @@ fn bench_reports_the_render_cost() {
     let v: serde_json::Value = serde_json::from_str(&out).expect("json");
     assert!(v["render_ms_per_frame"].as_f64().expect("timed") > 0.0);
 }
+
+#[cfg(feature = "bundled-encoder")]
+#[test]
+fn the_bundled_encoder_writes_a_decodable_mp4() {
+    use forcetrack::render::video::Mp4Writer;
+    let dir = temp_dir("bundled");
+    let path = dir.join("bars.mp4");
+    let mut w = Mp4Writer::Bundled(Box::new(
+        forcetrack::render::video::BundledWriter::new(&path, 64, 48, 10).expect("encoder"),
+    ));
+    for k in 0..20u8 {
+        let frame: Vec<u8> = (0..64 * 48)
+            .flat_map(|i| [(i % 64) as u8 * 4, k * 12, 128])
+            .collect();
+        w.write(&frame).expect("frame");
+    }
+    assert_eq!(w.finish().expect("finish"), 20);
+    if std::process::Command::new("ffprobe")
+        .arg("-version")
+        .output()
+        .is_ok()
+    {
+        assert_eq!(
+            ffprobe(&path, "stream=nb_read_frames").as_deref(),
+            Some("20")
+        );
+        assert_eq!(ffprobe(&path, "stream=codec_name").as_deref(), Some("h264"));
+    }
+    std::fs::remove_dir_all(&dir).ok();
+}

@@ -182,6 +182,7 @@ pub fn run(args: RenderArgs) -> Result<()> {
     if let Some(csv) = &args.csv {
         std::fs::write(csv, log.to_csv()).with_context(|| format!("writing {}", csv.display()))?;
     }
+    let encoder = video.as_ref().map(|v| v.encoder());
     let frames = match video {
         Some(v) => v.finish()?,
         None => frame,
@@ -192,9 +193,11 @@ pub fn run(args: RenderArgs) -> Result<()> {
         frames,
         args.fps,
         renderer.adapter(),
-        args.out
-            .as_ref()
-            .map_or(String::new(), |p| format!(" → {}", p.display())),
+        args.out.as_ref().map_or(String::new(), |p| format!(
+            " → {} ({})",
+            p.display(),
+            encoder.unwrap_or("?")
+        )),
         args.frames.as_ref().map_or(String::new(), |p| format!(
             " + PNG frames in {}",
             p.display()
