@@ -246,15 +246,11 @@ pub fn ball_contact_within(
                 }
             }
         }
-        let normal = if used == 0 {
+        // Nothing to blend (or one face beside a nearest edge): the plain gradient.
+        let normal = if used == 0 || (used == 1 && !nearest.inside) {
             Unit::new_normalize(u0)
         } else {
             Unit::try_new(sum, 1e-300).unwrap_or(Unit::new_normalize(u0))
-        };
-        let normal = if used <= 1 && !nearest.inside {
-            Unit::new_normalize(u0)
-        } else {
-            normal
         };
         (radius - d, normal, used.max(1))
     };
