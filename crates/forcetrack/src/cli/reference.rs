@@ -74,25 +74,7 @@ pub fn run(args: Args) -> Result<()> {
             ]
         })
         .collect();
-    let mut widths = header.map(|h| h.chars().count());
-    for r in &rows {
-        for (w, c) in widths.iter_mut().zip(r) {
-            *w = (*w).max(c.chars().count());
-        }
-    }
-    let line = |cells: [&str; 4]| {
-        let padded: Vec<String> = cells
-            .iter()
-            .zip(widths)
-            .map(|(c, w)| format!("{c}{}", " ".repeat(w - c.chars().count())))
-            .collect();
-        format!("| {} |", padded.join(" | "))
-    };
-    println!("{}", line(header));
-    println!("|{}|", widths.map(|w| "-".repeat(w + 2)).join("|"));
-    for r in &rows {
-        println!("{}", line([&r[0], &r[1], &r[2], &r[3]]));
-    }
+    print!("{}", super::table(&header, &rows));
     Ok(())
 }
 

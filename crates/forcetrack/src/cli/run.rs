@@ -237,7 +237,7 @@ pub fn reproduce(args: ReproduceArgs) -> Result<()> {
     }
     let mut rows = Vec::new();
     let mut md = String::from(
-        "# forcetrack reproduce\n\nThe paper's seven simulations (and the literal law), on the exact 1-D continuous-time model and on the 7-DoF Rapier arm.\n\n| scenario | the paper's claim | 1-D reference | 7-DoF simulation | verdict |\n|---|---|---|---|---|\n",
+        "# forcetrack reproduce\n\nThe paper's seven simulations (and the literal law), on the exact 1-D continuous-time model and on the 7-DoF Rapier arm.\n\n",
     );
     for ((m, r), l) in results.iter().zip(&loaded) {
         let name = &l.scenario.name;
@@ -261,9 +261,17 @@ pub fn reproduce(args: ReproduceArgs) -> Result<()> {
         let verdict = report::verdict(name, m).map_or("—".into(), |(ok, why)| {
             format!("{} ({why})", if ok { "agrees" } else { "DIFFERS" })
         });
-        md += &format!("| {name} | {claim} | {ref_text} | {sim_text} | {verdict} |\n");
         rows.push([name.clone(), claim.to_string(), ref_text, sim_text, verdict]);
     }
+    let header = [
+        "scenario",
+        "the paper's claim",
+        "1-D reference",
+        "7-DoF simulation",
+        "verdict",
+    ];
+    let table = super::table(&header, &rows);
+    md += &table;
     md += "\nOn the 1-D reference the continuous-time law tracks the moving wall exactly (its D-term follows the wall), so the burr and the indent cost it ~1e-6 N. The sampled 7-DoF loop uses the equivalent-damping realization, which damps x_dc relative to the world, not to the wall: crossing a slope s at speed v it lags by b_eff·s·v/(1 + k0·k_f) ≈ 4.9 N at the paper's peak speed (DESIGN §1). That is the price of being stable at 2 ms, where the law as written (fig06_literal) diverges within one sample.\n\n";
     for l in &loaded {
         md += &format!(
@@ -274,25 +282,7 @@ pub fn reproduce(args: ReproduceArgs) -> Result<()> {
     std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
     std::fs::write(out.join("report.md"), md)
         .with_context(|| format!("writing {}", out.join("report.md").display()))?;
-    let header = [
-        "scenario",
-        "the paper's claim",
-        "1-D reference",
-        "7-DoF simulation",
-        "verdict",
-    ];
-    for r in &rows {
-        println!(
-            "{}",
-            header
-                .iter()
-                .zip(r)
-                .map(|(h, v)| format!("{h}: {v}"))
-                .collect::<Vec<_>>()
-                .join("\n  ")
-        );
-        println!();
-    }
+    print!("{table}");
     println!("report: {}", out.join("report.md").display());
     Ok(())
 }
