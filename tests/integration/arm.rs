@@ -278,6 +278,30 @@ fn line_pose(z: f64) -> Isometry3<f64> {
     )
 }
 
+/// The arm, its tool frame, IK options and chain, and the configuration with the tool at the
+/// start of the free-space line.
+fn at_line_start() -> (
+    Arc<RobotModel>,
+    forcetrack::sim::BodyFrame,
+    IkOptions,
+    Chain,
+    Vec<f64>,
+) {
+    let m = arm();
+    let tool = srs7_tool(&m).expect("tool");
+    let ik = IkOptions::default();
+    let chain = Chain::new(&m, tool, &ik).expect("chain");
+    let q0 = solve(
+        &m,
+        &chain,
+        &line_pose(0.3),
+        &[0.0, 0.3, 0.0, 1.4, 0.0, 1.0, 0.0],
+        &ik,
+    )
+    .expect("start pose");
+    (m, tool, ik, chain, q0)
+}
+
 #[test]
 fn initial_configuration_is_solved_from_a_tool_pose() {
     let m = arm();
@@ -302,18 +326,7 @@ fn free_space_tracking_of_a_vertical_line() {
     // 0.4 m up at the paper's timing (minimum jerk over 8 s: mean 0.05 m/s, peak 0.094 m/s),
     // 1 kHz physics, motors k = 1e5 N·m/rad with critical damping, velocity feed-forward.
     // Bounds from the issue: 0.1 mm and 1 mrad throughout.
-    let m = arm();
-    let tool = srs7_tool(&m).expect("tool");
-    let ik = IkOptions::default();
-    let chain = Chain::new(&m, tool, &ik).expect("chain");
-    let q0 = solve(
-        &m,
-        &chain,
-        &line_pose(0.3),
-        &[0.0, 0.3, 0.0, 1.4, 0.0, 1.0, 0.0],
-        &ik,
-    )
-    .expect("start pose");
+    let (m, tool, ik, chain, q0) = at_line_start();
     let mut sim = ArmSim::new(m.clone(), &q0, ArmOptions::default()).expect("builds");
     let mut inner = InnerLoop::new(chain, ik, &q0).expect("inner loop");
     let motion = MotionProfile {
@@ -369,18 +382,7 @@ fn link_colliders_are_massless_and_adjacent_links_do_not_collide() {
 #[test]
 fn inner_loop_respects_joint_velocity_limits() {
     // A target 0.5 m away in one step: the commanded joint rates stay within the URDF limits.
-    let m = arm();
-    let tool = srs7_tool(&m).expect("tool");
-    let ik = IkOptions::default();
-    let chain = Chain::new(&m, tool, &ik).expect("chain");
-    let q0 = solve(
-        &m,
-        &chain,
-        &line_pose(0.3),
-        &[0.0, 0.3, 0.0, 1.4, 0.0, 1.0, 0.0],
-        &ik,
-    )
-    .expect("start");
+    let (m, _, ik, chain, q0) = at_line_start();
     let mut inner = InnerLoop::new(chain, ik, &q0).expect("inner loop");
     let far = line_pose(0.8);
     for _ in 0..100 {

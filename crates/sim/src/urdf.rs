@@ -443,6 +443,20 @@ fn check_inertia(i: &Matrix3<f64>) -> std::result::Result<(), String> {
     Ok(())
 }
 
+/// A body with no link, mass or geometry yet (filled in as its links are visited).
+fn empty_body(name: String, parent_joint: Option<usize>) -> Body {
+    Body {
+        name,
+        links: vec![],
+        mass: 0.0,
+        com: Vector3::zeros(),
+        inertia: Matrix3::zeros(),
+        visuals: vec![],
+        collisions: vec![],
+        parent_joint,
+    }
+}
+
 impl Builder<'_> {
     fn link_mass(&mut self, link: &urdf_rs::Link) -> Result<MassProps> {
         if !self
@@ -686,16 +700,7 @@ impl Builder<'_> {
         // Depth-first, document order: (link, body, pose of the link in the body frame).
         let mut stack: Vec<(String, usize, Isometry3<f64>)> =
             vec![(root.clone(), 0, Isometry3::identity())];
-        bodies.push(Body {
-            name: root.clone(),
-            links: vec![],
-            mass: 0.0,
-            com: Vector3::zeros(),
-            inertia: Matrix3::zeros(),
-            visuals: vec![],
-            collisions: vec![],
-            parent_joint: None,
-        });
+        bodies.push(empty_body(root.clone(), None));
         body_mass.push(MassProps::zero());
         while let Some((link_name, body, t)) = stack.pop() {
             let link = links[link_name.as_str()];
@@ -793,16 +798,7 @@ impl Builder<'_> {
                     f64::INFINITY
                 };
                 let new_body = bodies.len();
-                bodies.push(Body {
-                    name: child.clone(),
-                    links: vec![],
-                    mass: 0.0,
-                    com: Vector3::zeros(),
-                    inertia: Matrix3::zeros(),
-                    visuals: vec![],
-                    collisions: vec![],
-                    parent_joint: Some(model_joints.len()),
-                });
+                bodies.push(empty_body(child.clone(), Some(model_joints.len())));
                 body_mass.push(MassProps::zero());
                 model_joints.push(Joint {
                     name: j.name.clone(),
