@@ -15,6 +15,15 @@ use forcetrack::sim::metrics::{Metrics, compute};
 use forcetrack::sim::runner::run;
 use forcetrack::sim::scenario::Scenario;
 
+/// A bundled scenario's text with its `../walls/` paths made absolute, to be edited and
+/// written elsewhere.
+fn scenario_text(name: &str) -> String {
+    let walls = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/walls");
+    std::fs::read_to_string(scenario(name))
+        .expect("read")
+        .replace("../walls/", &format!("{}/", walls.display()))
+}
+
 fn scenario(name: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("assets/scenarios")
@@ -122,17 +131,7 @@ fn runs_are_bit_identical_and_the_wall_swaps_in_one_line() {
     // The burr as its exported OBJ: the same mesh, so the same run, byte for byte.
     let dir = std::env::temp_dir().join(format!("forcetrack-swap-{}", std::process::id()));
     std::fs::create_dir_all(&dir).expect("dir");
-    let text = std::fs::read_to_string(scenario("fig10"))
-        .expect("read")
-        .replace(
-            "file = \"../walls/burr.toml\"",
-            &format!(
-                "file = \"{}\"",
-                Path::new(env!("CARGO_MANIFEST_DIR"))
-                    .join("assets/walls/burr_obj.toml")
-                    .display()
-            ),
-        );
+    let text = scenario_text("fig10").replace("burr.toml\"", "burr_obj.toml\"");
     let swapped = dir.join("fig10_obj.toml");
     std::fs::write(&swapped, text).expect("write");
     let l2 = Scenario::load(&swapped).expect("loads");
@@ -149,17 +148,7 @@ fn runs_are_bit_identical_and_the_wall_swaps_in_one_line() {
 fn bad_scenarios_fail_clearly_and_write_nothing_complete() {
     let dir = std::env::temp_dir().join(format!("forcetrack-badsc-{}", std::process::id()));
     std::fs::create_dir_all(&dir).expect("dir");
-    let good = std::fs::read_to_string(scenario("fig06"))
-        .expect("read")
-        .replace(
-            "../walls/",
-            &format!(
-                "{}/",
-                Path::new(env!("CARGO_MANIFEST_DIR"))
-                    .join("assets/walls")
-                    .display()
-            ),
-        );
+    let good = scenario_text("fig06");
     let cases = [
         (
             "typo",
@@ -207,18 +196,7 @@ fn bad_scenarios_fail_clearly_and_write_nothing_complete() {
         );
     }
     // Gains the check rejects are refused unless the scenario expects instability.
-    let literal = std::fs::read_to_string(scenario("fig06_literal"))
-        .expect("read")
-        .replace("expect_unstable = true", "")
-        .replace(
-            "../walls/",
-            &format!(
-                "{}/",
-                Path::new(env!("CARGO_MANIFEST_DIR"))
-                    .join("assets/walls")
-                    .display()
-            ),
-        );
+    let literal = scenario_text("fig06_literal").replace("expect_unstable = true", "");
     let path = dir.join("literal.toml");
     std::fs::write(&path, literal).expect("write");
     let (ok, _, err) = forcetrack(&[

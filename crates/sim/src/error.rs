@@ -100,3 +100,24 @@ pub(crate) fn invalid(name: impl Into<String>, message: impl Into<String>) -> Si
         message: message.into(),
     }
 }
+
+/// Reads and parses a TOML file. Syntax and type errors go through `make` with the key the
+/// parser names (`toml` when it names none) and its message with line and column.
+pub(crate) fn read_toml<T: serde::de::DeserializeOwned>(
+    path: &std::path::Path,
+    make: fn(&std::path::Path, &str, String) -> SimError,
+) -> Result<(T, String)> {
+    let text = std::fs::read_to_string(path).map_err(|source| SimError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    let value = toml::from_str(&text).map_err(|e| {
+        let field = e
+            .message()
+            .split('`')
+            .nth(1)
+            .map_or_else(|| "toml".to_string(), str::to_string);
+        make(path, &field, e.to_string().trim_end().to_string())
+    })?;
+    Ok((value, text))
+}

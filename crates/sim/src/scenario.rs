@@ -545,18 +545,7 @@ pub const SRS7_SEED: [f64; 7] = [0.0, 0.3, 0.0, 1.4, 0.0, 1.0, 0.0];
 impl Scenario {
     /// Reads, parses, validates and loads a scenario file and everything it names.
     pub fn load(path: &Path) -> Result<LoadedScenario> {
-        let text = std::fs::read_to_string(path).map_err(|source| SimError::Io {
-            path: path.to_path_buf(),
-            source,
-        })?;
-        let scenario: Scenario = toml::from_str(&text).map_err(|e| {
-            let field = e
-                .message()
-                .split('`')
-                .nth(1)
-                .map_or_else(|| "toml".to_string(), str::to_string);
-            sc_err(path, &field, e.to_string().trim_end().to_string())
-        })?;
+        let (scenario, text): (Scenario, String) = crate::error::read_toml(path, sc_err)?;
         let mut loaded = scenario.resolve(path)?;
         loaded.hash = format!("{:016x}", fnv1a(text.as_bytes()));
         Ok(loaded)

@@ -242,18 +242,7 @@ impl ContactProperties {
 
 /// Reads and builds a wall file.
 pub fn load(path: &Path) -> Result<Wall> {
-    let text = std::fs::read_to_string(path).map_err(|source| SimError::Io {
-        path: path.to_path_buf(),
-        source,
-    })?;
-    let description: WallDescription = toml::from_str(&text).map_err(|e| {
-        let field = e
-            .message()
-            .split('`')
-            .nth(1)
-            .map_or_else(|| "toml".to_string(), str::to_string);
-        wall_err(path, &field, e.to_string().trim_end().to_string())
-    })?;
+    let (description, _): (WallDescription, String) = crate::error::read_toml(path, wall_err)?;
     build(&description, path)
 }
 
