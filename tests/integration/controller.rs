@@ -11,6 +11,7 @@ fn meas(force: f64) -> AxisMeasurement {
     AxisMeasurement {
         force,
         desired_force: 50.0,
+        ..AxisMeasurement::default()
     }
 }
 

@@ -172,6 +172,7 @@ fn the_stability_map_is_the_sampled_loop() {
         let op = OperatingPoint {
             desired_force: 50.0,
             desired_penetration: penetration,
+            ..OperatingPoint::default()
         };
         let cl = closed_loop(&model, ke, &op).expect("builds");
         let sim = SampledLoop {

@@ -15,7 +15,9 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::{ControlError, Result, finite, positive};
 use crate::impedance::{SecondOrderFilter, TargetImpedance};
-use crate::law::{ForceTrackingGains, MIN_OFFSET_FOR_STIFFNESS, Realization, low_pass_coefficient};
+use crate::law::{
+    ForceTrackingGains, MIN_OFFSET_FOR_STIFFNESS, Realization, WallFollowing, low_pass_coefficient,
+};
 
 /// What an axis does.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -86,7 +88,10 @@ impl AxisConfig {
             AxisMode::Impedance => (mass, damping, stiffness),
             AxisMode::ForceTracking { gains, realization } => match realization {
                 Realization::Literal { .. } => (mass, damping, 0.0),
-                Realization::EquivalentDamping { nominal_stiffness } => (
+                Realization::EquivalentDamping { nominal_stiffness }
+                | Realization::WallVelocityFeedForward(WallFollowing {
+                    nominal_stiffness, ..
+                }) => (
                     mass,
                     damping + stiffness * gains.kv * nominal_stiffness,
                     0.0,
@@ -103,6 +108,23 @@ pub struct AxisMeasurement {
     pub force: f64,
     /// Desired force `f_d` at this tick \[N\]; ignored by [`AxisMode::Impedance`].
     pub desired_force: f64,
+    /// Desired position `x_d` along the axis at this tick \[m\]. Read only by laws that
+    /// set their own reference (the peers of [`crate::peers`]); 0 where unused.
+    pub desired_position: f64,
+    /// Measured tool position `x` along the axis \[m\]: joint encoders through forward
+    /// kinematics, a signal every robot has. Read by the wall observers; 0 where unused.
+    pub position: f64,
+    /// `F_t·v_t` \[W\]: the contact force on the tool across the axis (the sensed wrench's
+    /// tangential part) dotted with the tool's velocity across the axis. On a frictionless
+    /// wall the force is along the surface normal, so `F_t·v_t / f` is the rate at which the
+    /// surface moves along the axis under a sliding tool (see
+    /// [`Realization::WallFollowing`]). 0 where unused.
+    pub tangential_power: f64,
+    /// `|v_t|` \[m/s\]: the tool's speed across the axis. 0 where unused.
+    pub tangential_speed: f64,
+    /// `|F_t|` \[N\]: the magnitude of the contact force on the tool across the axis. 0 where
+    /// unused.
+    pub tangential_force: f64,
 }
 
 /// What the controller outputs at a tick.
@@ -132,6 +154,89 @@ pub struct AxisController {
     previous: Option<(f64, f64)>,
     /// Low-pass state of the literal realization's `ė_f`.
     derivative: f64,
+    /// The wall-velocity estimator of [`Realization::WallVelocityFeedForward`].
+    wall: WallEstimate,
+}
+
+/// State of the wall-velocity estimate (see [`WallFollowing`]).
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize)]
+pub struct WallEstimate {
+    /// Low-passed force error `ē` about the steady error, `e_f − f_d/(1 + k0·k_f)` \[N\]: the
+    /// reference of the "settled" gate.
+    pub error_lp: f64,
+    /// Time \[s\] since the force was last seen unsettled (or since contact began).
+    pub settled_for: f64,
+    /// Friction-ratio estimate `μ̂`.
+    pub friction: f64,
+    /// The wall velocity fed forward at the last tick, `ẋ̂_e` \[m/s\].
+    pub wall_rate: f64,
+    /// The extra depth commanded for a tilted surface at the last tick,
+    /// `x_t = (f_d/k̄_e)·(sec θ̂ − 1)·sec θ̂` \[m\].
+    pub tilt_depth: f64,
+}
+
+impl WallEstimate {
+    /// One tick of the estimator for an axis with target stiffness `k0` and force gains
+    /// `gains`: returns the updated state (the input is left untouched).
+    pub fn update(
+        &self,
+        p: &WallFollowing,
+        gains: &ForceTrackingGains,
+        k0: f64,
+        m: &AxisMeasurement,
+        dt: f64,
+    ) -> WallEstimate {
+        let f = m.force;
+        if f <= p.min_contact_force {
+            // Out of contact: nothing to observe; the friction estimate is kept.
+            return WallEstimate {
+                friction: self.friction,
+                ..WallEstimate::default()
+            };
+        }
+        let big_k = 1.0 + k0 * gains.kf;
+        let relative = m.desired_force - f - m.desired_force / big_k;
+        let error_lp = self.error_lp
+            + low_pass_coefficient(p.settle_cutoff_hz, dt) * (relative - self.error_lp);
+        let direction_rate = m.tangential_power / f;
+        let speed = m.tangential_speed.abs();
+        // A wall-rate bias β leaves the force error (c/(1 + k0·k_f))·β, c = k0·k_v·k̄_e: the
+        // quasi-static sample of μ̂ is μ̂ + e·(1 + k0·k_f)/(c·|v_t|), low-passed.
+        let c = k0 * gains.kv * p.nominal_stiffness;
+        let settled_for = if (relative - error_lp).abs() < p.settle_band {
+            self.settled_for + dt
+        } else {
+            0.0
+        };
+        let settled = settled_for > p.settle_hold;
+        let friction = if speed > p.min_sliding_speed && settled && c > 0.0 {
+            let a = low_pass_coefficient(p.friction_cutoff_hz, dt);
+            (self.friction + a * relative * big_k / (c * speed)).clamp(0.0, 1.0)
+        } else {
+            self.friction
+        };
+        // The surface's tilt θ from the axis: the tangential force less the estimated
+        // friction, F_n,t = F_t + μ̂·f·v̂_t, against f (|F_n,t|² expanded with F_t·v̂_t = P/|v_t|).
+        let along = if speed > 0.0 {
+            m.tangential_power / speed
+        } else {
+            0.0
+        };
+        let tilted =
+            (m.tangential_force.powi(2) + 2.0 * friction * f * along + (friction * f).powi(2))
+                .max(0.0);
+        // On a face tilted by θ, f_x = N·cos θ: tracking f_d takes N = f_d/cos θ, a normal
+        // penetration deeper by (f_d/k̄_e)·(1/cos θ − 1), i.e. (1/cos θ) times that along x
+        // (the ball's offset surface itself moves with the face, in the wall rate above).
+        let sec = (1.0 + tilted / (f * f)).sqrt();
+        WallEstimate {
+            error_lp,
+            settled_for,
+            friction,
+            wall_rate: direction_rate + friction * speed,
+            tilt_depth: m.desired_force * (sec - 1.0) * sec / p.nominal_stiffness,
+        }
+    }
 }
 
 impl AxisController {
@@ -144,7 +249,14 @@ impl AxisController {
             filter: SecondOrderFilter::new(m, b, k)?,
             previous: None,
             derivative: 0.0,
+            wall: WallEstimate::default(),
         })
+    }
+
+    /// The wall-velocity estimate (all zero unless the realization is
+    /// [`Realization::WallVelocityFeedForward`]).
+    pub fn wall_estimate(&self) -> &WallEstimate {
+        &self.wall
     }
 
     /// The configuration.
@@ -154,7 +266,8 @@ impl AxisController {
 
     /// Current `(x_dc, ẋ_dc)`.
     pub fn offset(&self) -> (f64, f64) {
-        self.filter.state()
+        let (x, v) = self.filter.state();
+        (x - self.wall.tilt_depth, v)
     }
 
     /// Back to rest, forgetting the previous measurement.
@@ -162,6 +275,7 @@ impl AxisController {
         self.filter.set_state(0.0, 0.0);
         self.previous = None;
         self.derivative = 0.0;
+        self.wall = WallEstimate::default();
     }
 
     /// One control tick: read `measurement`, hold it over the next `dt` seconds, and return
@@ -176,6 +290,11 @@ impl AxisController {
         positive("period", dt)?;
         let force = finite("force", measurement.force)?;
         let desired = finite("desired_force", measurement.desired_force)?;
+        finite("position", measurement.position)?;
+        finite("desired_position", measurement.desired_position)?;
+        finite("tangential_power", measurement.tangential_power)?;
+        finite("tangential_speed", measurement.tangential_speed)?;
+        finite("tangential_force", measurement.tangential_force)?;
         let k0 = self.config.impedance.stiffness;
         match self.config.mode {
             AxisMode::Impedance => {
@@ -192,6 +311,7 @@ impl AxisController {
                 let error = desired - force;
                 let (prev_error, prev_desired) = self.previous.unwrap_or((error, desired));
                 let desired_rate = (desired - prev_desired) / dt;
+                let mut wall = self.wall;
                 let (input, error_rate_of) = match realization {
                     Realization::Literal {
                         derivative_cutoff_hz,
@@ -211,6 +331,13 @@ impl AxisController {
                         let u = force - k0 * (gains.kf * error + gains.kv * desired_rate);
                         (u, ErrorRate::Modelled(nominal_stiffness))
                     }
+                    Realization::WallVelocityFeedForward(p) => {
+                        wall = self.wall.update(&p, &gains, k0, measurement, dt);
+                        let u = force
+                            - k0 * (gains.kf * error
+                                + gains.kv * (desired_rate + p.nominal_stiffness * wall.wall_rate));
+                        (u, ErrorRate::Modelled(p.nominal_stiffness))
+                    }
                 };
                 if !input.is_finite() {
                     return Err(ControlError::NonFinite {
@@ -218,14 +345,18 @@ impl AxisController {
                         value: input,
                     });
                 }
-                let (offset, offset_rate) = self.filter.step(input, dt)?;
+                let (filtered, offset_rate) = self.filter.step(input, dt)?;
+                let offset = filtered - wall.tilt_depth;
                 self.previous = Some((error, desired));
+                self.wall = wall;
                 let error_rate = match error_rate_of {
                     ErrorRate::Measured(r) => {
                         self.derivative = r;
                         r
                     }
-                    ErrorRate::Modelled(kbar) => desired_rate + kbar * offset_rate,
+                    ErrorRate::Modelled(kbar) => {
+                        desired_rate + kbar * (offset_rate + wall.wall_rate)
+                    }
                 };
                 let stiffness_term = k0 * (gains.kf * error + gains.kv * error_rate);
                 let stiffness =
@@ -246,7 +377,7 @@ impl AxisController {
 enum ErrorRate {
     /// The literal realization's (filtered) difference.
     Measured(f64),
-    /// The equivalent-damping model `ḟ_d + k̄_e·ẋ_dc`.
+    /// The equivalent-damping model `ḟ_d + k̄_e·(ẋ_dc + ẋ̂_e)`.
     Modelled(f64),
 }
 

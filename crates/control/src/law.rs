@@ -144,6 +144,110 @@ pub enum Realization {
         /// The nominal (upper-bound) environment stiffness `k̄_e` \[N/m\]; 1e4 N/m by default.
         nominal_stiffness: f64,
     },
+    /// The equivalent damping plus the part of the D-term it drops: a feed-forward of the
+    /// wall's velocity along the axis, sensed from the contact force direction and corrected
+    /// for friction on line (module docs, [`WallFollowing`]). The default for full
+    /// simulations.
+    #[serde(rename = "wall-velocity-feedforward")]
+    WallVelocityFeedForward(WallFollowing),
+}
+
+/// Parameters of [`Realization::WallVelocityFeedForward`].
+///
+/// # What it computes
+///
+/// The paper's D-term damps `x_dc` relative to the wall, `k0·k_v·ė_f` with
+/// `ė_f = ḟ_d + k_e·(ẋ_dc + ẋ_e)` on a constrained axis; the equivalent damping keeps
+/// `k0·k_v·k̄_e·ẋ_dc` and drops `k0·k_v·k̄_e·ẋ_e`, the wall's own velocity along the axis
+/// under a sliding tool. This realization feeds it forward, and on a tilted face also the
+/// depth the tilt asks for:
+///
+/// ```text
+///   m·ẍ_f + (b + k0·k_v·k̄_e)·ẋ_f = (1 + k0·k_f)·f − k0·k_f·f_d − k0·k_v·ḟ_d − k0·k_v·k̄_e·ẋ̂_e
+///   x_dc = x_f − x_t
+/// ```
+///
+/// with the wall estimated from what the sensors measure and no wall geometry:
+///
+/// ```text
+///   d    = (F_t·v_t)/f                           force direction × sliding velocity  [m/s]
+///   ẋ̂_e  = d + μ̂·|v_t|                            (0 while f ≤ f_min)
+///   μ̂   ← μ̂ + a_μ·(e_f − e_ss)·(1 + k0·k_f)/(k0·k_v·k̄_e·|v_t|)   while sliding, settled
+///   tan θ̂ = |F_t + μ̂·f·v̂_t| / f,   x_t = (f_d/k̄_e)·(sec θ̂ − 1)·sec θ̂
+/// ```
+///
+/// - **Wall velocity.** On a frictionless wall the contact force is along the surface normal
+///   `ν`, so for a surface `x = x_e(y, z)` under a tool sliding at `v_t` (the commanded
+///   tangential velocity), `ẋ_e = −(ν_t·v_t)/ν_x = (F_t·v_t)/f` exactly; for a ball tool the
+///   same holds for its centre's offset surface, which is what the tool follows.
+/// - **Friction.** Coulomb friction adds `−μ·N·v̂_t` to `F_t`, which biases `d` by `−μ·|v_t|`
+///   (to first order in the slope); a wall-rate bias `β` leaves a steady force error
+///   `k0·k_v·k̄_e·β/(1 + k0·k_f)`, so `μ̂` is that error's quasi-static inverse, low-passed at
+///   `friction_cutoff_hz`: an integral action on the force error, normalised by the speed, run
+///   only while the tool slides (`|v_t| > v_min`) and the force is settled
+///   (`|(e_f − e_ss) − ē| < settle_band` for `settle_hold` seconds, `ē` the error
+///   low-passed at `settle_cutoff_hz`), so that a stiffness step or an impact does not leak
+///   into it.
+/// - **Tilt.** On a face tilted by `θ` the sensed force along the axis is `N·cos θ`: holding
+///   it at `f_d` takes a normal penetration deeper by `(f_d/k̄_e)·(sec θ − 1)`, and so
+///   `x_t` along the axis, commanded at once instead of through the force loop's `τ`.
+///
+/// On a flat frictionless wall `F_t = 0`, so everything the equivalent damping guarantees
+/// holds unchanged: `e_ss = f_d/(1 + k0·k_f)` for any `k_e`. Nothing here scales with the
+/// unknown `k_e` in a feedback path: `d` and `θ̂` are ratios of forces, `μ̂` integrates the
+/// error with a gain set by the filter, so the loop stays as stable at high `k_e` as the
+/// equivalent damping's (the stability map includes `μ̂`; `x_t` has zero gain about a flat
+/// wall's equilibrium).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct WallFollowing {
+    /// The nominal environment stiffness `k̄_e` \[N/m\] of the equivalent damping; 1e4 N/m
+    /// by default.
+    pub nominal_stiffness: f64,
+    /// Contact force \[N\] above which the wall is estimated and fed forward; 1 N by default.
+    pub min_contact_force: f64,
+    /// Cut-off \[Hz\] of the friction-ratio estimate `μ̂`; 0.2 Hz by default (slow against a
+    /// feature's crossing and against the force loop's 25 ms).
+    pub friction_cutoff_hz: f64,
+    /// Cut-off \[Hz\] of the low-passed error `ē` of the settled gate; 2 Hz by default.
+    pub settle_cutoff_hz: f64,
+    /// Settled gate: `|(e_f − e_ss) − ē|` below this \[N\]; 0.5 N by default.
+    pub settle_band: f64,
+    /// Settled gate: … and so for at least this long \[s\] (since contact began or the error
+    /// last left the band); 0.5 s by default, long against the force loop's recovery.
+    pub settle_hold: f64,
+    /// Sliding speed \[m/s\] above which `μ̂` is updated; 5 mm/s by default.
+    pub min_sliding_speed: f64,
+}
+
+impl Default for WallFollowing {
+    /// `k̄_e = 1e4 N/m`, `f_min = 1 N`, friction 0.2 Hz, settle 2 Hz, 0.5 N for 0.5 s,
+    /// `v_min = 5 mm/s`.
+    fn default() -> Self {
+        Self {
+            nominal_stiffness: 1e4,
+            min_contact_force: 1.0,
+            friction_cutoff_hz: 0.2,
+            settle_cutoff_hz: 2.0,
+            settle_band: 0.5,
+            settle_hold: 0.5,
+            min_sliding_speed: 5e-3,
+        }
+    }
+}
+
+impl WallFollowing {
+    /// Checks every parameter.
+    pub fn validate(&self) -> Result<()> {
+        positive("nominal_stiffness", self.nominal_stiffness)?;
+        non_negative("min_contact_force", self.min_contact_force)?;
+        non_negative("friction_cutoff_hz", self.friction_cutoff_hz)?;
+        positive("settle_cutoff_hz", self.settle_cutoff_hz)?;
+        positive("settle_band", self.settle_band)?;
+        non_negative("settle_hold", self.settle_hold)?;
+        positive("min_sliding_speed", self.min_sliding_speed)?;
+        Ok(())
+    }
 }
 
 impl Default for Realization {
@@ -169,15 +273,27 @@ impl Realization {
             Realization::EquivalentDamping { nominal_stiffness } => {
                 positive("nominal_stiffness", nominal_stiffness)?;
             }
+            Realization::WallVelocityFeedForward(w) => w.validate()?,
         }
         Ok(())
     }
 
-    /// A short name for tables and logs: `literal` or `equivalent-damping`.
+    /// The nominal stiffness `k̄_e` of the equivalent damping, where the realization has one.
+    pub fn nominal_stiffness(&self) -> Option<f64> {
+        match *self {
+            Realization::Literal { .. } => None,
+            Realization::EquivalentDamping { nominal_stiffness } => Some(nominal_stiffness),
+            Realization::WallVelocityFeedForward(w) => Some(w.nominal_stiffness),
+        }
+    }
+
+    /// A short name for tables and logs: `literal`, `equivalent-damping` or
+    /// `wall-velocity-feedforward`.
     pub fn name(&self) -> &'static str {
         match self {
             Realization::Literal { .. } => "literal",
             Realization::EquivalentDamping { .. } => "equivalent-damping",
+            Realization::WallVelocityFeedForward(_) => "wall-velocity-feedforward",
         }
     }
 }

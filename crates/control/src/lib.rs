@@ -40,7 +40,8 @@
 //! let mut x = x_e; // just touching
 //! for _ in 0..2000 {
 //!     let f = k_e * (x - x_e).max(0.0);
-//!     let cmd = axis.update(&AxisMeasurement { force: f, desired_force: 50.0 }, 2e-3)?;
+//!     let m = AxisMeasurement { force: f, desired_force: 50.0, ..Default::default() };
+//!     let cmd = axis.update(&m, 2e-3)?;
 //!     x = x_d - cmd.offset; // ideal inner loop: the tool reaches x_c by the next tick
 //! }
 //! let error = 50.0 - k_e * (x - x_e);
@@ -54,6 +55,7 @@ pub mod expm;
 pub mod impedance;
 pub mod law;
 pub mod paper;
+pub mod peers;
 pub mod reference;
 pub mod sampled;
 pub mod stability;

@@ -113,6 +113,9 @@ impl SampledLoop {
                 &AxisMeasurement {
                     force: measured_force,
                     desired_force: self.desired_force,
+                    desired_position: self.desired_position,
+                    position: x,
+                    ..AxisMeasurement::default()
                 },
                 t_ctrl,
             );

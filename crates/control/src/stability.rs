@@ -169,6 +169,15 @@ pub struct OperatingPoint {
     pub desired_force: f64,
     /// `x_d − x_e` \[m\]; the paper's Fig. 5/6 use 0.02 m.
     pub desired_penetration: f64,
+    /// Speed `|v_t|` \[m/s\] at which the tool slides along a flat wall (0: at rest, the
+    /// default). Matters only to [`Realization::WallVelocityFeedForward`], whose friction
+    /// estimate runs while sliding.
+    #[serde(default)]
+    pub sliding_speed: f64,
+    /// Coulomb friction ratio `μ` of the wall while sliding (default 0). With friction the
+    /// sensed force direction is tilted by `−μ·|v_t|` (see [`crate::law::WallFollowing`]).
+    #[serde(default)]
+    pub friction: f64,
 }
 
 impl Default for OperatingPoint {
@@ -177,6 +186,8 @@ impl Default for OperatingPoint {
         Self {
             desired_force: 50.0,
             desired_penetration: 0.02,
+            sliding_speed: 0.0,
+            friction: 0.0,
         }
     }
 }
@@ -261,6 +272,8 @@ pub fn closed_loop(
     positive("ke", wall_stiffness)?;
     finite("desired_force", operating.desired_force)?;
     finite("desired_penetration", operating.desired_penetration)?;
+    non_negative("sliding_speed", operating.sliding_speed)?;
+    non_negative("friction", operating.friction)?;
     let t = model.period;
     let impedance = model.axis.impedance;
     let k0 = impedance.stiffness;
@@ -293,6 +306,21 @@ pub fn closed_loop(
         labels.push("f_delayed");
         labels.len() - 1
     });
+    // The wall-velocity feed-forward's friction ratio, while sliding faster than its gate
+    // (the settled gate is taken as open: the loop with the integral action it gates).
+    let wall_ff = match model.axis.mode {
+        AxisMode::ForceTracking {
+            realization: Realization::WallVelocityFeedForward(p),
+            gains,
+        } => Some((p, gains)),
+        _ => None,
+    };
+    let friction_state = wall_ff.and_then(|(p, gains)| {
+        (operating.sliding_speed.abs() > p.min_sliding_speed).then(|| {
+            labels.push("friction_ratio");
+            (labels.len() - 1, p, gains)
+        })
+    });
     labels.push("1");
     let n1 = labels.len();
     let one = n1 - 1;
@@ -314,6 +342,23 @@ pub fn closed_loop(
     };
     let error = unit(one) * f_d - &f_meas;
     let mut rate_row = None;
+    // Flat wall, sliding at v with friction μ: F_t·v_t = −μ·f·v, so the direction estimate is
+    // the constant d = −μ·v; μ̂ integrates the error about e_ss; ẋ̂_e = d + μ̂·v.
+    let speed = operating.sliding_speed.abs();
+    let direction_rate = -operating.friction * speed;
+    let mut friction_row = None;
+    let wall_rate = wall_ff.map(|_| match friction_state {
+        Some((i, p, gains)) => {
+            let big_k = 1.0 + k0 * gains.kf;
+            let c = k0 * gains.kv * p.nominal_stiffness;
+            let a = low_pass_coefficient(p.friction_cutoff_hz, t);
+            let relative = &error - unit(one) * (f_d / big_k);
+            let mu_next = unit(i) + relative * (a * big_k / (c * speed));
+            friction_row = Some((i, mu_next.clone()));
+            unit(one) * direction_rate + mu_next * speed
+        }
+        None => unit(one) * direction_rate,
+    });
     let u = match model.axis.mode {
         AxisMode::Impedance => f_meas.clone(),
         AxisMode::ForceTracking { gains, realization } => match realization {
@@ -330,6 +375,10 @@ pub fn closed_loop(
             }
             // f_d is constant in the analysis, so the ḟ_d feed-forward vanishes.
             Realization::EquivalentDamping { .. } => &f_meas - &error * (k0 * gains.kf),
+            Realization::WallVelocityFeedForward(p) => {
+                let rate = wall_rate.clone().unwrap_or_else(|| DVector::zeros(n1));
+                &f_meas - &error * (k0 * gains.kf) - rate * (k0 * gains.kv * p.nominal_stiffness)
+            }
         },
     };
 
@@ -363,6 +412,9 @@ pub fn closed_loop(
     }
     if let Some(i) = delayed {
         rows[i] = f_true;
+    }
+    if let Some((i, r)) = friction_row {
+        rows[i] = r;
     }
     rows[one] = unit(one);
 

@@ -396,6 +396,8 @@ pub struct WallContact {
 pub struct ContactSample {
     /// Ball centre \[m, world\].
     pub center: Point3<f64>,
+    /// Velocity of the ball centre \[m/s, world\] (the tool body's, from the joint rates).
+    pub velocity: Vector3<f64>,
     /// Total force on the tool \[N, world\].
     pub force: Vector3<f64>,
     /// Each touching wall.
@@ -507,8 +509,11 @@ impl ToolContact {
         arm.world.detect_collisions(&(), &());
         let pose = arm.body_pose(self.tool.body) * self.tool.pose;
         let center = Point3::from(pose.translation.vector);
+        let v = arm.world.bodies[arm.body_handle(self.tool.body)]
+            .velocity_at_point(to_vec(&center.coords));
         let mut sample = ContactSample {
             center,
+            velocity: Vector3::new(v.x, v.y, v.z),
             ..ContactSample::default()
         };
         for (i, (wall, &collider)) in self.walls.iter().zip(&self.wall_colliders).enumerate() {

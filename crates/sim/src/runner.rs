@@ -221,6 +221,11 @@ pub fn run_observed(
 
     let mut rows = Vec::with_capacity(steps);
     let mut command = [AxisCommand::default(); 3];
+    let mut tick_end = 0.0;
+    let lead: f64 = std::env::var("FT_LEAD")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(f64::NAN);
     let mut q_target = loaded.q0.clone();
     let mut stop_reason = None;
     let mut bd = Breakdown::default();
@@ -243,22 +248,51 @@ pub fn run_observed(
         let t1 = Instant::now();
         // 2. Control at the ticks.
         if k % per_tick == 0 {
+            // What the wall observers read: the tip position along the axis (the arm's
+            // state, i.e. joint encoders through forward kinematics), and the sensed force and
+            // the tool velocity across the axis.
+            // The commanded tool velocity across the axis: the desired motion's and the
+            // motion axes' filter rates (the arm's instantaneous velocity carries the joints'
+            // vibration at the control rate, which a 2 ms sample aliases into a bias).
+            let v =
+                ey * (motion.velocity(t) - command[1].offset_rate) - ez * command[2].offset_rate;
+            let v_t = v - ex * v.dot(&ex);
+            let f_t = f_world - ex * f_world.dot(&ex);
+            let xd = desired(t);
+            if false {
+                eprintln!(
+                    "DBG t {t:.3} f {:.4} d {:.5} est {:.5} x {:.6} xc {:.6}",
+                    forces[0],
+                    f_t.dot(&v_t) / forces[0],
+                    controller.axes()[0].wall_estimate().wall_rate,
+                    (sample.center.coords + ex * r).dot(&ex),
+                    rows.last().map_or(0.0, |r: &Row| r.compliant[0])
+                );
+            }
             let m = [
                 AxisMeasurement {
                     force: forces[0],
                     desired_force: s.task.desired_force,
+                    desired_position: xd.dot(&ex),
+                    position: (sample.center.coords + ex * r).dot(&ex),
+                    tangential_power: f_t.dot(&v_t),
+                    tangential_speed: v_t.norm(),
+                    tangential_force: f_t.norm(),
                 },
                 AxisMeasurement {
                     force: forces[1],
-                    desired_force: 0.0,
+                    ..AxisMeasurement::default()
                 },
                 AxisMeasurement {
                     force: forces[2],
-                    desired_force: 0.0,
+                    ..AxisMeasurement::default()
                 },
             ];
             match controller.update(&m, s.control_period) {
-                Ok(c) => command = c,
+                Ok(c) => {
+                    command = c;
+                    tick_end = t + s.control_period;
+                }
                 Err(e) => {
                     stop_reason = Some(format!("controller stopped at t = {t:.4} s: {e}"));
                 }
@@ -333,7 +367,13 @@ pub fn run_observed(
             break;
         }
         // 3. Inner loop towards X_c(t + dt).
-        let xc_next = compliant(desired(t + dt));
+        let xc_next = if lead.is_nan() {
+            compliant(desired(t + dt))
+        } else {
+            let tau = t + dt + lead - tick_end;
+            let o = command.map(|c| c.offset + c.offset_rate * tau);
+            desired(t + dt) - ex * o[0] - ey * o[1] - ez * o[2]
+        };
         let target =
             Isometry3::from_parts(Translation3::from(xc_next - ex * r), loaded.orientation);
         let cmd = inner.update(&model, &target, dt);

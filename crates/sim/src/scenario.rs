@@ -46,9 +46,15 @@
 //! stiffness = 1000.0                  # K0 [N/m]
 //! kf = 1000.0                         # k_f
 //! kv = 26.0                           # k_v
-//! realization = "equivalent-damping"  # or "literal"
+//! realization = "equivalent-damping"  # or "literal", "wall-velocity-feedforward"
 //! nominal_stiffness = 1e4             # k̄_e of the equivalent damping [N/m]
 //! derivative_cutoff_hz = 50.0         # literal only: low-pass on ė_f (default none)
+//! min_contact_force = 1.0             # wall-velocity-feedforward: observe above this [N]
+//! settle_cutoff_hz = 2.0              #   the friction estimate's settled gate: low-pass
+//! settle_band = 0.5                   #   [Hz], band [N] and how long the error stays in
+//! settle_hold = 0.5                   #   it [s]
+//! friction_cutoff_hz = 0.2            #   friction-ratio estimate cut-off [Hz]
+//! min_sliding_speed = 0.005           #   estimate friction above this speed [m/s]
 //! motion_mass = 1.0                   # impedance of the two motion axes
 //! motion_damping = 100.0
 //! motion_stiffness = 1000.0
@@ -69,6 +75,7 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
+use forcetrack_control::law::WallFollowing;
 use forcetrack_control::reference::{
     MotionProfile, ReferenceLaw, ReferenceModel, StiffnessSchedule, StiffnessStep, WallProfile,
 };
@@ -255,6 +262,10 @@ pub enum RealizationSpec {
     EquivalentDamping,
     /// ė_f by a backward difference (the law as written).
     Literal,
+    /// Equivalent damping plus the wall-velocity feed-forward from the sensed force
+    /// direction, friction-corrected ([`forcetrack_control::law::WallFollowing`]).
+    #[serde(rename = "wall-velocity-feedforward")]
+    WallVelocityFeedForward,
 }
 
 fn d_m() -> f64 {
@@ -274,6 +285,27 @@ fn d_kv() -> f64 {
 }
 fn d_kbar() -> f64 {
     1e4
+}
+fn d_wall() -> WallFollowing {
+    WallFollowing::default()
+}
+fn d_min_force() -> f64 {
+    d_wall().min_contact_force
+}
+fn d_settle_hz() -> f64 {
+    d_wall().settle_cutoff_hz
+}
+fn d_settle_band() -> f64 {
+    d_wall().settle_band
+}
+fn d_settle_hold() -> f64 {
+    d_wall().settle_hold
+}
+fn d_friction_hz() -> f64 {
+    d_wall().friction_cutoff_hz
+}
+fn d_min_speed() -> f64 {
+    d_wall().min_sliding_speed
 }
 
 /// The controller.
@@ -307,6 +339,27 @@ pub struct ControllerSpec {
     /// Literal only: low-pass on ė_f \[Hz\]. Default: none.
     #[serde(default)]
     pub derivative_cutoff_hz: Option<f64>,
+    /// Wall-velocity feed-forward: contact force above which the wall is observed \[N\].
+    /// Default: 1.
+    #[serde(default = "d_min_force")]
+    pub min_contact_force: f64,
+    /// Wall-velocity feed-forward: low-pass of the friction estimate's settled gate \[Hz\].
+    /// Default: 2.
+    #[serde(default = "d_settle_hz")]
+    pub settle_cutoff_hz: f64,
+    /// Wall-velocity feed-forward: band of the settled gate \[N\]. Default: 0.5.
+    #[serde(default = "d_settle_band")]
+    pub settle_band: f64,
+    /// Wall-velocity feed-forward: how long the error must stay in the band \[s\]. Default: 0.5.
+    #[serde(default = "d_settle_hold")]
+    pub settle_hold: f64,
+    /// Wall-velocity feed-forward: cut-off of the friction-ratio estimate \[Hz\]. Default: 0.2.
+    #[serde(default = "d_friction_hz")]
+    pub friction_cutoff_hz: f64,
+    /// Wall-velocity feed-forward: sliding speed above which friction is estimated \[m/s\].
+    /// Default: 0.005.
+    #[serde(default = "d_min_speed")]
+    pub min_sliding_speed: f64,
     /// Motion axes: target mass \[kg\]. Default: 1.
     #[serde(default = "d_m")]
     pub motion_mass: f64,
@@ -330,6 +383,12 @@ impl Default for ControllerSpec {
             realization: RealizationSpec::EquivalentDamping,
             nominal_stiffness: 1e4,
             derivative_cutoff_hz: None,
+            min_contact_force: d_min_force(),
+            settle_cutoff_hz: d_settle_hz(),
+            settle_band: d_settle_band(),
+            settle_hold: d_settle_hold(),
+            friction_cutoff_hz: d_friction_hz(),
+            min_sliding_speed: d_min_speed(),
             motion_mass: 1.0,
             motion_damping: 100.0,
             motion_stiffness: 1000.0,
@@ -360,6 +419,17 @@ impl ControllerSpec {
                         RealizationSpec::Literal => Realization::Literal {
                             derivative_cutoff_hz: self.derivative_cutoff_hz,
                         },
+                        RealizationSpec::WallVelocityFeedForward => {
+                            Realization::WallVelocityFeedForward(WallFollowing {
+                                nominal_stiffness: self.nominal_stiffness,
+                                min_contact_force: self.min_contact_force,
+                                settle_cutoff_hz: self.settle_cutoff_hz,
+                                settle_band: self.settle_band,
+                                settle_hold: self.settle_hold,
+                                friction_cutoff_hz: self.friction_cutoff_hz,
+                                min_sliding_speed: self.min_sliding_speed,
+                            })
+                        }
                     },
                 },
             },
@@ -783,6 +853,11 @@ impl LoadedScenario {
             desired_force: self.scenario.task.desired_force,
             desired_penetration: (self.scenario.task.desired_position - self.wall_position())
                 .max(0.0),
+            // The sliding phase at the motion's peak speed, on the wall's friction: the
+            // wall-velocity feed-forward's friction estimate runs then (other realizations
+            // do not depend on either).
+            sliding_speed: self.scenario.task.motion.profile().peak_speed(),
+            friction: self.wall.contact.friction,
         };
         let scan = StiffnessScan {
             min: lo,

@@ -4,6 +4,7 @@ use std::path::PathBuf;
 
 use anyhow::{Context, Result, bail};
 use clap::ValueEnum;
+use forcetrack::control::law::WallFollowing;
 use forcetrack::control::stability::{
     InnerLoop, LoopModel, OperatingPoint, StiffnessScan, analyze,
 };
@@ -30,6 +31,11 @@ pub enum RealizationKind {
     Literal,
     /// The D-term as the equivalent damping k0·k_v·k̄_e on x_dc (sampled-data stable).
     EquivalentDamping,
+    /// Equivalent damping plus a feed-forward of the wall's velocity from the sensed force
+    /// direction, friction-corrected by a slow observer-based estimate.
+    #[serde(rename = "wall-velocity-feedforward")]
+    #[value(name = "wall-velocity-feedforward")]
+    WallVelocityFeedForward,
 }
 
 /// Options of `forcetrack stability`; every one may also come from the TOML file.
@@ -67,6 +73,16 @@ pub struct Args {
     /// Low-pass cut-off on the literal realization's ė_f [Hz] [default: none].
     #[arg(long)]
     derivative_cutoff_hz: Option<f64>,
+    /// Wall-velocity feed-forward: cut-off of the friction estimate [Hz] [default: 0.2].
+    #[arg(long)]
+    friction_cutoff_hz: Option<f64>,
+    /// Speed at which the tool slides along the wall [m/s] [default: 0]; above 5 mm/s the
+    /// wall-velocity feed-forward's friction estimate is part of the loop analysed.
+    #[arg(long)]
+    sliding_speed: Option<f64>,
+    /// Coulomb friction ratio of the wall while sliding [default: 0].
+    #[arg(long)]
+    friction: Option<f64>,
     /// Control period T [s] [default: 0.002].
     #[arg(long)]
     period: Option<f64>,
@@ -118,6 +134,9 @@ impl Args {
             realization: self.realization.or(file.realization),
             nominal_stiffness: self.nominal_stiffness.or(file.nominal_stiffness),
             derivative_cutoff_hz: self.derivative_cutoff_hz.or(file.derivative_cutoff_hz),
+            friction_cutoff_hz: self.friction_cutoff_hz.or(file.friction_cutoff_hz),
+            sliding_speed: self.sliding_speed.or(file.sliding_speed),
+            friction: self.friction.or(file.friction),
             period: self.period.or(file.period),
             measurement_delay: self.measurement_delay || file.measurement_delay,
             inner_loop_hz: self.inner_loop_hz.or(file.inner_loop_hz),
@@ -204,7 +223,27 @@ pub fn run(args: Args) -> Result<()> {
                 nominal_stiffness: args.nominal_stiffness.unwrap_or(1e4),
             }
         }
+        RealizationKind::WallVelocityFeedForward => {
+            if args.derivative_cutoff_hz.is_some() {
+                bail!(
+                    "derivative_cutoff_hz applies to the literal realization only (from {source})"
+                );
+            }
+            let d = WallFollowing::default();
+            Realization::WallVelocityFeedForward(WallFollowing {
+                nominal_stiffness: args.nominal_stiffness.unwrap_or(d.nominal_stiffness),
+                friction_cutoff_hz: args.friction_cutoff_hz.unwrap_or(d.friction_cutoff_hz),
+                ..d
+            })
+        }
     };
+    if !matches!(realization, Realization::WallVelocityFeedForward(_))
+        && args.friction_cutoff_hz.is_some()
+    {
+        bail!(
+            "friction_cutoff_hz applies to the wall-velocity-feedforward realization only (from {source})"
+        );
+    }
     let mode = match law {
         Law::PureImpedance => {
             let given: Vec<&str> = [
@@ -260,6 +299,8 @@ pub fn run(args: Args) -> Result<()> {
     let operating = OperatingPoint {
         desired_force: args.desired_force.unwrap_or(50.0),
         desired_penetration: args.penetration.unwrap_or(0.02),
+        sliding_speed: args.sliding_speed.unwrap_or(0.0),
+        friction: args.friction.unwrap_or(0.0),
     };
     let report = analyze(&model, ke, &operating, Some(&scan))
         .with_context(|| format!("invalid stability input from {source}"))?;
@@ -304,6 +345,11 @@ pub fn run(args: Args) -> Result<()> {
                 Realization::EquivalentDamping { nominal_stiffness } => {
                     format!("equivalent damping (k̄_e = {} N/m)", num(nominal_stiffness))
                 }
+                Realization::WallVelocityFeedForward(w) => format!(
+                    "wall-velocity feed-forward (k̄_e = {} N/m, friction estimate {} Hz)",
+                    num(w.nominal_stiffness),
+                    num(w.friction_cutoff_hz)
+                ),
             };
             format!(
                 "variable stiffness, k_f = {}, k_v = {}; {r}",
