@@ -168,10 +168,16 @@ pub struct WallEstimate {
     pub settled_for: f64,
     /// Friction-ratio estimate `μ̂`.
     pub friction: f64,
+    /// Wall-stiffness estimate `k̂_e` \[N/m\] (0 until the first contact: then `k̄_e`).
+    pub stiffness: f64,
+    /// Exponentially weighted `Σ Δx·Δf` \[N·m\] and `Σ Δx²` \[m²\] of the stiffness estimate.
+    pub moments: (f64, f64),
+    /// Position and force at the previous tick in contact, for the increments.
+    pub previous: Option<(f64, f64)>,
     /// The wall velocity fed forward at the last tick, `ẋ̂_e` \[m/s\].
     pub wall_rate: f64,
     /// The extra depth commanded for a tilted surface at the last tick,
-    /// `x_t = (f_d/k̄_e)·(sec θ̂ − 1)·sec θ̂` \[m\].
+    /// `x_t = (f_d/k̂_e)·(sec θ̂ − 1)·sec θ̂` \[m\].
     pub tilt_depth: f64,
 }
 
@@ -191,6 +197,8 @@ impl WallEstimate {
             // Out of contact: nothing to observe; the friction estimate is kept.
             return WallEstimate {
                 friction: self.friction,
+                stiffness: self.stiffness,
+                moments: self.moments,
                 ..WallEstimate::default()
             };
         }
@@ -228,13 +236,41 @@ impl WallEstimate {
         // On a face tilted by θ, f_x = N·cos θ: tracking f_d takes N = f_d/cos θ, a normal
         // penetration deeper by (f_d/k̄_e)·(1/cos θ − 1), i.e. (1/cos θ) times that along x
         // (the ball's offset surface itself moves with the face, in the wall rate above).
-        let sec = (1.0 + tilted / (f * f)).sqrt();
+        let tan2 = tilted / (f * f);
+        let sec = (1.0 + tan2).sqrt();
+        // k̂_e: least squares of Δf = k_e·Δx with forgetting, on a flat patch (the wall does
+        // not move under the tool: tan θ̂ small, no sensed wall rate) and only on increments
+        // that excite it, so that it is kept, not forgotten, while the tool slides steadily.
+        let mut stiffness = if self.stiffness > 0.0 {
+            self.stiffness
+        } else {
+            p.nominal_stiffness
+        };
+        let mut moments = self.moments;
+        if let Some((x0, f0)) = self.previous {
+            let (dx, df) = (m.position - x0, f - f0);
+            let flat = tan2 < p.flat_tilt * p.flat_tilt
+                && direction_rate.abs() < p.min_sliding_speed * p.flat_tilt;
+            if flat && dx.abs() > p.min_increment {
+                let l = p.stiffness_forgetting;
+                moments = (l * moments.0 + dx * df, l * moments.1 + dx * dx);
+                if moments.1 > 0.0 {
+                    stiffness = (moments.0 / moments.1).clamp(
+                        p.nominal_stiffness / p.stiffness_range,
+                        p.nominal_stiffness * p.stiffness_range,
+                    );
+                }
+            }
+        }
         WallEstimate {
             error_lp,
             settled_for,
             friction,
             wall_rate: direction_rate + friction * speed,
-            tilt_depth: m.desired_force * (sec - 1.0) * sec / p.nominal_stiffness,
+            tilt_depth: m.desired_force * (sec - 1.0) * sec / stiffness,
+            stiffness,
+            moments,
+            previous: Some((m.position, f)),
         }
     }
 }

@@ -173,7 +173,8 @@ pub enum Realization {
 ///   d    = (F_t·v_t)/f                           force direction × sliding velocity  [m/s]
 ///   ẋ̂_e  = d + μ̂·|v_t|                            (0 while f ≤ f_min)
 ///   μ̂   ← μ̂ + a_μ·(e_f − e_ss)·(1 + k0·k_f)/(k0·k_v·k̄_e·|v_t|)   while sliding, settled
-///   tan θ̂ = |F_t + μ̂·f·v̂_t| / f,   x_t = (f_d/k̄_e)·(sec θ̂ − 1)·sec θ̂
+///   tan θ̂ = |F_t + μ̂·f·v̂_t| / f,   x_t = (f_d/k̂_e)·(sec θ̂ − 1)·sec θ̂
+///   k̂_e  = Σλ Δx·Δf / Σλ Δx²                      on flat patches, exciting increments only
 /// ```
 ///
 /// - **Wall velocity.** On a frictionless wall the contact force is along the surface normal
@@ -190,7 +191,11 @@ pub enum Realization {
 ///   into it.
 /// - **Tilt.** On a face tilted by `θ` the sensed force along the axis is `N·cos θ`: holding
 ///   it at `f_d` takes a normal penetration deeper by `(f_d/k̄_e)·(sec θ − 1)`, and so
-///   `x_t` along the axis, commanded at once instead of through the force loop's `τ`.
+///   `x_t` along the axis, commanded at once instead of through the force loop's `τ`. That
+///   depth scales with `1/k_e`, so it uses an on-line estimate `k̂_e`: least squares of the
+///   force increments on the position increments (joint encoders through forward
+///   kinematics) with forgetting, where the wall is flat (it does not move under the tool
+///   there), bounded, starting from `k̄_e`. It enters no feedback gain: the filter keeps `k̄_e`.
 ///
 /// On a flat frictionless wall `F_t = 0`, so everything the equivalent damping guarantees
 /// holds unchanged: `e_ss = f_d/(1 + k0·k_f)` for any `k_e`. Nothing here scales with the
@@ -218,6 +223,16 @@ pub struct WallFollowing {
     pub settle_hold: f64,
     /// Sliding speed \[m/s\] above which `μ̂` is updated; 5 mm/s by default.
     pub min_sliding_speed: f64,
+    /// Forgetting factor of the stiffness estimate per exciting increment; 0.99 by default
+    /// (a memory of ~100 increments, 0.2 s of an approach or a recovery).
+    pub stiffness_forgetting: f64,
+    /// Smallest position increment \[m\] that updates the stiffness estimate; 1 µm by default.
+    pub min_increment: f64,
+    /// A patch counts as flat for the stiffness estimate when `tan θ̂` is below this (and the
+    /// sensed wall rate below this times `v_min`); 0.02 by default.
+    pub flat_tilt: f64,
+    /// `k̂_e` is kept within `[k̄_e/r, k̄_e·r]` for this `r`; 10 by default.
+    pub stiffness_range: f64,
 }
 
 impl Default for WallFollowing {
@@ -232,6 +247,10 @@ impl Default for WallFollowing {
             settle_band: 0.5,
             settle_hold: 0.5,
             min_sliding_speed: 5e-3,
+            stiffness_forgetting: 0.99,
+            min_increment: 1e-6,
+            flat_tilt: 0.02,
+            stiffness_range: 10.0,
         }
     }
 }
@@ -246,6 +265,24 @@ impl WallFollowing {
         positive("settle_band", self.settle_band)?;
         non_negative("settle_hold", self.settle_hold)?;
         positive("min_sliding_speed", self.min_sliding_speed)?;
+        positive("stiffness_forgetting", self.stiffness_forgetting)?;
+        if self.stiffness_forgetting > 1.0 {
+            return Err(crate::error::ControlError::OutOfRange {
+                name: "stiffness_forgetting",
+                value: self.stiffness_forgetting,
+                requirement: "must be in (0, 1]",
+            });
+        }
+        positive("min_increment", self.min_increment)?;
+        positive("flat_tilt", self.flat_tilt)?;
+        positive("stiffness_range", self.stiffness_range)?;
+        if self.stiffness_range < 1.0 {
+            return Err(crate::error::ControlError::OutOfRange {
+                name: "stiffness_range",
+                value: self.stiffness_range,
+                requirement: "must be >= 1",
+            });
+        }
         Ok(())
     }
 }

@@ -428,6 +428,7 @@ impl ControllerSpec {
                                 settle_hold: self.settle_hold,
                                 friction_cutoff_hz: self.friction_cutoff_hz,
                                 min_sliding_speed: self.min_sliding_speed,
+                                ..WallFollowing::default()
                             })
                         }
                     },
