@@ -18,6 +18,7 @@ use crate::impedance::{SecondOrderFilter, TargetImpedance};
 use crate::law::{
     ForceTrackingGains, MIN_OFFSET_FOR_STIFFNESS, Realization, WallFollowing, low_pass_coefficient,
 };
+use crate::peers::{JungController, JungParams, SerajiController, SerajiParams};
 
 /// What an axis does.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -34,6 +35,31 @@ pub enum AxisMode {
         /// How the D-term is realized when sampled.
         realization: Realization,
     },
+    /// A peer: Jung, Hsia & Bonitz 2004, null stiffness with the environment as reference
+    /// and an adaptive term ([`crate::peers::JungController`]). Uses `m`, `b` of the impedance.
+    JungHsiaBonitz {
+        /// `η` and the contact threshold.
+        params: JungParams,
+    },
+    /// A peer, after Seraji & Colbaugh 1997: the reference set from on-line estimates of
+    /// the wall's stiffness and location ([`crate::peers::SerajiController`]).
+    SerajiColbaugh {
+        /// The estimator's settings.
+        params: SerajiParams,
+    },
+}
+
+impl AxisMode {
+    /// A short name for tables: `impedance`, the realization's name, `jung-hsia-bonitz` or
+    /// `seraji-colbaugh`.
+    pub fn name(&self) -> &'static str {
+        match self {
+            AxisMode::Impedance => "impedance",
+            AxisMode::ForceTracking { realization, .. } => realization.name(),
+            AxisMode::JungHsiaBonitz { .. } => "jung-hsia-bonitz",
+            AxisMode::SerajiColbaugh { .. } => "seraji-colbaugh",
+        }
+    }
 }
 
 /// Configuration of one axis.
@@ -48,7 +74,8 @@ pub struct AxisConfig {
 
 impl AxisConfig {
     /// The paper's force-tracking axis: `(m, b, k0) = (1, 1e2, 1e3)`, `(k_f, k_v) = (1e3, 26)`,
-    /// equivalent damping with `k̄_e = 1e4 N/m`.
+    /// the wall-velocity feed-forward realization with `k̄_e = 1e4 N/m` (on a flat wall at rest
+    /// it is the equivalent damping).
     pub fn paper_force_tracking() -> Self {
         Self {
             impedance: TargetImpedance::default(),
@@ -70,9 +97,14 @@ impl AxisConfig {
     /// Validates every parameter.
     pub fn validate(&self) -> Result<()> {
         self.impedance.validate()?;
-        if let AxisMode::ForceTracking { gains, realization } = &self.mode {
-            gains.validate()?;
-            realization.validate()?;
+        match &self.mode {
+            AxisMode::ForceTracking { gains, realization } => {
+                gains.validate()?;
+                realization.validate()?;
+            }
+            AxisMode::JungHsiaBonitz { params } => params.validate()?,
+            AxisMode::SerajiColbaugh { params } => params.validate()?,
+            AxisMode::Impedance => {}
         }
         Ok(())
     }
@@ -85,7 +117,8 @@ impl AxisConfig {
             stiffness,
         } = self.impedance;
         match self.mode {
-            AxisMode::Impedance => (mass, damping, stiffness),
+            AxisMode::Impedance | AxisMode::SerajiColbaugh { .. } => (mass, damping, stiffness),
+            AxisMode::JungHsiaBonitz { .. } => (mass, damping, 0.0),
             AxisMode::ForceTracking { gains, realization } => match realization {
                 Realization::Literal { .. } => (mass, damping, 0.0),
                 Realization::EquivalentDamping { nominal_stiffness }
@@ -156,6 +189,15 @@ pub struct AxisController {
     derivative: f64,
     /// The wall-velocity estimator of [`Realization::WallVelocityFeedForward`].
     wall: WallEstimate,
+    /// The peer law's own state, for the peer modes.
+    peer: Option<Peer>,
+}
+
+/// State of a peer law.
+#[derive(Debug, Clone)]
+enum Peer {
+    Jung(JungController),
+    Seraji(SerajiController),
 }
 
 /// State of the wall-velocity estimate (see [`WallFollowing`]).
@@ -286,6 +328,16 @@ impl AxisController {
             previous: None,
             derivative: 0.0,
             wall: WallEstimate::default(),
+            peer: match config.mode {
+                AxisMode::JungHsiaBonitz { params } => {
+                    Some(Peer::Jung(JungController::new(params, config.impedance)?))
+                }
+                AxisMode::SerajiColbaugh { params } => Some(Peer::Seraji(SerajiController::new(
+                    params,
+                    config.impedance,
+                )?)),
+                _ => None,
+            },
         })
     }
 
@@ -302,8 +354,14 @@ impl AxisController {
 
     /// Current `(x_dc, ẋ_dc)`.
     pub fn offset(&self) -> (f64, f64) {
-        let (x, v) = self.filter.state();
-        (x - self.wall.tilt_depth, v)
+        match &self.peer {
+            Some(Peer::Jung(c)) => c.offset(),
+            Some(Peer::Seraji(c)) => c.offset(),
+            None => {
+                let (x, v) = self.filter.state();
+                (x - self.wall.tilt_depth, v)
+            }
+        }
     }
 
     /// Back to rest, forgetting the previous measurement.
@@ -312,6 +370,11 @@ impl AxisController {
         self.previous = None;
         self.derivative = 0.0;
         self.wall = WallEstimate::default();
+        match &mut self.peer {
+            Some(Peer::Jung(c)) => c.reset(),
+            Some(Peer::Seraji(c)) => c.reset(),
+            None => {}
+        }
     }
 
     /// One control tick: read `measurement`, hold it over the next `dt` seconds, and return
@@ -333,6 +396,15 @@ impl AxisController {
         finite("tangential_force", measurement.tangential_force)?;
         let k0 = self.config.impedance.stiffness;
         match self.config.mode {
+            AxisMode::JungHsiaBonitz { .. } | AxisMode::SerajiColbaugh { .. } => {
+                match self.peer.as_mut() {
+                    Some(Peer::Jung(c)) => c.update(measurement, dt),
+                    Some(Peer::Seraji(c)) => c.update(measurement, dt),
+                    None => Err(ControlError::Inconsistent(
+                        "peer law without its state".into(),
+                    )),
+                }
+            }
             AxisMode::Impedance => {
                 let (offset, offset_rate) = self.filter.step(force, dt)?;
                 Ok(AxisCommand {

@@ -138,8 +138,7 @@ pub enum Realization {
         #[serde(default)]
         derivative_cutoff_hz: Option<f64>,
     },
-    /// The D-term as the equivalent damping `k0·k_v·k̄_e` on `x_dc` (module docs). The
-    /// default for full simulations.
+    /// The D-term as the equivalent damping `k0·k_v·k̄_e` on `x_dc` (module docs).
     EquivalentDamping {
         /// The nominal (upper-bound) environment stiffness `k̄_e` \[N/m\]; 1e4 N/m by default.
         nominal_stiffness: f64,
@@ -288,11 +287,9 @@ impl WallFollowing {
 }
 
 impl Default for Realization {
-    /// `EquivalentDamping { nominal_stiffness: 1e4 }`.
+    /// `WallVelocityFeedForward(WallFollowing::default())` (`k̄_e = 1e4 N/m`).
     fn default() -> Self {
-        Realization::EquivalentDamping {
-            nominal_stiffness: 1e4,
-        }
+        Realization::WallVelocityFeedForward(WallFollowing::default())
     }
 }
 

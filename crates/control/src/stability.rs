@@ -139,7 +139,7 @@ pub struct LoopModel {
 }
 
 impl Default for LoopModel {
-    /// The paper's force axis with equivalent damping (k̄_e = 1e4 N/m), T = 2 ms, no delay,
+    /// The paper's force axis (wall-velocity feed-forward, k̄_e = 1e4 N/m), T = 2 ms, no delay,
     /// ideal inner loop.
     fn default() -> Self {
         Self {
@@ -315,6 +315,10 @@ pub fn closed_loop(
         } => Some((p, gains)),
         _ => None,
     };
+    let jung_phi = matches!(model.axis.mode, AxisMode::JungHsiaBonitz { .. }).then(|| {
+        labels.push("phi");
+        labels.len() - 1
+    });
     let friction_state = wall_ff.and_then(|(p, gains)| {
         (operating.sliding_speed.abs() > p.min_sliding_speed).then(|| {
             labels.push("friction_ratio");
@@ -359,8 +363,17 @@ pub fn closed_loop(
         }
         None => unit(one) * direction_rate,
     });
+    let mut peer_row = None;
     let u = match model.axis.mode {
-        AxisMode::Impedance => f_meas.clone(),
+        AxisMode::Impedance | AxisMode::SerajiColbaugh { .. } => f_meas.clone(),
+        // x_dc = x_d − x_ref − e: the x_dc filter (m, b, 0) is driven by −(f_d − f + b·Φ̃);
+        // Φ̃ ← Φ̃ + η·(f_d − f)/b, the new value used at the next tick.
+        AxisMode::JungHsiaBonitz { params } => {
+            let i = jung_phi.unwrap_or(one);
+            let b = model.axis.impedance.damping;
+            peer_row = Some((i, unit(i) + &error * (params.eta / b)));
+            -(&error + unit(i) * b)
+        }
         AxisMode::ForceTracking { gains, realization } => match realization {
             Realization::Literal { .. } => {
                 let prev = prev_meas.map(unit).unwrap_or_else(|| DVector::zeros(n1));
@@ -387,7 +400,13 @@ pub fn closed_loop(
     let (phi, gamma) = filter.discretization(t)?;
     let x_dc_next = unit(ix_dc) * phi[(0, 0)] + unit(iv_dc) * phi[(0, 1)] + &u * gamma[0];
     let v_dc_next = unit(ix_dc) * phi[(1, 0)] + unit(iv_dc) * phi[(1, 1)] + &u * gamma[1];
-    let command = unit(one) * x_d - &x_dc_next;
+    // After Seraji & Colbaugh, with exact, frozen estimates: the impedance about the reference
+    // r = x_e + f_d·(1/k_e + 1/k) instead of x_d.
+    let reference = match model.axis.mode {
+        AxisMode::SerajiColbaugh { .. } => x_e + f_d * (1.0 / wall_stiffness + 1.0 / k0),
+        _ => x_d,
+    };
+    let command = unit(one) * reference - &x_dc_next;
 
     let mut rows: Vec<DVector<f64>> = vec![DVector::zeros(n1); n1];
     rows[ix_dc] = x_dc_next;
@@ -414,6 +433,9 @@ pub fn closed_loop(
         rows[i] = f_true;
     }
     if let Some((i, r)) = friction_row {
+        rows[i] = r;
+    }
+    if let Some((i, r)) = peer_row {
         rows[i] = r;
     }
     rows[one] = unit(one);
@@ -539,6 +561,8 @@ pub fn analyze(
         }
     });
     let predicted_steady_error_n = match model.axis.mode {
+        // Zero on any linear wall (Jung); zero with exact estimates (Seraji).
+        AxisMode::JungHsiaBonitz { .. } | AxisMode::SerajiColbaugh { .. } => 0.0,
         AxisMode::ForceTracking { gains, .. } => {
             gains.steady_error(model.axis.impedance.stiffness, operating.desired_force)
         }

@@ -33,6 +33,14 @@ enum Command {
     /// reference | 7-DoF simulation | verdict. Writes each run (CSV, summary, figures) and a
     /// markdown report with the plots into the output folder. This is the main job.
     Reproduce(cli::run::ReproduceArgs),
+    /// Runs one scenario under each force law and compares them: a table (max and RMS |e_f|
+    /// in motion, e_ss, peak force, settling, recovery after a stiffness step, contact lost,
+    /// the stability check's prediction and the outcome), JSON, an overlay plot of f(t) and a
+    /// markdown table. Laws: pure impedance, the paper's law as written (literal), its
+    /// equivalent-damping and wall-velocity feed-forward realizations, and two published
+    /// peers (Jung, Hsia & Bonitz 2004; after Seraji & Colbaugh 1997). Every law runs, even one
+    /// the stability check rejects; the watchdog stops a diverging one.
+    Compare(cli::compare::Args),
     /// Runs one scenario: writes run.csv, summary.json, figure.png and figure.svg.
     ///
     /// Refuses gains that the stability check rejects, unless the scenario sets
@@ -60,8 +68,9 @@ enum Command {
     /// delay + inner position loop + linear wall), reports its spectral radius at k_e, the
     /// dominant time constant, the predicted steady error f_d/(1 + k0·k_f), and the interval
     /// of environment stiffness over which the loop stays stable. Defaults are the paper's:
-    /// (m, b, k0, k_f, k_v) = (1, 1e2, 1e3, 1e3, 26), T = 2 ms, k_e = 1e4 N/m, equivalent
-    /// damping with k̄_e = 1e4 N/m, ideal inner loop.
+    /// (m, b, k0, k_f, k_v) = (1, 1e2, 1e3, 1e3, 26), T = 2 ms, k_e = 1e4 N/m, the
+    /// wall-velocity feed-forward realization with k̄_e = 1e4 N/m, ideal inner loop. Also
+    /// analyses the equivalent damping, the literal law, pure impedance and the two peers.
     ///
     /// Every option can also come from a TOML file (--config) with the same names in
     /// snake_case (e.g. `kf = 1000.0`, `inner_loop_hz = 20.0`); flags override the file.
@@ -89,6 +98,7 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Reproduce(args) => cli::run::reproduce(args),
         Command::Run(args) => cli::run::run_one(args),
+        Command::Compare(args) => cli::compare::run(args),
         Command::Check(args) => cli::run::check(args),
         #[cfg(feature = "render")]
         Command::Render(args) => cli::render::run(args),

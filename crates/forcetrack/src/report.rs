@@ -291,25 +291,55 @@ pub fn claim(name: &str) -> Option<&'static str> {
     paper::PaperCase::parse(name).map(|c| c.claim())
 }
 
-/// Whether a paper scenario's 7-DoF run meets its targets (the reproduction issue's, from a
-/// prototype of this loop), and the figures that decide it; `None` for other scenarios.
+/// "Negligible" force error on the paper's uneven walls (Figs. 9, 10): at most 1 % of `f_d`.
+pub const NEGLIGIBLE_FRACTION: f64 = 0.01;
+
+/// Recovery after a stiffness step that counts as "settles quickly" (Figs. 8, 11) \[s\].
+pub const QUICK_RECOVERY_S: f64 = 0.3;
+
+/// Whether a paper scenario's 7-DoF run agrees with the paper's *claim* for it (not with a
+/// prediction of this product), and the figures that decide it; `None` for other scenarios.
+///
+/// The rules: fig05 error > 30 N; fig06 `e_ss` within 1e-6 N of `f_d/(1 + k0·k_f)` in a
+/// settled window, sliding RMS ≤ 3e-4 N and y tracking ≤ 0.1 mm; fig07 `k < 0`, the same
+/// `e_ss`, peak ≤ 50.5 N; fig08 and fig11 back within 0.01 N ≤ 0.3 s after the step (and fig11
+/// no contact lost); fig09 and fig10 max `|e_f|` in motion ≤ 1 % of `f_d` with no contact lost.
+/// A miss says "differs" with the number and, where this product knows one, the reason.
 pub fn verdict(name: &str, m: &Metrics) -> Option<(bool, String)> {
     let ess = m.steady_force_error_n.unwrap_or(f64::NAN);
-    let ess_ok = (ess - PAPER_STEADY_ERROR).abs() <= 1e-6;
+    let settled = m.steady_window_settled == Some(true);
+    let ess_ok = (ess - PAPER_STEADY_ERROR).abs() <= 1e-6 && settled;
+    let final_text = match (m.final_steady_force_error_n, m.final_window_settled) {
+        (Some(e), Some(true)) => format!("; final hold e_ss {e:.6e} N"),
+        (Some(e), _) => format!("; final hold e_ss {e:.6e} N (not settled)"),
+        _ => String::new(),
+    };
+    let ess_text = if settled {
+        format!("e_ss {ess:.6e} N")
+    } else {
+        format!("e_ss {ess:.6e} N (first hold not settled)")
+    };
     let done = m.complete;
+    let recovery = |m: &Metrics| {
+        let rec = m.recovery_time_after_stiffness_step_s.unwrap_or(f64::NAN);
+        (
+            rec <= QUICK_RECOVERY_S,
+            format!("back within 0.01 N {rec:.3} s after the step (claim: ≤ {QUICK_RECOVERY_S} s)"),
+        )
+    };
     let r = match name {
         "fig05" => (
-            done && (ess - (50.0 - 1e3 * 1e4 / 1.1e4 * 0.02)).abs() <= 0.5,
-            format!("e_ss {ess:.4} N (eq. 5: 31.8182 N)"),
+            done && ess > 30.0,
+            format!("e_ss {ess:.4} N > 30 N (eq. 5: 31.8182 N)"),
         ),
         "fig06" => {
             let rms = m.rms_force_error_motion_n.unwrap_or(f64::NAN);
             let max = m.max_force_error_motion_n.unwrap_or(f64::NAN);
             let track = m.max_motion_tracking_error_m.unwrap_or(f64::NAN);
             (
-                done && ess_ok && rms <= 5e-3 && max <= 1e-2 && track <= 1e-4,
+                done && ess_ok && rms <= 3e-4 && track <= 1e-4,
                 format!(
-                    "e_ss {ess:.6e} N; motion RMS {rms:.2e} N, max {max:.2e} N; y tracking {track:.2e} m"
+                    "{ess_text}; sliding RMS {rms:.2e} N, max {max:.2e} N; y tracking {track:.2e} m{final_text}"
                 ),
             )
         }
@@ -317,37 +347,42 @@ pub fn verdict(name: &str, m: &Metrics) -> Option<(bool, String)> {
             let k = m.adapted_stiffness_steady_n_per_m.unwrap_or(f64::NAN);
             (
                 done && ess_ok && k < 0.0 && m.peak_force_n <= 50.5,
-                format!(
-                    "k {k:.4e} N/m; peak {:.2} N; e_ss {ess:.6e} N",
-                    m.peak_force_n
-                ),
+                format!("k {k:.4e} N/m; peak {:.2} N; {ess_text}", m.peak_force_n),
             )
         }
         "fig08" => {
-            let rec = m.recovery_time_after_stiffness_step_s.unwrap_or(f64::NAN);
+            let (ok, text) = recovery(m);
             (
-                done && rec <= 0.25,
-                format!("back within 0.01 N {rec:.3} s after the step"),
+                done && ok && ess_ok,
+                format!("{text}; {ess_text}{final_text}"),
             )
         }
         "fig09" | "fig10" => {
             let max = m.max_force_error_motion_n.unwrap_or(f64::NAN);
-            let pred = m.slope_error_prediction_n.unwrap_or(f64::NAN);
+            let rms = m.rms_force_error_motion_n.unwrap_or(f64::NAN);
+            let limit = NEGLIGIBLE_FRACTION * 50.0;
+            let ok = done && m.contact_lost_motion_s == 0.0 && max <= limit;
+            let reason = match m.slope_error_prediction_n {
+                Some(p) if !ok => format!(
+                    "; the equivalent damping lags on slopes by b_eff·s·v/(1 + k0·k_f) = {p:.2} N"
+                ),
+                _ if !ok => "; the peaks sit at the slope discontinuities".to_string(),
+                _ => String::new(),
+            };
             (
-                done && m.contact_lost_motion_s == 0.0 && max <= 1.25 * pred,
+                ok,
                 format!(
-                    "max |e_f| in motion {max:.2} N (1.25 × prediction {pred:.2} N = {:.2}); contact lost {} s",
-                    1.25 * pred,
+                    "max |e_f| in motion {max:.2} N (negligible: ≤ {limit} N, 1 % of f_d), RMS {rms:.3} N; contact lost {} s{reason}",
                     m.contact_lost_motion_s
                 ),
             )
         }
         "fig11" => {
-            let rec = m.recovery_time_after_stiffness_step_s.unwrap_or(f64::NAN);
+            let (ok, text) = recovery(m);
             (
-                done && m.contact_lost_motion_s == 0.0 && rec <= 0.9,
+                done && ok && m.contact_lost_motion_s == 0.0,
                 format!(
-                    "back within 0.01 N {rec:.3} s after the step; contact lost in motion {} s",
+                    "{text}; contact lost in motion {} s{final_text}",
                     m.contact_lost_motion_s
                 ),
             )
@@ -362,4 +397,271 @@ pub fn verdict(name: &str, m: &Metrics) -> Option<(bool, String)> {
         _ => return None,
     };
     Some(r)
+}
+
+/// One law's run in `forcetrack compare`.
+#[derive(Debug, Clone, Serialize)]
+pub struct CompareEntry {
+    /// The law's name (`pure-impedance`, `literal`, …).
+    pub law: String,
+    /// What it is, with its gains.
+    pub description: String,
+    /// Whether the pre-run stability check predicts a stable loop (`None` where it failed).
+    pub predicted_stable: Option<bool>,
+    /// Its spectral radius at the scenario's initial `k_e`.
+    pub spectral_radius: Option<f64>,
+    /// When the watchdog stopped the run \[s\], if it did.
+    pub stopped_at_s: Option<f64>,
+    /// The run's metrics.
+    #[serde(flatten)]
+    pub metrics: Metrics,
+}
+
+fn opt(v: Option<f64>) -> String {
+    v.map_or("—".into(), fmt_num)
+}
+
+fn fmt_num(v: f64) -> String {
+    if v == 0.0 {
+        "0".into()
+    } else if (1e-2..1e4).contains(&v.abs()) {
+        format!("{v:.3}")
+    } else {
+        format!("{v:.3e}")
+    }
+}
+
+/// The comparison table (plain text and markdown) of `entries`.
+pub fn compare_table(entries: &[CompareEntry]) -> (Vec<&'static str>, Vec<Vec<String>>) {
+    let header = vec![
+        "law",
+        "check",
+        "outcome",
+        "max |e_f| motion [N]",
+        "RMS |e_f| motion [N]",
+        "e_ss [N]",
+        "peak [N]",
+        "settling [s]",
+        "recovery [s]",
+        "contact lost [s]",
+    ];
+    let rows = entries
+        .iter()
+        .map(|e| {
+            let m = &e.metrics;
+            vec![
+                e.law.clone(),
+                match e.predicted_stable {
+                    Some(true) => "stable".into(),
+                    Some(false) => "UNSTABLE".into(),
+                    None => "not covered".into(),
+                },
+                match e.stopped_at_s {
+                    None => "complete".into(),
+                    Some(t) => format!("stopped at {} s", fmt_num(t)),
+                },
+                opt(m.max_force_error_motion_n),
+                opt(m.rms_force_error_motion_n),
+                opt(m.steady_force_error_n),
+                fmt_num(m.peak_force_n),
+                opt(m.settling_time_s),
+                opt(m.recovery_time_after_stiffness_step_s),
+                fmt_num(m.contact_lost_s),
+            ]
+        })
+        .collect();
+    (header, rows)
+}
+
+/// Writes `compare.json`, `compare.md` and the overlay plot `compare.png`/`compare.svg` of
+/// the contact force of every law into `dir`; returns the plain table and the markdown.
+pub fn write_compare(
+    dir: &Path,
+    scenario: &forcetrack_sim::scenario::Scenario,
+    entries: &[(CompareEntry, RunLog)],
+) -> Result<(String, String), ReportError> {
+    std::fs::create_dir_all(dir).map_err(io(dir))?;
+    let list: Vec<&CompareEntry> = entries.iter().map(|(e, _)| e).collect();
+    let json = dir.join("compare.json");
+    let text = serde_json::to_string_pretty(&list).map_err(|e| ReportError::Io {
+        path: json.clone(),
+        source: std::io::Error::other(e),
+    })?;
+    std::fs::write(&json, text + "\n").map_err(io(&json))?;
+    let owned: Vec<CompareEntry> = list.iter().map(|e| (*e).clone()).collect();
+    let (header, rows) = compare_table(&owned);
+    let widths: Vec<usize> = (0..header.len())
+        .map(|i| {
+            rows.iter()
+                .map(|r| r[i].chars().count())
+                .chain([header[i].chars().count()])
+                .max()
+                .unwrap_or(0)
+        })
+        .collect();
+    let line = |cells: &[String]| {
+        cells
+            .iter()
+            .zip(&widths)
+            .map(|(c, w)| format!("{c:<w$}"))
+            .collect::<Vec<_>>()
+            .join("  ")
+            .trim_end()
+            .to_string()
+            + "\n"
+    };
+    let head: Vec<String> = header.iter().map(|h| h.to_string()).collect();
+    let mut table = line(&head);
+    for r in &rows {
+        table += &line(r);
+    }
+    let mut md = format!(
+        "# forcetrack compare: {}\n\n{}\n\n| {} |\n|{}|\n",
+        scenario.name,
+        scenario.description,
+        header.join(" | "),
+        header.iter().map(|_| "---").collect::<Vec<_>>().join("|")
+    );
+    for r in &rows {
+        md += &format!("| {} |\n", r.join(" | "));
+    }
+    md += "\nLaws:\n\n";
+    for e in &list {
+        md += &format!("- `{}`: {}\n", e.law, e.description);
+    }
+    md += "\n![f(t) of every law](compare.png)\n";
+    let mdp = dir.join("compare.md");
+    std::fs::write(&mdp, &md).map_err(io(&mdp))?;
+    let title = format!("{}: contact force under each law", scenario.name);
+    let png = dir.join("compare.png");
+    draw_compare(
+        BitMapBackend::new(&png, (1400, 560)).into_drawing_area(),
+        &title,
+        scenario,
+        entries,
+    )
+    .map_err(|e| ReportError::Plot {
+        path: png.clone(),
+        message: e,
+    })?;
+    let svg = dir.join("compare.svg");
+    draw_compare(
+        SVGBackend::new(&svg, (1400, 560)).into_drawing_area(),
+        &title,
+        scenario,
+        entries,
+    )
+    .map_err(|e| ReportError::Plot {
+        path: svg.clone(),
+        message: e,
+    })?;
+    Ok((table, md))
+}
+
+const PALETTE: [RGBColor; 8] = [
+    RGBColor(120, 120, 120),
+    RGBColor(200, 40, 40),
+    RGBColor(230, 140, 20),
+    RGBColor(30, 100, 200),
+    RGBColor(40, 160, 60),
+    RGBColor(150, 60, 180),
+    RGBColor(20, 170, 170),
+    RGBColor(90, 60, 30),
+];
+
+/// Left: `f(t)` of every law over the whole run; right: `e_f(t)` during the motion.
+fn draw_compare<DB: DrawingBackend>(
+    root: DrawingArea<DB, plotters::coord::Shift>,
+    title: &str,
+    scenario: &forcetrack_sim::scenario::Scenario,
+    entries: &[(CompareEntry, RunLog)],
+) -> Result<(), String> {
+    let err = |e: DrawingAreaErrorKind<DB::ErrorType>| e.to_string();
+    root.fill(&WHITE).map_err(err)?;
+    let (top, body) = root.split_vertically(40);
+    top.titled(title, ("sans-serif", 22)).map_err(err)?;
+    let (left, right) = body.split_horizontally(700);
+    let f_d = scenario.task.desired_force;
+    let t_end = scenario.duration;
+    let (m0, m1) = (
+        scenario.task.motion.start,
+        scenario.task.motion.start + scenario.task.motion.duration,
+    );
+    let pts =
+        |log: &RunLog, from: f64, to: f64, f: &dyn Fn(&forcetrack_sim::runner::Row) -> f64| {
+            let step = (log.rows.len() / 4000).max(1);
+            log.rows
+                .iter()
+                .step_by(step)
+                .filter(|r| r.t >= from && r.t <= to)
+                .map(|r| (r.t, f(r)))
+                .filter(|p| p.1.is_finite())
+                .collect::<Vec<_>>()
+        };
+    let f_hi = 3.0 * f_d.abs().max(1.0);
+    let mut chart = ChartBuilder::on(&left)
+        .caption("contact force f (clipped at 3·f_d)", ("sans-serif", 18))
+        .margin(12)
+        .x_label_area_size(40)
+        .y_label_area_size(70)
+        .build_cartesian_2d(0.0..t_end, 0.0..f_hi)
+        .map_err(err)?;
+    chart
+        .configure_mesh()
+        .x_desc("t [s]")
+        .y_desc("f [N]")
+        .label_style(("sans-serif", 14))
+        .draw()
+        .map_err(err)?;
+    for (i, (e, log)) in entries.iter().enumerate() {
+        let c = PALETTE[i % PALETTE.len()];
+        let s = pts(log, 0.0, t_end, &|r| r.force.clamp(0.0, f_hi));
+        chart
+            .draw_series(LineSeries::new(s, c.stroke_width(2)))
+            .map_err(err)?
+            .label(e.law.clone())
+            .legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], c.stroke_width(3)));
+    }
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .label_font(("sans-serif", 14))
+        .draw()
+        .map_err(err)?;
+    // Scaled to the laws that track the force at all (max error below f_d/2): pure
+    // impedance's offset would flatten the rest.
+    let e_max = entries
+        .iter()
+        .filter_map(|(e, _)| e.metrics.max_force_error_motion_n)
+        .filter(|v| v.is_finite() && *v < 0.5 * f_d.abs().max(1.0))
+        .fold(0.1f64, f64::max);
+    let mut chart = ChartBuilder::on(&right)
+        .caption(
+            "force error e_f = f_d − f during the motion",
+            ("sans-serif", 18),
+        )
+        .margin(12)
+        .x_label_area_size(40)
+        .y_label_area_size(70)
+        .build_cartesian_2d(m0..m1.max(m0 + 1e-3), -1.1 * e_max..1.1 * e_max)
+        .map_err(err)?;
+    chart
+        .configure_mesh()
+        .x_desc("t [s]")
+        .y_desc("e_f [N]")
+        .label_style(("sans-serif", 14))
+        .draw()
+        .map_err(err)?;
+    for (i, (_, log)) in entries.iter().enumerate() {
+        let c = PALETTE[i % PALETTE.len()];
+        let s = pts(log, m0, m1, &|r| {
+            r.force_error.clamp(-1.1 * e_max, 1.1 * e_max)
+        });
+        chart
+            .draw_series(LineSeries::new(s, c.stroke_width(1)))
+            .map_err(err)?;
+    }
+    root.present().map_err(err)?;
+    Ok(())
 }

@@ -6,11 +6,23 @@
 use forcetrack_control::{AxisMode, Realization};
 use serde::Serialize;
 
-use crate::runner::RunLog;
+use crate::runner::{Row, RunLog};
 use crate::scenario::LoadedScenario;
 
 /// Band \[N\] within which the force counts as settled / recovered.
 pub const SETTLED_BAND_N: f64 = 0.01;
+
+/// How long \[s\] the force must stay within [`SETTLED_BAND_N`] of `f_d` after a stiffness
+/// step to count as back (a later, unrelated disturbance, e.g. the next corner of a burr,
+/// does not undo a recovery).
+pub const RECOVERY_HOLD_S: f64 = 0.1;
+
+/// A steady window counts as settled when the means of its two halves differ by at most this
+/// \[N\] (the paper's `e_ss` is 5e-5 N: a drift of 1e-6 N across the window is resolved).
+pub const SETTLED_DRIFT_N: f64 = 1e-6;
+
+/// Length \[s\] of the steady windows (the end of the first hold, the end of the run).
+pub const STEADY_WINDOW_S: f64 = 0.5;
 
 /// The metrics of `summary.json`.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -23,6 +35,13 @@ pub struct Metrics {
     pub stop_reason: Option<String>,
     /// Mean `e_f` over the last 0.5 s of the first hold.
     pub steady_force_error_n: Option<f64>,
+    /// Whether that window has settled (its halves' means within [`SETTLED_DRIFT_N`]): on a
+    /// stiff wall or with a slow gain set the first hold may be too short.
+    pub steady_window_settled: Option<bool>,
+    /// Mean `e_f` over the last 0.5 s of the run, when that lies in the final hold.
+    pub final_steady_force_error_n: Option<f64>,
+    /// Whether the final window has settled.
+    pub final_window_settled: Option<bool>,
     /// RMS of `e_f` during the motion.
     pub rms_force_error_motion_n: Option<f64>,
     /// Largest `|e_f|` during the motion.
@@ -33,8 +52,8 @@ pub struct Metrics {
     pub overshoot_n: Option<f64>,
     /// From first contact until `|e_f − e_f,steady| ≤ 0.01 N` for the rest of the first hold.
     pub settling_time_s: Option<f64>,
-    /// From each stiffness step until `|e_f| ≤ 0.01 N` holds to the end of the phase it
-    /// falls in (the first, if several).
+    /// From the (first) stiffness step until `|e_f| ≤ 0.01 N` and stays so for
+    /// [`RECOVERY_HOLD_S`] (or to the end of the phase the step falls in).
     pub recovery_time_after_stiffness_step_s: Option<f64>,
     /// Largest `|y − y_d|` on the motion axis during the motion.
     pub max_motion_tracking_error_m: Option<f64>,
@@ -119,6 +138,8 @@ pub fn compute(loaded: &LoadedScenario, log: &RunLog) -> Metrics {
     let axis = s.controller.force_axis();
     let x_e = loaded.wall_position();
     let predicted_steady_error_n = match axis.mode {
+        // Zero on any linear wall (Jung); zero with exact estimates (Seraji).
+        AxisMode::JungHsiaBonitz { .. } | AxisMode::SerajiColbaugh { .. } => 0.0,
         AxisMode::ForceTracking { gains, .. } => {
             gains.steady_error(axis.impedance.stiffness, s.task.desired_force)
         }
@@ -161,6 +182,30 @@ pub fn compute(loaded: &LoadedScenario, log: &RunLog) -> Metrics {
         }
         _ => None,
     };
+    let window = |from: f64, to: f64| -> (Option<f64>, Option<bool>) {
+        let w: Vec<&Row> = rows.iter().filter(|r| r.t >= from && r.t < to).collect();
+        if w.len() < 2 {
+            return (None, None);
+        }
+        let half = w.len() / 2;
+        let (a, b) = (
+            mean(w[..half].iter().map(|r| r.force_error)),
+            mean(w[half..].iter().map(|r| r.force_error)),
+        );
+        let settled = a.zip(b).map(|(a, b)| (a - b).abs() <= SETTLED_DRIFT_N);
+        (mean(w.iter().map(|r| r.force_error)), settled)
+    };
+    let steady_window_settled = if reached_hold {
+        window(m0 - STEADY_WINDOW_S, m0).1
+    } else {
+        None
+    };
+    let (final_steady_force_error_n, final_window_settled) =
+        if log.complete && s.duration - STEADY_WINDOW_S >= m1 {
+            window(s.duration - STEADY_WINDOW_S, s.duration + 1.0)
+        } else {
+            (None, None)
+        };
     let recovery_time_after_stiffness_step_s =
         loaded.stiffness.change_times().first().and_then(|&ts| {
             // The end of the phase the step falls in.
@@ -174,18 +219,30 @@ pub fn compute(loaded: &LoadedScenario, log: &RunLog) -> Metrics {
             if rows.last().is_none_or(|r| r.t < end - 2.0 * log_dt(log)) {
                 return None;
             }
-            let last_out = rows
-                .iter()
-                .filter(|r| r.t >= ts && r.t <= end && r.force_error.abs() > SETTLED_BAND_N)
-                .map(|r| r.t)
-                .fold(ts, f64::max);
-            Some(last_out - ts)
+            // The first instant after the step from which the force stays in the band for
+            // RECOVERY_HOLD_S, or to the end of the phase.
+            let phase: Vec<&Row> = rows.iter().filter(|r| r.t >= ts && r.t <= end).collect();
+            let mut since: Option<f64> = None;
+            for r in &phase {
+                if r.force_error.abs() > SETTLED_BAND_N {
+                    since = None;
+                } else {
+                    let t0 = *since.get_or_insert(r.t);
+                    if r.t - t0 >= RECOVERY_HOLD_S {
+                        return Some(t0 - ts);
+                    }
+                }
+            }
+            since.map(|t0| t0 - ts)
         });
     Metrics {
         scenario: s.name.clone(),
         complete: log.complete,
         stop_reason: log.stop_reason.clone(),
         steady_force_error_n,
+        steady_window_settled,
+        final_steady_force_error_n,
+        final_window_settled,
         rms_force_error_motion_n: rms,
         max_force_error_motion_n: max,
         peak_force_n,

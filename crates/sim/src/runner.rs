@@ -7,9 +7,13 @@
 //!    axis);
 //! 2. **control**, at every control tick (`control_period`, a multiple of `dt`): one update of
 //!    each axis controller; its outputs `x_dc` are held until the next tick (zero-order hold);
-//! 3. **inner loop**: the compliant tip target `X_c(t+dt) = X_d(t+dt) − Σ x_dc,i·e_i` (the
-//!    desired trajectory runs continuously, the controller's modification is held), the ball
-//!    centre one radius behind it, the orientation held; one IK step gives the motor targets;
+//! 3. **inner loop**: the compliant tip target `X_c(t+dt) = X_d(t+dt) − Σ x_dc,i(t+dt)·e_i`
+//!    (the desired trajectory runs continuously; the controller's command, its state at the
+//!    end of the period and its rate, is held as a first-order hold,
+//!    `x_dc(t) = x_dc,k+1 + ẋ_dc,k+1·(t − t_k+1)`, which is the filter's own trajectory over
+//!    the period for the force axis, whose filter rate settles within microseconds: a
+//!    staircase target instead makes the arm ripple at the control rate), the ball centre one
+//!    radius behind it, the orientation held; one IK step gives the motor targets;
 //! 4. **physics**: the contact force is applied to the tool body and Rapier steps.
 //!
 //! The watchdog stops the run, keeping the log, on a non-finite state, a contact force above
@@ -222,10 +226,6 @@ pub fn run_observed(
     let mut rows = Vec::with_capacity(steps);
     let mut command = [AxisCommand::default(); 3];
     let mut tick_end = 0.0;
-    let lead: f64 = std::env::var("FT_LEAD")
-        .ok()
-        .and_then(|v| v.parse().ok())
-        .unwrap_or(f64::NAN);
     let mut q_target = loaded.q0.clone();
     let mut stop_reason = None;
     let mut bd = Breakdown::default();
@@ -248,27 +248,16 @@ pub fn run_observed(
         let t1 = Instant::now();
         // 2. Control at the ticks.
         if k % per_tick == 0 {
-            // What the wall observers read: the tip position along the axis (the arm's
-            // state, i.e. joint encoders through forward kinematics), and the sensed force and
-            // the tool velocity across the axis.
-            // The commanded tool velocity across the axis: the desired motion's and the
-            // motion axes' filter rates (the arm's instantaneous velocity carries the joints'
-            // vibration at the control rate, which a 2 ms sample aliases into a bias).
+            // What the wall estimators read: the tip position along the axis (the arm's
+            // state, i.e. joint encoders through forward kinematics), the sensed force across
+            // the axis, and the commanded tool velocity across it: the desired motion's less
+            // the motion axes' filter rates (the arm's instantaneous velocity carries the
+            // joints' vibration at the control rate, which a 2 ms sample aliases into a bias).
             let v =
                 ey * (motion.velocity(t) - command[1].offset_rate) - ez * command[2].offset_rate;
             let v_t = v - ex * v.dot(&ex);
             let f_t = f_world - ex * f_world.dot(&ex);
             let xd = desired(t);
-            if false {
-                eprintln!(
-                    "DBG t {t:.3} f {:.4} d {:.5} est {:.5} x {:.6} xc {:.6}",
-                    forces[0],
-                    f_t.dot(&v_t) / forces[0],
-                    controller.axes()[0].wall_estimate().wall_rate,
-                    (sample.center.coords + ex * r).dot(&ex),
-                    rows.last().map_or(0.0, |r: &Row| r.compliant[0])
-                );
-            }
             let m = [
                 AxisMeasurement {
                     force: forces[0],
@@ -304,9 +293,12 @@ pub fn run_observed(
         let centre = sample.center.coords;
         let tip = centre + ex * r;
         let xd = desired(t);
-        let offset = command.map(|c| c.offset);
-        let compliant = |xd: Vector3<f64>| xd - ex * offset[0] - ey * offset[1] - ez * offset[2];
-        let xc = compliant(xd);
+        // The command in force at time τ: the first-order hold of step 3.
+        let held = |tau: f64| command.map(|c| c.offset + c.offset_rate * (tau - tick_end));
+        let compliant =
+            |tau: f64| desired(tau) - ex * held(tau)[0] - ey * held(tau)[1] - ez * held(tau)[2];
+        let offset = held(t);
+        let xc = compliant(t);
         rows.push(Row {
             t,
             desired: coords(&xd),
@@ -367,13 +359,7 @@ pub fn run_observed(
             break;
         }
         // 3. Inner loop towards X_c(t + dt).
-        let xc_next = if lead.is_nan() {
-            compliant(desired(t + dt))
-        } else {
-            let tau = t + dt + lead - tick_end;
-            let o = command.map(|c| c.offset + c.offset_rate * tau);
-            desired(t + dt) - ex * o[0] - ey * o[1] - ez * o[2]
-        };
+        let xc_next = compliant(t + dt);
         let target =
             Isometry3::from_parts(Translation3::from(xc_next - ex * r), loaded.orientation);
         let cmd = inner.update(&model, &target, dt);

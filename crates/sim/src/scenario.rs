@@ -40,13 +40,13 @@
 //! motion = { along = [0.0, 0.0, 1.0], distance = 0.4, start = 1.0, duration = 8.0 }
 //!
 //! [controller]                        # optional, the paper's values shown
-//! law = "variable-stiffness"          # or "pure-impedance"
+//! law = "variable-stiffness"          # or "pure-impedance", "jung-hsia-bonitz", "seraji-colbaugh"
 //! mass = 1.0                          # M [kg]
 //! damping = 100.0                     # B [N·s/m]
 //! stiffness = 1000.0                  # K0 [N/m]
 //! kf = 1000.0                         # k_f
 //! kv = 26.0                           # k_v
-//! realization = "equivalent-damping"  # or "literal", "wall-velocity-feedforward"
+//! realization = "wall-velocity-feedforward"  # or "equivalent-damping", "literal"
 //! nominal_stiffness = 1e4             # k̄_e of the equivalent damping [N/m]
 //! derivative_cutoff_hz = 50.0         # literal only: low-pass on ė_f (default none)
 //! min_contact_force = 1.0             # wall-velocity-feedforward: observe above this [N]
@@ -55,6 +55,9 @@
 //! settle_hold = 0.5                   #   it [s]
 //! friction_cutoff_hz = 0.2            #   friction-ratio estimate cut-off [Hz]
 //! min_sliding_speed = 0.005           #   estimate friction above this speed [m/s]
+//! eta = 0.08                          # jung-hsia-bonitz: adaptation rate η
+//! forgetting = 0.995                  # seraji-colbaugh: estimator forgetting per tick
+//! stiffness_prior = 1e4               # seraji-colbaugh: estimator's k_e prior [N/m]
 //! motion_mass = 1.0                   # impedance of the two motion axes
 //! motion_damping = 100.0
 //! motion_stiffness = 1000.0
@@ -76,6 +79,7 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 use forcetrack_control::law::WallFollowing;
+use forcetrack_control::peers::{JungParams, SerajiParams};
 use forcetrack_control::reference::{
     MotionProfile, ReferenceLaw, ReferenceModel, StiffnessSchedule, StiffnessStep, WallProfile,
 };
@@ -251,6 +255,11 @@ pub enum LawSpec {
     VariableStiffness,
     /// Classic impedance (eq. 2).
     PureImpedance,
+    /// Peer: Jung, Hsia & Bonitz 2004 (null stiffness, adaptive term; `eta`).
+    JungHsiaBonitz,
+    /// Peer: after Seraji & Colbaugh 1997 (reference from on-line wall estimates;
+    /// `forgetting`, `stiffness_prior`).
+    SerajiColbaugh,
 }
 
 /// The realization of the D-term.
@@ -258,12 +267,12 @@ pub enum LawSpec {
 #[serde(rename_all = "kebab-case")]
 pub enum RealizationSpec {
     /// The D-term as an equivalent damping (sampled-data stable).
-    #[default]
     EquivalentDamping,
     /// ė_f by a backward difference (the law as written).
     Literal,
     /// Equivalent damping plus the wall-velocity feed-forward from the sensed force
-    /// direction, friction-corrected ([`forcetrack_control::law::WallFollowing`]).
+    /// direction, friction-corrected ([`forcetrack_control::law::WallFollowing`]). The default.
+    #[default]
     #[serde(rename = "wall-velocity-feedforward")]
     WallVelocityFeedForward,
 }
@@ -285,6 +294,15 @@ fn d_kv() -> f64 {
 }
 fn d_kbar() -> f64 {
     1e4
+}
+fn d_eta() -> f64 {
+    JungParams::default().eta
+}
+fn d_forgetting() -> f64 {
+    SerajiParams::default().forgetting
+}
+fn d_prior() -> f64 {
+    SerajiParams::default().k_prior
 }
 fn d_wall() -> WallFollowing {
     WallFollowing::default()
@@ -330,7 +348,7 @@ pub struct ControllerSpec {
     /// k_v. Default: 26.
     #[serde(default = "d_kv")]
     pub kv: f64,
-    /// Realization. Default: equivalent damping.
+    /// Realization. Default: the wall-velocity feed-forward.
     #[serde(default)]
     pub realization: RealizationSpec,
     /// k̄_e \[N/m\]. Default: 1e4.
@@ -360,6 +378,15 @@ pub struct ControllerSpec {
     /// Default: 0.005.
     #[serde(default = "d_min_speed")]
     pub min_sliding_speed: f64,
+    /// Jung-Hsia-Bonitz: adaptation rate η. Default: 0.08.
+    #[serde(default = "d_eta")]
+    pub eta: f64,
+    /// After Seraji-Colbaugh: forgetting factor of the estimator per tick. Default: 0.995.
+    #[serde(default = "d_forgetting")]
+    pub forgetting: f64,
+    /// After Seraji-Colbaugh: the estimator's stiffness prior \[N/m\]. Default: 1e4.
+    #[serde(default = "d_prior")]
+    pub stiffness_prior: f64,
     /// Motion axes: target mass \[kg\]. Default: 1.
     #[serde(default = "d_m")]
     pub motion_mass: f64,
@@ -380,7 +407,7 @@ impl Default for ControllerSpec {
             stiffness: 1000.0,
             kf: 1000.0,
             kv: 26.0,
-            realization: RealizationSpec::EquivalentDamping,
+            realization: RealizationSpec::WallVelocityFeedForward,
             nominal_stiffness: 1e4,
             derivative_cutoff_hz: None,
             min_contact_force: d_min_force(),
@@ -389,6 +416,9 @@ impl Default for ControllerSpec {
             settle_hold: d_settle_hold(),
             friction_cutoff_hz: d_friction_hz(),
             min_sliding_speed: d_min_speed(),
+            eta: d_eta(),
+            forgetting: d_forgetting(),
+            stiffness_prior: d_prior(),
             motion_mass: 1.0,
             motion_damping: 100.0,
             motion_stiffness: 1000.0,
@@ -407,6 +437,19 @@ impl ControllerSpec {
             },
             mode: match self.law {
                 LawSpec::PureImpedance => AxisMode::Impedance,
+                LawSpec::JungHsiaBonitz => AxisMode::JungHsiaBonitz {
+                    params: JungParams {
+                        eta: self.eta,
+                        ..JungParams::default()
+                    },
+                },
+                LawSpec::SerajiColbaugh => AxisMode::SerajiColbaugh {
+                    params: SerajiParams {
+                        forgetting: self.forgetting,
+                        k_prior: self.stiffness_prior,
+                        ..SerajiParams::default()
+                    },
+                },
                 LawSpec::VariableStiffness => AxisMode::ForceTracking {
                     gains: ForceTrackingGains {
                         kf: self.kf,
@@ -913,6 +956,8 @@ impl LoadedScenario {
         });
         let law = match s.controller.law {
             LawSpec::PureImpedance => ReferenceLaw::PureImpedance,
+            // The 1-D reference integrates the paper's laws only.
+            LawSpec::JungHsiaBonitz | LawSpec::SerajiColbaugh => return None,
             LawSpec::VariableStiffness => ReferenceLaw::VariableStiffness {
                 gains: ForceTrackingGains {
                     kf: s.controller.kf,

@@ -1,5 +1,6 @@
 //! Subcommands.
 
+pub mod compare;
 pub mod reference;
 #[cfg(feature = "render")]
 pub mod render;

@@ -84,8 +84,8 @@ fn prepare(path: &Path) -> Result<LoadedScenario> {
     prepare_with(path, None)
 }
 
-/// [`prepare`], optionally cutting the scenario to its first `duration` seconds.
-pub fn prepare_with(path: &Path, duration: Option<f64>) -> Result<LoadedScenario> {
+/// Loads a scenario, optionally cut to its first `duration` seconds (no stability check).
+pub fn load_with(path: &Path, duration: Option<f64>) -> Result<LoadedScenario> {
     let mut loaded = Scenario::load(path)?;
     if let Some(d) = duration {
         if !(d.is_finite() && d > 0.0) {
@@ -93,6 +93,12 @@ pub fn prepare_with(path: &Path, duration: Option<f64>) -> Result<LoadedScenario
         }
         loaded.scenario.duration = d.min(loaded.scenario.duration);
     }
+    Ok(loaded)
+}
+
+/// [`prepare`], optionally cutting the scenario to its first `duration` seconds.
+pub fn prepare_with(path: &Path, duration: Option<f64>) -> Result<LoadedScenario> {
+    let loaded = load_with(path, duration)?;
     let report = loaded
         .stability()
         .with_context(|| format!("stability check of {}", path.display()))?;
@@ -110,7 +116,7 @@ pub fn prepare_with(path: &Path, duration: Option<f64>) -> Result<LoadedScenario
     Ok(loaded)
 }
 
-fn execute(
+pub fn execute(
     loaded: &LoadedScenario,
     bar: Option<&ProgressBar>,
 ) -> Result<(RunLog, Metrics, Option<Reference>)> {

@@ -5,6 +5,7 @@ use std::path::PathBuf;
 use anyhow::{Context, Result, bail};
 use clap::ValueEnum;
 use forcetrack::control::law::WallFollowing;
+use forcetrack::control::peers::{JungParams, SerajiParams, eta_bound};
 use forcetrack::control::stability::{
     InnerLoop, LoopModel, OperatingPoint, StiffnessScan, analyze,
 };
@@ -21,6 +22,11 @@ pub enum Law {
     VariableStiffness,
     /// Classic impedance with constant k = k0 (eq. 2).
     PureImpedance,
+    /// Peer: Jung, Hsia & Bonitz 2004 (null stiffness + adaptive term η; uses m, b).
+    JungHsiaBonitz,
+    /// Peer, after Seraji & Colbaugh 1997, with exact, frozen wall estimates (the plain
+    /// impedance about the adapted reference; the estimator's transient is not covered).
+    SerajiColbaugh,
 }
 
 /// How the D-term is realized.
@@ -64,7 +70,7 @@ pub struct Args {
     /// Derivative force gain k_v [m·s/N] [default: 26].
     #[arg(long)]
     kv: Option<f64>,
-    /// Realization of the D-term [default: equivalent-damping].
+    /// Realization of the D-term [default: wall-velocity-feedforward].
     #[arg(long, value_enum)]
     realization: Option<RealizationKind>,
     /// Nominal environment stiffness k̄_e of the equivalent damping [N/m] [default: 1e4].
@@ -83,6 +89,9 @@ pub struct Args {
     /// Coulomb friction ratio of the wall while sliding [default: 0].
     #[arg(long)]
     friction: Option<f64>,
+    /// Jung-Hsia-Bonitz: adaptation rate η [default: 0.08].
+    #[arg(long)]
+    eta: Option<f64>,
     /// Control period T [s] [default: 0.002].
     #[arg(long)]
     period: Option<f64>,
@@ -137,6 +146,7 @@ impl Args {
             friction_cutoff_hz: self.friction_cutoff_hz.or(file.friction_cutoff_hz),
             sliding_speed: self.sliding_speed.or(file.sliding_speed),
             friction: self.friction.or(file.friction),
+            eta: self.eta.or(file.eta),
             period: self.period.or(file.period),
             measurement_delay: self.measurement_delay || file.measurement_delay,
             inner_loop_hz: self.inner_loop_hz.or(file.inner_loop_hz),
@@ -201,7 +211,7 @@ pub fn run(args: Args) -> Result<()> {
     };
     let realization = match args
         .realization
-        .unwrap_or(RealizationKind::EquivalentDamping)
+        .unwrap_or(RealizationKind::WallVelocityFeedForward)
     {
         RealizationKind::Literal => {
             if args.nominal_stiffness.is_some() {
@@ -244,26 +254,37 @@ pub fn run(args: Args) -> Result<()> {
             "friction_cutoff_hz applies to the wall-velocity-feedforward realization only (from {source})"
         );
     }
-    let mode = match law {
-        Law::PureImpedance => {
-            let given: Vec<&str> = [
-                ("kf", args.kf.is_some()),
-                ("kv", args.kv.is_some()),
-                ("realization", args.realization.is_some()),
-                ("nominal_stiffness", args.nominal_stiffness.is_some()),
-                ("derivative_cutoff_hz", args.derivative_cutoff_hz.is_some()),
-            ]
-            .into_iter()
-            .filter_map(|(name, set)| set.then_some(name))
-            .collect();
-            if !given.is_empty() {
-                bail!(
-                    "{} apply to the variable-stiffness law only, not to pure impedance (from {source})",
-                    given.join(", ")
-                );
-            }
-            AxisMode::Impedance
+    if law != Law::VariableStiffness {
+        let given: Vec<&str> = [
+            ("kf", args.kf.is_some()),
+            ("kv", args.kv.is_some()),
+            ("realization", args.realization.is_some()),
+            ("nominal_stiffness", args.nominal_stiffness.is_some()),
+            ("derivative_cutoff_hz", args.derivative_cutoff_hz.is_some()),
+        ]
+        .into_iter()
+        .filter_map(|(name, set)| set.then_some(name))
+        .collect();
+        if !given.is_empty() {
+            bail!(
+                "{} apply to the variable-stiffness law only, not to {} (from {source})",
+                given.join(", "),
+                law.to_possible_value()
+                    .map_or_else(String::new, |v| v.get_name().to_string())
+            );
         }
+    }
+    let mode = match law {
+        Law::PureImpedance => AxisMode::Impedance,
+        Law::JungHsiaBonitz => AxisMode::JungHsiaBonitz {
+            params: JungParams {
+                eta: args.eta.unwrap_or(JungParams::default().eta),
+                ..JungParams::default()
+            },
+        },
+        Law::SerajiColbaugh => AxisMode::SerajiColbaugh {
+            params: SerajiParams::default(),
+        },
         Law::VariableStiffness => AxisMode::ForceTracking {
             gains: ForceTrackingGains {
                 kf: args.kf.unwrap_or(1e3),
@@ -329,7 +350,18 @@ pub fn run(args: Args) -> Result<()> {
         return Ok(());
     }
 
+    if args.eta.is_some() && law != Law::JungHsiaBonitz {
+        bail!("eta applies to the jung-hsia-bonitz law only (from {source})");
+    }
     let law_text = match model.axis.mode {
+        AxisMode::JungHsiaBonitz { params } => format!(
+            "Jung, Hsia & Bonitz 2004 (null stiffness, η = {}; stated bound b·λ/(m + b·λ) = {})",
+            num(params.eta),
+            num(eta_bound(model.axis.impedance.mass, model.axis.impedance.damping, model.period))
+        ),
+        AxisMode::SerajiColbaugh { .. } => {
+            "after Seraji & Colbaugh 1997 (impedance about r = x̂_e + f_d·(1/k̂_e + 1/k), estimates exact and frozen)".to_string()
+        }
         AxisMode::Impedance => "pure impedance (constant k = k0)".to_string(),
         AxisMode::ForceTracking { gains, realization } => {
             let r = match realization {
