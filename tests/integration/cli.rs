@@ -231,3 +231,74 @@ fn wall_export_writes_an_obj_that_loads_back() {
     assert!(!ok && err.contains("bad.toml"), "{err}");
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn compare_runs_six_laws_and_writes_its_outputs() {
+    let dir = std::env::temp_dir().join(format!("forcetrack-compare-{}", std::process::id()));
+    let scenario = concat!(env!("CARGO_MANIFEST_DIR"), "/assets/scenarios/fig10.toml");
+    let out = dir.to_str().expect("utf-8 path");
+    let v = json(&[
+        "compare",
+        scenario,
+        "--json",
+        "--duration",
+        "1.5",
+        "--out",
+        out,
+    ]);
+    let list = v.as_array().expect("a list");
+    let laws: Vec<&str> = list
+        .iter()
+        .map(|e| e["law"].as_str().expect("law"))
+        .collect();
+    assert_eq!(
+        laws,
+        [
+            "pure-impedance",
+            "literal",
+            "equivalent-damping",
+            "wall-velocity-feedforward",
+            "jung-hsia-bonitz",
+            "seraji-colbaugh"
+        ]
+    );
+    // The literal law is predicted unstable and stopped; the paper's realizations settle at
+    // e_ss = f_d/(1 + k0·k_f) within 1e-6 N in the first hold.
+    let by = |law: &str| list.iter().find(|e| e["law"] == law).expect("entry");
+    assert_eq!(by("literal")["predicted_stable"], false);
+    assert_eq!(by("literal")["complete"], false);
+    for law in ["equivalent-damping", "wall-velocity-feedforward"] {
+        let ess = by(law)["steady_force_error_n"].as_f64().expect("e_ss");
+        assert!((ess - 50.0 / (1.0 + 1e6)).abs() <= 1e-6, "{law}: {ess}");
+    }
+    for f in ["compare.json", "compare.md", "compare.png", "compare.svg"] {
+        assert!(dir.join(f).is_file(), "{f} missing");
+    }
+    assert!(dir.join("jung-hsia-bonitz/run.csv").is_file());
+    let (ok, _, err) = forcetrack(&["compare", scenario, "--laws", "nonsense", "--out", out]);
+    assert!(!ok && err.contains("unknown law 'nonsense'"), "{err}");
+}
+
+#[test]
+fn stability_covers_the_wall_feedforward_while_sliding() {
+    let v = json(&[
+        "stability",
+        "--realization",
+        "wall-velocity-feedforward",
+        "--sliding-speed",
+        "0.094",
+        "--friction",
+        "0.1",
+        "--inner-loop-hz",
+        "20",
+        "--ke-min",
+        "1e3",
+        "--ke-max",
+        "5e4",
+        "--json",
+    ]);
+    assert_eq!(v["stable"], true);
+    assert_eq!(v["ke_scan"]["all_stable"], true);
+    let ess = v["fixed_point_steady_error_n"].as_f64().expect("number");
+    assert!((ess - 50.0 / (1.0 + 1e6)).abs() < 1e-9, "{ess}");
+}

@@ -179,3 +179,135 @@ fn invalid_configurations_are_typed_errors() {
         Err(ControlError::NonFinite { name: "kv", .. })
     ));
 }
+
+mod wall_estimate {
+    //! The wall-velocity feed-forward's estimators against closed-form signals.
+    use crate::assert_close;
+    use forcetrack::control::controller::WallEstimate;
+    use forcetrack::control::law::WallFollowing;
+    use forcetrack::control::{AxisMeasurement, ForceTrackingGains};
+
+    const K0: f64 = 1e3;
+
+    fn at(force: f64, position: f64, power: f64, speed: f64, tangential: f64) -> AxisMeasurement {
+        AxisMeasurement {
+            force,
+            desired_force: 50.0,
+            position,
+            tangential_power: power,
+            tangential_speed: speed,
+            tangential_force: tangential,
+            ..AxisMeasurement::default()
+        }
+    }
+
+    /// A frictionless ramp wall x_e = x_e0 + s·y crossed at ẏ = v: the force on the tool is
+    /// N·(−1, s)/√(1 + s²), so F_t·v_t/f = s·v, the wall's rate, exactly; the tilt depth is
+    /// (f_d/k̂_e)·(sec θ − 1)·sec θ with tan θ = s.
+    #[test]
+    fn ramp_wall_rate_and_tilt_are_exact() {
+        let p = WallFollowing::default();
+        let g = ForceTrackingGains::default();
+        let (s, v, n) = (0.2, 0.094, 51.0);
+        let root = (1.0 + s * s as f64).sqrt();
+        let f = n / root;
+        let ft = n * s / root;
+        let e = WallEstimate::default().update(&p, &g, K0, &at(f, 0.4, ft * v, v, ft), 2e-3);
+        assert_close(e.wall_rate, s * v, 1e-15, "wall rate");
+        let sec = root;
+        assert_close(
+            e.tilt_depth,
+            50.0 * (sec - 1.0) * sec / 1e4,
+            1e-18,
+            "tilt depth at k̂_e = k̄_e",
+        );
+        // Out of contact nothing is fed forward.
+        let e = WallEstimate::default().update(&p, &g, K0, &at(0.5, 0.4, 1.0, v, 1.0), 2e-3);
+        assert_eq!((e.wall_rate, e.tilt_depth), (0.0, 0.0));
+    }
+
+    /// Friction biases the force direction by −μ·v; a steady force error e about e_ss is the
+    /// trace of a wall-rate bias β = e·(1 + k0·k_f)/(k0·k_v·k̄_e). Fed the error that a
+    /// friction μ leaves (with μ̂ = 0), μ̂ moves by the low-pass step a·μ per tick, and is
+    /// frozen until the error has been in the band for settle_hold.
+    #[test]
+    fn friction_ratio_integrates_the_steady_error() {
+        let p = WallFollowing::default();
+        let g = ForceTrackingGains::default();
+        let (mu, v, dt) = (0.1, 0.05, 2e-3);
+        let big_k = 1.0 + K0 * g.kf;
+        let c = K0 * g.kv * p.nominal_stiffness;
+        let e_ss = 50.0 / big_k;
+        // The error a bias −μ·v leaves: c·μ·v/(1 + k0·k_f).
+        let bias_error = c * mu * v / big_k;
+        let f = 50.0 - e_ss - bias_error;
+        // First the error low-pass must catch up (|e − ē| < settle_band), then the error must
+        // stay in the band for settle_hold: μ̂ is frozen until then.
+        let mut e = WallEstimate::default();
+        let mut ticks = 0;
+        let e1 = loop {
+            let next = e.update(&p, &g, K0, &at(f, 0.4, -mu * f * v, v, mu * f), dt);
+            ticks += 1;
+            if next.friction != 0.0 || ticks > 10_000 {
+                break next;
+            }
+            e = next;
+        };
+        assert!(
+            ticks as f64 * dt >= p.settle_hold,
+            "μ̂ moved after {ticks} ticks, before the force settled"
+        );
+        let a = -(-2.0 * std::f64::consts::PI * p.friction_cutoff_hz * dt).exp_m1();
+        assert_close(e1.friction, a * mu, 1e-12, "one step of μ̂");
+        // With μ̂ = μ the fed-forward rate is the true (zero) wall rate, and the tilt sees a
+        // flat wall.
+        let mut e2 = e1;
+        e2.friction = mu;
+        let e3 = e2.update(
+            &p,
+            &g,
+            K0,
+            &at(
+                50.0 - e_ss,
+                0.4,
+                -mu * (50.0 - e_ss) * v,
+                v,
+                mu * (50.0 - e_ss),
+            ),
+            dt,
+        );
+        assert_close(e3.wall_rate, 0.0, 1e-15, "wall rate with μ̂ = μ");
+        assert_close(e3.tilt_depth, 0.0, 1e-18, "tilt with μ̂ = μ");
+    }
+
+    /// The wall-stiffness estimate: exact increments of f = k_e·(x − x_e) on a flat wall give
+    /// k̂_e = k_e after one exciting increment (least squares of a noiseless line), and a
+    /// stiffness step is followed as the forgetting factor forgets the old slope.
+    #[test]
+    fn stiffness_estimate_follows_a_step() {
+        let p = WallFollowing::default();
+        let g = ForceTrackingGains::default();
+        let mut e = WallEstimate::default();
+        let (xe, dt) = (0.4, 2e-3);
+        let mut x = 0.402;
+        for _ in 0..20 {
+            x += 1e-5;
+            e = e.update(&p, &g, K0, &at(2e4 * (x - xe), x, 0.0, 0.0, 0.0), dt);
+        }
+        assert_close(e.stiffness, 2e4, 1e-6, "k̂_e on a 2e4 N/m wall");
+        // The step: from here the wall is 1e4 N/m. The first increment spans the step (its
+        // ratio is meaningless, weight 1 of ~100); after 1000 increments the old slope's weight
+        // is 0.99^1000 ≈ 4e-5.
+        for _ in 0..1000 {
+            x += 1e-5;
+            e = e.update(&p, &g, K0, &at(1e4 * (x - xe), x, 0.0, 0.0, 0.0), dt);
+        }
+        assert_close(e.stiffness, 1e4, 1e4 * 1e-3, "k̂_e after the step");
+        // Steady sliding (no exciting increment) keeps the estimate.
+        let kept = e.stiffness;
+        for _ in 0..1000 {
+            e = e.update(&p, &g, K0, &at(1e4 * (x - xe), x, 0.0, 0.05, 0.0), dt);
+        }
+        assert_eq!(e.stiffness, kept);
+    }
+}

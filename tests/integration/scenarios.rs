@@ -57,7 +57,8 @@ fn check(name: &str) -> Metrics {
 #[test]
 fn fig05_pure_impedance_steady_error_is_eq5() {
     let m = check("fig05");
-    // Within 0.5 N of k·k_e/(k + k_e)·(x_d − x_e) = 18.18 N against 50 N.
+    // The claim is "> 30 N"; the closed form k·k_e/(k + k_e)·(x_d − x_e) = 18.18 N against
+    // 50 N gives 31.818 N, met within 0.5 N (the arm's joints give a little under the load).
     assert!((m.steady_force_error_n.expect("hold") - 31.818).abs() <= 0.5);
 }
 
@@ -65,8 +66,12 @@ fn fig05_pure_impedance_steady_error_is_eq5() {
 fn fig06_flat_wall_hold_and_slide() {
     let m = check("fig06");
     assert!((m.steady_force_error_n.expect("hold") - PAPER_STEADY_ERROR).abs() <= 1e-6);
-    assert!(m.rms_force_error_motion_n.expect("motion") <= 5e-3);
-    assert!(m.max_force_error_motion_n.expect("motion") <= 1e-2);
+    assert_eq!(m.steady_window_settled, Some(true));
+    // The final hold settles at the same e_ss (eq. 13 holds on any wall, after the motion too).
+    assert!((m.final_steady_force_error_n.expect("final hold") - PAPER_STEADY_ERROR).abs() <= 1e-6);
+    // Sliding: the 3e-4 N (equivalent damping measured 2.65e-4 N).
+    assert!(m.rms_force_error_motion_n.expect("motion") <= 3e-4);
+    assert!(m.max_force_error_motion_n.expect("motion") <= 1e-3);
     assert!(m.max_motion_tracking_error_m.expect("motion") <= 1e-4);
     assert_eq!(m.contact_lost_s, 0.0);
 }
@@ -83,27 +88,108 @@ fn fig07_negative_stiffness_no_overshoot() {
 #[test]
 fn fig08_recovers_from_the_stiffness_step() {
     let m = check("fig08");
-    // Theory: τ·ln(25 N / 0.01 N) ≈ 0.20 s; target 0.25 s.
-    assert!(m.recovery_time_after_stiffness_step_s.expect("a step") <= 0.25);
+    // Theory: τ·ln(25 N / 0.01 N) ≈ 0.20 s; the claim "settles quickly": ≤ 0.3 s.
+    assert!(m.recovery_time_after_stiffness_step_s.expect("a step") <= 0.3);
 }
 
+/// The targets for the uneven walls, at 2 ms control and 1 kHz physics, with the
+/// bundled `[controller]` (the same for every scenario): max |e_f| in motion ≤ 0.5 N (1 % of
+/// f_d, "negligible"), RMS ≤ 0.05 N.
 #[test]
-fn fig09_fig10_slopes_cost_the_predicted_lag() {
-    for name in ["fig09", "fig10"] {
-        let m = check(name);
-        let pred = m.slope_error_prediction_n.expect("a feature");
-        // k̄_e·τ·max|s·v| ≈ 4.9 N for 1 cm × 10 cm at 0.094 m/s.
-        assert!((pred - 4.87).abs() < 0.05, "{name}: prediction {pred}");
-        assert!(m.max_force_error_motion_n.expect("motion") <= 1.25 * pred);
-        assert_eq!(m.contact_lost_motion_s, 0.0);
-    }
+fn fig10_burr_is_tracked_within_one_percent() {
+    let m = check("fig10");
+    assert!(m.max_force_error_motion_n.expect("motion") <= 0.5);
+    assert!(m.rms_force_error_motion_n.expect("motion") <= 0.05);
+    assert_eq!(m.contact_lost_motion_s, 0.0);
+}
+
+/// fig09 meets the RMS target but not the max one (0.80 N at the indent's concave vertex,
+/// where the contact model blends the two faces' normals within 1 mm and the sensed force
+/// direction stops describing the surface): the verdict must say so with the number, not
+/// call it "agrees".
+#[test]
+fn fig09_indent_rms_met_and_verdict_is_honest() {
+    let m = metrics("fig09");
+    assert!(m.complete);
+    assert!(m.rms_force_error_motion_n.expect("motion") <= 0.05);
+    assert_eq!(m.contact_lost_motion_s, 0.0);
+    let max = m.max_force_error_motion_n.expect("motion");
+    let (ok, why) = verdict("fig09", &m).expect("a paper scenario");
+    assert_eq!(ok, max <= 0.5, "{why}");
+    assert!(why.contains(&format!("{max:.2} N")), "{why}");
 }
 
 #[test]
 fn fig11_recovers_while_crossing_the_burr() {
     let m = check("fig11");
-    assert!(m.recovery_time_after_stiffness_step_s.expect("a step") <= 0.9);
+    assert!(m.recovery_time_after_stiffness_step_s.expect("a step") <= 0.3);
     assert_eq!(m.contact_lost_motion_s, 0.0);
+}
+
+/// fig10's scenario with its `[controller]` section edited (and optionally its wall's
+/// stiffness or friction), run to the end.
+fn fig10_variant(tag: &str, edit: impl Fn(String) -> String, wall: Option<&str>) -> Metrics {
+    let dir = std::env::temp_dir().join(format!("forcetrack-var-{}-{tag}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("dir");
+    let mut text = edit(scenario_text("fig10"));
+    if let Some(wall_text) = wall {
+        let w = dir.join("wall.toml");
+        let burr = std::fs::read_to_string(
+            Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/walls/burr.toml"),
+        )
+        .expect("read burr");
+        std::fs::write(&w, burr.replace("stiffness = 1e4", wall_text)).expect("write wall");
+        let walls = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/walls");
+        text = text.replace(
+            &format!("{}/burr.toml", walls.display()),
+            &w.display().to_string(),
+        );
+    }
+    let path = dir.join("fig10.toml");
+    std::fs::write(&path, text).expect("write");
+    let loaded = Scenario::load(&path).expect("variant loads");
+    let rep = loaded.stability().expect("stability check");
+    assert!(loaded.predicted_stable(&rep), "{tag}: predicted unstable");
+    let log = run(&loaded, &mut |_| {}).expect("runs");
+    let m = compute(&loaded, &log);
+    assert!(m.complete, "{tag}: {:?}", m.stop_reason);
+    m
+}
+
+/// The robustness targets with the same controller: the burr on walls of 5e3, 2e4
+/// and 5e4 N/m (max ≤ 2 N, stable) and with friction 0.1 (max ≤ 1.5 N).
+#[test]
+fn fig10_burr_other_walls_same_controller() {
+    for ke in ["5e3", "2e4", "5e4"] {
+        let m = fig10_variant(
+            &format!("ke{ke}"),
+            |t| t,
+            Some(&format!("stiffness = {ke}")),
+        );
+        let max = m.max_force_error_motion_n.expect("motion");
+        assert!(max <= 2.0, "k_e = {ke}: max |e_f| {max} N");
+    }
+    let m = fig10_variant("mu", |t| t, Some("stiffness = 1e4\nfriction = 0.1"));
+    let max = m.max_force_error_motion_n.expect("motion");
+    assert!(max <= 1.5, "friction 0.1: max |e_f| {max} N");
+}
+
+/// The equivalent damping (selectable) still lags on the slopes by its closed form
+/// `b_eff·s·v/(1 + k0·k_f)` (4.87 N for 1 cm × 10 cm at 0.094 m/s), and the verdict now
+/// says "differs" for it.
+#[test]
+fn equivalent_damping_lags_by_the_predicted_amount() {
+    let m = fig10_variant(
+        "eqd",
+        |t| t.replace("wall-velocity-feedforward", "equivalent-damping"),
+        None,
+    );
+    let pred = m.slope_error_prediction_n.expect("a feature");
+    assert!((pred - 4.87).abs() < 0.05, "prediction {pred}");
+    let max = m.max_force_error_motion_n.expect("motion");
+    assert!(max >= pred && max <= 1.25 * pred, "max {max} vs {pred}");
+    let (ok, why) = verdict("fig10", &m).expect("known");
+    assert!(!ok && why.contains("lags"), "{why}");
 }
 
 #[test]

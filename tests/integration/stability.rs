@@ -314,3 +314,174 @@ fn bad_input_is_a_typed_error() {
         Err(ControlError::Inconsistent(_))
     ));
 }
+
+fn wall_ff() -> forcetrack::control::law::WallFollowing {
+    forcetrack::control::law::WallFollowing::default()
+}
+
+fn sliding(speed: f64, friction: f64) -> OperatingPoint {
+    OperatingPoint {
+        sliding_speed: speed,
+        friction,
+        ..OperatingPoint::default()
+    }
+}
+
+/// At rest on a flat wall the wall-velocity feed-forward is the equivalent damping: the same
+/// one-period map, entry for entry (no extra state: `μ̂` is not updated below `v_min`).
+#[test]
+fn wall_feedforward_at_rest_is_the_equivalent_damping() {
+    let eqd = LoopModel {
+        axis: AxisConfig {
+            mode: AxisMode::ForceTracking {
+                gains: ForceTrackingGains::default(),
+                realization: Realization::EquivalentDamping {
+                    nominal_stiffness: 1e4,
+                },
+            },
+            ..AxisConfig::paper_force_tracking()
+        },
+        inner_loop: inner_20hz(),
+        ..LoopModel::default()
+    };
+    let wff = LoopModel {
+        axis: AxisConfig::paper_force_tracking(),
+        ..eqd
+    };
+    assert!(matches!(
+        wff.axis.mode,
+        AxisMode::ForceTracking {
+            realization: Realization::WallVelocityFeedForward(_),
+            ..
+        }
+    ));
+    for ke in [5e3, 1e4, 5e4] {
+        let a = closed_loop(&eqd, ke, &OperatingPoint::default()).expect("eqd");
+        let b = closed_loop(&wff, ke, &OperatingPoint::default()).expect("wff");
+        assert_eq!(a.matrix, b.matrix, "k_e = {ke}");
+    }
+}
+
+/// Sliding on a flat wall with friction μ: the friction ratio joins the state; its fixed
+/// point is `μ̂ = μ` with `e_ss = f_d/(1 + k0·k_f)` unchanged (the integral action removes
+/// the friction bias of the force direction, `−μ·v`), and the loop stays stable over the
+/// issue's 1e3..5e4 N/m with a 20 Hz inner loop.
+#[test]
+fn wall_feedforward_friction_estimate_converges_to_mu() {
+    let model = LoopModel {
+        axis: AxisConfig::paper_force_tracking(),
+        inner_loop: inner_20hz(),
+        ..LoopModel::default()
+    };
+    for (v, mu) in [(0.05, 0.1), (0.094, 0.3)] {
+        let op = sliding(v, mu);
+        let cl = closed_loop(&model, 1e4, &op).expect("builds");
+        let i = cl
+            .labels
+            .iter()
+            .position(|l| *l == "friction_ratio")
+            .expect("a friction state while sliding");
+        let z = cl.fixed_point().expect("fixed point");
+        // Linear algebra on a 6-state map: round-off far below these.
+        assert_close(z[i], mu, 1e-9, "μ̂ at the fixed point");
+        assert_close(50.0 - cl.force(&z), ESS, 1e-9, "e_ss while sliding");
+        let rep = analyze(
+            &model,
+            1e4,
+            &op,
+            Some(&StiffnessScan {
+                min: 1e3,
+                max: 5e4,
+                points: 41,
+            }),
+        )
+        .expect("analysis");
+        assert!(rep.stable && rep.scan.expect("scan").all_stable, "v = {v}");
+    }
+    // Below the sliding gate the state is absent.
+    let cl = closed_loop(
+        &model,
+        1e4,
+        &sliding(wall_ff().min_sliding_speed / 2.0, 0.1),
+    )
+    .expect("builds");
+    assert!(!cl.labels.contains(&"friction_ratio"));
+}
+
+/// The friction estimate is an integral action on the force error with the filter's gain:
+/// the slowest mode is set by `friction_cutoff_hz` (0.2 Hz: τ ≈ 0.8 s) and it loses no
+/// stability margin against the equivalent damping at the stiffest wall of the scan.
+#[test]
+fn wall_feedforward_sliding_margin() {
+    let model = LoopModel {
+        axis: AxisConfig::paper_force_tracking(),
+        inner_loop: inner_20hz(),
+        ..LoopModel::default()
+    };
+    let rest = analyze(&model, 5e4, &OperatingPoint::default(), None).expect("rest");
+    let slide = analyze(&model, 5e4, &sliding(0.094, 0.1), None).expect("sliding");
+    assert!(slide.stable);
+    // The extra eigenvalue sits near exp(−2π·0.2 Hz·T): within 1 % of it.
+    let expected = (-2.0 * std::f64::consts::PI * 0.2 * 2e-3).exp();
+    assert!(
+        slide
+            .eigenvalues
+            .iter()
+            .any(|&(re, im)| im.abs() < 1e-9
+                && (re - expected).abs() < 0.01 * (1.0 - expected) + 1e-6),
+        "{:?}",
+        slide.eigenvalues
+    );
+    assert!(slide.spectral_radius <= rest.spectral_radius.max(expected) + 1e-9);
+}
+
+/// The peers' rows: Jung-Hsia-Bonitz's map with an ideal inner loop is the peers module's
+/// closed form, and its fixed point has zero force error; after Seraji-Colbaugh (exact,
+/// frozen estimates) the fixed point tracks f_d exactly where the map is stable (with a
+/// 20 Hz inner loop the plain impedance it reduces to is lost above ≈ 1.11e4 N/m).
+#[test]
+fn peer_maps_match_their_closed_forms() {
+    use forcetrack::control::peers::{JungParams, SerajiParams, jung_loop_matrix};
+    let jung = LoopModel {
+        axis: AxisConfig {
+            mode: AxisMode::JungHsiaBonitz {
+                params: JungParams::default(),
+            },
+            ..AxisConfig::paper_force_tracking()
+        },
+        ..LoopModel::default()
+    };
+    let cl = closed_loop(&jung, 1e4, &OperatingPoint::default()).expect("jung");
+    let rho = cl.spectral_radius().expect("eigenvalues");
+    let m3 = jung_loop_matrix(&TargetImpedance::default(), 0.08, 1e4, 2e-3).expect("closed form");
+    let rho3 = m3
+        .complex_eigenvalues()
+        .iter()
+        .map(|c| c.norm())
+        .fold(0.0, f64::max);
+    // The builder's extra state (the tool position, equal to the command) adds a zero
+    // eigenvalue; the others are the same to round-off.
+    assert_close(rho, rho3, 1e-12, "Jung spectral radius");
+    let z = cl.fixed_point().expect("fixed point");
+    assert_close(50.0 - cl.force(&z), 0.0, 1e-9, "Jung e_ss");
+    let seraji = LoopModel {
+        axis: AxisConfig {
+            mode: AxisMode::SerajiColbaugh {
+                params: SerajiParams::default(),
+            },
+            ..AxisConfig::paper_force_tracking()
+        },
+        inner_loop: inner_20hz(),
+        ..LoopModel::default()
+    };
+    for ke in [5e3, 1e4] {
+        let rep = analyze(&seraji, ke, &OperatingPoint::default(), None).expect("seraji");
+        assert!(rep.stable, "k_e = {ke}");
+        assert_close(
+            rep.fixed_point_steady_error_n.expect("stable"),
+            0.0,
+            1e-9,
+            "Seraji e_ss with exact estimates",
+        );
+    }
+}
