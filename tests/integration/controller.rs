@@ -208,8 +208,8 @@ mod wall_estimate {
     fn ramp_wall_rate_and_tilt_are_exact() {
         let p = WallFollowing::default();
         let g = ForceTrackingGains::default();
-        let (s, v, n) = (0.2, 0.094, 51.0);
-        let root = (1.0 + s * s as f64).sqrt();
+        let (s, v, n): (f64, f64, f64) = (0.2, 0.094, 51.0);
+        let root = (1.0 + s * s).sqrt();
         let f = n / root;
         let ft = n * s / root;
         let e = WallEstimate::default().update(&p, &g, K0, &at(f, 0.4, ft * v, v, ft), 2e-3);

@@ -350,3 +350,41 @@ fn run_writes_csv_summary_and_figures() {
     assert!(v["breakdown_us"]["physics"].as_f64().is_some());
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// The pre-run check against the 7-DoF runs on the burr: with its 20 Hz inner-loop model it
+/// predicts the default controller stable up to ≈ 6.4e4 N/m; the run at 5e4 N/m tracks (see
+/// `fig10_burr_other_walls_same_controller`), the run at 1e5 N/m, which `run` would refuse,
+/// oscillates with errors of hundreds of newtons.
+#[test]
+fn stability_check_agrees_with_the_runs_beyond_its_edge() {
+    let walls = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/walls");
+    let dir = std::env::temp_dir().join(format!("forcetrack-edge-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("dir");
+    let text = scenario_text("fig10")
+        .replace(
+            &format!("file = \"{}/burr.toml\"", walls.display()),
+            &format!(
+                "file = \"{}/burr.toml\"\nstiffness = {{ initial = 1e5 }}",
+                walls.display()
+            ),
+        )
+        .replace(
+            "name = \"fig10\"",
+            "name = \"fig10\"\nexpect_unstable = true",
+        );
+    let path = dir.join("fig10_1e5.toml");
+    std::fs::write(&path, text).expect("write");
+    let loaded = Scenario::load(&path).expect("loads");
+    let rep = loaded.stability().expect("check");
+    assert!(!loaded.predicted_stable(&rep), "{rep:?}");
+    let edge = rep
+        .scan
+        .as_ref()
+        .and_then(|s| s.stable_range)
+        .map(|r| r.1)
+        .unwrap_or(0.0);
+    assert!(edge == 0.0 || edge < 1e5);
+    let m = compute(&loaded, &run(&loaded, &mut |_| {}).expect("runs"));
+    let max = m.max_force_error_motion_n.unwrap_or(f64::INFINITY);
+    assert!(!m.complete || max > 50.0, "max |e_f| {max} N at 1e5 N/m");
+}

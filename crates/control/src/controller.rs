@@ -145,13 +145,14 @@ pub struct AxisMeasurement {
     /// set their own reference (the peers of [`crate::peers`]); 0 where unused.
     pub desired_position: f64,
     /// Measured tool position `x` along the axis \[m\]: joint encoders through forward
-    /// kinematics, a signal every robot has. Read by the wall observers; 0 where unused.
+    /// kinematics, a signal every robot has. Read by the wall-stiffness estimate of
+    /// [`Realization::WallVelocityFeedForward`] and by the Seraji-Colbaugh peer; 0 where unused.
     pub position: f64,
     /// `F_t·v_t` \[W\]: the contact force on the tool across the axis (the sensed wrench's
-    /// tangential part) dotted with the tool's velocity across the axis. On a frictionless
+    /// tangential part) dotted with the tool's (commanded) velocity across the axis. On a frictionless
     /// wall the force is along the surface normal, so `F_t·v_t / f` is the rate at which the
     /// surface moves along the axis under a sliding tool (see
-    /// [`Realization::WallFollowing`]). 0 where unused.
+    /// [`Realization::WallVelocityFeedForward`]). 0 where unused.
     pub tangential_power: f64,
     /// `|v_t|` \[m/s\]: the tool's speed across the axis. 0 where unused.
     pub tangential_speed: f64,

@@ -18,6 +18,20 @@
 //! decays with the time constant `−T/ln ρ`. Contact is assumed maintained (the analysis is the
 //! linearization about the in-contact equilibrium).
 //!
+//! **What the map covers, per law.** The literal law and the equivalent damping exactly.
+//! The wall-velocity feed-forward on a flat wall, at rest or sliding at
+//! [`OperatingPoint::sliding_speed`] with friction [`OperatingPoint::friction`]: the force
+//! direction then gives the constant `d = −μ·v`, and the friction-ratio estimate `μ̂` is a
+//! state (an integral action on the force error, taken with its settled gate open); at rest
+//! the map is the equivalent damping's entry for entry. The tilt depth `x_t` has zero gain
+//! about a flat wall's equilibrium and the stiffness estimate `k̂_e` enters only `x_t`, so
+//! neither is a state. Not covered: the estimators' transients (`μ̂` while the gate opens and
+//! closes, `k̂_e` while it converges), the feed-forward on a slope or at a slope
+//! discontinuity (inputs, not feedback, on a frictionless wall), contact loss. Jung-Hsia-
+//! Bonitz exactly (its adaptive term `Φ̃` is a state). After Seraji-Colbaugh with exact,
+//! frozen estimates, where the loop is the plain impedance about the adapted reference; its
+//! estimator's transient is not covered.
+//!
 //! The matrix is built from the same discretizations the controller and
 //! [`crate::sampled`] use, and a test checks that iterating it reproduces a sampled
 //! simulation with the real controller to round-off.

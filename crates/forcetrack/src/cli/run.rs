@@ -278,7 +278,7 @@ pub fn reproduce(args: ReproduceArgs) -> Result<()> {
     ];
     let table = super::table(&header, &rows);
     md += &table;
-    md += "\nOn the 1-D reference the continuous-time law tracks the moving wall exactly (its D-term follows the wall), so the burr and the indent cost it ~1e-6 N. The sampled 7-DoF loop uses the equivalent-damping realization, which damps x_dc relative to the world, not to the wall: crossing a slope s at speed v it lags by b_eff·s·v/(1 + k0·k_f) ≈ 4.9 N at the paper's peak speed (DESIGN §1). That is the price of being stable at 2 ms, where the law as written (fig06_literal) diverges within one sample.\n\n";
+    md += "\nVerdicts compare with the paper's claims, not with a prediction of this product: \"negligible\" on the burr and the indent is max |e_f| in motion ≤ 1 % of f_d (0.5 N); \"settles quickly\" is back within 0.01 N ≤ 0.3 s after the stiffness step (and staying there 0.1 s). On the 1-D reference the continuous-time law tracks the moving wall exactly (its D-term follows the wall). The sampled 7-DoF loop runs the wall-velocity feed-forward realization: the equivalent damping (stable at 2 ms, where the law as written, fig06_literal, diverges within one sample) plus the part of the D-term it drops, the wall's velocity along the normal sensed from the contact force direction and the commanded sliding velocity, friction-corrected by a gated integral of the force error, with the depth a tilted face asks for (k̂_e estimated on flat patches). The equivalent damping alone lags by b_eff·s·v/(1 + k0·k_f) ≈ 4.9 N on these slopes (`forcetrack compare` shows both).\n\n";
     for l in &loaded {
         md += &format!(
             "## {}\n\n{}\n\n![{}]({}/figure.png)\n\n",
