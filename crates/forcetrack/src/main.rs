@@ -3,9 +3,49 @@
 
 mod cli;
 
+use std::alloc::{GlobalAlloc, Layout, System};
 use std::process::ExitCode;
+use std::sync::atomic::{AtomicU64, Ordering};
 
 use clap::{Parser, Subcommand};
+
+/// The system allocator, counting allocations, so that `forcetrack bench` can report
+/// allocations per step (one relaxed atomic add per allocation).
+struct CountingAllocator;
+
+static ALLOCATIONS: AtomicU64 = AtomicU64::new(0);
+
+// SAFETY: defers every call to `System`, only counting.
+#[allow(unsafe_code)]
+unsafe impl GlobalAlloc for CountingAllocator {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        // SAFETY: the caller's contract is `System`'s.
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        // SAFETY: as above.
+        unsafe { System.dealloc(ptr, layout) }
+    }
+    unsafe fn alloc_zeroed(&self, layout: Layout) -> *mut u8 {
+        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        // SAFETY: as above.
+        unsafe { System.alloc_zeroed(layout) }
+    }
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        // SAFETY: as above.
+        unsafe { System.realloc(ptr, layout, new_size) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: CountingAllocator = CountingAllocator;
+
+/// Heap allocations (and reallocations) made so far by this process.
+pub fn allocations() -> u64 {
+    ALLOCATIONS.load(Ordering::Relaxed)
+}
 
 /// forcetrack: force-tracking impedance control with variable target stiffness.
 ///
@@ -58,8 +98,10 @@ enum Command {
     /// Validates a scenario file (and everything it names) and runs the stability check,
     /// without simulating.
     Check(cli::run::CheckArgs),
-    /// Times a scenario headless: µs per physics step, split into physics, contact, control
-    /// and inner loop, and the real-time factor.
+    /// Times a scenario headless (or every bundled one): µs per physics step, split into
+    /// physics, contact, control and inner loop, steps per second, the real-time factor, heap
+    /// allocations per steady-state step and the peak resident memory. The run streams its
+    /// rows into the on-line metrics only (no files), as `run` does.
     Bench(cli::run::BenchArgs),
     /// Sampled-data stability check of a gain set, before any simulation.
     ///

@@ -75,9 +75,9 @@ fn io(path: &Path) -> impl Fn(std::io::Error) -> ReportError + '_ {
     }
 }
 
-/// Writes `run.csv`, `summary.json`, `figure.png` and `figure.svg` into `dir`. When the run
-/// is incomplete the summary says so (`complete: false`, `stop_reason`) and the CSV holds
-/// the log up to the stop.
+/// Writes `run.csv`, `summary.json`, `figure.png` and `figure.svg` into `dir` for a run held
+/// in memory (through a [`RunWriter`]). When the run is incomplete the summary says so
+/// (`complete: false`, `stop_reason`) and the CSV holds the log up to the stop.
 pub fn write_outputs(
     dir: &Path,
     loaded: &LoadedScenario,
@@ -85,55 +85,160 @@ pub fn write_outputs(
     metrics: &Metrics,
     reference: Option<&Reference>,
 ) -> Result<(), ReportError> {
-    std::fs::create_dir_all(dir).map_err(io(dir))?;
-    let csv = dir.join("run.csv");
-    std::fs::write(&csv, log.to_csv()).map_err(io(&csv))?;
-    let summary = Summary {
-        metrics,
-        version: env!("CARGO_PKG_VERSION"),
-        scenario_file: loaded.path.display().to_string(),
-        scenario_hash: &loaded.hash,
-        reference_1d: reference.map(|r| &r.metrics),
-        verdict: verdict(&loaded.scenario.name, metrics),
-    };
-    let json = dir.join("summary.json");
-    let text = serde_json::to_string_pretty(&summary).map_err(|e| ReportError::Io {
-        path: json.clone(),
-        source: std::io::Error::other(e),
-    })?;
-    std::fs::write(&json, text + "\n").map_err(io(&json))?;
-    let title = format!("{}: {}", loaded.scenario.name, loaded.scenario.description);
-    let png = dir.join("figure.png");
-    draw(
-        BitMapBackend::new(&png, (1400, 520)).into_drawing_area(),
-        &title,
-        log,
-        reference,
-    )
-    .map_err(|e| ReportError::Plot {
-        path: png.clone(),
-        message: e,
-    })?;
-    let svg = dir.join("figure.svg");
-    draw(
-        SVGBackend::new(&svg, (1400, 520)).into_drawing_area(),
-        &title,
-        log,
-        reference,
-    )
-    .map_err(|e| ReportError::Plot {
-        path: svg.clone(),
-        message: e,
-    })?;
-    Ok(())
+    let mut w = RunWriter::create(dir, loaded, &log.joints)?;
+    for r in &log.rows {
+        w.push(r)?;
+    }
+    w.finish(loaded, metrics, reference).map(|_| ())
 }
 
-/// The paper's figure layout: position tracking on the wall normal (left), contact force
-/// (right), with the 1-D reference's force dashed.
+/// Most points a figure's series keeps (the files stay small, the lines exact enough).
+pub const PLOT_POINTS: usize = 4000;
+
+/// A run's outputs written as the run goes: `run.csv` streamed through a buffered writer
+/// (every `[log] every`-th step) and flushed at least once a second of wall time, a
+/// decimated copy of the rows kept for the figures, then `summary.json` and the figures at
+/// the end. Files are written under a temporary name (`*.partial`) and renamed when
+/// complete, so a half-written file is never presented as the finished one.
+pub struct RunWriter {
+    dir: PathBuf,
+    csv_partial: PathBuf,
+    csv: std::io::BufWriter<std::fs::File>,
+    line: String,
+    every: usize,
+    plot_every: usize,
+    rows_seen: usize,
+    plot: Vec<forcetrack_sim::runner::Row>,
+    last_flush: std::time::Instant,
+}
+
+impl RunWriter {
+    /// Creates `dir` and `run.csv.partial` with its header.
+    pub fn create(
+        dir: &Path,
+        loaded: &LoadedScenario,
+        joints: &[String],
+    ) -> Result<Self, ReportError> {
+        use std::io::Write;
+        std::fs::create_dir_all(dir).map_err(io(dir))?;
+        let csv_partial = dir.join("run.csv.partial");
+        let file = std::fs::File::create(&csv_partial).map_err(io(&csv_partial))?;
+        let mut csv = std::io::BufWriter::with_capacity(1 << 16, file);
+        csv.write_all(forcetrack_sim::runner::csv_header(joints).as_bytes())
+            .map_err(io(&csv_partial))?;
+        let s = &loaded.scenario;
+        let steps = (s.duration / s.physics_dt).round().max(1.0) as usize;
+        Ok(Self {
+            dir: dir.to_path_buf(),
+            csv_partial,
+            csv,
+            line: String::with_capacity(512),
+            every: s.log.every.max(1),
+            plot_every: steps.div_ceil(PLOT_POINTS).max(1),
+            rows_seen: 0,
+            plot: Vec::with_capacity(PLOT_POINTS + 1),
+            last_flush: std::time::Instant::now(),
+        })
+    }
+
+    /// Takes the next row.
+    pub fn push(&mut self, row: &forcetrack_sim::runner::Row) -> Result<(), ReportError> {
+        use std::io::Write;
+        if self.rows_seen % self.every == 0 {
+            self.line.clear();
+            forcetrack_sim::runner::write_csv_row(&mut self.line, row);
+            self.csv
+                .write_all(self.line.as_bytes())
+                .map_err(io(&self.csv_partial))?;
+        }
+        if self.rows_seen % self.plot_every == 0 {
+            self.plot.push(row.clone());
+        }
+        self.rows_seen += 1;
+        if self.rows_seen % 256 == 0 && self.last_flush.elapsed().as_secs_f64() >= 1.0 {
+            self.flush()?;
+        }
+        Ok(())
+    }
+
+    /// Flushes the CSV written so far to the file (`run.csv.partial` until [`finish`]).
+    ///
+    /// [`finish`]: Self::finish
+    pub fn flush(&mut self) -> Result<(), ReportError> {
+        use std::io::Write;
+        self.csv.flush().map_err(io(&self.csv_partial))?;
+        self.last_flush = std::time::Instant::now();
+        Ok(())
+    }
+
+    /// The decimated rows kept for the figures.
+    pub fn plot_rows(&self) -> &[forcetrack_sim::runner::Row] {
+        &self.plot
+    }
+
+    /// Completes the CSV, writes `summary.json` and the figures, and returns the figure rows.
+    pub fn finish(
+        mut self,
+        loaded: &LoadedScenario,
+        metrics: &Metrics,
+        reference: Option<&Reference>,
+    ) -> Result<Vec<forcetrack_sim::runner::Row>, ReportError> {
+        self.flush()?;
+        let csv = self.dir.join("run.csv");
+        std::fs::rename(&self.csv_partial, &csv).map_err(io(&csv))?;
+        let summary = Summary {
+            metrics,
+            version: env!("CARGO_PKG_VERSION"),
+            scenario_file: loaded.path.display().to_string(),
+            scenario_hash: &loaded.hash,
+            reference_1d: reference.map(|r| &r.metrics),
+            verdict: verdict(&loaded.scenario.name, metrics),
+        };
+        let text = serde_json::to_string_pretty(&summary).map_err(|e| ReportError::Io {
+            path: self.dir.join("summary.json"),
+            source: std::io::Error::other(e),
+        })?;
+        write_atomic(&self.dir.join("summary.json"), (text + "\n").as_bytes())?;
+        let title = format!("{}: {}", loaded.scenario.name, loaded.scenario.description);
+        let png = self.dir.join("figure.png");
+        draw(
+            BitMapBackend::new(&png, (1400, 520)).into_drawing_area(),
+            &title,
+            &self.plot,
+            reference,
+        )
+        .map_err(|e| ReportError::Plot {
+            path: png.clone(),
+            message: e,
+        })?;
+        let svg = self.dir.join("figure.svg");
+        draw(
+            SVGBackend::new(&svg, (1400, 520)).into_drawing_area(),
+            &title,
+            &self.plot,
+            reference,
+        )
+        .map_err(|e| ReportError::Plot {
+            path: svg.clone(),
+            message: e,
+        })?;
+        Ok(self.plot)
+    }
+}
+
+/// Writes `bytes` to `path` through `path.partial` and a rename.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), ReportError> {
+    let mut tmp = path.as_os_str().to_owned();
+    tmp.push(".partial");
+    let tmp = PathBuf::from(tmp);
+    std::fs::write(&tmp, bytes).map_err(io(&tmp))?;
+    std::fs::rename(&tmp, path).map_err(io(path))
+}
+
 fn draw<DB: DrawingBackend>(
     root: DrawingArea<DB, plotters::coord::Shift>,
     title: &str,
-    log: &RunLog,
+    rows: &[forcetrack_sim::runner::Row],
     reference: Option<&Reference>,
 ) -> Result<(), String> {
     let err = |e: DrawingAreaErrorKind<DB::ErrorType>| e.to_string();
@@ -141,12 +246,9 @@ fn draw<DB: DrawingBackend>(
     let (top, body) = root.split_vertically(40);
     top.titled(title, ("sans-serif", 22)).map_err(err)?;
     let (left, right) = body.split_horizontally(700);
-    let rows = &log.rows;
     let t_end = rows.last().map_or(1.0, |r| r.t.max(1e-3));
-    // Decimate to at most ~4000 points per series (the files stay small, the lines exact).
-    let step = (rows.len() / 4000).max(1);
     let pts = |f: &dyn Fn(&forcetrack_sim::runner::Row) -> f64| -> Vec<(f64, f64)> {
-        rows.iter().step_by(step).map(|r| (r.t, f(r))).collect()
+        rows.iter().map(|r| (r.t, f(r))).collect()
     };
     type Series<'a> = (&'a str, Vec<(f64, f64)>, RGBColor);
     let series: [Series; 3] = [
@@ -478,7 +580,7 @@ pub fn compare_table(entries: &[CompareEntry]) -> (Vec<&'static str>, Vec<Vec<St
 pub fn write_compare(
     dir: &Path,
     scenario: &forcetrack_sim::scenario::Scenario,
-    entries: &[(CompareEntry, RunLog)],
+    entries: &[(CompareEntry, Vec<forcetrack_sim::runner::Row>)],
 ) -> Result<(String, String), ReportError> {
     std::fs::create_dir_all(dir).map_err(io(dir))?;
     let list: Vec<&CompareEntry> = entries.iter().map(|(e, _)| e).collect();
@@ -574,7 +676,7 @@ fn draw_compare<DB: DrawingBackend>(
     root: DrawingArea<DB, plotters::coord::Shift>,
     title: &str,
     scenario: &forcetrack_sim::scenario::Scenario,
-    entries: &[(CompareEntry, RunLog)],
+    entries: &[(CompareEntry, Vec<forcetrack_sim::runner::Row>)],
 ) -> Result<(), String> {
     let err = |e: DrawingAreaErrorKind<DB::ErrorType>| e.to_string();
     root.fill(&WHITE).map_err(err)?;
@@ -587,17 +689,16 @@ fn draw_compare<DB: DrawingBackend>(
         scenario.task.motion.start,
         scenario.task.motion.start + scenario.task.motion.duration,
     );
-    let pts =
-        |log: &RunLog, from: f64, to: f64, f: &dyn Fn(&forcetrack_sim::runner::Row) -> f64| {
-            let step = (log.rows.len() / 4000).max(1);
-            log.rows
-                .iter()
-                .step_by(step)
-                .filter(|r| r.t >= from && r.t <= to)
-                .map(|r| (r.t, f(r)))
-                .filter(|p| p.1.is_finite())
-                .collect::<Vec<_>>()
-        };
+    let pts = |rows: &[forcetrack_sim::runner::Row],
+               from: f64,
+               to: f64,
+               f: &dyn Fn(&forcetrack_sim::runner::Row) -> f64| {
+        rows.iter()
+            .filter(|r| r.t >= from && r.t <= to)
+            .map(|r| (r.t, f(r)))
+            .filter(|p| p.1.is_finite())
+            .collect::<Vec<_>>()
+    };
     let f_hi = 3.0 * f_d.abs().max(1.0);
     let mut chart = ChartBuilder::on(&left)
         .caption("contact force f (clipped at 3·f_d)", ("sans-serif", 18))

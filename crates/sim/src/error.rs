@@ -81,6 +81,9 @@ pub enum SimError {
         /// Residual errors and what was tried.
         message: String,
     },
+    /// A streaming run's sink (e.g. its log writer) failed; the run stopped there.
+    #[error("writing the run's output: {0}")]
+    Output(String),
 }
 
 fn location(file: &std::path::Path, line: Option<u32>) -> String {

@@ -6,7 +6,7 @@
 use forcetrack_control::{AxisMode, Realization};
 use serde::Serialize;
 
-use crate::runner::{Row, RunLog};
+use crate::runner::{Row, RunLog, RunStats};
 use crate::scenario::LoadedScenario;
 
 /// Band \[N\] within which the force counts as settled / recovered.
@@ -80,189 +80,267 @@ fn mean(v: impl Iterator<Item = f64>) -> Option<f64> {
     (n > 0).then(|| s / n as f64)
 }
 
-/// Computes the metrics of `log`, a run of `loaded`.
+/// Computes the metrics of `log`, a run of `loaded` held in memory (the same numbers as
+/// [`MetricsBuilder`] fed the rows as they come).
 pub fn compute(loaded: &LoadedScenario, log: &RunLog) -> Metrics {
-    let s = &loaded.scenario;
-    let m = &s.task.motion;
-    let (m0, m1) = (m.start, m.start + m.duration);
-    let rows = &log.rows;
-    let hold: Vec<_> = rows
-        .iter()
-        .filter(|r| r.t >= m0 - 0.5 && r.t < m0)
-        .collect();
-    let reached_hold = rows.last().is_some_and(|r| r.t >= m0 - log_dt(log));
-    let steady_force_error_n = if reached_hold {
-        mean(hold.iter().map(|r| r.force_error))
-    } else {
-        None
-    };
-    let adapted_stiffness_steady_n_per_m = if reached_hold {
-        mean(hold.iter().filter_map(|r| r.stiffness))
-    } else {
-        None
-    };
-    let motion: Vec<_> = rows.iter().filter(|r| r.t >= m0 && r.t <= m1).collect();
-    let (rms, max) = if motion.is_empty() {
-        (None, None)
-    } else {
-        let sq = motion
-            .iter()
-            .map(|r| r.force_error * r.force_error)
-            .sum::<f64>()
-            / motion.len() as f64;
-        (
-            Some(sq.sqrt()),
-            Some(
-                motion
-                    .iter()
-                    .map(|r| r.force_error.abs())
-                    .fold(0.0, f64::max),
-            ),
-        )
-    };
-    let max_motion_tracking_error_m = (!motion.is_empty()).then(|| {
-        motion
-            .iter()
-            .map(|r| (r.actual[1] - r.desired[1]).abs())
-            .fold(0.0, f64::max)
-    });
-    let peak_force_n = rows.iter().map(|r| r.force).fold(0.0, f64::max);
-    let overshoot_n =
-        (peak_force_n > s.task.desired_force).then_some(peak_force_n - s.task.desired_force);
-    let first_contact = rows.iter().position(|r| r.depth > 0.0);
-    let contact_lost_s = first_contact.map_or(0.0, |i| {
-        rows[i..].iter().filter(|r| r.depth <= 0.0).count() as f64 * log_dt(log)
-    });
-    let contact_lost_motion_s =
-        motion.iter().filter(|r| r.depth <= 0.0).count() as f64 * log_dt(log);
-    let axis = s.controller.force_axis();
-    let x_e = loaded.wall_position();
-    let predicted_steady_error_n = match axis.mode {
-        // Zero on any linear wall (Jung); zero with exact estimates (Seraji).
-        AxisMode::JungHsiaBonitz { .. } | AxisMode::SerajiColbaugh { .. } => 0.0,
-        AxisMode::ForceTracking { gains, .. } => {
-            gains.steady_error(axis.impedance.stiffness, s.task.desired_force)
+    let mut b = MetricsBuilder::new(loaded);
+    for r in &log.rows {
+        b.push(r);
+    }
+    b.finish(&log.stats())
+}
+
+/// The metrics computed on line, one row at a time, in memory bounded by the scenario's
+/// phases, not by the run's length: what is kept are running sums and extrema, and the
+/// force errors of the first hold (for the settling time, which is measured against the
+/// hold's final value) and of the two 0.5 s steady windows.
+#[derive(Debug, Clone)]
+pub struct MetricsBuilder {
+    name: String,
+    desired_force: f64,
+    dt: f64,
+    m0: f64,
+    m1: f64,
+    duration: f64,
+    step_time: Option<f64>,
+    step_phase_end: f64,
+    predicted_steady_error_n: f64,
+    slope_error_prediction_n: Option<f64>,
+    // Running state.
+    hold_errors: Vec<f64>,
+    hold_stiffness: (f64, usize),
+    first_hold: Vec<(f64, f64)>,
+    final_errors: Vec<f64>,
+    motion_sq: f64,
+    motion_n: usize,
+    motion_max: f64,
+    motion_track: f64,
+    motion_lost: usize,
+    peak: f64,
+    first_contact: Option<f64>,
+    lost_after_contact: usize,
+    recovery_since: Option<f64>,
+    recovery: Option<f64>,
+    last_t: Option<f64>,
+}
+
+impl MetricsBuilder {
+    /// Ready for the rows of a run of `loaded`.
+    pub fn new(loaded: &LoadedScenario) -> Self {
+        let s = &loaded.scenario;
+        let m = &s.task.motion;
+        let (m0, m1) = (m.start, m.start + m.duration);
+        let axis = s.controller.force_axis();
+        let x_e = loaded.wall_position();
+        let predicted_steady_error_n = match axis.mode {
+            // Zero on any linear wall (Jung); zero with exact estimates (Seraji).
+            AxisMode::JungHsiaBonitz { .. } | AxisMode::SerajiColbaugh { .. } => 0.0,
+            AxisMode::ForceTracking { gains, .. } => {
+                gains.steady_error(axis.impedance.stiffness, s.task.desired_force)
+            }
+            AxisMode::Impedance => {
+                s.task.desired_force
+                    - axis
+                        .impedance
+                        .steady_force(loaded.stiffness.initial, s.task.desired_position - x_e)
+            }
+        };
+        let slope_error_prediction_n = match (axis.mode, loaded.wall.parametric) {
+            (
+                AxisMode::ForceTracking {
+                    gains,
+                    realization: Realization::EquivalentDamping { nominal_stiffness },
+                },
+                Some((_, Some(f))),
+            ) => {
+                let v = 1.875 * m.distance.abs() / m.duration;
+                Some(gains.slope_lag(
+                    axis.impedance.damping,
+                    axis.impedance.stiffness,
+                    nominal_stiffness,
+                    2.0 * f.depth / f.base_width * v,
+                ))
+            }
+            _ => None,
+        };
+        let step_time = loaded.stiffness.change_times().first().copied();
+        // The end of the phase the (first) stiffness step falls in.
+        let step_phase_end = match step_time {
+            Some(ts) if ts < m0 => m0,
+            Some(ts) if ts <= m1 => m1,
+            _ => s.duration,
+        };
+        Self {
+            name: s.name.clone(),
+            desired_force: s.task.desired_force,
+            dt: s.physics_dt,
+            m0,
+            m1,
+            duration: s.duration,
+            step_time,
+            step_phase_end,
+            predicted_steady_error_n,
+            slope_error_prediction_n,
+            hold_errors: Vec::new(),
+            hold_stiffness: (0.0, 0),
+            first_hold: Vec::new(),
+            final_errors: Vec::new(),
+            motion_sq: 0.0,
+            motion_n: 0,
+            motion_max: 0.0,
+            motion_track: 0.0,
+            motion_lost: 0,
+            peak: 0.0,
+            first_contact: None,
+            lost_after_contact: 0,
+            recovery_since: None,
+            recovery: None,
+            last_t: None,
         }
-        AxisMode::Impedance => {
-            s.task.desired_force
-                - axis
-                    .impedance
-                    .steady_force(loaded.stiffness.initial, s.task.desired_position - x_e)
+    }
+
+    /// Takes one row (rows in time order).
+    pub fn push(&mut self, r: &Row) {
+        let (m0, m1) = (self.m0, self.m1);
+        let t = r.t;
+        if t >= m0 - STEADY_WINDOW_S && t < m0 {
+            self.hold_errors.push(r.force_error);
+            if let Some(k) = r.stiffness {
+                self.hold_stiffness.0 += k;
+                self.hold_stiffness.1 += 1;
+            }
         }
-    };
-    let slope_error_prediction_n = match (axis.mode, loaded.wall.parametric) {
-        (
-            AxisMode::ForceTracking {
-                gains,
-                realization: Realization::EquivalentDamping { nominal_stiffness },
-            },
-            Some((_, Some(f))),
-        ) => {
-            let v = 1.875 * m.distance.abs() / m.duration;
-            Some(gains.slope_lag(
-                axis.impedance.damping,
-                axis.impedance.stiffness,
-                nominal_stiffness,
-                2.0 * f.depth / f.base_width * v,
-            ))
+        if t >= self.duration - STEADY_WINDOW_S && t < self.duration + 1.0 {
+            self.final_errors.push(r.force_error);
         }
-        _ => None,
-    };
-    let settling_time_s = match (first_contact, steady_force_error_n) {
-        (Some(i), Some(ess)) => {
-            let t_contact = rows[i].t;
-            let last_out = rows
-                .iter()
-                .filter(|r| {
-                    r.t >= t_contact && r.t < m0 && (r.force_error - ess).abs() > SETTLED_BAND_N
-                })
-                .map(|r| r.t)
-                .fold(t_contact, f64::max);
-            Some(last_out - t_contact)
+        if t >= m0 && t <= m1 {
+            self.motion_sq += r.force_error * r.force_error;
+            self.motion_n += 1;
+            self.motion_max = self.motion_max.max(r.force_error.abs());
+            self.motion_track = self.motion_track.max((r.actual[1] - r.desired[1]).abs());
+            if r.depth <= 0.0 {
+                self.motion_lost += 1;
+            }
         }
-        _ => None,
-    };
-    let window = |from: f64, to: f64| -> (Option<f64>, Option<bool>) {
-        let w: Vec<&Row> = rows.iter().filter(|r| r.t >= from && r.t < to).collect();
-        if w.len() < 2 {
-            return (None, None);
+        self.peak = self.peak.max(r.force);
+        if self.first_contact.is_none() && r.depth > 0.0 {
+            self.first_contact = Some(t);
         }
-        let half = w.len() / 2;
-        let (a, b) = (
-            mean(w[..half].iter().map(|r| r.force_error)),
-            mean(w[half..].iter().map(|r| r.force_error)),
-        );
-        let settled = a.zip(b).map(|(a, b)| (a - b).abs() <= SETTLED_DRIFT_N);
-        (mean(w.iter().map(|r| r.force_error)), settled)
-    };
-    let steady_window_settled = if reached_hold {
-        window(m0 - STEADY_WINDOW_S, m0).1
-    } else {
-        None
-    };
-    let (final_steady_force_error_n, final_window_settled) =
-        if log.complete && s.duration - STEADY_WINDOW_S >= m1 {
-            window(s.duration - STEADY_WINDOW_S, s.duration + 1.0)
+        if let Some(tc) = self.first_contact {
+            if r.depth <= 0.0 {
+                self.lost_after_contact += 1;
+            }
+            if t >= tc && t < m0 {
+                self.first_hold.push((t, r.force_error));
+            }
+        }
+        // The first instant after the step from which the force stays in the band for
+        // RECOVERY_HOLD_S, or to the end of the phase.
+        if let Some(ts) = self.step_time
+            && self.recovery.is_none()
+            && t >= ts
+            && t <= self.step_phase_end
+        {
+            if r.force_error.abs() > SETTLED_BAND_N {
+                self.recovery_since = None;
+            } else {
+                let t0 = *self.recovery_since.get_or_insert(t);
+                if t - t0 >= RECOVERY_HOLD_S {
+                    self.recovery = Some(t0 - ts);
+                }
+            }
+        }
+        self.last_t = Some(t);
+    }
+
+    /// The metrics, given how the run ended.
+    pub fn finish(&self, stats: &RunStats) -> Metrics {
+        let dt = self.dt;
+        let reached_hold = self.last_t.is_some_and(|t| t >= self.m0 - dt);
+        let window = |w: &[f64]| -> (Option<f64>, Option<bool>) {
+            if w.len() < 2 {
+                return (None, None);
+            }
+            let half = w.len() / 2;
+            let (a, b) = (
+                mean(w[..half].iter().copied()),
+                mean(w[half..].iter().copied()),
+            );
+            let settled = a.zip(b).map(|(a, b)| (a - b).abs() <= SETTLED_DRIFT_N);
+            (mean(w.iter().copied()), settled)
+        };
+        let (steady_force_error_n, steady_window_settled) = if reached_hold {
+            let (e, settled) = window(&self.hold_errors);
+            (
+                mean(self.hold_errors.iter().copied()),
+                settled.or(e.map(|_| false)),
+            )
         } else {
             (None, None)
         };
-    let recovery_time_after_stiffness_step_s =
-        loaded.stiffness.change_times().first().and_then(|&ts| {
-            // The end of the phase the step falls in.
-            let end = if ts < m0 {
-                m0
-            } else if ts <= m1 {
-                m1
+        let adapted_stiffness_steady_n_per_m = (reached_hold && self.hold_stiffness.1 > 0)
+            .then(|| self.hold_stiffness.0 / self.hold_stiffness.1 as f64);
+        let (final_steady_force_error_n, final_window_settled) =
+            if stats.complete && self.duration - STEADY_WINDOW_S >= self.m1 {
+                window(&self.final_errors)
             } else {
-                s.duration
+                (None, None)
             };
-            if rows.last().is_none_or(|r| r.t < end - 2.0 * log_dt(log)) {
-                return None;
+        let (rms, max, track) = if self.motion_n == 0 {
+            (None, None, None)
+        } else {
+            (
+                Some((self.motion_sq / self.motion_n as f64).sqrt()),
+                Some(self.motion_max),
+                Some(self.motion_track),
+            )
+        };
+        let settling_time_s = match (self.first_contact, steady_force_error_n) {
+            (Some(tc), Some(ess)) => {
+                let last_out = self
+                    .first_hold
+                    .iter()
+                    .filter(|(_, e)| (e - ess).abs() > SETTLED_BAND_N)
+                    .map(|&(t, _)| t)
+                    .fold(tc, f64::max);
+                Some(last_out - tc)
             }
-            // The first instant after the step from which the force stays in the band for
-            // RECOVERY_HOLD_S, or to the end of the phase.
-            let phase: Vec<&Row> = rows.iter().filter(|r| r.t >= ts && r.t <= end).collect();
-            let mut since: Option<f64> = None;
-            for r in &phase {
-                if r.force_error.abs() > SETTLED_BAND_N {
-                    since = None;
-                } else {
-                    let t0 = *since.get_or_insert(r.t);
-                    if r.t - t0 >= RECOVERY_HOLD_S {
-                        return Some(t0 - ts);
-                    }
-                }
+            _ => None,
+        };
+        let recovery_time_after_stiffness_step_s = match self.step_time {
+            Some(ts)
+                if self
+                    .last_t
+                    .is_some_and(|t| t >= self.step_phase_end - 2.0 * dt) =>
+            {
+                self.recovery.or(self.recovery_since.map(|t0| t0 - ts))
             }
-            since.map(|t0| t0 - ts)
-        });
-    Metrics {
-        scenario: s.name.clone(),
-        complete: log.complete,
-        stop_reason: log.stop_reason.clone(),
-        steady_force_error_n,
-        steady_window_settled,
-        final_steady_force_error_n,
-        final_window_settled,
-        rms_force_error_motion_n: rms,
-        max_force_error_motion_n: max,
-        peak_force_n,
-        overshoot_n,
-        settling_time_s,
-        recovery_time_after_stiffness_step_s,
-        max_motion_tracking_error_m,
-        contact_lost_s,
-        contact_lost_motion_s,
-        predicted_steady_error_n,
-        slope_error_prediction_n,
-        adapted_stiffness_steady_n_per_m,
-        physics_steps: log.physics_steps,
-        wall_time_s: log.wall_time_s,
-    }
-}
-
-fn log_dt(log: &RunLog) -> f64 {
-    match log.rows.as_slice() {
-        [a, b, ..] => b.t - a.t,
-        _ => 0.0,
+            _ => None,
+        };
+        Metrics {
+            scenario: self.name.clone(),
+            complete: stats.complete,
+            stop_reason: stats.stop_reason.clone(),
+            steady_force_error_n,
+            steady_window_settled,
+            final_steady_force_error_n,
+            final_window_settled,
+            rms_force_error_motion_n: rms,
+            max_force_error_motion_n: max,
+            peak_force_n: self.peak,
+            overshoot_n: (self.peak > self.desired_force).then_some(self.peak - self.desired_force),
+            settling_time_s,
+            recovery_time_after_stiffness_step_s,
+            max_motion_tracking_error_m: track,
+            contact_lost_s: self
+                .first_contact
+                .map_or(0.0, |_| self.lost_after_contact as f64 * dt),
+            contact_lost_motion_s: self.motion_lost as f64 * dt,
+            predicted_steady_error_n: self.predicted_steady_error_n,
+            slope_error_prediction_n: self.slope_error_prediction_n,
+            adapted_stiffness_steady_n_per_m,
+            physics_steps: stats.physics_steps,
+            wall_time_s: stats.wall_time_s,
+        }
     }
 }

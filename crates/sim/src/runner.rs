@@ -67,7 +67,26 @@ pub struct Row {
     pub q_target: Vec<f64>,
 }
 
-/// A finished (or stopped) run.
+/// How a run ended, without its rows (what a streaming run returns).
+#[derive(Debug, Clone)]
+pub struct RunStats {
+    /// Joint names, for the CSV header.
+    pub joints: Vec<String>,
+    /// Whether the run reached its duration.
+    pub complete: bool,
+    /// Why it stopped early.
+    pub stop_reason: Option<String>,
+    /// Physics steps taken (rows produced).
+    pub physics_steps: usize,
+    /// Time of the last row \[s\] (0 without rows).
+    pub last_time: f64,
+    /// Wall-clock time \[s\].
+    pub wall_time_s: f64,
+    /// Wall-clock split per step \[µs\]: contact, control, inner loop, physics.
+    pub breakdown_us: Breakdown,
+}
+
+/// A finished (or stopped) run held in memory.
 #[derive(Debug, Clone)]
 pub struct RunLog {
     /// The rows, one per physics step.
@@ -100,42 +119,83 @@ pub struct Breakdown {
 }
 
 impl RunLog {
-    /// The CSV text. Columns: `t_s, x_d_m, y_d_m, z_d_m, x_c_m, y_c_m, z_c_m, x_m, y_m, z_m,
-    /// f_d_n, f_n, e_f_n, k_n_per_m, x_dc_m, y_dc_m, z_dc_m, depth_m, k_e_n_per_m`, then
-    /// `q_<joint>_rad` and `q_target_<joint>_rad` for every joint. `k_n_per_m` is empty
-    /// where undefined. Numbers are written in shortest round-trip form: the same run gives
+    /// The CSV text: [`csv_header`], then [`write_csv_row`] for every row. The same run gives
     /// the same bytes.
     pub fn to_csv(&self) -> String {
-        let mut s = String::from(
-            "t_s,x_d_m,y_d_m,z_d_m,x_c_m,y_c_m,z_c_m,x_m,y_m,z_m,f_d_n,f_n,e_f_n,k_n_per_m,x_dc_m,y_dc_m,z_dc_m,depth_m,k_e_n_per_m",
-        );
-        for j in &self.joints {
-            s += &format!(",q_{j}_rad");
-        }
-        for j in &self.joints {
-            s += &format!(",q_target_{j}_rad");
-        }
-        s.push('\n');
+        let mut s = csv_header(&self.joints);
         for r in &self.rows {
-            let mut fields: Vec<String> = vec![r.t.to_string()];
-            for v in r.desired.iter().chain(&r.compliant).chain(&r.actual) {
-                fields.push(v.to_string());
-            }
-            fields.push(r.desired_force.to_string());
-            fields.push(r.force.to_string());
-            fields.push(r.force_error.to_string());
-            fields.push(r.stiffness.map_or(String::new(), |k| k.to_string()));
-            for v in &r.offset {
-                fields.push(v.to_string());
-            }
-            fields.push(r.depth.to_string());
-            fields.push(r.wall_stiffness.to_string());
-            fields.extend(r.q.iter().chain(&r.q_target).map(f64::to_string));
-            s += &fields.join(",");
-            s.push('\n');
+            write_csv_row(&mut s, r);
         }
         s
     }
+
+    /// The run's outcome without its rows.
+    pub fn stats(&self) -> RunStats {
+        RunStats {
+            joints: self.joints.clone(),
+            complete: self.complete,
+            stop_reason: self.stop_reason.clone(),
+            physics_steps: self.physics_steps,
+            last_time: self.rows.last().map_or(0.0, |r| r.t),
+            wall_time_s: self.wall_time_s,
+            breakdown_us: self.breakdown_us,
+        }
+    }
+}
+
+/// The CSV header line (with its newline). Columns: `t_s, x_d_m, y_d_m, z_d_m, x_c_m, y_c_m,
+/// z_c_m, x_m, y_m, z_m, f_d_n, f_n, e_f_n, k_n_per_m, x_dc_m, y_dc_m, z_dc_m, depth_m,
+/// k_e_n_per_m`, then `q_<joint>_rad` and `q_target_<joint>_rad` for every joint.
+pub fn csv_header(joints: &[String]) -> String {
+    let mut s = String::from(
+        "t_s,x_d_m,y_d_m,z_d_m,x_c_m,y_c_m,z_c_m,x_m,y_m,z_m,f_d_n,f_n,e_f_n,k_n_per_m,x_dc_m,y_dc_m,z_dc_m,depth_m,k_e_n_per_m",
+    );
+    for j in joints {
+        s += &format!(",q_{j}_rad");
+    }
+    for j in joints {
+        s += &format!(",q_target_{j}_rad");
+    }
+    s.push('\n');
+    s
+}
+
+/// Appends one CSV line for `r` to `out`. `k_n_per_m` is empty where undefined. Numbers are
+/// written in shortest round-trip form.
+pub fn write_csv_row(out: &mut String, r: &Row) {
+    use std::fmt::Write;
+    let mut first = true;
+    let mut field = |out: &mut String, v: f64| {
+        if !first {
+            out.push(',');
+        }
+        first = false;
+        let _ = write!(out, "{v}");
+    };
+    field(out, r.t);
+    for &v in r.desired.iter().chain(&r.compliant).chain(&r.actual) {
+        field(out, v);
+    }
+    field(out, r.desired_force);
+    field(out, r.force);
+    field(out, r.force_error);
+    out.push(',');
+    if let Some(k) = r.stiffness {
+        let _ = write!(out, "{k}");
+    }
+    for &v in &r.offset {
+        out.push(',');
+        let _ = write!(out, "{v}");
+    }
+    for &v in [r.depth, r.wall_stiffness]
+        .iter()
+        .chain(&r.q)
+        .chain(&r.q_target)
+    {
+        out.push(',');
+        let _ = write!(out, "{v}");
+    }
+    out.push('\n');
 }
 
 /// What an observer sees after each logged step: the row just logged, the contact force on
@@ -160,6 +220,32 @@ pub fn run_observed(
     progress: &mut dyn FnMut(f64),
     observer: &mut dyn FnMut(&Observation<'_>),
 ) -> Result<RunLog> {
+    let steps = (loaded.scenario.duration / loaded.scenario.physics_dt).round() as usize;
+    let mut rows = Vec::with_capacity(steps);
+    let stats = run_streaming(loaded, progress, &mut |o| {
+        observer(o);
+        rows.push(o.row.clone());
+        Ok(())
+    })?;
+    Ok(RunLog {
+        rows,
+        joints: stats.joints,
+        complete: stats.complete,
+        stop_reason: stats.stop_reason,
+        physics_steps: stats.physics_steps,
+        wall_time_s: stats.wall_time_s,
+        breakdown_us: stats.breakdown_us,
+    })
+}
+
+/// The run, handing each step's row to `sink` as it is produced instead of keeping it: the
+/// memory of a run does not grow with its length. A sink that fails (e.g. a full disk) stops
+/// the run with its error. The row is reused between steps.
+pub fn run_streaming(
+    loaded: &LoadedScenario,
+    progress: &mut dyn FnMut(f64),
+    sink: &mut dyn FnMut(&Observation<'_>) -> Result<()>,
+) -> Result<RunStats> {
     let s = &loaded.scenario;
     let model = loaded.model.clone();
     let dt = s.physics_dt;
@@ -223,7 +309,23 @@ pub fn run_observed(
         Err(e) => format!("the stability check failed: {e}"),
     };
 
-    let mut rows = Vec::with_capacity(steps);
+    let mut row = Row {
+        t: 0.0,
+        desired: [0.0; 3],
+        compliant: [0.0; 3],
+        actual: [0.0; 3],
+        desired_force: s.task.desired_force,
+        force: 0.0,
+        force_error: 0.0,
+        stiffness: None,
+        offset: [0.0; 3],
+        depth: 0.0,
+        wall_stiffness: 0.0,
+        q: Vec::with_capacity(model.ndofs()),
+        q_target: Vec::with_capacity(model.ndofs()),
+    };
+    let mut produced = 0usize;
+    let mut last_time = 0.0;
     let mut command = [AxisCommand::default(); 3];
     let mut tick_end = 0.0;
     let mut q_target = loaded.q0.clone();
@@ -299,28 +401,27 @@ pub fn run_observed(
             |tau: f64| desired(tau) - ex * held(tau)[0] - ey * held(tau)[1] - ez * held(tau)[2];
         let offset = held(t);
         let xc = compliant(t);
-        rows.push(Row {
-            t,
-            desired: coords(&xd),
-            compliant: coords(&xc),
-            actual: coords(&tip),
-            desired_force: s.task.desired_force,
-            force: forces[0],
-            force_error: s.task.desired_force - forces[0],
-            stiffness: command[0].stiffness,
-            offset,
-            depth: sample.depth(),
-            wall_stiffness: k_e,
-            q: q.iter().copied().collect(),
-            q_target: q_target.clone(),
-        });
-        if let Some(row) = rows.last() {
-            observer(&Observation {
-                row,
-                force: sample.force,
-                arm: &arm,
-            });
-        }
+        row.t = t;
+        row.desired = coords(&xd);
+        row.compliant = coords(&xc);
+        row.actual = coords(&tip);
+        row.force = forces[0];
+        row.force_error = s.task.desired_force - forces[0];
+        row.stiffness = command[0].stiffness;
+        row.offset = offset;
+        row.depth = sample.depth();
+        row.wall_stiffness = k_e;
+        row.q.clear();
+        row.q.extend(q.iter().copied());
+        row.q_target.clear();
+        row.q_target.extend_from_slice(&q_target);
+        sink(&Observation {
+            row: &row,
+            force: sample.force,
+            arm: &arm,
+        })?;
+        produced += 1;
+        last_time = t;
         // Watchdog.
         if stop_reason.is_none() {
             let force = sample.force.norm();
@@ -380,11 +481,12 @@ pub fn run_observed(
     }
     progress(1.0);
     let stop_reason = stop_reason.map(|m| format!("{m}; {prediction}"));
-    let n = rows.len().max(1) as f64 / 1e6;
-    Ok(RunLog {
-        complete: stop_reason.is_none() && rows.len() == steps,
+    let n = produced.max(1) as f64 / 1e6;
+    Ok(RunStats {
+        complete: stop_reason.is_none() && produced == steps,
         stop_reason,
-        physics_steps: rows.len(),
+        physics_steps: produced,
+        last_time,
         wall_time_s: clock.elapsed().as_secs_f64(),
         breakdown_us: Breakdown {
             contact: bd.contact / n,
@@ -393,6 +495,5 @@ pub fn run_observed(
             physics: bd.physics / n,
         },
         joints: model.dof_names().into_iter().map(str::to_string).collect(),
-        rows,
     })
 }

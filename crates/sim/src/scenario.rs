@@ -68,6 +68,8 @@
 //! max_force = 1000.0                  # stop above this contact force [N]
 //! max_offset = 0.1                    # stop when |x_dc| exceeds this [m] (a diverging filter)
 //! max_depth = 0.05                    # tool through the wall beyond this depth [m]
+//! [log]                               # optional
+//! every = 1                           # write every N-th step to run.csv (summary: all steps)
 //! [stability]                         # optional: the inner-loop model of the pre-run check
 //! inner_loop_hz = 20.0
 //! inner_loop_damping = 1.0
@@ -529,6 +531,25 @@ impl Default for WatchdogSpec {
     }
 }
 
+fn d_every() -> usize {
+    1
+}
+
+/// What the run's CSV log keeps. The summary and the figures always come from every step.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LogSpec {
+    /// Write every N-th physics step to `run.csv` (the first step always). Default: 1.
+    #[serde(default = "d_every")]
+    pub every: usize,
+}
+
+impl Default for LogSpec {
+    fn default() -> Self {
+        Self { every: d_every() }
+    }
+}
+
 fn d_inner_hz() -> f64 {
     20.0
 }
@@ -609,6 +630,9 @@ pub struct Scenario {
     /// Inner-loop model of the stability check.
     #[serde(default)]
     pub stability: StabilitySpec,
+    /// What the CSV log keeps.
+    #[serde(default)]
+    pub log: LogSpec,
 }
 
 /// A scenario with everything it refers to loaded and checked.
@@ -690,6 +714,9 @@ impl Scenario {
         }
         pos("tool.radius", self.tool.radius)?;
         pos("robot.motor_stiffness", self.robot.motor_stiffness)?;
+        if self.log.every == 0 {
+            return Err(e("log.every", "must be >= 1".into()));
+        }
         pos("watchdog.max_force", self.watchdog.max_force)?;
         pos("watchdog.max_offset", self.watchdog.max_offset)?;
         pos("watchdog.max_depth", self.watchdog.max_depth)?;

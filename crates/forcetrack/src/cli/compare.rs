@@ -87,7 +87,7 @@ pub fn run(args: Args) -> Result<()> {
             .join("compare")
             .join(&base.scenario.name)
     });
-    let entries: Vec<(CompareEntry, forcetrack::sim::runner::RunLog)> = scenarios
+    let entries: Vec<(CompareEntry, Vec<forcetrack::sim::runner::Row>)> = scenarios
         .par_iter()
         .map(|(law, l)| {
             let stability = l.stability();
@@ -95,8 +95,7 @@ pub fn run(args: Args) -> Result<()> {
                 Ok(rep) => (Some(l.predicted_stable(rep)), Some(rep.spectral_radius)),
                 Err(_) => (None, None),
             };
-            let (log, metrics, reference) = execute(l, None)?;
-            report::write_outputs(&out.join(law), l, &log, &metrics, reference.as_ref())?;
+            let (stats, metrics, _, plot) = execute(l, None, &out.join(law))?;
             let mode = l.scenario.controller.force_axis().mode;
             Ok((
                 CompareEntry {
@@ -104,10 +103,10 @@ pub fn run(args: Args) -> Result<()> {
                     description: describe(&mode),
                     predicted_stable,
                     spectral_radius,
-                    stopped_at_s: (!metrics.complete).then(|| log.rows.last().map_or(0.0, |r| r.t)),
+                    stopped_at_s: (!stats.complete).then_some(stats.last_time),
                     metrics,
                 },
-                log,
+                plot,
             ))
         })
         .collect::<Result<_>>()?;

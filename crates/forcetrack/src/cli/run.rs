@@ -5,8 +5,8 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
 use forcetrack::report::{self, Reference};
-use forcetrack::sim::metrics::{Metrics, compute};
-use forcetrack::sim::runner::{RunLog, run};
+use forcetrack::sim::metrics::{Metrics, MetricsBuilder};
+use forcetrack::sim::runner::{Row, RunStats, run_streaming};
 use forcetrack::sim::scenario::{LoadedScenario, Scenario};
 use indicatif::{ProgressBar, ProgressStyle};
 use rayon::prelude::*;
@@ -59,7 +59,13 @@ pub struct CheckArgs {
 pub struct BenchArgs {
     /// The scenario file [default: the bundled fig06].
     scenario: Option<PathBuf>,
-    /// Print JSON.
+    /// Every bundled scenario, one after the other.
+    #[arg(long, conflicts_with = "scenario")]
+    all: bool,
+    /// Simulate only the first SECONDS of each scenario.
+    #[arg(long, value_name = "SECONDS")]
+    duration: Option<f64>,
+    /// Print JSON (an object, or a list with --all).
     #[arg(long)]
     json: bool,
     /// Also time the wgpu view: render FRAMES frames of the scenario's start.
@@ -116,18 +122,37 @@ pub fn prepare_with(path: &Path, duration: Option<f64>) -> Result<LoadedScenario
     Ok(loaded)
 }
 
+/// Runs `loaded`, streaming its rows into `out` (`run.csv`, then `summary.json` and the
+/// figures) and its metrics on line: memory stays bounded whatever the run's length. Returns
+/// how it ended, its metrics, its 1-D reference and the decimated rows of its figure.
 pub fn execute(
     loaded: &LoadedScenario,
     bar: Option<&ProgressBar>,
-) -> Result<(RunLog, Metrics, Option<Reference>)> {
+    out: &Path,
+) -> Result<(RunStats, Metrics, Option<Reference>, Vec<Row>)> {
     let mut progress = |f: f64| {
         if let Some(b) = bar {
             b.set_position((f * 1000.0) as u64);
         }
     };
-    let log = run(loaded, &mut progress)?;
-    let metrics = compute(loaded, &log);
-    Ok((log, metrics, report::reference(loaded)))
+    let joints: Vec<String> = loaded
+        .model
+        .dof_names()
+        .into_iter()
+        .map(str::to_string)
+        .collect();
+    let mut writer = report::RunWriter::create(out, loaded, &joints)?;
+    let mut builder = MetricsBuilder::new(loaded);
+    let stats = run_streaming(loaded, &mut progress, &mut |o| {
+        builder.push(o.row);
+        writer
+            .push(o.row)
+            .map_err(|e| forcetrack::sim::SimError::Output(e.to_string()))
+    })?;
+    let metrics = builder.finish(&stats);
+    let reference = report::reference(loaded);
+    let plot = writer.finish(loaded, &metrics, reference.as_ref())?;
+    Ok((stats, metrics, reference, plot))
 }
 
 /// A progress bar on a terminal (none in CI, with --quiet, or when stderr is not a TTY).
@@ -165,11 +190,10 @@ pub fn run_one(args: RunArgs) -> Result<()> {
         .out
         .unwrap_or_else(|| PathBuf::from("out").join(&loaded.scenario.name));
     let b = bar(&loaded.scenario.name, args.quiet);
-    let (log, metrics, reference) = execute(&loaded, b.as_ref())?;
+    let (_, metrics, _, _) = execute(&loaded, b.as_ref(), &out)?;
     if let Some(b) = b {
         b.finish_and_clear();
     }
-    report::write_outputs(&out, &loaded, &log, &metrics, reference.as_ref())?;
     if metrics.complete {
         println!(
             "{}: complete, {} steps in {:.2} s",
@@ -214,14 +238,7 @@ pub fn reproduce(args: ReproduceArgs) -> Result<()> {
     let results: Vec<(Metrics, Option<Reference>)> = loaded
         .par_iter()
         .map(|l| {
-            let (log, metrics, reference) = execute(l, None)?;
-            report::write_outputs(
-                &out.join(&l.scenario.name),
-                l,
-                &log,
-                &metrics,
-                reference.as_ref(),
-            )?;
+            let (_, metrics, reference, _) = execute(l, None, &out.join(&l.scenario.name))?;
             Ok((metrics, reference))
         })
         .collect::<Result<_>>()?;
@@ -339,50 +356,130 @@ pub fn check(args: CheckArgs) -> Result<()> {
 
 /// `forcetrack bench`.
 pub fn bench(args: BenchArgs) -> Result<()> {
-    let path = args
-        .scenario
-        .unwrap_or_else(|| bundled("scenarios/fig06.toml"));
-    let loaded = prepare(&path)?;
-    let log = run(&loaded, &mut |_| {})?;
-    let steps = log.physics_steps.max(1) as f64;
-    let us = log.wall_time_s * 1e6 / steps;
-    let rtf = loaded.scenario.physics_dt * steps / log.wall_time_s;
-    let b = log.breakdown_us;
+    let paths: Vec<PathBuf> = if args.all {
+        let mut v: Vec<PathBuf> = std::fs::read_dir(bundled("scenarios"))
+            .context("reading the bundled scenarios")?
+            .filter_map(|e| e.ok().map(|e| e.path()))
+            .filter(|p| p.extension().is_some_and(|x| x == "toml"))
+            .collect();
+        v.sort();
+        v
+    } else {
+        vec![
+            args.scenario
+                .clone()
+                .unwrap_or_else(|| bundled("scenarios/fig06.toml")),
+        ]
+    };
+    let mut all = Vec::new();
+    for path in &paths {
+        let loaded = prepare_with(path, args.duration)?;
+        let steps_total = (loaded.scenario.duration / loaded.scenario.physics_dt).round() as usize;
+        let half = steps_total / 2;
+        let mut builder = MetricsBuilder::new(&loaded);
+        let mut n = 0usize;
+        let mut at_half = 0u64;
+        let before = crate::allocations();
+        let stats = run_streaming(&loaded, &mut |_| {}, &mut |o| {
+            builder.push(o.row);
+            n += 1;
+            if n == half {
+                at_half = crate::allocations();
+            }
+            Ok(())
+        })?;
+        let after = crate::allocations();
+        let _ = builder.finish(&stats);
+        let steps = stats.physics_steps.max(1) as f64;
+        let us = stats.wall_time_s * 1e6 / steps;
+        let steady = if n > half && half > 0 {
+            (after - at_half) as f64 / (n - half) as f64
+        } else {
+            f64::NAN
+        };
+        all.push(json!({
+            "scenario": loaded.scenario.name,
+            "complete": stats.complete,
+            "physics_steps": stats.physics_steps,
+            "us_per_step": us,
+            "steps_per_second": 1e6 / us,
+            "real_time_factor": loaded.scenario.physics_dt * steps / stats.wall_time_s,
+            "breakdown_us": stats.breakdown_us,
+            "allocations_per_step": (after - before) as f64 / steps,
+            "allocations_per_steady_step": steady,
+            "peak_resident_mb": peak_resident_mb(),
+        }));
+    }
     #[cfg(feature = "render")]
-    let render_ms = match args.render {
-        Some(n) => Some(super::render::bench(&loaded, n.max(1), &args.size)?),
-        None => None,
+    let render_ms = match (args.render, paths.first()) {
+        (Some(n), Some(p)) => Some(super::render::bench(&prepare(p)?, n.max(1), &args.size)?),
+        _ => None,
     };
     #[cfg(not(feature = "render"))]
     let render_ms: Option<(f64, String)> = None;
+    if let (Some(first), Some(r)) = (all.first_mut(), render_ms.as_ref()) {
+        first["render_ms_per_frame"] = json!(r.0);
+        first["render_adapter"] = json!(r.1);
+    }
     if args.json {
+        let v = if args.all {
+            serde_json::Value::Array(all)
+        } else {
+            all.into_iter().next().unwrap_or_default()
+        };
+        println!("{}", serde_json::to_string_pretty(&v)?);
+        return Ok(());
+    }
+    for v in &all {
+        let f = |k: &str| v[k].as_f64().unwrap_or(f64::NAN);
+        let b = &v["breakdown_us"];
+        let g = |k: &str| b[k].as_f64().unwrap_or(f64::NAN);
         println!(
-            "{}",
-            serde_json::to_string_pretty(&json!({
-                "scenario": loaded.scenario.name,
-                "physics_steps": log.physics_steps,
-                "us_per_step": us,
-                "real_time_factor": rtf,
-                "breakdown_us": b,
-                "render_ms_per_frame": render_ms.as_ref().map(|r| r.0),
-                "render_adapter": render_ms.as_ref().map(|r| r.1.clone()),
-            }))?
+            "{}: {} physics steps{}",
+            v["scenario"].as_str().unwrap_or("?"),
+            v["physics_steps"],
+            if v["complete"] == true {
+                ""
+            } else {
+                " (stopped early)"
+            }
         );
-    } else {
         println!(
-            "{}: {} physics steps of {} s",
-            loaded.scenario.name,
-            log.physics_steps,
-            num(loaded.scenario.physics_dt)
+            "  {:.1} µs per step ({:.0} steps/s), real-time factor {:.1}",
+            f("us_per_step"),
+            f("steps_per_second"),
+            f("real_time_factor")
         );
-        println!("  {:.1} µs per step, real-time factor {:.1}", us, rtf);
         println!(
             "  physics {:.1} µs, contact + sensor {:.1} µs, control {:.2} µs, inner loop {:.1} µs",
-            b.physics, b.contact, b.control, b.inner_loop
+            g("physics"),
+            g("contact"),
+            g("control"),
+            g("inner_loop")
         );
-        if let Some((ms, adapter)) = render_ms {
-            println!("  render: {ms:.2} ms per frame (draw, read back, overlay) on {adapter}");
-        }
+        println!(
+            "  heap allocations {:.1} per step ({:.1} per steady-state step), peak resident {:.0} MB",
+            f("allocations_per_step"),
+            f("allocations_per_steady_step"),
+            f("peak_resident_mb")
+        );
+    }
+    if let Some((ms, adapter)) = render_ms {
+        println!("  render: {ms:.2} ms per frame (draw, read back, overlay) on {adapter}");
     }
     Ok(())
+}
+
+/// Peak resident set size of this process \[MB\] (Linux: VmHWM of /proc/self/status); NaN
+/// where unknown.
+fn peak_resident_mb() -> f64 {
+    std::fs::read_to_string("/proc/self/status")
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find(|l| l.starts_with("VmHWM:"))
+                .and_then(|l| l.split_whitespace().nth(1))
+                .and_then(|kb| kb.parse::<f64>().ok())
+        })
+        .map_or(f64::NAN, |kb| kb / 1024.0)
 }
