@@ -399,7 +399,10 @@ fn pressed_arm(depth: f64) -> (ArmSim, ToolContact) {
         tool,
         SRS7_TIP_RADIUS,
         vec![wall],
-        ContactModel::default(),
+        ContactModel {
+            narrow_phase_check: true,
+            ..ContactModel::default()
+        },
     )
     .expect("contact");
     (arm, contact)

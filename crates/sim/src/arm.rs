@@ -61,6 +61,9 @@ pub struct ArmOptions {
     /// deflection under gravity 2 % off `K⁻¹·τ_g` on the srs7 arm; 8 brings it to 1e-11 rad,
     /// at no measurable cost (≈ 40 µs a step either way).
     pub pgs_iterations: usize,
+    /// Rapier's solver substeps per physics step (`num_solver_iterations`): each rebuilds
+    /// the multibody's mass matrix and its factorization. Default: 4 (Rapier's).
+    pub substeps: usize,
 }
 
 impl Default for ArmOptions {
@@ -75,6 +78,7 @@ impl Default for ArmOptions {
             link_colliders: false,
             self_collisions: false,
             pgs_iterations: 8,
+            substeps: 4,
         }
     }
 }
@@ -215,6 +219,10 @@ impl ArmSim {
             return Err(invalid("pgs_iterations", "must be >= 1"));
         }
         world.integration_parameters.num_internal_pgs_iterations = options.pgs_iterations;
+        if options.substeps == 0 {
+            return Err(invalid("substeps", "must be >= 1"));
+        }
+        world.integration_parameters.num_solver_iterations = options.substeps;
 
         let poses0 = model.body_poses(&vec![0.0; n]);
         let mut body_handles = Vec::with_capacity(model.bodies.len());

@@ -43,6 +43,12 @@ pub struct ContactModel {
     /// penetrations during impacts keep pushing back instead of vanishing). Default: 0.05.
     #[serde(default = "default_search")]
     pub search_depth: f64,
+    /// Also put the tool ball and the walls into Rapier as (solver-less) colliders and report
+    /// its narrow phase's contacts beside the exact ones, as a cross-check. Default: false:
+    /// the force never uses them, and they cost a broad and a narrow phase twice a step (in
+    /// the pipeline's step and in the cross-check).
+    #[serde(default)]
+    pub narrow_phase_check: bool,
 }
 
 fn default_search() -> f64 {
@@ -63,6 +69,7 @@ impl Default for ContactModel {
             blend_width: default_blend(),
             friction_velocity: default_friction_velocity(),
             search_depth: default_search(),
+            narrow_phase_check: false,
         }
     }
 }
@@ -440,8 +447,11 @@ pub struct ToolContact {
     pub walls: Vec<Wall>,
     /// Contact model options.
     pub model: ContactModel,
-    tool_collider: rapier3d_f64::geometry::ColliderHandle,
-    wall_colliders: Vec<rapier3d_f64::geometry::ColliderHandle>,
+    /// The Rapier colliders of the tool and the walls, with [`ContactModel::narrow_phase_check`].
+    colliders: Option<(
+        rapier3d_f64::geometry::ColliderHandle,
+        Vec<rapier3d_f64::geometry::ColliderHandle>,
+    )>,
 }
 
 impl ToolContact {
@@ -476,37 +486,42 @@ impl ToolContact {
                 "blend_width and search_depth must be >= 0, friction_velocity > 0",
             ));
         }
-        arm.world.integration_parameters.contact_recycling = false;
-        let ball = ColliderBuilder::ball(radius)
-            .position(crate::convert::to_pose(&tool.pose))
-            .density(0.0)
-            .solver_groups(InteractionGroups::none())
-            .build();
-        let body = arm.body_handle(tool.body);
-        let tool_collider = arm.world.insert_collider(ball, Some(body));
-        let mut wall_colliders = Vec::new();
-        for wall in &walls {
-            let fixed = arm.world.insert_body(RigidBodyBuilder::fixed());
-            let c =
-                ColliderBuilder::new(rapier3d_f64::geometry::SharedShape::new(wall.mesh.clone()))
-                    .solver_groups(InteractionGroups::none())
-                    .build();
-            wall_colliders.push(arm.world.insert_collider(c, Some(fixed)));
-        }
+        let colliders = model.narrow_phase_check.then(|| {
+            arm.world.integration_parameters.contact_recycling = false;
+            let ball = ColliderBuilder::ball(radius)
+                .position(crate::convert::to_pose(&tool.pose))
+                .density(0.0)
+                .solver_groups(InteractionGroups::none())
+                .build();
+            let body = arm.body_handle(tool.body);
+            let tool_collider = arm.world.insert_collider(ball, Some(body));
+            let mut wall_colliders = Vec::new();
+            for wall in &walls {
+                let fixed = arm.world.insert_body(RigidBodyBuilder::fixed());
+                let c = ColliderBuilder::new(rapier3d_f64::geometry::SharedShape::new(
+                    wall.mesh.clone(),
+                ))
+                .solver_groups(InteractionGroups::none())
+                .build();
+                wall_colliders.push(arm.world.insert_collider(c, Some(fixed)));
+            }
+            (tool_collider, wall_colliders)
+        });
         Ok(Self {
             tool,
             radius,
             walls,
             model,
-            tool_collider,
-            wall_colliders,
+            colliders,
         })
     }
 
     /// Evaluates the contact at the arm's current state with the walls' current stiffnesses
     /// (one per wall), runs the narrow phase, and returns the sample (nothing is applied).
     pub fn evaluate(&self, arm: &mut crate::ArmSim, stiffness: &[f64]) -> ContactSample {
-        arm.world.detect_collisions(&(), &());
+        if self.colliders.is_some() {
+            arm.world.detect_collisions(&(), &());
+        }
         let pose = arm.body_pose(self.tool.body) * self.tool.pose;
         let center = Point3::from(pose.translation.vector);
         let v = arm.world.bodies[arm.body_handle(self.tool.body)]
@@ -516,8 +531,10 @@ impl ToolContact {
             velocity: Vector3::new(v.x, v.y, v.z),
             ..ContactSample::default()
         };
-        for (i, (wall, &collider)) in self.walls.iter().zip(&self.wall_colliders).enumerate() {
-            if let Some(pair) = arm.world.contact_pair(self.tool_collider, collider) {
+        for (i, wall) in self.walls.iter().enumerate() {
+            if let Some((tool_collider, walls)) = &self.colliders
+                && let Some(pair) = arm.world.contact_pair(*tool_collider, walls[i])
+            {
                 let deepest = pair
                     .manifolds()
                     .iter()

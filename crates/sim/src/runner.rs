@@ -256,6 +256,8 @@ pub fn run_streaming(
             timestep: dt,
             motor_stiffness: s.robot.motor_stiffness,
             motor_damping: s.robot.motor_damping,
+            substeps: s.physics.substeps,
+            pgs_iterations: s.physics.pgs_iterations,
             ..ArmOptions::default()
         },
     )?;

@@ -68,6 +68,9 @@
 //! max_force = 1000.0                  # stop above this contact force [N]
 //! max_offset = 0.1                    # stop when |x_dc| exceeds this [m] (a diverging filter)
 //! max_depth = 0.05                    # tool through the wall beyond this depth [m]
+//! [physics]                           # optional: solver settings
+//! substeps = 1                        # Rapier solver substeps per physics step
+//! pgs_iterations = 8                  # inner PGS iterations per substep
 //! [log]                               # optional
 //! every = 1                           # write every N-th step to run.csv (summary: all steps)
 //! [stability]                         # optional: the inner-loop model of the pre-run check
@@ -534,6 +537,37 @@ impl Default for WatchdogSpec {
 fn d_every() -> usize {
     1
 }
+fn d_substeps() -> usize {
+    1
+}
+fn d_pgs() -> usize {
+    crate::arm::ArmOptions::default().pgs_iterations
+}
+
+/// Settings of the physics solver that change accuracy and cost (the step itself is the
+/// top-level `physics_dt`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PhysicsSpec {
+    /// Rapier solver substeps per physics step. Default: 1, measured: on the bundled
+    /// scenarios the paper's metrics move by less than their tolerances against 4 (Rapier's
+    /// default; fig06 e_ss 4.984e-5 vs 4.987e-5 N, fig10 max 0.32 vs 0.42 N) at less than
+    /// half the cost of a step (fig10: 25-30 vs 60-62 µs).
+    #[serde(default = "d_substeps")]
+    pub substeps: usize,
+    /// Rapier's inner PGS iterations per substep. Default: 8.
+    #[serde(default = "d_pgs")]
+    pub pgs_iterations: usize,
+}
+
+impl Default for PhysicsSpec {
+    fn default() -> Self {
+        Self {
+            substeps: d_substeps(),
+            pgs_iterations: d_pgs(),
+        }
+    }
+}
 
 /// What the run's CSV log keeps. The summary and the figures always come from every step.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -633,6 +667,9 @@ pub struct Scenario {
     /// What the CSV log keeps.
     #[serde(default)]
     pub log: LogSpec,
+    /// Solver settings.
+    #[serde(default)]
+    pub physics: PhysicsSpec,
 }
 
 /// A scenario with everything it refers to loaded and checked.
@@ -714,6 +751,12 @@ impl Scenario {
         }
         pos("tool.radius", self.tool.radius)?;
         pos("robot.motor_stiffness", self.robot.motor_stiffness)?;
+        if self.physics.substeps == 0 || self.physics.pgs_iterations == 0 {
+            return Err(e(
+                "physics",
+                "substeps and pgs_iterations must be >= 1".into(),
+            ));
+        }
         if self.log.every == 0 {
             return Err(e("log.every", "must be >= 1".into()));
         }
