@@ -2,16 +2,17 @@
 """Times forcetrack's closed-loop step against MuJoCo's bare `mj_step` on a comparable arm.
 
 Both run in one invocation, their repeats alternating (MuJoCo, forcetrack, MuJoCo, ...) so
-that machine noise hits both alike. Prints a table (or, with --json, a JSON object) of
-µs per step and the ratios forcetrack / MuJoCo.
+that machine noise hits both alike; each number is the median of the repeats. Prints a table
+(or, with --json, a JSON object) of µs per 1 ms step and the ratios forcetrack / MuJoCo.
 
-The MuJoCo model mirrors the fig06 set-up: forcetrack's own `assets/robots/srs7.urdf` loaded by
-MuJoCo's URDF compiler, its root at world (-0.35, 0, 0); a position actuator on every hinge
-(kp = motor stiffness, 1e6 N·m/rad by default); gravity compensation; a 10 mm sphere on
-`tool_tip` (the tool ball) as the only colliding arm geom; a frictionless box wall whose face is
-the plane x = 0.4 m, with a contact stiffness calibrated to k_e = 1e4 N/m; 1 ms steps. The arm
-starts in forcetrack's initial configuration for fig06 (`forcetrack check ... --json`), with
-the ball pressed 5 mm into the wall (about 50 N, fig06's desired force).
+The MuJoCo model mirrors fig06: forcetrack's own assets/robots/srs7.urdf loaded by MuJoCo's URDF
+compiler, root at world (-0.35, 0, 0); a position actuator on every hinge (kp = 1e6 N·m/rad, the
+scenario's motor stiffness; kv = forcetrack's default critical damping 2·sqrt(kp·M_ii(q0)));
+gravity compensation; the 10 mm tool ball on `tool_tip` as the only colliding arm geom; a
+frictionless wall with its face at x = 0.4 m, mounted on a 1e4 N/m spring (flat.toml's k_e);
+1 ms steps. The arm starts in forcetrack's initial configuration for fig06 (from
+`forcetrack check ... --json`) with the motors' target 5 mm into the wall, so the ball presses
+it with about 50 N (fig06's desired force).
 
 See bench/README.md for what the comparison does and does not mean. Not part of the tests.
 
@@ -38,28 +39,33 @@ URDF = os.path.join(REPO, "assets", "robots", "srs7.urdf")
 # The MuJoCo side always mirrors fig06 (every bundled scenario shares its arm, base, start and
 # motor stiffness); --scenario only picks what forcetrack runs.
 POSE_SCENARIO = os.path.join(REPO, "assets", "scenarios", "fig06.toml")
-DEFAULT_SCENARIO = POSE_SCENARIO
 DEFAULT_FORCETRACK = os.path.join(REPO, "target", "release", "forcetrack")
 
+DT = 1e-3  # fig06 physics_dt [s]
 BASE_XYZ = (-0.35, 0.0, 0.0)  # fig06 [robot] base_xyz
 TOOL_LINK = "tool_tip"  # fig06 [tool] link
 BALL_RADIUS = 0.01  # fig06 [tool] radius [m]
-WALL_X = 0.4  # flat.toml: the plane x = 0.4 m, normal -x
-WALL_CENTER_YZ = (0.0, 0.5)  # flat.toml: centred at z = 0.5 m ...
-WALL_HALF_YZ = (0.15, 0.4)  # ... 0.3 m across (y), 0.8 m along the motion (z)
+WALL_X = 0.4  # flat.toml: the plane x = 0.4 m, normal -x ...
+WALL_CENTER_YZ = (0.0, 0.5)  # ... centred at z = 0.5 m,
+WALL_HALF_YZ = (0.15, 0.4)  # 0.3 m across (y), 0.8 m along the motion (z)
 WALL_HALF_THICKNESS = 0.05
-WALL_STIFFNESS = 1e4  # flat.toml k_e [N/m]
-PRESS_DEPTH = 0.005  # 5 mm into the wall: k_e * depth = 50 N = fig06's desired force
-DT = 1e-3  # fig06 physics_dt [s]
-CONTACT_IMP = 0.95  # constant solimp impedance (any value in (0, 1) works with the calibration)
+WALL_STIFFNESS = 1e4  # flat.toml k_e [N/m], no damping, no friction
+# forcetrack's wall is a massless spring (f = k_e·penetration). MuJoCo's soft contact is not a
+# spring in N/m (its force follows the servo's acceleration, not the depth), so the wall here is
+# a light plate on a slide joint with stiffness k_e, touched through a stiff contact.
+WALL_MASS = 0.1  # [kg]: the plate's own mode, sqrt(k_e/m) = 316 rad/s, stays far above the task
+CONTACT_SOLREF = (2 * DT, 1.0)  # timeconst 2·dt (MuJoCo's stiffest safe), critically damped
+PRESS_DEPTH = 0.005  # motor target 5 mm into the wall: k_e · 5 mm = 50 N = fig06's f_d
 WARMUP_STEPS = 2000
-CONTROL_PERIOD_STEPS = 2  # fig06 control_period = 2 ms: the sliding run sets ctrl every 2 steps
-SLIDE_AMPLITUDE = 0.2  # the sliding run: ball z = z0 + A·(1 - cos(2π t / T)), up to 0.4 m ...
+CONTROL_PERIOD_STEPS = 2  # fig06 control_period 2 ms: the sliding run sets ctrl every 2 steps
+SLIDE_AMPLITUDE = 0.2  # sliding run: ball z = z0 + A·(1 − cos(2π t / T)), up to +0.4 m ...
 SLIDE_PERIOD = 16.0  # ... [s]: peak speed 7.9 cm/s (fig06: 0.4 m in 8 s, peak 9.4 cm/s)
-
-
-def median(xs):
-    return statistics.median(xs)
+INTEGRATORS = {
+    "discrete": mujoco.mjtIntegrator.mjINT_DISCRETE
+    if hasattr(mujoco.mjtIntegrator, "mjINT_DISCRETE")
+    else None,
+    "implicitfast": mujoco.mjtIntegrator.mjINT_IMPLICITFAST,
+}  # not Euler: it integrates the actuators' kv explicitly and cannot hold kp = 1e6 at 1 ms
 
 
 # ---------------------------------------------------------------------------------------------
@@ -67,30 +73,33 @@ def median(xs):
 
 
 def run_forcetrack(binary, args):
-    try:
-        p = subprocess.run([binary] + args, capture_output=True, text=True, check=False)
-    except FileNotFoundError:
-        # The binary can vanish for a moment while cargo relinks it.
-        time.sleep(2.0)
-        p = subprocess.run([binary] + args, capture_output=True, text=True, check=False)
+    cmd = [binary] + args
+    for attempt in range(3):
+        try:
+            p = subprocess.run(cmd, capture_output=True, text=True, check=False)
+            break
+        except FileNotFoundError:  # cargo may be relinking the binary this very moment
+            if attempt == 2:
+                sys.exit(f"mujoco_compare: {binary} vanished: run `cargo build --release`")
+            time.sleep(2.0)
     if p.returncode != 0:
         sys.exit(
-            f"mujoco_compare: `{binary} {' '.join(args)}` failed (exit {p.returncode}):\n"
-            f"{p.stderr.strip()}"
+            f"mujoco_compare: `{' '.join(cmd)}` failed (exit {p.returncode}):\n{p.stderr.strip()}"
         )
     try:
         return json.loads(p.stdout)
     except json.JSONDecodeError:
-        sys.exit(f"mujoco_compare: `{binary} {' '.join(args)}` printed no JSON:\n{p.stdout}")
+        sys.exit(f"mujoco_compare: `{' '.join(cmd)}` printed no JSON:\n{p.stdout}")
 
 
 def forcetrack_bench(binary, scenario):
     out = run_forcetrack(binary, ["bench", scenario, "--json"])
     return {
         "us_per_step": float(out["us_per_step"]),
-        "breakdown_us": {k: float(v) for k, v in out.get("breakdown_us", {}).items()},
+        "breakdown_us": {k: float(v) for k, v in (out.get("breakdown_us") or {}).items()},
         "physics_steps": out.get("physics_steps"),
         "scenario": out.get("scenario"),
+        "complete": out.get("complete", True),  # false: its watchdog stopped the run early
     }
 
 
@@ -98,31 +107,31 @@ def forcetrack_bench(binary, scenario):
 # MuJoCo side
 
 
-def build_model(kp, q0):
+def build_model(kp, q0, integrator):
     """The srs7 arm from its URDF, with actuators, the tool ball and the wall added via MjSpec.
 
-    Returns (model, data, info); `data` is settled in the pressing pose.
+    Returns (model, data, info): `data` settled in the pressing pose, `info` a summary plus
+    "arm_dofs" (the hinge dof indices) and "q_press" (the motors' targets).
     """
     spec = mujoco.MjSpec.from_file(URDF)
-    # MuJoCo's URDF compiler needs no tweaks for srs7 (primitives only). Its URDF defaults:
-    # discardvisual on (visual-only geoms dropped), fusestatic on (the massless/fixed-joint
-    # bodies base_link, ft_sensor, tool, tool_tip are merged into their parents at compile
-    # time; geoms move with them, so we name the ball geom and address it by name).
+    # MuJoCo's URDF compiler takes srs7 as it is (primitives only, no meshes). Its URDF
+    # defaults: discardvisual on (visual-only geoms dropped), fusestatic on (the bodies hung on
+    # fixed joints or massless, base_link, ft_sensor, tool, tool_tip, are merged into their
+    # parents when compiling: geoms move with them, so the ball is found by its geom name).
     spec.option.timestep = DT
-    # Explicit Euler cannot hold kp = 1e6 at 1 ms on this arm (the flange roll's inertia is
-    # 7.8e-4 kg·m²: omega·dt ≈ 36); implicitfast integrates the actuator damping implicitly.
-    spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+    spec.option.integrator = INTEGRATORS[integrator]
     spec.body("base_link").pos = list(BASE_XYZ)  # the URDF root hangs off the world body
     for body in spec.bodies:
         body.gravcomp = 1.0  # forcetrack compensates gravity every step
 
     # Only the tool ball collides (forcetrack's default: no link colliders, no self-collisions).
+    # With contype = conaffinity = 0 the link cylinders count as visual and are discarded.
     for geom in spec.geoms:
         geom.contype = 0
         geom.conaffinity = 0
     tip = spec.body(TOOL_LINK)
     ball = next((g for g in tip.geoms if g.type == mujoco.mjtGeom.mjGEOM_SPHERE), None)
-    if ball is None:  # srs7's URDF already has this collision sphere; add it if a copy lacks it
+    if ball is None:  # srs7.urdf already has this collision sphere; add one if a copy lacks it
         ball = tip.add_geom(type=mujoco.mjtGeom.mjGEOM_SPHERE)
     ball.name = "tool_ball"
     ball.size = [BALL_RADIUS, 0, 0]
@@ -130,140 +139,95 @@ def build_model(kp, q0):
     ball.conaffinity = 1
     ball.condim = 1  # frictionless, as flat.toml
 
-    wall = spec.worldbody.add_geom(
+    plate = spec.worldbody.add_body(
+        name="wall",
+        pos=[WALL_X + WALL_HALF_THICKNESS, WALL_CENTER_YZ[0], WALL_CENTER_YZ[1]],
+    )
+    plate.mass = WALL_MASS
+    plate.inertia = [WALL_MASS * 0.1] * 3
+    plate.explicitinertial = True
+    spring = plate.add_joint(name="wall_x", type=mujoco.mjtJoint.mjJNT_SLIDE, axis=[1, 0, 0])
+    spring.stiffness = [WALL_STIFFNESS, 0, 0]  # MuJoCo 4.x: joint stiffness is a 3-vector
+    spring.damping = [0.0, 0, 0]
+    wall = plate.add_geom(
         name="wall",
         type=mujoco.mjtGeom.mjGEOM_BOX,
         size=[WALL_HALF_THICKNESS, WALL_HALF_YZ[0], WALL_HALF_YZ[1]],
-        pos=[WALL_X + WALL_HALF_THICKNESS, WALL_CENTER_YZ[0], WALL_CENTER_YZ[1]],
     )
     wall.contype = 1
     wall.conaffinity = 1
     wall.condim = 1
-    wall.priority = 1  # the wall's solref/solimp win over the ball's (no mixing)
-    # Constant impedance; the direct-mode stiffness is calibrated below to k_e in N/m.
-    wall.solimp = [CONTACT_IMP, CONTACT_IMP, 0.001, 0.5, 2.0]
-    wall.solref = [-1.0, 0.0]
+    wall.priority = 1  # the wall's solref wins over the ball's default
+    wall.solref = list(CONTACT_SOLREF)
 
-    hinges = [j for j in spec.joints if j.type == mujoco.mjtJoint.mjJNT_HINGE]
-    for j in hinges:
-        act = spec.add_actuator(name=j.name, target=j.name, trntype=mujoco.mjtTrn.mjTRN_JOINT)
-        act.set_to_position(kp=kp, kv=0.0)  # kv is set per joint once M(q0) is known
-    # The URDF efforts already arrive as the joints' actuatorfrcrange (actuator torque clamp),
+    hinges = [j.name for j in spec.joints if j.type == mujoco.mjtJoint.mjJNT_HINGE]
+    for name in hinges:
+        act = spec.add_actuator(name=name, target=name, trntype=mujoco.mjtTrn.mjTRN_JOINT)
+        act.set_to_position(kp=kp, kv=0.0)  # kv set per joint below, once M(q0) is known
+    # The URDF efforts arrive as the joints' actuatorfrcrange (a clamp on the actuator torque),
     # like forcetrack's motor_max_force.
 
     m = spec.compile()
     d = mujoco.MjData(m)
-    if m.nu != len(q0) or m.nq != len(q0):
-        sys.exit(f"mujoco_compare: {m.nq} joints in MuJoCo, {len(q0)} in forcetrack's pose")
+    if len(hinges) != len(q0):
+        sys.exit(f"mujoco_compare: {len(hinges)} hinges in MuJoCo, {len(q0)} in forcetrack's pose")
+    arm_q = np.array([m.joint(n).qposadr[0] for n in hinges])
+    arm_v = np.array([m.joint(n).dofadr[0] for n in hinges])
 
-    # Joint damping: forcetrack's default, critical per joint 2·sqrt(k·M_ii(q0)) ...
-    d.qpos[:] = q0
+    d.qpos[arm_q] = q0
     mujoco.mj_forward(m, d)
     M = np.zeros((m.nv, m.nv))
     mujoco.mj_fullM(m, d, M)
-    kv_critical = 2.0 * np.sqrt(kp * np.diag(M))
-    # ... but at least kp·dt: with a force-like (explicit) stiffness and implicit damping the
-    # step is stable for kv > kp·dt/2 whatever the inertia; critical damping alone diverges on
-    # the light wrist joints.
-    kv = np.maximum(kv_critical, kp * DT)
+    # forcetrack's default motor damping: critical per joint, 2·sqrt(k·M_ii(q0)).
+    kv_critical = 2.0 * np.sqrt(kp * np.diag(M)[arm_v])
+    kv = kv_critical
+    if integrator != "discrete":
+        # Only `discrete` integrates the actuator stiffness implicitly. With implicit damping
+        # and explicit stiffness a joint is stable for kv > kp·dt/2 whatever its inertia;
+        # critical damping alone diverges on the light wrist joints.
+        kv = np.maximum(kv_critical, kp * DT)
     m.actuator_biasprm[:, 2] = -kv
 
     ball_id = m.geom("tool_ball").id
-    wall_id = m.geom("wall").id
     ball_x0 = float(d.geom_xpos[ball_id][0])
-    # Press the ball PRESS_DEPTH into the wall: q = q0 + J⁺·(depth, 0, 0), held by the motors.
+    # Target the ball PRESS_DEPTH into the wall: q = q0 + J⁺·(depth, 0, 0).
     jac = np.zeros((3, m.nv))
     mujoco.mj_jacGeom(m, d, jac, None, ball_id)
-    q_press = q0 + np.linalg.pinv(jac) @ np.array([PRESS_DEPTH, 0.0, 0.0])
-    d.qpos[:] = q_press
+    q_press = q0 + np.linalg.pinv(jac[:, arm_v]) @ np.array([PRESS_DEPTH, 0.0, 0.0])
+    d.qpos[arm_q] = q_press
     d.ctrl[:] = q_press
-    mujoco.mj_forward(m, d)
-    if d.ncon == 0:
-        sys.exit("mujoco_compare: the tool ball does not touch the wall in the start pose")
-    # MuJoCo's soft contact at rest (J·qacc = 0) pushes f = -aref/R, with aref = -k·imp·dist
-    # and, for a direct-mode solref (-K, -B), k = K/dmax² (here imp = dmax): f = K·depth/(imp·R).
-    # Choose K so that the wall behaves as k_e N/m.
-    row = int(d.contact[0].efc_address)
-    k_direct = WALL_STIFFNESS * float(d.efc_R[row]) * CONTACT_IMP
-    m.geom_solref[wall_id] = [-k_direct, 0.0]  # no wall damping, as flat.toml
-
     mujoco.mj_forward(m, d)
     for _ in range(WARMUP_STEPS):
         mujoco.mj_step(m, d)
     ncon, force = contact_force(m, d)
     if ncon == 0:
-        sys.exit("mujoco_compare: the tool ball lost the wall while settling")
+        sys.exit("mujoco_compare: the tool ball does not press the wall after settling")
     info = {
-        "integrator": "implicitfast",
-        "timestep_s": m.opt.timestep,
-        "kp_n_m_per_rad": kp,
-        "kv_n_m_s_per_rad": [round(float(x), 3) for x in kv],
-        "kv_critical_n_m_s_per_rad": [round(float(x), 3) for x in kv_critical],
+        "integrator": integrator,
+        "timestep_s": float(m.opt.timestep),
         "nq": int(m.nq),
+        "nu": int(m.nu),
         "nbody": int(m.nbody),
         "ngeom": int(m.ngeom),
+        "kp_n_m_per_rad": kp,
+        "kv_n_m_s_per_rad": [round(float(x), 2) for x in kv],
+        "kv_critical_n_m_s_per_rad": [round(float(x), 2) for x in kv_critical],
         "ball_x_at_q0_m": ball_x0,
-        "contact_solref_direct": [-k_direct, 0.0],
         "contacts": ncon,
         "contact_force_n": force,
-        "penetration_mm": -1e3 * float(min(d.contact[i].dist for i in range(d.ncon))),
-        "max_joint_speed_rad_s": float(np.abs(d.qvel).max()),  # ~0: settled, not diverging
+        "wall_compression_mm": 1e3 * float(d.qpos[m.joint("wall_x").qposadr[0]]),
+        "contact_penetration_mm": -1e3 * min(float(d.contact[i].dist) for i in range(d.ncon)),
+        "max_speed_after_settling": float(np.abs(d.qvel).max()),  # ~0: settled, not diverging
+        "solver_iterations_static": int(d.solver_niter[0]),
+        "arm_dofs": arm_v,
+        "arm_qpos": arm_q,
+        "q_press": q_press,
     }
-    info["slide"] = make_slide(m, d, q_press)
     return m, d, info
 
 
-def make_slide(m, d, q_press):
-    """Joint targets that slide the pressed ball up and down the wall (for the sliding run).
-
-    A static press lets MuJoCo's warm-started solver finish in 0 iterations; sliding keeps it
-    working. Targets come from position IK of the ball centre at 2.5 mm spacing in z,
-    interpolated per control period.
-    """
-    ball_id = m.geom("tool_ball").id
-    scratch = mujoco.MjData(m)
-    scratch.qpos[:] = q_press
-    mujoco.mj_kinematics(m, scratch)
-    x0, y0, z0 = (float(v) for v in scratch.geom_xpos[ball_id])
-    zs = z0 + np.linspace(0.0, 2.0 * SLIDE_AMPLITUDE, 161)
-    qs = np.zeros((len(zs), m.nq))
-    q = q_press.copy()
-    jac = np.zeros((3, m.nv))
-    for i, z in enumerate(zs):
-        goal = np.array([x0, y0, z])
-        for _ in range(20):
-            scratch.qpos[:] = q
-            mujoco.mj_kinematics(m, scratch)
-            err = goal - scratch.geom_xpos[ball_id]
-            if np.linalg.norm(err) < 1e-9:
-                break
-            mujoco.mj_comPos(m, scratch)  # mj_jac* needs it: after mj_kinematics alone J = 0
-            mujoco.mj_jacGeom(m, scratch, jac, None, ball_id)
-            q = q + np.linalg.pinv(jac) @ err
-        qs[i] = q
-    return {"z0": z0, "zs": zs, "qs": qs}
-
-
-def slide_targets(m, slide, n_chunks):
-    """The ctrl of each control period along the slide.
-
-    A position actuator pushes kp·(ctrl − q) − kv·q̇; with ctrl = q* + (kv/kp)·q̇* that is
-    kp·(q* − q) + kv·(q̇* − q̇), a motor with a velocity target like forcetrack's (Rapier's
-    set_motor(target_pos, target_vel, k, d)). Without it the heavy joint damping drags against
-    the motion and the arm lags and leaves the wall.
-    """
-    period = CONTROL_PERIOD_STEPS * DT
-    t = (np.arange(n_chunks) + 1) * period
-    z = slide["z0"] + SLIDE_AMPLITUDE * (1.0 - np.cos(2.0 * np.pi * t / SLIDE_PERIOD))
-    qs = slide["qs"]
-    q = np.stack([np.interp(z, slide["zs"], qs[:, j]) for j in range(qs.shape[1])], axis=1)
-    qdot = np.gradient(q, period, axis=0) if n_chunks > 1 else np.zeros_like(q)
-    kp = m.actuator_gainprm[:, 0]
-    kv = -m.actuator_biasprm[:, 2]
-    return q + (kv / kp)[None, :] * qdot
-
-
 def contact_force(m, d):
+    """(number of contacts, |total contact force| [N])."""
     f6 = np.zeros(6)
     total = np.zeros(3)
     for i in range(d.ncon):
@@ -271,6 +235,46 @@ def contact_force(m, d):
         frame = d.contact[i].frame.reshape(3, 3)  # rows: the contact frame's axes in world
         total += frame.T @ f6[:3]
     return int(d.ncon), float(np.linalg.norm(total))
+
+
+def slide_targets(m, info, n_chunks):
+    """The ctrl of each control period for the sliding run: the pressed ball up the wall and back.
+
+    Joint targets come from position IK of the ball centre, 2.5 mm apart in z, interpolated.
+    A position actuator pushes kp·(ctrl − q) − kv·q̇; with ctrl = q* + (kv/kp)·q̇* that is
+    kp·(q* − q) + kv·(q̇* − q̇), a motor with a velocity target like forcetrack's (Rapier's
+    set_motor(target_pos, target_vel, k, d)). Without it the damping drags against the motion.
+    """
+    arm_q, arm_v = info["arm_qpos"], info["arm_dofs"]
+    ball_id = m.geom("tool_ball").id
+    scratch = mujoco.MjData(m)
+    q = info["q_press"].copy()
+    scratch.qpos[arm_q] = q
+    mujoco.mj_kinematics(m, scratch)
+    x0, y0, z0 = (float(v) for v in scratch.geom_xpos[ball_id])
+    zs = z0 + np.linspace(0.0, 2.0 * SLIDE_AMPLITUDE, 161)
+    qs = np.zeros((len(zs), len(q)))
+    jac = np.zeros((3, m.nv))
+    for i, z in enumerate(zs):
+        goal = np.array([x0, y0, z])
+        for _ in range(20):
+            scratch.qpos[arm_q] = q
+            mujoco.mj_kinematics(m, scratch)
+            err = goal - scratch.geom_xpos[ball_id]
+            if np.linalg.norm(err) < 1e-10:
+                break
+            mujoco.mj_comPos(m, scratch)  # mj_jac* needs it: after mj_kinematics alone J = 0
+            mujoco.mj_jacGeom(m, scratch, jac, None, ball_id)
+            q = q + np.linalg.pinv(jac[:, arm_v]) @ err
+        qs[i] = q
+
+    period = CONTROL_PERIOD_STEPS * DT
+    t = (np.arange(n_chunks) + 1) * period
+    z = z0 + SLIDE_AMPLITUDE * (1.0 - np.cos(2.0 * np.pi * t / SLIDE_PERIOD))
+    qt = np.stack([np.interp(z, zs, qs[:, j]) for j in range(qs.shape[1])], axis=1)
+    qdot = np.gradient(qt, period, axis=0) if n_chunks > 1 else np.zeros_like(qt)
+    kv_over_kp = -m.actuator_biasprm[:, 2] / m.actuator_gainprm[:, 0]
+    return np.ascontiguousarray(qt + kv_over_kp[None, :] * qdot)
 
 
 def has_nstep():
@@ -284,83 +288,87 @@ def has_nstep():
 
 
 class MujocoTimer:
-    def __init__(self, m, d, steps, slide):
+    """Times, from the same settled state each time: mj_step(nstep=N) and a Python loop of
+    mj_step while pressing still, and the sliding run (ctrl every 2 ms)."""
+
+    def __init__(self, m, d, info, steps):
         self.m, self.d, self.steps = m, d, steps
-        self.what = mujoco.mjtState.mjSTATE_INTEGRATION
-        self.state = np.zeros(mujoco.mj_stateSize(m, self.what))
-        mujoco.mj_getState(m, d, self.state, self.what)
+        self.kind = mujoco.mjtState.mjSTATE_INTEGRATION  # qpos, qvel, act, ctrl, warmstart, ...
+        self.state = np.zeros(mujoco.mj_stateSize(m, self.kind))
+        mujoco.mj_getState(m, d, self.state, self.kind)
         self.ctrl0 = d.ctrl.copy()
         self.nstep = has_nstep()
-        self.chunks = steps // CONTROL_PERIOD_STEPS
-        self.targets = np.ascontiguousarray(slide_targets(m, slide, self.chunks))
+        self.targets = slide_targets(m, info, max(1, steps // CONTROL_PERIOD_STEPS))
         self.slide_check = self._dry_slide()
 
+    def _reset(self):
+        mujoco.mj_setState(self.m, self.d, self.state, self.kind)
+        self.d.ctrl[:] = self.ctrl0
+        mujoco.mj_forward(self.m, self.d)
+
     def _dry_slide(self):
-        """Runs the sliding trajectory once, untimed: the contact must hold all along."""
+        """Runs the sliding trajectory once, untimed, watching the contact all along."""
         m, d = self.m, self.d
+        ball_id = m.geom("tool_ball").id
         self._reset()
-        ncon_min, forces, zs = 10**9, [], []
+        forces, zs, iters, lost_at = [], [], [], None
         for k, target in enumerate(self.targets):
             d.ctrl[:] = target
             for _ in range(CONTROL_PERIOD_STEPS):
                 mujoco.mj_step(m, d)
-            ncon_min = min(ncon_min, d.ncon)
-            if k % 50 == 0:
+                iters.append(int(d.solver_niter[0]))
+            if d.ncon == 0 and lost_at is None:
+                lost_at = (k + 1) * CONTROL_PERIOD_STEPS * DT
+            if k % 25 == 0:
                 forces.append(contact_force(m, d)[1])
-                zs.append(float(d.geom_xpos[m.geom("tool_ball").id][2]))
-        if ncon_min == 0:
-            sys.exit("mujoco_compare: the sliding ball lost the wall")
+                zs.append(float(d.geom_xpos[ball_id][2]))
+        self._reset()
         return {
-            "min_contacts": int(ncon_min),
-            "force_n_min": min(forces),
-            "force_n_max": max(forces),
+            "contact_held": lost_at is None,
+            "contact_lost_at_s": lost_at,
+            "force_n_range": [min(forces), max(forces)],
             "ball_z_range_m": [min(zs), max(zs)],
+            "mean_solver_iterations": float(np.mean(iters)),
         }
-
-    def _reset(self):
-        mujoco.mj_setState(self.m, self.d, self.state, self.what)
-        self.d.ctrl[:] = self.ctrl0
-        mujoco.mj_forward(self.m, self.d)
 
     def _check(self, what):
         ncon, force = contact_force(self.m, self.d)
         if ncon == 0:
-            sys.exit(f"mujoco_compare: contact lost during the {what} run")
+            sys.exit(f"mujoco_compare: the ball lost the wall during the {what} run")
         return ncon, force
 
     def repeat(self):
         m, d, n = self.m, self.d, self.steps
+        step = mujoco.mj_step
         out = {}
         if self.nstep:
             self._reset()
             t = time.perf_counter()
-            mujoco.mj_step(m, d, nstep=n)
+            step(m, d, nstep=n)
             out["nstep_us"] = (time.perf_counter() - t) / n * 1e6
             self._check("nstep")
+
         self._reset()
-        step = mujoco.mj_step
         t = time.perf_counter()
         for _ in range(n):
             step(m, d)
         out["loop_us"] = (time.perf_counter() - t) / n * 1e6
-        out["contacts"], out["force_n"] = self._check("python-loop")
+        out["contacts"], out["force_n"] = self._check("Python-loop")
 
         self._reset()
-        targets, chunk = self.targets, CONTROL_PERIOD_STEPS
-        ctrl = d.ctrl
+        ctrl, chunk = d.ctrl, CONTROL_PERIOD_STEPS
         t = time.perf_counter()
         if self.nstep:
-            for target in targets:
+            for target in self.targets:
                 ctrl[:] = target
                 step(m, d, nstep=chunk)
         else:
-            for target in targets:
+            for target in self.targets:
                 ctrl[:] = target
                 for _ in range(chunk):
                     step(m, d)
-        out["slide_us"] = (time.perf_counter() - t) / (len(targets) * chunk) * 1e6
-        self._check("sliding")
-        d.ctrl[:] = self.ctrl0
+        out["slide_us"] = (time.perf_counter() - t) / (len(self.targets) * chunk) * 1e6
+        self._reset()
         return out
 
 
@@ -368,24 +376,34 @@ class MujocoTimer:
 
 
 def main():
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap = argparse.ArgumentParser(
+        description="Compare forcetrack's closed-loop step with MuJoCo's mj_step on the srs7 arm."
+    )
     ap.add_argument(
         "--scenario",
-        default=DEFAULT_SCENARIO,
-        help="scenario forcetrack benchmarks (default: assets/scenarios/fig06.toml)",
+        default=POSE_SCENARIO,
+        help="the scenario forcetrack benchmarks (default: assets/scenarios/fig06.toml); the "
+        "MuJoCo model always mirrors fig06",
     )
     ap.add_argument(
         "--forcetrack",
         default=DEFAULT_FORCETRACK,
-        help="forcetrack binary (default: target/release/forcetrack)",
+        help="the forcetrack binary (default: target/release/forcetrack)",
     )
     ap.add_argument("--steps", type=int, default=20000, help="MuJoCo steps per repeat (20000)")
     ap.add_argument("--repeats", type=int, default=3, help="repeats of each side (3)")
+    ap.add_argument("--kp", type=float, default=1e6, help="MuJoCo actuator kp [N·m/rad] (1e6)")
     ap.add_argument(
-        "--kp", type=float, default=1e6, help="MuJoCo actuator kp [N·m/rad] (default 1e6)"
+        "--integrator",
+        choices=[k for k, v in INTEGRATORS.items() if v is not None],
+        default="discrete" if INTEGRATORS["discrete"] is not None else "implicitfast",
+        help="MuJoCo integrator (default: discrete, the one that holds kp = 1e6 with critical "
+        "damping at 1 ms; implicitfast raises kv to kp·dt)",
     )
-    ap.add_argument("--json", action="store_true", help="print a JSON object instead")
+    ap.add_argument("--json", action="store_true", help="print one JSON object instead")
     a = ap.parse_args()
+    if a.steps < CONTROL_PERIOD_STEPS or a.repeats < 1:
+        ap.error("--steps must be >= 2 and --repeats >= 1")
 
     binary = a.forcetrack
     if not os.path.isfile(binary):
@@ -402,43 +420,57 @@ def main():
     q0 = np.array(check["initial_configuration_rad"], dtype=float)
 
     log = (lambda *x: None) if a.json else (lambda *x: print(*x, flush=True))
-    log(f"MuJoCo {mujoco.__version__}: building srs7 from {os.path.relpath(URDF)} ...")
-    m, d, info = build_model(a.kp, q0)
     log(
-        f"  pressing the wall: {info['contacts']} contact(s), |F| = {info['contact_force_n']:.1f} N,"
-        f" penetration {info['penetration_mm']:.2f} mm (target 50 N at 5 mm)"
+        f"MuJoCo {mujoco.__version__}: srs7 from {os.path.relpath(URDF, REPO)}, "
+        f"{a.integrator} integrator, kp {a.kp:g} N·m/rad, dt {DT * 1e3:g} ms"
     )
-    timer = MujocoTimer(m, d, a.steps, info.pop("slide"))
+    m, d, info = build_model(a.kp, q0, a.integrator)
+    log(
+        f"  pressing: {info['contacts']} contact(s), |F| = {info['contact_force_n']:.1f} N "
+        f"(wall spring compressed {info['wall_compression_mm']:.2f} mm, "
+        f"contact penetration {info['contact_penetration_mm']:.3f} mm)"
+    )
+    timer = MujocoTimer(m, d, info, a.steps)
     sc = timer.slide_check
-    log(
-        f"  sliding run: ball z {sc['ball_z_range_m'][0]:.3f} to {sc['ball_z_range_m'][1]:.3f} m,"
-        f" |F| {sc['force_n_min']:.1f} to {sc['force_n_max']:.1f} N, contact held"
-    )
+    if sc["contact_held"]:
+        log(
+            f"  sliding: ball z {sc['ball_z_range_m'][0]:.3f} to {sc['ball_z_range_m'][1]:.3f} m, "
+            f"|F| {sc['force_n_range'][0]:.1f} to {sc['force_n_range'][1]:.1f} N, contact held"
+        )
+    else:
+        log(f"  sliding: the ball left the wall at t = {sc['contact_lost_at_s']:.3f} s "
+            "(its timing is shown but is not a pressing run)")
     if not timer.nstep:
         log("  this mujoco's mj_step has no nstep argument: timing the Python loop only")
+    for key in ("arm_dofs", "arm_qpos", "q_press"):
+        info.pop(key)
 
     mj_runs, ft_runs = [], []
     for r in range(a.repeats):
-        log(f"repeat {r + 1}/{a.repeats}: MuJoCo ({a.steps} steps) ...")
+        log(f"repeat {r + 1}/{a.repeats}: MuJoCo, {a.steps} steps x 3 ways ...")
         mj_runs.append(timer.repeat())
         log(f"repeat {r + 1}/{a.repeats}: forcetrack bench {os.path.relpath(a.scenario)} ...")
         ft_runs.append(forcetrack_bench(binary, a.scenario))
 
-    mj_loop = median([x["loop_us"] for x in mj_runs])
-    mj_nstep = median([x["nstep_us"] for x in mj_runs]) if timer.nstep else None
-    mj_slide = median([x["slide_us"] for x in mj_runs])
+    if not all(x["complete"] for x in ft_runs):
+        print("mujoco_compare: warning: a forcetrack run stopped early (see `forcetrack run`)",
+              file=sys.stderr)
+
+    mj_nstep = statistics.median(x["nstep_us"] for x in mj_runs) if timer.nstep else None
+    mj_loop = statistics.median(x["loop_us"] for x in mj_runs)
+    mj_slide = statistics.median(x["slide_us"] for x in mj_runs)
     mj_bare = mj_nstep if mj_nstep is not None else mj_loop
-    ft_full = median([x["us_per_step"] for x in ft_runs])
-    ft_phys = median([x["breakdown_us"].get("physics", float("nan")) for x in ft_runs])
+    ft_full = statistics.median(x["us_per_step"] for x in ft_runs)
+    ft_phys = statistics.median(x["breakdown_us"].get("physics", float("nan")) for x in ft_runs)
     # The breakdown of the run whose total is the median (the parts of one run add up).
-    breakdown = sorted(ft_runs, key=lambda x: x["us_per_step"])[len(ft_runs) // 2]["breakdown_us"]
+    ft_mid = sorted(ft_runs, key=lambda x: x["us_per_step"])[len(ft_runs) // 2]["breakdown_us"]
 
     result = {
         "mujoco_version": mujoco.__version__,
         "statistic": f"median of {a.repeats} repeats, MuJoCo and forcetrack alternated",
         "mujoco": {
             "model": info,
-            "sliding_run": timer.slide_check,
+            "sliding_run": sc,
             "steps_per_repeat": a.steps,
             "nstep_available": timer.nstep,
             "us_per_step_nstep": mj_nstep,
@@ -451,7 +483,7 @@ def main():
             "scenario": a.scenario,
             "us_per_step": ft_full,
             "physics_us": ft_phys,
-            "breakdown_us": breakdown,
+            "breakdown_us": ft_mid,
             "runs": ft_runs,
         },
         "ratios": {
@@ -469,22 +501,22 @@ def main():
     rows = []
     if mj_nstep is not None:
         rows.append((f"MuJoCo mj_step(m, d, nstep={a.steps}), pressing", mj_nstep))
-    rows.append(("MuJoCo mj_step(m, d) Python loop, pressing", mj_loop))
-    chunk = f"nstep={CONTROL_PERIOD_STEPS}" if timer.nstep else "Python loop"
-    rows.append((f"MuJoCo sliding, ctrl every 2 ms ({chunk})", mj_slide))
+    rows.append(("MuJoCo mj_step(m, d) in a Python loop, pressing", mj_loop))
+    how = f"nstep={CONTROL_PERIOD_STEPS}" if timer.nstep else "Python loop"
+    rows.append((f"MuJoCo sliding, ctrl every 2 ms ({how})", mj_slide))
     print()
     print(f"µs per 1 ms step, median of {a.repeats} (MuJoCo and forcetrack runs alternated)")
-    print(f"  {'':46s} {'µs/step':>8s}  {'ft full / this':>14s}  {'ft physics / this':>17s}")
+    print(f"  {'':48s} {'µs/step':>8s}  {'ft full/this':>12s}  {'ft physics/this':>15s}")
     for name, us in rows:
-        print(f"  {name:46s} {us:8.2f}  {ft_full / us:13.1f}x  {ft_phys / us:16.1f}x")
-    print(f"  {'forcetrack bench, full closed loop':46s} {ft_full:8.2f}")
-    print(f"  {'forcetrack, physics part only':46s} {ft_phys:8.2f}")
+        print(f"  {name:48s} {us:8.2f}  {ft_full / us:11.1f}x  {ft_phys / us:14.1f}x")
+    print(f"  {'forcetrack bench, full closed loop':48s} {ft_full:8.2f}")
+    print(f"  {'forcetrack, its physics part':48s} {ft_phys:8.2f}")
     print()
     print(
-        "forcetrack breakdown (µs/step, median run): "
-        + ", ".join(f"{k} {v:.2f}" for k, v in breakdown.items())
+        "forcetrack breakdown, µs/step (median run): "
+        + ", ".join(f"{k} {v:.2f}" for k, v in ft_mid.items())
     )
-    bare = f"mj_step (nstep={a.steps})" if mj_nstep is not None else "mj_step (Python loop)"
+    bare = f"mj_step(nstep={a.steps})" if mj_nstep is not None else "mj_step (Python loop)"
     print(f"forcetrack full closed loop / MuJoCo bare {bare}: {ft_full / mj_bare:.1f}x")
     print(f"forcetrack physics part     / MuJoCo bare {bare}: {ft_phys / mj_bare:.1f}x")
 

@@ -103,7 +103,7 @@ fn fig10_burr_is_tracked_within_one_percent() {
     assert_eq!(m.contact_lost_motion_s, 0.0);
 }
 
-/// fig09 meets the RMS target but not the max one (0.80 N at the indent's concave vertex,
+/// fig09 meets the RMS target but not the max one (0.86 N at the indent's concave vertex,
 /// where the contact model blends the two faces' normals within 1 mm and the sensed force
 /// direction stops describing the surface): the verdict must say so with the number, not
 /// call it "agrees".
@@ -351,10 +351,12 @@ fn run_writes_csv_summary_and_figures() {
     std::fs::remove_dir_all(&dir).ok();
 }
 
-/// The pre-run check against the 7-DoF runs on the burr: with its 20 Hz inner-loop model it
-/// predicts the default controller stable up to ≈ 6.4e4 N/m; the run at 5e4 N/m tracks (see
-/// `fig10_burr_other_walls_same_controller`), the run at 1e5 N/m, which `run` would refuse,
-/// oscillates with errors of hundreds of newtons.
+/// The pre-run check against the 7-DoF runs on the burr. With its 20 Hz inner-loop model it
+/// predicts the default controller stable up to ≈ 6.4e4 N/m, with an ideal inner loop up to
+/// ≈ 2.6e5 N/m. Measured on the arm: 5e4 N/m tracks (see
+/// `fig10_burr_other_walls_same_controller`), so does 1e5 N/m (max 1.7 N: the 20 Hz model is
+/// conservative, by ~4× in k_e), 3e5 N/m oscillates with errors of hundreds of newtons: the
+/// ideal-loop edge is where the arm loses it.
 #[test]
 fn stability_check_agrees_with_the_runs_beyond_its_edge() {
     let walls = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/walls");
@@ -364,7 +366,7 @@ fn stability_check_agrees_with_the_runs_beyond_its_edge() {
         .replace(
             &format!("file = \"{}/burr.toml\"", walls.display()),
             &format!(
-                "file = \"{}/burr.toml\"\nstiffness = {{ initial = 1e5 }}",
+                "file = \"{}/burr.toml\"\nstiffness = {{ initial = 3e5 }}",
                 walls.display()
             ),
         )
@@ -372,7 +374,7 @@ fn stability_check_agrees_with_the_runs_beyond_its_edge() {
             "name = \"fig10\"",
             "name = \"fig10\"\nexpect_unstable = true",
         );
-    let path = dir.join("fig10_1e5.toml");
+    let path = dir.join("fig10_3e5.toml");
     std::fs::write(&path, text).expect("write");
     let loaded = Scenario::load(&path).expect("loads");
     let rep = loaded.stability().expect("check");
@@ -383,8 +385,98 @@ fn stability_check_agrees_with_the_runs_beyond_its_edge() {
         .and_then(|s| s.stable_range)
         .map(|r| r.1)
         .unwrap_or(0.0);
-    assert!(edge == 0.0 || edge < 1e5);
+    assert!(edge == 0.0 || edge < 3e5);
+    let ideal = forcetrack::control::stability::analyze(
+        &forcetrack::control::stability::LoopModel {
+            inner_loop: forcetrack::control::stability::InnerLoop::Ideal,
+            ..loaded.loop_model()
+        },
+        3e5,
+        &forcetrack::control::stability::OperatingPoint::default(),
+        None,
+    )
+    .expect("ideal-loop check");
+    assert!(!ideal.stable, "{ideal:?}");
     let m = compute(&loaded, &run(&loaded, &mut |_| {}).expect("runs"));
     let max = m.max_force_error_motion_n.unwrap_or(f64::INFINITY);
-    assert!(!m.complete || max > 50.0, "max |e_f| {max} N at 1e5 N/m");
+    assert!(!m.complete || max > 50.0, "max |e_f| {max} N at 3e5 N/m");
+}
+
+/// The streaming path (rows to a sink as they come: the CSV through `RunWriter`, the metrics
+/// through `MetricsBuilder`) gives the same bytes and the same figures of merit as the run
+/// held in memory.
+#[test]
+fn streaming_outputs_equal_the_in_memory_run() {
+    use forcetrack::report::RunWriter;
+    use forcetrack::sim::metrics::MetricsBuilder;
+    use forcetrack::sim::runner::run_streaming;
+    let loaded = Scenario::load(&scenario("fig11")).expect("loads");
+    let log = run(&loaded, &mut |_| {}).expect("runs");
+    let memory = compute(&loaded, &log);
+    let dir = std::env::temp_dir().join(format!("forcetrack-stream-{}", std::process::id()));
+    let mut writer = RunWriter::create(&dir, &loaded, &log.joints).expect("writer");
+    let mut builder = MetricsBuilder::new(&loaded);
+    let stats = run_streaming(&loaded, &mut |_| {}, &mut |o| {
+        builder.push(o.row);
+        writer
+            .push(o.row)
+            .map_err(|e| forcetrack::sim::SimError::Output(e.to_string()))
+    })
+    .expect("streams");
+    let streamed = builder.finish(&stats);
+    writer.finish(&loaded, &streamed, None).expect("finish");
+    let csv = std::fs::read_to_string(dir.join("run.csv")).expect("run.csv");
+    assert!(
+        csv == log.to_csv(),
+        "streamed CSV differs from the in-memory one"
+    );
+    assert!(!dir.join("run.csv.partial").exists());
+    let strip = |m: &Metrics| Metrics {
+        wall_time_s: 0.0,
+        ..m.clone()
+    };
+    assert_eq!(strip(&streamed), strip(&memory));
+}
+
+/// One solver substep (the default) against Rapier's 4: the paper's metrics stay within
+/// stated tolerances — e_ss within 1e-6 N of each other (both within 1e-6 N of eq. 13), the
+/// sliding RMS on the flat wall within 30 % (1.2e-4 vs 1.4e-4 N measured), the burr's max
+/// |e_f| within 0.15 N (0.42 vs 0.32 N), the recovery after the stiffness step within 10 ms.
+#[test]
+fn one_substep_keeps_the_papers_metrics() {
+    let with = |name: &str, substeps: usize| {
+        let dir = std::env::temp_dir().join(format!(
+            "forcetrack-sub-{}-{name}-{substeps}",
+            std::process::id()
+        ));
+        std::fs::create_dir_all(&dir).expect("dir");
+        let path = dir.join(format!("{name}.toml"));
+        let text = scenario_text(name) + &format!("\n[physics]\nsubsteps = {substeps}\n");
+        std::fs::write(&path, text).expect("write");
+        let loaded = Scenario::load(&path).expect("loads");
+        compute(&loaded, &run(&loaded, &mut |_| {}).expect("runs"))
+    };
+    let (a, b) = (with("fig06", 1), with("fig06", 4));
+    let (ea, eb) = (
+        a.steady_force_error_n.expect("hold"),
+        b.steady_force_error_n.expect("hold"),
+    );
+    assert!((ea - eb).abs() <= 1e-6 && (ea - PAPER_STEADY_ERROR).abs() <= 1e-6);
+    let (ra, rb) = (
+        a.rms_force_error_motion_n.expect("motion"),
+        b.rms_force_error_motion_n.expect("motion"),
+    );
+    assert!((ra - rb).abs() <= 0.3 * rb, "sliding RMS {ra} vs {rb}");
+    let (a, b) = (with("fig10", 1), with("fig10", 4));
+    let (ma, mb) = (
+        a.max_force_error_motion_n.expect("motion"),
+        b.max_force_error_motion_n.expect("motion"),
+    );
+    assert!((ma - mb).abs() <= 0.15, "burr max {ma} vs {mb}");
+    let (a, b) = (with("fig08", 1), with("fig08", 4));
+    let (ta, tb) = (
+        a.recovery_time_after_stiffness_step_s.expect("step"),
+        b.recovery_time_after_stiffness_step_s.expect("step"),
+    );
+    assert!((ta - tb).abs() <= 0.01, "recovery {ta} vs {tb}");
 }

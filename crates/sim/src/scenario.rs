@@ -1062,7 +1062,9 @@ impl LoadedScenario {
             },
             motion: s.task.motion.profile(),
             duration: s.duration,
-            step: 1e-4,
+            // The integration is exact whatever the step; the step sets the trace's
+            // resolution, so a long run keeps at most 1e5 samples (0.1 ms for the paper's 10 s).
+            step: (s.duration / 1e5).max(1e-4),
             initial_offset: 0.0,
         })
     }
