@@ -144,18 +144,18 @@ impl RunWriter {
     /// Takes the next row.
     pub fn push(&mut self, row: &forcetrack_sim::runner::Row) -> Result<(), ReportError> {
         use std::io::Write;
-        if self.rows_seen % self.every == 0 {
+        if self.rows_seen.is_multiple_of(self.every) {
             self.line.clear();
             forcetrack_sim::runner::write_csv_row(&mut self.line, row);
             self.csv
                 .write_all(self.line.as_bytes())
                 .map_err(io(&self.csv_partial))?;
         }
-        if self.rows_seen % self.plot_every == 0 {
+        if self.rows_seen.is_multiple_of(self.plot_every) {
             self.plot.push(row.clone());
         }
         self.rows_seen += 1;
-        if self.rows_seen % 256 == 0 && self.last_flush.elapsed().as_secs_f64() >= 1.0 {
+        if self.rows_seen.is_multiple_of(256) && self.last_flush.elapsed().as_secs_f64() >= 1.0 {
             self.flush()?;
         }
         Ok(())
