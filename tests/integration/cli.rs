@@ -302,3 +302,76 @@ fn stability_covers_the_wall_feedforward_while_sliding() {
     let ess = v["fixed_point_steady_error_n"].as_f64().expect("number");
     assert!((ess - 50.0 / (1.0 + 1e6)).abs() < 1e-9, "{ess}");
 }
+
+/// A long run told to stop (SIGTERM, as a scheduler or `kill` sends it) leaves a valid CSV of
+/// every step up to the stop and a summary saying `complete: false`, `interrupted`; a second
+/// scenario is then refused that folder unless `--force`.
+#[test]
+fn sigterm_leaves_a_valid_log_and_an_interrupted_summary() {
+    let dir = std::env::temp_dir().join(format!("forcetrack-sigterm-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("dir");
+    let root = env!("CARGO_MANIFEST_DIR");
+    let text = std::fs::read_to_string(format!("{root}/assets/scenarios/fig06.toml"))
+        .expect("fig06")
+        .replace("duration = 10.0", "duration = 600.0")
+        .replace("../walls/", &format!("{root}/assets/walls/"));
+    let scenario = dir.join("long.toml");
+    std::fs::write(&scenario, text).expect("write");
+    let out = dir.join("out");
+    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_forcetrack"))
+        .args(["run", scenario.to_str().expect("utf-8"), "--quiet", "--out"])
+        .arg(&out)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("spawn");
+    // Wait until the run has flushed some rows (it flushes at least once a second).
+    let partial = out.join("run.csv.partial");
+    let started = std::time::Instant::now();
+    while std::fs::metadata(&partial).map_or(0, |m| m.len()) < 100_000 {
+        assert!(
+            started.elapsed().as_secs() < 60,
+            "no rows flushed within 60 s"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    let killed = std::process::Command::new("kill")
+        .args(["-TERM", &child.id().to_string()])
+        .status()
+        .expect("kill");
+    assert!(killed.success());
+    let output = child.wait_with_output().expect("wait");
+    assert!(!output.status.success());
+    let err = String::from_utf8_lossy(&output.stderr);
+    assert!(err.contains("interrupted"), "{err}");
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).expect("summary"))
+            .expect("JSON");
+    assert_eq!(summary["complete"], false);
+    assert_eq!(summary["stop_reason"], "interrupted");
+    let steps = summary["physics_steps"].as_u64().expect("steps") as usize;
+    assert!(steps > 0 && steps < 600_000);
+    let csv = std::fs::read_to_string(out.join("run.csv")).expect("run.csv");
+    assert!(!partial.exists(), "the partial file was not renamed");
+    let lines: Vec<&str> = csv.lines().collect();
+    assert_eq!(lines.len(), steps + 1, "header + one row per step");
+    let fields = lines[0].split(',').count();
+    assert!(lines.iter().all(|l| l.split(',').count() == fields));
+    assert!(csv.ends_with('\n'));
+    // Another scenario into the same folder: refused, then allowed with --force.
+    let fig10 = format!("{root}/assets/scenarios/fig10.toml");
+    let o = out.to_str().expect("utf-8");
+    let (ok, _, err) = forcetrack(&["run", &fig10, "--quiet", "--duration", "0.1", "--out", o]);
+    assert!(!ok && err.contains("--force"), "{err}");
+    let (ok, _, err) = forcetrack(&[
+        "run",
+        &fig10,
+        "--quiet",
+        "--duration",
+        "0.1",
+        "--out",
+        o,
+        "--force",
+    ]);
+    assert!(ok, "{err}");
+}

@@ -84,6 +84,10 @@ pub enum SimError {
     /// A streaming run's sink (e.g. its log writer) failed; the run stopped there.
     #[error("writing the run's output: {0}")]
     Output(String),
+    /// A streaming run's sink asked the run to stop (e.g. on SIGINT/SIGTERM): not an error of
+    /// the run, which ends with `complete = false` and the stop reason `interrupted`.
+    #[error("interrupted")]
+    Interrupted,
 }
 
 fn location(file: &std::path::Path, line: Option<u32>) -> String {

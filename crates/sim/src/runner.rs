@@ -30,7 +30,7 @@ use serde::Serialize;
 
 use crate::arm::{ArmOptions, ArmSim};
 use crate::contact::ToolContact;
-use crate::error::Result;
+use crate::error::{Result, SimError};
 use crate::ik::{Chain, IkOptions, InnerLoop};
 use crate::scenario::LoadedScenario;
 use crate::sensor::{FtSensor, wrench_about};
@@ -240,7 +240,9 @@ pub fn run_observed(
 
 /// The run, handing each step's row to `sink` as it is produced instead of keeping it: the
 /// memory of a run does not grow with its length. A sink that fails (e.g. a full disk) stops
-/// the run with its error. The row is reused between steps.
+/// the run with its error; one that returns [`SimError::Interrupted`] (after taking the row)
+/// ends it cleanly, `complete = false`, stop reason `interrupted`. The row is reused between
+/// steps.
 pub fn run_streaming(
     loaded: &LoadedScenario,
     progress: &mut dyn FnMut(f64),
@@ -327,6 +329,7 @@ pub fn run_streaming(
         q_target: Vec::with_capacity(model.ndofs()),
     };
     let mut produced = 0usize;
+    let mut interrupted = false;
     let mut last_time = 0.0;
     let mut command = [AxisCommand::default(); 3];
     let mut tick_end = 0.0;
@@ -417,11 +420,20 @@ pub fn run_streaming(
         row.q.extend(q.iter().copied());
         row.q_target.clear();
         row.q_target.extend_from_slice(&q_target);
-        sink(&Observation {
+        match sink(&Observation {
             row: &row,
             force: sample.force,
             arm: &arm,
-        })?;
+        }) {
+            Ok(()) => {}
+            Err(SimError::Interrupted) => {
+                produced += 1;
+                last_time = t;
+                interrupted = true;
+                break;
+            }
+            Err(e) => return Err(e),
+        }
         produced += 1;
         last_time = t;
         // Watchdog.
@@ -482,7 +494,11 @@ pub fn run_streaming(
         }
     }
     progress(1.0);
-    let stop_reason = stop_reason.map(|m| format!("{m}; {prediction}"));
+    let stop_reason = if interrupted {
+        Some("interrupted".to_string())
+    } else {
+        stop_reason.map(|m| format!("{m}; {prediction}"))
+    };
     let n = produced.max(1) as f64 / 1e6;
     Ok(RunStats {
         complete: stop_reason.is_none() && produced == steps,

@@ -9,7 +9,7 @@ use forcetrack::sim::scenario::{LawSpec, LoadedScenario, RealizationSpec};
 use rayon::prelude::*;
 
 use super::num;
-use super::run::{execute, load_with};
+use super::run::{catch_interrupts, execute, load_with};
 
 /// The laws `compare` knows, in its default order.
 pub const LAWS: [&str; 6] = [
@@ -82,6 +82,7 @@ pub fn run(args: Args) -> Result<()> {
         .iter()
         .map(|law| with_law(&base, law).map(|l| (law.clone(), l)))
         .collect::<Result<_>>()?;
+    catch_interrupts();
     let out = args.out.unwrap_or_else(|| {
         PathBuf::from("out")
             .join("compare")

@@ -28,6 +28,9 @@ pub struct RunArgs {
     /// Simulate only the first SECONDS of the scenario.
     #[arg(long, value_name = "SECONDS")]
     duration: Option<f64>,
+    /// Write into the output folder even if it holds the outputs of another scenario.
+    #[arg(long)]
+    force: bool,
 }
 
 /// Options of `forcetrack reproduce`.
@@ -147,12 +150,57 @@ pub fn execute(
         builder.push(o.row);
         writer
             .push(o.row)
-            .map_err(|e| forcetrack::sim::SimError::Output(e.to_string()))
+            .map_err(|e| forcetrack::sim::SimError::Output(e.to_string()))?;
+        if interrupted() {
+            return Err(forcetrack::sim::SimError::Interrupted);
+        }
+        Ok(())
     })?;
     let metrics = builder.finish(&stats);
     let reference = report::reference(loaded);
     let plot = writer.finish(loaded, &metrics, reference.as_ref())?;
     Ok((stats, metrics, reference, plot))
+}
+
+static INTERRUPTED: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+
+/// Whether SIGINT or SIGTERM has arrived (after [`catch_interrupts`]).
+pub fn interrupted() -> bool {
+    INTERRUPTED.load(std::sync::atomic::Ordering::Relaxed)
+}
+
+/// From now on SIGINT and SIGTERM end a streaming run cleanly (its outputs written, the
+/// summary `complete: false, stop_reason: "interrupted"`) instead of killing the process.
+pub fn catch_interrupts() {
+    static ONCE: std::sync::Once = std::sync::Once::new();
+    ONCE.call_once(|| {
+        // A handler that cannot be installed leaves the default behaviour: the last flushed
+        // CSV prefix survives as run.csv.partial.
+        let _ = ctrlc::set_handler(|| {
+            INTERRUPTED.store(true, std::sync::atomic::Ordering::Relaxed);
+        });
+    });
+}
+
+/// Refuses to write into `out` when it holds outputs (a summary.json) of another scenario
+/// file or text than `loaded`'s.
+fn refuse_foreign_outputs(out: &Path, loaded: &LoadedScenario) -> Result<()> {
+    let summary = out.join("summary.json");
+    let Ok(text) = std::fs::read_to_string(&summary) else {
+        return Ok(());
+    };
+    let v: serde_json::Value = serde_json::from_str(&text).unwrap_or_default();
+    let same = v["scenario_hash"] == json!(loaded.hash)
+        && v["scenario_file"] == json!(loaded.path.display().to_string());
+    if !same {
+        bail!(
+            "{} holds the outputs of another scenario ({}, hash {}); pass --force to overwrite, or choose another --out",
+            out.display(),
+            v["scenario_file"].as_str().unwrap_or("unknown"),
+            v["scenario_hash"].as_str().unwrap_or("unknown")
+        );
+    }
+    Ok(())
 }
 
 /// A progress bar on a terminal (none in CI, with --quiet, or when stderr is not a TTY).
@@ -189,10 +237,22 @@ pub fn run_one(args: RunArgs) -> Result<()> {
     let out = args
         .out
         .unwrap_or_else(|| PathBuf::from("out").join(&loaded.scenario.name));
+    if !args.force {
+        refuse_foreign_outputs(&out, &loaded)?;
+    }
+    catch_interrupts();
     let b = bar(&loaded.scenario.name, args.quiet);
     let (_, metrics, _, _) = execute(&loaded, b.as_ref(), &out)?;
     if let Some(b) = b {
         b.finish_and_clear();
+    }
+    if metrics.stop_reason.as_deref() == Some("interrupted") {
+        bail!(
+            "{}: interrupted after {} steps; the log up to there is in {} (summary.json: complete = false, stop_reason = \"interrupted\")",
+            loaded.scenario.name,
+            metrics.physics_steps,
+            out.display()
+        );
     }
     if metrics.complete {
         println!(
@@ -235,6 +295,7 @@ pub fn reproduce(args: ReproduceArgs) -> Result<()> {
         bail!("no scenario (*.toml) in {}", dir.display());
     }
     let loaded: Vec<LoadedScenario> = files.iter().map(|f| prepare(f)).collect::<Result<_>>()?;
+    catch_interrupts();
     let results: Vec<(Metrics, Option<Reference>)> = loaded
         .par_iter()
         .map(|l| {
