@@ -49,6 +49,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         start: 0.5,
         duration: 8.0,
         distance: 0.4,
+        strokes: 1,
     };
     let dt = arm.options().timestep;
     // 4. Track the line.

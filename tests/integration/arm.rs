@@ -333,6 +333,7 @@ fn free_space_tracking_of_a_vertical_line() {
         start: 0.5,
         duration: 8.0,
         distance: 0.4,
+        strokes: 1,
     };
     let dt = sim.options().timestep;
     let (mut worst_p, mut worst_r): (f64, f64) = (0.0, 0.0);

@@ -25,6 +25,7 @@ fn flat_hold(law: ReferenceLaw, impedance: TargetImpedance, ke: f64, x_d: f64) -
             start: 5.0,
             duration: 1.0,
             distance: 0.0,
+            strokes: 1,
         },
         duration: 3.0,
         step: 1e-3,

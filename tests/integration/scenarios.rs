@@ -480,3 +480,94 @@ fn one_substep_keeps_the_papers_metrics() {
     );
     assert!((ta - tb).abs() <= 0.01, "recovery {ta} vs {tb}");
 }
+
+/// Force-error statistics (RMS, max |e_f|, mean) of the steps in `[from, to)`.
+#[derive(Debug, Clone, Copy, Default)]
+struct Window {
+    sq: f64,
+    max: f64,
+    sum: f64,
+    n: usize,
+}
+
+impl Window {
+    fn rms(&self) -> f64 {
+        (self.sq / self.n.max(1) as f64).sqrt()
+    }
+    fn mean(&self) -> f64 {
+        self.sum / self.n.max(1) as f64
+    }
+}
+
+fn resident_mb() -> f64 {
+    std::fs::read_to_string("/proc/self/status")
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find(|l| l.starts_with("VmRSS:"))
+                .and_then(|l| l.split_whitespace().nth(1))
+                .and_then(|kb| kb.parse::<f64>().ok())
+        })
+        .map_or(0.0, |kb| kb / 1024.0)
+}
+
+/// The soak of `assets/soak/burr_600s.toml` cut to `duration`: streams every step (nothing
+/// kept), and compares the force-error statistics of the first and the last `window` seconds
+/// of strokes (whole strokes each: 6 s a stroke, as many forward as back).
+fn soak(duration: f64, first: (f64, f64), last: (f64, f64)) {
+    use forcetrack::sim::runner::run_streaming;
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/soak/burr_600s.toml");
+    let mut loaded = Scenario::load(&path).expect("soak loads");
+    loaded.scenario.duration = duration;
+    let limits = loaded.model.dof_limits();
+    let (mut a, mut b) = (Window::default(), Window::default());
+    let mut worst_limit = f64::INFINITY;
+    let before = resident_mb();
+    let stats = run_streaming(&loaded, &mut |_| {}, &mut |o| {
+        let r = o.row;
+        for (w, (from, to)) in [(&mut a, first), (&mut b, last)] {
+            if r.t >= from && r.t < to {
+                w.sq += r.force_error * r.force_error;
+                w.max = w.max.max(r.force_error.abs());
+                w.sum += r.force_error;
+                w.n += 1;
+            }
+        }
+        for (q, &(lo, hi)) in r.q.iter().zip(&limits) {
+            assert!(q.is_finite(), "non-finite joint at t = {}", r.t);
+            worst_limit = worst_limit.min(q - lo).min(hi - q);
+        }
+        Ok(())
+    })
+    .expect("runs");
+    let grown = resident_mb() - before;
+    assert!(stats.complete, "{:?}", stats.stop_reason);
+    assert!(
+        worst_limit >= 0.0,
+        "a joint left its limits by {}",
+        -worst_limit
+    );
+    // No drift: the same strokes give the same errors. RMS within 2 %, the mean within
+    // 1e-4 N (both measured equal to 4 digits over 600 s); the max within 10 % (a peak is one
+    // sample at a corner, whose phase on the 1 ms grid differs from stroke to stroke).
+    assert!(
+        (a.rms() - b.rms()).abs() <= 0.02 * a.rms(),
+        "{a:?} vs {b:?}"
+    );
+    assert!((a.mean() - b.mean()).abs() <= 1e-4, "{a:?} vs {b:?}");
+    assert!((a.max - b.max).abs() <= 0.1 * a.max, "{a:?} vs {b:?}");
+    // Memory stays flat: the streaming run keeps no rows (1.65 GB for 600 s when it did).
+    assert!(grown < 50.0, "resident memory grew by {grown} MB");
+}
+
+#[test]
+fn soak_60s_no_drift() {
+    soak(60.0, (1.0, 19.0), (37.0, 55.0));
+}
+
+/// The 600 s soak (≈ 15 s in release): `cargo test --release --test integration soak -- --ignored`.
+#[test]
+#[ignore = "600 s of simulated time; run with --ignored"]
+fn soak_600s_no_drift() {
+    soak(600.0, (1.0, 61.0), (535.0, 595.0));
+}

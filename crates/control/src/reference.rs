@@ -184,16 +184,24 @@ impl StiffnessSchedule {
 }
 
 /// Motion along the wall: rest, then a minimum-jerk (quintic) move of `distance` over
-/// `duration` starting at `start`, then rest.
+/// `duration` starting at `start`, then rest. With `strokes > 1` the move goes back and forth
+/// (forward, back, forward, …), stroke after stroke without a pause: a soak.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct MotionProfile {
     /// Start of the move \[s\], ≥ 0.
     pub start: f64,
-    /// Duration of the move \[s\], > 0.
+    /// Duration of one stroke \[s\], > 0.
     pub duration: f64,
-    /// Distance travelled \[m\] (the paper's 0.4 m).
+    /// Distance of a stroke \[m\] (the paper's 0.4 m).
     pub distance: f64,
+    /// Number of strokes, ≥ 1; 1 (the default) is the paper's single move.
+    #[serde(default = "one_stroke")]
+    pub strokes: u32,
+}
+
+fn one_stroke() -> u32 {
+    1
 }
 
 impl MotionProfile {
@@ -203,6 +211,7 @@ impl MotionProfile {
             start: 1.0,
             duration: 8.0,
             distance: 0.4,
+            strokes: 1,
         }
     }
 
@@ -211,26 +220,45 @@ impl MotionProfile {
         non_negative("motion start", self.start)?;
         positive("motion duration", self.duration)?;
         finite("motion distance", self.distance)?;
+        if self.strokes == 0 {
+            return Err(crate::error::ControlError::OutOfRange {
+                name: "motion strokes",
+                value: 0.0,
+                requirement: "must be >= 1",
+            });
+        }
         Ok(())
     }
 
-    fn phase(&self, t: f64) -> f64 {
-        ((t - self.start) / self.duration).clamp(0.0, 1.0)
+    /// The stroke at `t` (clamped to the first and last) and the phase within it in [0, 1].
+    fn phase(&self, t: f64) -> (u32, f64) {
+        let n = self.strokes.max(1);
+        let tau = (t - self.start) / self.duration;
+        if tau <= 0.0 {
+            return (0, 0.0);
+        }
+        let k = tau.floor();
+        if k >= f64::from(n) {
+            return (n - 1, 1.0);
+        }
+        (k as u32, tau - k)
     }
 
     /// Position along the wall `y(t)` \[m\], from 0.
     pub fn position(&self, t: f64) -> f64 {
-        let s = self.phase(t);
-        self.distance * s * s * s * (10.0 + s * (-15.0 + 6.0 * s))
+        let (k, s) = self.phase(t);
+        let p = self.distance * s * s * s * (10.0 + s * (-15.0 + 6.0 * s));
+        if k % 2 == 0 { p } else { self.distance - p }
     }
 
-    /// Speed `ẏ(t)` \[m/s\].
+    /// Speed `ẏ(t)` \[m/s\] (signed: negative on the way back).
     pub fn velocity(&self, t: f64) -> f64 {
-        let s = self.phase(t);
+        let (k, s) = self.phase(t);
         if s <= 0.0 || s >= 1.0 {
             return 0.0;
         }
-        self.distance / self.duration * 30.0 * s * s * (1.0 - s) * (1.0 - s)
+        let v = self.distance / self.duration * 30.0 * s * s * (1.0 - s) * (1.0 - s);
+        if k % 2 == 0 { v } else { -v }
     }
 
     /// Peak speed \[m/s\], `1.875·distance/duration`.
@@ -238,18 +266,19 @@ impl MotionProfile {
         1.875 * self.distance.abs() / self.duration
     }
 
-    /// End of the move \[s\].
+    /// End of the move \[s\] (of its last stroke).
     pub fn end(&self) -> f64 {
-        self.start + self.duration
+        self.start + self.duration * f64::from(self.strokes.max(1))
     }
 
-    /// The time at which `y(t) = y`, if the move passes there (bisection; `y` is monotonic).
+    /// The time at which `y(t) = y` on the first stroke, if it passes there (bisection; `y` is
+    /// monotonic there).
     pub fn time_at(&self, y: f64) -> Option<f64> {
         let (y0, y1) = (0.0f64, self.distance);
         if y < y0.min(y1) || y > y0.max(y1) || self.distance == 0.0 {
             return None;
         }
-        let (mut a, mut b) = (self.start, self.end());
+        let (mut a, mut b) = (self.start, self.start + self.duration);
         for _ in 0..200 {
             let m = 0.5 * (a + b);
             if (self.position(m) - y) * self.distance.signum() < 0.0 {

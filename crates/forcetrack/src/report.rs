@@ -687,7 +687,7 @@ fn draw_compare<DB: DrawingBackend>(
     let t_end = scenario.duration;
     let (m0, m1) = (
         scenario.task.motion.start,
-        scenario.task.motion.start + scenario.task.motion.duration,
+        scenario.task.motion.profile().end(),
     );
     let pts = |rows: &[forcetrack_sim::runner::Row],
                from: f64,

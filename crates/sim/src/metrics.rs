@@ -129,7 +129,7 @@ impl MetricsBuilder {
     pub fn new(loaded: &LoadedScenario) -> Self {
         let s = &loaded.scenario;
         let m = &s.task.motion;
-        let (m0, m1) = (m.start, m.start + m.duration);
+        let (m0, m1) = (m.start, m.profile().end());
         let axis = s.controller.force_axis();
         let x_e = loaded.wall_position();
         let predicted_steady_error_n = match axis.mode {

@@ -38,6 +38,7 @@
 //! desired_position = 0.42             # x_d along into_wall [m] (world coordinate)
 //! desired_force = 50.0                # f_d [N]
 //! motion = { along = [0.0, 0.0, 1.0], distance = 0.4, start = 1.0, duration = 8.0 }
+//!                                     # optional strokes = N: back and forth N times
 //!
 //! [controller]                        # optional, the paper's values shown
 //! law = "variable-stiffness"          # or "pure-impedance", "jung-hsia-bonitz", "seraji-colbaugh"
@@ -220,8 +221,15 @@ pub struct MotionSpec {
     pub distance: f64,
     /// Start \[s\].
     pub start: f64,
-    /// Duration \[s\].
+    /// Duration of a stroke \[s\].
     pub duration: f64,
+    /// Strokes, back and forth (default 1: the paper's single move).
+    #[serde(default = "one")]
+    pub strokes: u32,
+}
+
+fn one() -> u32 {
+    1
 }
 
 impl MotionSpec {
@@ -231,6 +239,7 @@ impl MotionSpec {
             start: self.start,
             duration: self.duration,
             distance: self.distance,
+            strokes: self.strokes,
         }
     }
 }
@@ -804,6 +813,9 @@ impl Scenario {
             return Err(e("task.start", "must be finite".into()));
         }
         pos("task.motion.duration", t.motion.duration)?;
+        if t.motion.strokes == 0 {
+            return Err(e("task.motion.strokes", "must be >= 1".into()));
+        }
         self.controller
             .force_axis()
             .validate()
