@@ -318,7 +318,7 @@ fn sigterm_leaves_a_valid_log_and_an_interrupted_summary() {
     let scenario = dir.join("long.toml");
     std::fs::write(&scenario, text).expect("write");
     let out = dir.join("out");
-    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_forcetrack"))
+    let child = std::process::Command::new(env!("CARGO_BIN_EXE_forcetrack"))
         .args(["run", scenario.to_str().expect("utf-8"), "--quiet", "--out"])
         .arg(&out)
         .stdout(std::process::Stdio::null())
