@@ -10,6 +10,7 @@ mod arm;
 mod cli;
 mod contact;
 mod controller;
+mod faults;
 mod filter;
 mod reference;
 #[cfg(feature = "render")]

@@ -496,6 +496,26 @@ impl ArmSim {
         from_pose(self.world.bodies[self.body_handles[body]].position())
     }
 
+    /// Caps the motor force (torque) of generalized coordinate `dof` at `max` \[N·m or N\]
+    /// (`f64::INFINITY`: no cap), e.g. a weak-motor fault; the URDF effort limit is the cap a
+    /// new arm starts with.
+    pub fn set_motor_max_force(&mut self, dof: usize, max: f64) -> Result<()> {
+        let Some(&j) = self.model.dof_joints.get(dof) else {
+            return Err(invalid("dof", format!("no generalized coordinate {dof}")));
+        };
+        if max.is_nan() || max < 0.0 {
+            return Err(invalid(
+                "max motor force",
+                format!("must be >= 0, got {max}"),
+            ));
+        }
+        let s = self.slots[j];
+        if let Some(link) = self.multibody_mut().link_mut(s.link) {
+            link.joint.data.set_motor_max_force(s.axis, max);
+        }
+        Ok(())
+    }
+
     /// Sets every motor's target position and velocity.
     pub fn set_targets(&mut self, q: &[f64], qd: &[f64]) -> Result<()> {
         let n = self.model.ndofs();

@@ -519,6 +519,18 @@ impl ToolContact {
     /// Evaluates the contact at the arm's current state with the walls' current stiffnesses
     /// (one per wall), runs the narrow phase, and returns the sample (nothing is applied).
     pub fn evaluate(&self, arm: &mut crate::ArmSim, stiffness: &[f64]) -> ContactSample {
+        self.evaluate_shifted(arm, stiffness, &Vector3::zeros())
+    }
+
+    /// [`evaluate`](Self::evaluate) with every wall translated by `shift` \[m, world\] (a wall
+    /// that moves away, an injected fault): the geometry is evaluated for the ball displaced
+    /// by `−shift` and the contact points moved back.
+    pub fn evaluate_shifted(
+        &self,
+        arm: &mut crate::ArmSim,
+        stiffness: &[f64],
+        shift: &Vector3<f64>,
+    ) -> ContactSample {
         if self.colliders.is_some() {
             arm.world.detect_collisions(&(), &());
         }
@@ -545,15 +557,17 @@ impl ToolContact {
                     sample.narrow_phase.push((i, deepest));
                 }
             }
-            let Some(contact) = ball_contact_within(
+            let Some(mut contact) = ball_contact_within(
                 wall,
-                &center,
+                &(center - shift),
                 self.radius,
                 self.model.blend_width,
                 self.model.search_depth,
             ) else {
                 continue;
             };
+            contact.point += shift;
+            contact.surface_point += shift;
             let k = stiffness.get(i).copied().unwrap_or(wall.contact.stiffness);
             let rb = &arm.world.bodies[arm.body_handle(self.tool.body)];
             let v = rb.velocity_at_point(to_vec(&contact.point.coords));

@@ -19,6 +19,7 @@ pub mod arm;
 pub mod contact;
 pub mod convert;
 pub mod error;
+pub mod faults;
 pub mod ik;
 pub mod mesh;
 pub mod metrics;

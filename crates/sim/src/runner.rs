@@ -31,6 +31,7 @@ use serde::Serialize;
 use crate::arm::{ArmOptions, ArmSim};
 use crate::contact::ToolContact;
 use crate::error::{Result, SimError};
+use crate::faults::{FaultKind, Reading, SensorFaults, wall_retreat};
 use crate::ik::{Chain, IkOptions, InnerLoop};
 use crate::scenario::LoadedScenario;
 use crate::sensor::{FtSensor, wrench_about};
@@ -328,6 +329,28 @@ pub fn run_streaming(
         q: Vec::with_capacity(model.ndofs()),
         q_target: Vec::with_capacity(model.ndofs()),
     };
+    // Injected faults: the sensor's, the weak motors (dof, cap, URDF effort, cap in force),
+    // the wall's retreat.
+    let mut sensor_faults = SensorFaults::new(&loaded.faults);
+    let mut weak = Vec::new();
+    for f in &loaded.faults {
+        if let FaultKind::WeakMotor { joint, max_torque } = &f.kind {
+            let dof = model
+                .joint_index(joint)
+                .and_then(|j| model.dof_joints.iter().position(|&d| d == j))
+                .ok_or_else(|| {
+                    crate::error::invalid(
+                        "faults",
+                        format!("weak-motor joint '{joint}' is not a moving joint of the arm"),
+                    )
+                })?;
+            let effort = model.joints[model.dof_joints[dof]].effort_limit;
+            weak.push((f.clone(), dof, *max_torque, effort, false));
+        }
+    }
+    let hold_bad = s.watchdog.hold_bad_readings_for;
+    let mut last_good = Vector3::zeros();
+    let mut stale = 0.0;
     let mut produced = 0usize;
     let mut interrupted = false;
     let mut last_time = 0.0;
@@ -343,14 +366,45 @@ pub fn run_streaming(
         // 1. Observe.
         let t0 = Instant::now();
         let k_e = loaded.stiffness.at(t);
-        let sample = contact.evaluate(&mut arm, &[k_e]);
+        let shift = ex * wall_retreat(&loaded.faults, t);
+        let sample = contact.evaluate_shifted(&mut arm, &[k_e], &shift);
+        for (fault, dof, cap, effort, on) in weak.iter_mut() {
+            let active = fault.active(t);
+            if active != *on {
+                arm.set_motor_max_force(*dof, if active { *cap } else { *effort })?;
+                *on = active;
+            }
+        }
         let sensor_pose = arm.body_pose(loaded.sensor_frame.body) * loaded.sensor_frame.pose;
         let origin = sensor_pose.translation.vector;
         let wrench = sample.contacts.iter().fold(Vector6::zeros(), |w, c| {
             w + wrench_about(&origin, &c.force, &c.contact.point.coords)
         });
         let reading = sensor.measure(t, dt, &wrench, &sensor_pose);
-        let f_world = Vector3::new(reading.world[0], reading.world[1], reading.world[2]);
+        let measured = Vector3::new(reading.world[0], reading.world[1], reading.world[2]);
+        // The controller never sees a missing or non-finite reading: the last valid one is
+        // held for up to watchdog.hold_bad_readings_for, then the run stops.
+        let f_world = match sensor_faults.apply(t, measured) {
+            Reading::Value(f) if f.iter().all(|v| v.is_finite()) => {
+                last_good = f;
+                stale = 0.0;
+                f
+            }
+            bad => {
+                stale += dt;
+                if stale > hold_bad + 1e-12 && stop_reason.is_none() {
+                    stop_reason = Some(format!(
+                        "F/T reading {} for more than watchdog.hold_bad_readings_for = {hold_bad} s at t = {t:.4} s",
+                        if matches!(bad, Reading::Missing) {
+                            "missing"
+                        } else {
+                            "non-finite"
+                        }
+                    ));
+                }
+                last_good
+            }
+        };
         let forces = [-f_world.dot(&ex), -f_world.dot(&ey), -f_world.dot(&ez)];
         let t1 = Instant::now();
         // 2. Control at the ticks.

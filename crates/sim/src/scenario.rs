@@ -69,6 +69,11 @@
 //! max_force = 1000.0                  # stop above this contact force [N]
 //! max_offset = 0.1                    # stop when |x_dc| exceeds this [m] (a diverging filter)
 //! max_depth = 0.05                    # tool through the wall beyond this depth [m]
+//! hold_bad_readings_for = 0.05        # hold the last valid F/T reading this long [s]
+//! [[faults]]                          # optional, any number: see forcetrack_sim::faults
+//! kind = "sensor-dropout"
+//! start = 3.0
+//! duration = 0.05
 //! [physics]                           # optional: solver settings
 //! substeps = 1                        # Rapier solver substeps per physics step
 //! pgs_iterations = 8                  # inner PGS iterations per substep
@@ -84,6 +89,7 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
+use crate::faults::{Fault, FaultKind, FaultSpec};
 use forcetrack_control::law::WallFollowing;
 use forcetrack_control::peers::{JungParams, SerajiParams};
 use forcetrack_control::reference::{
@@ -516,6 +522,9 @@ fn d_max_offset() -> f64 {
 fn d_max_depth() -> f64 {
     0.05
 }
+fn d_hold_bad() -> f64 {
+    0.05
+}
 
 /// Divergence watchdog.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -531,6 +540,11 @@ pub struct WatchdogSpec {
     /// Default: 0.05 (the contact's search depth: deeper, the wall could not be found).
     #[serde(default = "d_max_depth")]
     pub max_depth: f64,
+    /// A missing or non-finite F/T reading is replaced by the last valid one for at most this
+    /// long \[s\]; beyond, the run stops cleanly. 0: the first bad reading stops it.
+    /// Default: 0.05.
+    #[serde(default = "d_hold_bad")]
+    pub hold_bad_readings_for: f64,
 }
 
 impl Default for WatchdogSpec {
@@ -539,6 +553,7 @@ impl Default for WatchdogSpec {
             max_force: d_max_force(),
             max_offset: d_max_offset(),
             max_depth: d_max_depth(),
+            hold_bad_readings_for: d_hold_bad(),
         }
     }
 }
@@ -679,6 +694,9 @@ pub struct Scenario {
     /// Solver settings.
     #[serde(default)]
     pub physics: PhysicsSpec,
+    /// Injected faults ([`crate::faults`]).
+    #[serde(default)]
+    pub faults: Vec<FaultSpec>,
 }
 
 /// A scenario with everything it refers to loaded and checked.
@@ -706,6 +724,8 @@ pub struct LoadedScenario {
     pub axes: [Unit<Vector3<f64>>; 3],
     /// Tool orientation held throughout.
     pub orientation: UnitQuaternion<f64>,
+    /// The injected faults, checked (weak motors name a joint of the arm).
+    pub faults: Vec<Fault>,
 }
 
 fn sc_err(file: &Path, field: &str, message: impl Into<String>) -> SimError {
@@ -764,6 +784,17 @@ impl Scenario {
             return Err(e(
                 "physics",
                 "substeps and pgs_iterations must be >= 1".into(),
+            ));
+        }
+        if !(self.watchdog.hold_bad_readings_for.is_finite()
+            && self.watchdog.hold_bad_readings_for >= 0.0)
+        {
+            return Err(e(
+                "watchdog.hold_bad_readings_for",
+                format!(
+                    "must be finite and >= 0, got {}",
+                    self.watchdog.hold_bad_readings_for
+                ),
             ));
         }
         if self.log.every == 0 {
@@ -855,6 +886,21 @@ impl Scenario {
             None => crate::robots::srs7(&options)?,
         };
         let model = Arc::new(model);
+        let mut faults = Vec::with_capacity(self.faults.len());
+        for (i, spec) in self.faults.iter().enumerate() {
+            let f = spec
+                .resolve()
+                .map_err(|(key, m)| e(&format!("faults[{i}].{key}"), m))?;
+            if let FaultKind::WeakMotor { joint, .. } = &f.kind
+                && model.joint_index(joint).is_none()
+            {
+                return Err(e(
+                    &format!("faults[{i}].joint"),
+                    format!("no joint '{joint}' in the robot"),
+                ));
+            }
+            faults.push(f);
+        }
         let tool = model
             .body_frame(
                 &self.tool.link,
@@ -949,6 +995,7 @@ impl Scenario {
             q0,
             axes: [into, along, third],
             orientation,
+            faults,
         })
     }
 }

@@ -39,7 +39,8 @@ pub struct ReproduceArgs {
     /// Output folder for the runs and report.md [default: out/reproduce].
     #[arg(long)]
     out: Option<PathBuf>,
-    /// Folder of the scenarios [default: the bundled assets/scenarios].
+    /// Folder of the scenarios, all run [default: the paper's scenarios of the bundled
+    /// assets/scenarios].
     #[arg(long)]
     scenarios: Option<PathBuf>,
     /// Print the array of summaries as JSON instead of the table.
@@ -283,12 +284,21 @@ pub fn run_one(args: RunArgs) -> Result<()> {
 
 /// `forcetrack reproduce`.
 pub fn reproduce(args: ReproduceArgs) -> Result<()> {
+    // The bundled folder also holds examples that are not the paper's (fig10_faults): by
+    // default only the paper's scenarios run; a folder given with --scenarios runs whole.
+    let paper_only = args.scenarios.is_none();
     let dir = args.scenarios.unwrap_or_else(|| bundled("scenarios"));
     let out = args.out.unwrap_or_else(|| PathBuf::from("out/reproduce"));
     let mut files: Vec<PathBuf> = std::fs::read_dir(&dir)
         .with_context(|| format!("reading {}", dir.display()))?
         .filter_map(|e| e.ok().map(|e| e.path()))
         .filter(|p| p.extension().is_some_and(|x| x == "toml"))
+        .filter(|p| {
+            !paper_only
+                || p.file_stem()
+                    .and_then(|s| s.to_str())
+                    .is_some_and(|s| report::claim(s).is_some())
+        })
         .collect();
     files.sort();
     if files.is_empty() {
