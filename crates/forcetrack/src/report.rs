@@ -533,14 +533,46 @@ fn fmt_num(v: f64) -> String {
     }
 }
 
-/// The comparison table (plain text and markdown) of `entries`.
+/// A markdown table with padded columns (`header` and every row have the same length), for
+/// the terminal and for report files alike.
+pub fn markdown_table(header: &[&str], rows: &[Vec<String>]) -> String {
+    let mut widths: Vec<usize> = header.iter().map(|h| h.chars().count()).collect();
+    for r in rows {
+        for (w, c) in widths.iter_mut().zip(r) {
+            *w = (*w).max(c.chars().count());
+        }
+    }
+    let line = |cells: Vec<&str>| {
+        let padded: Vec<String> = cells
+            .iter()
+            .zip(&widths)
+            .map(|(c, w)| format!("{c}{}", " ".repeat(w - c.chars().count())))
+            .collect();
+        format!("| {} |\n", padded.join(" | "))
+    };
+    let mut out = line(header.to_vec());
+    out += &format!(
+        "|{}|\n",
+        widths
+            .iter()
+            .map(|w| "-".repeat(w + 2))
+            .collect::<Vec<_>>()
+            .join("|")
+    );
+    for r in rows {
+        out += &line(r.iter().map(String::as_str).collect());
+    }
+    out
+}
+
+/// The comparison table's header and rows for `entries`.
 pub fn compare_table(entries: &[CompareEntry]) -> (Vec<&'static str>, Vec<Vec<String>>) {
     let header = vec![
         "law",
         "check",
         "outcome",
-        "max |e_f| motion [N]",
-        "RMS |e_f| motion [N]",
+        "max ∣e_f∣ motion [N]",
+        "RMS e_f motion [N]",
         "e_ss [N]",
         "peak [N]",
         "settling [s]",
@@ -576,7 +608,7 @@ pub fn compare_table(entries: &[CompareEntry]) -> (Vec<&'static str>, Vec<Vec<St
 }
 
 /// Writes `compare.json`, `compare.md` and the overlay plot `compare.png`/`compare.svg` of
-/// the contact force of every law into `dir`; returns the plain table and the markdown.
+/// the contact force of every law into `dir`; returns the table and the markdown.
 pub fn write_compare(
     dir: &Path,
     scenario: &forcetrack_sim::scenario::Scenario,
@@ -592,41 +624,11 @@ pub fn write_compare(
     std::fs::write(&json, text + "\n").map_err(io(&json))?;
     let owned: Vec<CompareEntry> = list.iter().map(|e| (*e).clone()).collect();
     let (header, rows) = compare_table(&owned);
-    let widths: Vec<usize> = (0..header.len())
-        .map(|i| {
-            rows.iter()
-                .map(|r| r[i].chars().count())
-                .chain([header[i].chars().count()])
-                .max()
-                .unwrap_or(0)
-        })
-        .collect();
-    let line = |cells: &[String]| {
-        cells
-            .iter()
-            .zip(&widths)
-            .map(|(c, w)| format!("{c:<w$}"))
-            .collect::<Vec<_>>()
-            .join("  ")
-            .trim_end()
-            .to_string()
-            + "\n"
-    };
-    let head: Vec<String> = header.iter().map(|h| h.to_string()).collect();
-    let mut table = line(&head);
-    for r in &rows {
-        table += &line(r);
-    }
+    let table = markdown_table(&header, &rows);
     let mut md = format!(
-        "# forcetrack compare: {}\n\n{}\n\n| {} |\n|{}|\n",
-        scenario.name,
-        scenario.description,
-        header.join(" | "),
-        header.iter().map(|_| "---").collect::<Vec<_>>().join("|")
+        "# forcetrack compare: {}\n\n{}\n\n{table}",
+        scenario.name, scenario.description
     );
-    for r in &rows {
-        md += &format!("| {} |\n", r.join(" | "));
-    }
     md += "\nLaws:\n\n";
     for e in &list {
         md += &format!("- `{}`: {}\n", e.law, e.description);

@@ -118,13 +118,22 @@ pub(crate) fn read_toml<T: serde::de::DeserializeOwned>(
         path: path.to_path_buf(),
         source,
     })?;
-    let value = toml::from_str(&text).map_err(|e| {
+    let value = parse_toml(&text, path, make)?;
+    Ok((value, text))
+}
+
+/// Parses TOML `text` (as if read from `path`), errors as [`read_toml`]'s.
+pub(crate) fn parse_toml<T: serde::de::DeserializeOwned>(
+    text: &str,
+    path: &std::path::Path,
+    make: fn(&std::path::Path, &str, String) -> SimError,
+) -> Result<T> {
+    toml::from_str(text).map_err(|e| {
         let field = e
             .message()
             .split('`')
             .nth(1)
             .map_or_else(|| "toml".to_string(), str::to_string);
         make(path, &field, e.to_string().trim_end().to_string())
-    })?;
-    Ok((value, text))
+    })
 }

@@ -13,6 +13,19 @@ pub fn load(path: &Path, scale: &Vector3<f64>) -> Result<TriangleMesh, String> {
     let scene = mesh_loader::Loader::default()
         .load(path)
         .map_err(|e| e.to_string())?;
+    merge(&scene, scale)
+}
+
+/// [`load`] from the bytes of a file; `name`'s extension gives the format (`.stl`, `.obj`,
+/// `.dae`).
+pub fn load_bytes(bytes: &[u8], name: &Path, scale: &Vector3<f64>) -> Result<TriangleMesh, String> {
+    let scene = mesh_loader::Loader::default()
+        .load_from_slice(bytes, name)
+        .map_err(|e| e.to_string())?;
+    merge(&scene, scale)
+}
+
+fn merge(scene: &mesh_loader::Scene, scale: &Vector3<f64>) -> Result<TriangleMesh, String> {
     let mut vertices = Vec::new();
     let mut triangles = Vec::new();
     for mesh in &scene.meshes {

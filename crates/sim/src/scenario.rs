@@ -755,6 +755,15 @@ impl Scenario {
         Ok(loaded)
     }
 
+    /// [`load`](Self::load) from the text of a scenario file, as if read from `path` (which
+    /// names it in errors and anchors its relative paths).
+    pub fn load_str(text: &str, path: &Path) -> Result<LoadedScenario> {
+        let scenario: Scenario = crate::error::parse_toml(text, path, sc_err)?;
+        let mut loaded = scenario.resolve(path)?;
+        loaded.hash = format!("{:016x}", fnv1a(text.as_bytes()));
+        Ok(loaded)
+    }
+
     /// Validates the values and loads the robot, tool, wall and initial configuration.
     pub fn resolve(&self, path: &Path) -> Result<LoadedScenario> {
         let e = |field: &str, m: String| sc_err(path, field, m);

@@ -246,6 +246,13 @@ pub fn load(path: &Path) -> Result<Wall> {
     build(&description, path)
 }
 
+/// Parses and builds a wall from the text of a wall file; `path` names it in errors and
+/// anchors relative paths (as if the text were read from there).
+pub fn load_str(text: &str, path: &Path) -> Result<Wall> {
+    let description: WallDescription = crate::error::parse_toml(text, path, wall_err)?;
+    build(&description, path)
+}
+
 /// Builds a wall from its description; `source` names it in errors and anchors relative paths.
 pub fn build(description: &WallDescription, source: &Path) -> Result<Wall> {
     match description {

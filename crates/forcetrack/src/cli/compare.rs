@@ -111,7 +111,7 @@ pub fn run(args: Args) -> Result<()> {
             ))
         })
         .collect::<Result<_>>()?;
-    let (table, md) = report::write_compare(&out, &base.scenario, &entries)
+    let (table, _) = report::write_compare(&out, &base.scenario, &entries)
         .with_context(|| format!("writing the comparison into {}", out.display()))?;
     if args.json {
         let list: Vec<&CompareEntry> = entries.iter().map(|(e, _)| e).collect();
@@ -122,7 +122,6 @@ pub fn run(args: Args) -> Result<()> {
             "outputs: {}/{{compare.md, compare.json, compare.png, compare.svg, <law>/}}",
             out.display()
         );
-        let _ = md;
     }
     Ok(())
 }

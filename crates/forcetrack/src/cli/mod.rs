@@ -24,24 +24,6 @@ pub fn num(v: f64) -> String {
 
 /// A markdown table with padded columns (`header` and every row have the same length).
 pub fn table<const N: usize>(header: &[&str; N], rows: &[[String; N]]) -> String {
-    let mut widths = header.map(|h| h.chars().count());
-    for r in rows {
-        for (w, c) in widths.iter_mut().zip(r) {
-            *w = (*w).max(c.chars().count());
-        }
-    }
-    let line = |cells: Vec<&str>| {
-        let padded: Vec<String> = cells
-            .iter()
-            .zip(widths)
-            .map(|(c, w)| format!("{c}{}", " ".repeat(w - c.chars().count())))
-            .collect();
-        format!("| {} |\n", padded.join(" | "))
-    };
-    let mut out = line(header.to_vec());
-    out += &format!("|{}|\n", widths.map(|w| "-".repeat(w + 2)).join("|"));
-    for r in rows {
-        out += &line(r.iter().map(String::as_str).collect());
-    }
-    out
+    let rows: Vec<Vec<String>> = rows.iter().map(|r| r.to_vec()).collect();
+    forcetrack::report::markdown_table(header, &rows)
 }
