@@ -277,7 +277,7 @@ impl WallEstimate {
             (m.tangential_force.powi(2) + 2.0 * friction * f * along + (friction * f).powi(2))
                 .max(0.0);
         // On a face tilted by θ, f_x = N·cos θ: tracking f_d takes N = f_d/cos θ, a normal
-        // penetration deeper by (f_d/k̄_e)·(1/cos θ − 1), i.e. (1/cos θ) times that along x
+        // penetration deeper by (f_d/k̂_e)·(1/cos θ − 1), i.e. (1/cos θ) times that along x
         // (the ball's offset surface itself moves with the face, in the wall rate above).
         let tan2 = tilted / (f * f);
         let sec = (1.0 + tan2).sqrt();

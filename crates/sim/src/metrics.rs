@@ -270,10 +270,9 @@ impl MetricsBuilder {
             (mean(w.iter().copied()), settled)
         };
         let (steady_force_error_n, steady_window_settled) = if reached_hold {
-            let (e, settled) = window(&self.hold_errors);
             (
                 mean(self.hold_errors.iter().copied()),
-                settled.or(e.map(|_| false)),
+                window(&self.hold_errors).1,
             )
         } else {
             (None, None)

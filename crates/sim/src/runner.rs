@@ -300,7 +300,9 @@ pub fn run_streaming(
     let coords = |v: &Vector3<f64>| [v.dot(&ex), v.dot(&ey), v.dot(&ez)];
     let limits = model.dof_limits();
     let max_depth = s.watchdog.max_depth;
-    let prediction = match loaded.stability() {
+    // What the stability check predicted, for a stop's message: computed only if the run
+    // stops (the check costs a k_e scan).
+    let prediction = || match loaded.stability() {
         Ok(rep) => format!(
             "the stability check predicted {} (spectral radius {:.4} at k_e = {} N/m)",
             if loaded.predicted_stable(&rep) {
@@ -551,7 +553,7 @@ pub fn run_streaming(
     let stop_reason = if interrupted {
         Some("interrupted".to_string())
     } else {
-        stop_reason.map(|m| format!("{m}; {prediction}"))
+        stop_reason.map(|m| format!("{m}; {}", prediction()))
     };
     let n = produced.max(1) as f64 / 1e6;
     Ok(RunStats {
