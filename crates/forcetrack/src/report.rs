@@ -32,6 +32,20 @@ pub enum ReportError {
     },
 }
 
+/// Draws `$draw(root, args…)` into `$dir/$stem.png` and `$dir/$stem.svg` (plotters' two
+/// backends are different types, so one closure cannot serve both), mapping a failure to
+/// [`ReportError::Plot`] with the file.
+macro_rules! png_and_svg {
+    ($dir:expr, $stem:expr, $size:expr, $draw:ident ( $($arg:expr),* )) => {{
+        let png = $dir.join(format!("{}.png", $stem));
+        $draw(BitMapBackend::new(&png, $size).into_drawing_area(), $($arg),*)
+            .map_err(|e| ReportError::Plot { path: png.clone(), message: e })?;
+        let svg = $dir.join(format!("{}.svg", $stem));
+        $draw(SVGBackend::new(&svg, $size).into_drawing_area(), $($arg),*)
+            .map_err(|e| ReportError::Plot { path: svg.clone(), message: e })?;
+    }};
+}
+
 /// The 1-D reference run of a scenario, for comparison.
 #[derive(Debug, Clone)]
 pub struct Reference {
@@ -200,28 +214,12 @@ impl RunWriter {
         })?;
         write_atomic(&self.dir.join("summary.json"), (text + "\n").as_bytes())?;
         let title = format!("{}: {}", loaded.scenario.name, loaded.scenario.description);
-        let png = self.dir.join("figure.png");
-        draw(
-            BitMapBackend::new(&png, (1400, 520)).into_drawing_area(),
-            &title,
-            &self.plot,
-            reference,
-        )
-        .map_err(|e| ReportError::Plot {
-            path: png.clone(),
-            message: e,
-        })?;
-        let svg = self.dir.join("figure.svg");
-        draw(
-            SVGBackend::new(&svg, (1400, 520)).into_drawing_area(),
-            &title,
-            &self.plot,
-            reference,
-        )
-        .map_err(|e| ReportError::Plot {
-            path: svg.clone(),
-            message: e,
-        })?;
+        png_and_svg!(
+            self.dir,
+            "figure",
+            (1400, 520),
+            draw(&title, &self.plot, reference)
+        );
         Ok(self.plot)
     }
 }
@@ -637,28 +635,12 @@ pub fn write_compare(
     let mdp = dir.join("compare.md");
     std::fs::write(&mdp, &md).map_err(io(&mdp))?;
     let title = format!("{}: contact force under each law", scenario.name);
-    let png = dir.join("compare.png");
-    draw_compare(
-        BitMapBackend::new(&png, (1400, 560)).into_drawing_area(),
-        &title,
-        scenario,
-        entries,
-    )
-    .map_err(|e| ReportError::Plot {
-        path: png.clone(),
-        message: e,
-    })?;
-    let svg = dir.join("compare.svg");
-    draw_compare(
-        SVGBackend::new(&svg, (1400, 560)).into_drawing_area(),
-        &title,
-        scenario,
-        entries,
-    )
-    .map_err(|e| ReportError::Plot {
-        path: svg.clone(),
-        message: e,
-    })?;
+    png_and_svg!(
+        dir,
+        "compare",
+        (1400, 560),
+        draw_compare(&title, scenario, entries)
+    );
     Ok((table, md))
 }
 
