@@ -37,12 +37,22 @@ pub enum ReportError {
 /// [`ReportError::Plot`] with the file.
 macro_rules! png_and_svg {
     ($dir:expr, $stem:expr, $size:expr, $draw:ident ( $($arg:expr),* )) => {{
-        let png = $dir.join(format!("{}.png", $stem));
-        $draw(BitMapBackend::new(&png, $size).into_drawing_area(), $($arg),*)
+        // Drawn under `<stem>.partial.<ext>` (the backend picks the format from the
+        // extension) and renamed, like every output.
+        let (png, png_tmp) = (
+            $dir.join(format!("{}.png", $stem)),
+            $dir.join(format!("{}.partial.png", $stem)),
+        );
+        $draw(BitMapBackend::new(&png_tmp, $size).into_drawing_area(), $($arg),*)
             .map_err(|e| ReportError::Plot { path: png.clone(), message: e })?;
-        let svg = $dir.join(format!("{}.svg", $stem));
-        $draw(SVGBackend::new(&svg, $size).into_drawing_area(), $($arg),*)
+        std::fs::rename(&png_tmp, &png).map_err(io(&png))?;
+        let (svg, svg_tmp) = (
+            $dir.join(format!("{}.svg", $stem)),
+            $dir.join(format!("{}.partial.svg", $stem)),
+        );
+        $draw(SVGBackend::new(&svg_tmp, $size).into_drawing_area(), $($arg),*)
             .map_err(|e| ReportError::Plot { path: svg.clone(), message: e })?;
+        std::fs::rename(&svg_tmp, &svg).map_err(io(&svg))?;
     }};
 }
 
@@ -619,7 +629,7 @@ pub fn write_compare(
         path: json.clone(),
         source: std::io::Error::other(e),
     })?;
-    std::fs::write(&json, text + "\n").map_err(io(&json))?;
+    write_atomic(&json, (text + "\n").as_bytes())?;
     let owned: Vec<CompareEntry> = list.iter().map(|e| (*e).clone()).collect();
     let (header, rows) = compare_table(&owned);
     let table = markdown_table(&header, &rows);
@@ -632,8 +642,7 @@ pub fn write_compare(
         md += &format!("- `{}`: {}\n", e.law, e.description);
     }
     md += "\n![f(t) of every law](compare.png)\n";
-    let mdp = dir.join("compare.md");
-    std::fs::write(&mdp, &md).map_err(io(&mdp))?;
+    write_atomic(&dir.join("compare.md"), md.as_bytes())?;
     let title = format!("{}: contact force under each law", scenario.name);
     png_and_svg!(
         dir,

@@ -374,8 +374,7 @@ pub fn reproduce(args: ReproduceArgs) -> Result<()> {
         );
     }
     std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
-    std::fs::write(out.join("report.md"), md)
-        .with_context(|| format!("writing {}", out.join("report.md").display()))?;
+    report::write_atomic(&out.join("report.md"), md.as_bytes())?;
     print!("{table}");
     println!("report: {}", out.join("report.md").display());
     Ok(())
