@@ -502,3 +502,81 @@ fn panda_style_urdf_with_a_mimic_finger() {
     );
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// Mass and inertia as robot packages publish them: a fixed base with `<mass value="0"/>`
+/// and a massless frame link between two fixed joints at the flange load (the frame merges
+/// into the moving body, which has mass from its other links).
+const PUBLISHED: &str = r#"<robot name="published">
+  <link name="world_base"><inertial><mass value="0"/><inertia ixx="0" ixy="0" ixz="0" iyy="0" iyz="0" izz="0"/></inertial></link>
+  <link name="link1"><inertial><origin xyz="0 0 0.1"/><mass value="1.0"/><inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.005"/></inertial></link>
+  <link name="flange_frame"/>
+  <link name="hand"><inertial><mass value="0.5"/><inertia ixx="0.001" ixy="0" ixz="0" iyy="0.001" iyz="0" izz="0.001"/></inertial></link>
+  <joint name="j1" type="revolute"><parent link="world_base"/><child link="link1"/><axis xyz="0 0 1"/><limit lower="-3" upper="3" effort="50" velocity="2"/></joint>
+  <joint name="to_frame" type="fixed"><parent link="link1"/><child link="flange_frame"/><origin xyz="0 0 0.2"/></joint>
+  <joint name="to_hand" type="fixed"><parent link="flange_frame"/><child link="hand"/><origin xyz="0 0 0.05"/></joint>
+</robot>"#;
+
+#[test]
+fn zero_mass_base_and_massless_flange_frame_load() {
+    let model = load_str(
+        PUBLISHED,
+        Path::new("published.urdf"),
+        &LoaderOptions::default(),
+    )
+    .expect("a published layout loads");
+    // One moving body: link1 + flange_frame + hand, 1.5 kg.
+    assert_eq!(model.ndofs(), 1);
+    let moving: Vec<_> = model.bodies.iter().skip(1).collect();
+    assert_eq!(moving.len(), 1);
+    assert_close(moving[0].mass, 1.5, 1e-12, "merged mass");
+    assert!(model.frame("flange_frame").is_some());
+}
+
+/// A moving body without mass: the error names the link and says how to fix it; with the
+/// bounds set it loads, with a warning naming the body and what was raised.
+#[test]
+fn massless_moving_body_errors_or_is_bounded_with_a_warning() {
+    let text = PUBLISHED
+        .replace(
+            r#"<link name="hand"><inertial><mass value="0.5"/><inertia ixx="0.001" ixy="0" ixz="0" iyy="0.001" iyz="0" izz="0.001"/></inertial></link>"#,
+            r#"<link name="hand"/><link name="finger"/>"#,
+        )
+        .replace(
+            "</robot>",
+            r#"<joint name="slide" type="prismatic"><parent link="hand"/><child link="finger"/><axis xyz="1 0 0"/><limit lower="0" upper="0.04" effort="20" velocity="0.2"/></joint></robot>"#,
+        );
+    let err = load_str(&text, Path::new("fixture.urdf"), &LoaderOptions::default())
+        .expect_err("a massless moving body is refused")
+        .to_string();
+    assert!(
+        err.contains("fixture.urdf") && err.contains("finger") && err.contains("min_link_mass"),
+        "{err}"
+    );
+    let bounded = LoaderOptions {
+        min_link_mass: Some(0.01),
+        min_link_inertia: Some(1e-6),
+        ..LoaderOptions::default()
+    };
+    let model = load_str(&text, Path::new("fixture.urdf"), &bounded).expect("bounded");
+    let finger = model
+        .bodies
+        .iter()
+        .find(|b| b.links.iter().any(|l| l == "finger"))
+        .expect("finger body");
+    assert_close(finger.mass, 0.01, 0.0, "bounded mass");
+    assert!(finger.inertia.symmetric_eigenvalues().min() >= 1e-6 * (1.0 - 1e-12));
+    assert!(
+        model
+            .warnings
+            .iter()
+            .any(|w| w.contains("finger") && w.contains("min_link_mass")),
+        "{:?}",
+        model.warnings
+    );
+    // A negative mass is still refused.
+    let bad = PUBLISHED.replace(r#"<mass value="0.5"/>"#, r#"<mass value="-0.5"/>"#);
+    let err = load_str(&bad, Path::new("fixture.urdf"), &LoaderOptions::default())
+        .expect_err("negative mass")
+        .to_string();
+    assert!(err.contains("hand") && err.contains("negative"), "{err}");
+}

@@ -21,6 +21,8 @@
 //! motor_stiffness = 1e5               # joint motor stiffness [N·m/rad] (default 1e5)
 //! motor_damping = 600.0               # [N·m·s/rad] (default: critical per joint)
 //! ik_seed = [0.0, 0.3, 0.0, 1.4, 0.0, 1.0, 0.0]   # start of the initial IK (default: srs7's)
+//! min_link_mass = 0.01                # lower bounds for moving bodies, applied with a warning
+//! min_link_inertia = 1e-6             #   (MuJoCo's boundmass/boundinertia; default none)
 //!
 //! [tool]                              # optional
 //! link = "tool_tip"                   # URDF link at the ball centre (default tool_tip)
@@ -160,6 +162,14 @@ pub struct RobotSpec {
     /// Seed configuration of the initial IK. Default: srs7's elbow-up posture (or zeros).
     #[serde(default)]
     pub ik_seed: Option<Vec<f64>>,
+    /// Lower bound on each moving body's mass \[kg\] (MuJoCo's `boundmass`), applied with a
+    /// warning. Default: none (a massless moving body is an error).
+    #[serde(default)]
+    pub min_link_mass: Option<f64>,
+    /// Lower bound on each moving body's principal moments of inertia \[kg·m²\] (MuJoCo's
+    /// `boundinertia`), applied with a warning. Default: none.
+    #[serde(default)]
+    pub min_link_inertia: Option<f64>,
 }
 
 impl Default for RobotSpec {
@@ -173,6 +183,8 @@ impl Default for RobotSpec {
             motor_stiffness: d_motor(),
             motor_damping: None,
             ik_seed: None,
+            min_link_mass: None,
+            min_link_inertia: None,
         }
     }
 }
@@ -888,6 +900,8 @@ impl Scenario {
                 .iter()
                 .map(|(k, v)| (k.clone(), *v))
                 .collect(),
+            min_link_mass: self.robot.min_link_mass,
+            min_link_inertia: self.robot.min_link_inertia,
             ..LoaderOptions::default()
         };
         let model = match &self.robot.urdf {

@@ -72,6 +72,14 @@ pub struct LoaderOptions {
     /// Load mesh files (visual and collision). Default: true. When false, mesh references
     /// are still resolved and checked for existence, but not read.
     pub load_meshes: bool,
+    /// Lower bound \[kg\] on the mass of every moving body (after fixed joints are merged),
+    /// as MuJoCo's `boundmass`: a lighter body gets this mass, with a warning. Default: none,
+    /// a massless moving body is an error.
+    pub min_link_mass: Option<f64>,
+    /// Lower bound \[kg·m²\] on the principal moments of inertia of every moving body, as
+    /// MuJoCo's `boundinertia`: smaller moments are raised to it (about the same axes), with a
+    /// warning. Default: none, a singular inertia is an error.
+    pub min_link_inertia: Option<f64>,
 }
 
 impl Default for LoaderOptions {
@@ -83,6 +91,8 @@ impl Default for LoaderOptions {
             mimic: MimicPolicy::Couple,
             missing_inertial: MissingInertial::Massless,
             load_meshes: true,
+            min_link_mass: None,
+            min_link_inertia: None,
         }
     }
 }
@@ -229,10 +239,14 @@ impl Scan {
                             format!("<mass value=\"{}\"> is not a number", mass.unwrap_or("")),
                         ));
                     }
-                    Some(Ok(m)) if !(m.is_finite() && m > 0.0) => {
+                    // Zero is how robot packages mark frame links and fixed bases: such a link
+                    // adds no mass (a moving body still needs mass from its merged links).
+                    Some(Ok(m)) if !(m.is_finite() && m >= 0.0) => {
                         return Err(scan.link_err(
                             name,
-                            format!("zero or negative mass {m} kg in <inertial> (must be > 0)"),
+                            format!(
+                                "negative or non-finite mass {m} kg in <inertial> (must be >= 0)"
+                            ),
                         ));
                     }
                     Some(Ok(_)) => {}
@@ -851,7 +865,19 @@ impl Builder<'_> {
             }
         }
 
-        // Mass properties: every moving body needs mass and a non-singular inertia.
+        // Mass properties: every moving body needs mass and a non-singular inertia; the fixed
+        // root's are ignored (no simulator needs them). Bounds, where set, raise what is short.
+        for bound in [self.options.min_link_mass, self.options.min_link_inertia]
+            .into_iter()
+            .flatten()
+        {
+            if !(bound.is_finite() && bound > 0.0) {
+                return Err(crate::error::invalid(
+                    "min_link_mass / min_link_inertia",
+                    format!("must be finite and > 0, got {bound}"),
+                ));
+            }
+        }
         for (i, (body, mp)) in bodies.iter_mut().zip(&body_mass).enumerate() {
             body.mass = mp.mass;
             body.com = mp.com;
@@ -859,23 +885,47 @@ impl Builder<'_> {
             if i == 0 {
                 continue;
             }
-            if mp.mass.partial_cmp(&0.0) != Some(std::cmp::Ordering::Greater) {
+            if let Some(b) = self.options.min_link_mass
+                && body.mass < b
+            {
+                self.warnings.push(format!(
+                    "body '{}' (links {:?}): mass {:e} kg raised to min_link_mass = {b} kg",
+                    body.name, body.links, body.mass
+                ));
+                body.mass = b;
+            }
+            if body.mass.partial_cmp(&0.0) != Some(std::cmp::Ordering::Greater) {
                 return Err(self.scan.link_err(
                     &body.name,
                     format!(
-                        "moves (child of a movable joint) but has no mass: links {:?} have no <inertial> (see LoaderOptions::missing_inertial)",
+                        "moves (child of a movable joint) but has no mass: its links {:?} have zero or no <inertial>; give one of them a mass, or set a lower bound ([robot] min_link_mass in a scenario, --min-link-mass for `forcetrack robot`, LoaderOptions::min_link_mass)",
                         body.links
                     ),
                 ));
             }
-            let min_moment = mp.inertia.symmetric_eigenvalues().min();
+            if let Some(b) = self.options.min_link_inertia {
+                let eig = body.inertia.symmetric_eigen();
+                if eig.eigenvalues.iter().any(|&l| l < b) {
+                    let raised = eig.eigenvalues.map(|l| if l >= b { l } else { b });
+                    self.warnings.push(format!(
+                        "body '{}' (links {:?}): principal moments {:?} kg·m² raised to min_link_inertia = {b} kg·m²",
+                        body.name,
+                        body.links,
+                        eig.eigenvalues.as_slice()
+                    ));
+                    body.inertia = eig.eigenvectors
+                        * Matrix3::from_diagonal(&raised)
+                        * eig.eigenvectors.transpose();
+                }
+            }
+            let min_moment = body.inertia.symmetric_eigenvalues().min();
             if min_moment.is_nan()
-                || min_moment <= 1e-12 * mp.inertia.trace()
-                || mp.inertia.trace() <= 0.0
+                || min_moment <= 1e-12 * body.inertia.trace()
+                || body.inertia.trace() <= 0.0
             {
                 return Err(self.scan.link_err(
                     &body.name,
-                    format!("moves but its inertia tensor is singular (smallest principal moment {min_moment:e} kg·m²)"),
+                    format!("moves but its inertia tensor is singular (smallest principal moment {min_moment:e} kg·m²); fix its links' <inertia>, or set a lower bound ([robot] min_link_inertia in a scenario, --min-link-inertia for `forcetrack robot`)"),
                 ));
             }
         }

@@ -27,6 +27,14 @@ pub struct Args {
     /// Print JSON instead of tables.
     #[arg(long)]
     json: bool,
+    /// Lower bound on each moving body's mass [kg], applied with a warning (MuJoCo's
+    /// boundmass) [default: none: a massless moving body is an error].
+    #[arg(long, value_name = "KG")]
+    min_link_mass: Option<f64>,
+    /// Lower bound on each moving body's principal moments of inertia [kg·m²] (MuJoCo's
+    /// boundinertia) [default: none].
+    #[arg(long, value_name = "KG_M2")]
+    min_link_inertia: Option<f64>,
 }
 
 /// Runs the command.
@@ -50,6 +58,8 @@ pub fn run(args: Args) -> Result<()> {
         } else {
             MimicPolicy::Couple
         },
+        min_link_mass: args.min_link_mass,
+        min_link_inertia: args.min_link_inertia,
         ..LoaderOptions::default()
     };
     let model = match &args.urdf {
