@@ -571,3 +571,63 @@ fn soak_60s_no_drift() {
 fn soak_600s_no_drift() {
     soak(600.0, (1.0, 61.0), (535.0, 595.0));
 }
+
+/// fig06 with its `[robot]` section given `extra` lines and its start moved to `start`.
+fn fig06_with(tag: &str, robot_extra: &str, start: Option<&str>) -> std::path::PathBuf {
+    let mut text = scenario_text("fig06").replace(
+        "motor_stiffness = 1e6",
+        &format!("motor_stiffness = 1e6\n{robot_extra}"),
+    );
+    if let Some(s) = start {
+        text = text.replace("start = [0.4, 0.0, 0.3]", s);
+    }
+    let dir = std::env::temp_dir().join(format!("forcetrack-ik-{}-{tag}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("dir");
+    let path = dir.join("fig06.toml");
+    std::fs::write(&path, text).expect("write");
+    path
+}
+
+/// A seed from which the damped least squares does not reach the start pose (all joints
+/// near their upper limits): the loader retries from quasi-random seeds inside the limits,
+/// finds the pose, and says which seed did.
+#[test]
+fn a_failing_ik_seed_is_retried_from_quasi_random_seeds() {
+    use forcetrack::sim::ik::SeedUsed;
+    let path = fig06_with(
+        "retry",
+        "ik_seed = [2.5, -1.5, 2.5, 0.2, 2.5, -1.5, 2.5]",
+        None,
+    );
+    let loaded = Scenario::load(&path).expect("the retry finds the start pose");
+    assert!(
+        matches!(loaded.start_seed, SeedUsed::Retry(_)),
+        "{:?}",
+        loaded.start_seed
+    );
+    let limits = loaded.model.dof_limits();
+    assert!(
+        loaded
+            .q0
+            .iter()
+            .zip(&limits)
+            .all(|(q, (lo, hi))| q >= lo && q <= hi)
+    );
+    // The bundled default seed still works as given.
+    let plain = Scenario::load(&scenario("fig06")).expect("loads");
+    assert_eq!(plain.start_seed, SeedUsed::Given);
+}
+
+/// A start beyond the arm's reach: the error says how far the best seed got and what is off.
+#[test]
+fn an_unreachable_start_says_how_far_and_what_is_off() {
+    let path = fig06_with("far", "", Some("start = [1.5, 0.0, 0.3]"));
+    let err = Scenario::load(&path).expect_err("out of reach").to_string();
+    assert!(
+        err.contains("task.start")
+            && err.contains("quasi-random seeds")
+            && err.contains("got within")
+            && err.contains("position"),
+        "{err}"
+    );
+}

@@ -203,6 +203,30 @@ pub fn solve(
     {
         return Err(invalid("target", "is not finite"));
     }
+    let (q, dp, dr) = descend(model, chain, target, seed, options)?;
+    if dp <= options.position_tolerance && dr <= options.orientation_tolerance {
+        return Ok(q);
+    }
+    Err(SimError::Unreachable {
+        message: format!(
+            "tool target at [{:.4}, {:.4}, {:.4}] m: best residual {dp:.3e} m, {dr:.3e} rad after {} iterations (out of reach or beyond the joint limits)",
+            target.translation.x,
+            target.translation.y,
+            target.translation.z,
+            options.max_iterations
+        ),
+    })
+}
+
+/// The damped least-squares descent of [`solve`] from `seed`: the configuration reached and
+/// its position \[m\] and orientation \[rad\] residuals.
+fn descend(
+    model: &RobotModel,
+    chain: &Chain,
+    target: &Isometry3<f64>,
+    seed: &[f64],
+    options: &IkOptions,
+) -> Result<(Vec<f64>, f64, f64)> {
     let mut chain = chain.clone();
     if options.posture.is_none() {
         chain.set_posture(seed)?;
@@ -227,22 +251,101 @@ pub fn solve(
             && dr <= options.orientation_tolerance
             && it >= half.min(10)
         {
-            return Ok(q);
+            return Ok((q, dp, dr));
         }
     }
     let (pose, _) = chain.pose_and_jacobian(model, &q);
     let e = pose_error(target, &pose);
     let (dp, dr) = (e.fixed_rows::<3>(0).norm(), e.fixed_rows::<3>(3).norm());
-    if dp <= options.position_tolerance && dr <= options.orientation_tolerance {
-        return Ok(q);
+    Ok((q, dp, dr))
+}
+
+/// Which seed [`solve_with_retries`] started from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SeedUsed {
+    /// The seed given.
+    Given,
+    /// The `n`-th (from 1) of the deterministic quasi-random seeds.
+    Retry(usize),
+}
+
+/// [`solve`] from `seed`, then, if that does not reach `target`, from `retries`
+/// deterministic quasi-random seeds inside the joint limits (a Halton sequence, one prime
+/// base per joint; unlimited joints over [−π, π]), keeping the best residual. Returns the
+/// configuration and the seed that reached the target; the error says how close the best
+/// got and whether position or orientation is the problem.
+pub fn solve_with_retries(
+    model: &RobotModel,
+    chain: &Chain,
+    target: &Isometry3<f64>,
+    seed: &[f64],
+    options: &IkOptions,
+    retries: usize,
+) -> Result<(Vec<f64>, SeedUsed)> {
+    match solve(model, chain, target, seed, options) {
+        Ok(q) => return Ok((q, SeedUsed::Given)),
+        Err(SimError::Unreachable { .. }) => {}
+        Err(e) => return Err(e),
     }
+    const PRIMES: [u32; 16] = [2, 3, 5, 7, 11, 13, 17, 19, 23, 29, 31, 37, 41, 43, 47, 53];
+    let halton = |mut i: u32, base: u32| {
+        let (mut f, mut r) = (1.0, 0.0);
+        while i > 0 {
+            f /= f64::from(base);
+            r += f * f64::from(i % base);
+            i /= base;
+        }
+        r
+    };
+    let limits = model.dof_limits();
+    let (_, d0p, d0r) = descend(model, chain, target, seed, options)?;
+    let mut best = (d0p, d0r, 0usize);
+    for n in 1..=retries {
+        let candidate: Vec<f64> = limits
+            .iter()
+            .enumerate()
+            .map(|(j, &(lo, hi))| {
+                let (lo, hi) = if lo.is_finite() && hi.is_finite() {
+                    (lo, hi)
+                } else {
+                    (-std::f64::consts::PI, std::f64::consts::PI)
+                };
+                // Kept 2 % inside the limits: a seed on a limit stalls the descent there.
+                let u = halton(n as u32, PRIMES[j % PRIMES.len()]);
+                lo + (hi - lo) * (0.02 + 0.96 * u)
+            })
+            .collect();
+        let (q, dp, dr) = descend(model, chain, target, &candidate, options)?;
+        if dp <= options.position_tolerance && dr <= options.orientation_tolerance {
+            return Ok((q, SeedUsed::Retry(n)));
+        }
+        let score = dp / options.position_tolerance + dr / options.orientation_tolerance;
+        if score < best.0 / options.position_tolerance + best.1 / options.orientation_tolerance {
+            best = (dp, dr, n);
+        }
+    }
+    let (dp, dr, n) = best;
+    let problem = match (
+        dp > options.position_tolerance,
+        dr > options.orientation_tolerance,
+    ) {
+        (true, true) => "both the position and the orientation are off",
+        (true, false) => "the position is off (the orientation was reached)",
+        _ => "the orientation is off (the position was reached)",
+    };
     Err(SimError::Unreachable {
         message: format!(
-            "tool target at [{:.4}, {:.4}, {:.4}] m: best residual {dp:.3e} m, {dr:.3e} rad after {} iterations (out of reach or beyond the joint limits)",
+            "tool target at [{:.4}, {:.4}, {:.4}] m not reached from the seed nor from {retries} quasi-random seeds inside the joint limits: the best ({}) got within {dp:.3e} m and {dr:.3e} rad (tolerances {:.0e} m, {:.0e} rad): {problem}",
             target.translation.x,
             target.translation.y,
             target.translation.z,
-            options.max_iterations
+            if n == 0 {
+                "the given seed".to_string()
+            } else {
+                format!("retry seed {n}")
+            },
+            options.position_tolerance,
+            options.orientation_tolerance
         ),
     })
 }

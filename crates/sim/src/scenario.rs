@@ -106,7 +106,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::contact::{ContactModel, StiffnessProfile};
 use crate::error::{Result, SimError};
-use crate::ik::{Chain, IkOptions, solve};
+use crate::ik::{Chain, IkOptions, SeedUsed, solve_with_retries};
 use crate::model::{BodyFrame, RobotModel};
 use crate::sensor::SensorOptions;
 use crate::urdf::LoaderOptions;
@@ -738,6 +738,8 @@ pub struct LoadedScenario {
     pub orientation: UnitQuaternion<f64>,
     /// The injected faults, checked (weak motors name a joint of the arm).
     pub faults: Vec<Fault>,
+    /// The IK seed that found `q0`: `robot.ik_seed` (or the default), or a retry.
+    pub start_seed: SeedUsed,
 }
 
 fn sc_err(file: &Path, field: &str, message: impl Into<String>) -> SimError {
@@ -1004,7 +1006,7 @@ impl Scenario {
                 })
                 .collect(),
         };
-        let q0 = solve(&model, &chain, &target, &seed, &ik)
+        let (q0, start_seed) = solve_with_retries(&model, &chain, &target, &seed, &ik, 32)
             .map_err(|m| e("task.start", m.to_string()))?;
         Ok(LoadedScenario {
             path: path.to_path_buf(),
@@ -1019,6 +1021,7 @@ impl Scenario {
             axes: [into, along, third],
             orientation,
             faults,
+            start_seed,
         })
     }
 }

@@ -398,6 +398,10 @@ pub fn check(args: CheckArgs) -> Result<()> {
                 "predicted_steady_error_n": rep.predicted_steady_error_n,
                 "dominant_time_constant_s": rep.dominant_time_constant_s,
                 "initial_configuration_rad": loaded.q0,
+                "start_seed": match loaded.start_seed {
+                    forcetrack::sim::ik::SeedUsed::Given => "given".to_string(),
+                    forcetrack::sim::ik::SeedUsed::Retry(n) => format!("retry {n}"),
+                },
             }))?
         );
     } else {
@@ -408,6 +412,11 @@ pub fn check(args: CheckArgs) -> Result<()> {
             loaded.wall.name,
             num(loaded.scenario.duration)
         );
+        if let forcetrack::sim::ik::SeedUsed::Retry(n) = loaded.start_seed {
+            println!(
+                "  start pose: not reached from robot.ik_seed (or the default); found from quasi-random retry seed {n}"
+            );
+        }
         println!(
             "  stability check: {} (spectral radius {} at k_e = {} N/m; predicted e_ss {} N)",
             if stable { "stable" } else { "UNSTABLE" },
