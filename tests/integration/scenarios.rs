@@ -618,16 +618,28 @@ fn a_failing_ik_seed_is_retried_from_quasi_random_seeds() {
     assert_eq!(plain.start_seed, SeedUsed::Given);
 }
 
-/// A start beyond the arm's reach: the error says how far the best seed got and what is off.
+/// A start beyond the arm's reach: the error says so at once (regression: found by the
+/// scenario fuzz target, a far start ran 33 full IK descents, over 1 s under the sanitizer);
+/// one within reach but not with the held orientation: the error says how close the best
+/// seed came and what is off.
 #[test]
 fn an_unreachable_start_says_how_far_and_what_is_off() {
     let path = fig06_with("far", "", Some("start = [1.5, 0.0, 0.3]"));
     let err = Scenario::load(&path).expect_err("out of reach").to_string();
     assert!(
+        err.contains("task.start") && err.contains("beyond its reach") && err.contains("position"),
+        "{err}"
+    );
+    // Within reach but not with the held orientation (the tool pointing along +x from behind
+    // the base): every seed tried, and the error says how close the best came.
+    let path = fig06_with("behind", "", Some("start = [-0.9, 0.0, 0.3]"));
+    let err = Scenario::load(&path)
+        .expect_err("not with this orientation")
+        .to_string();
+    assert!(
         err.contains("task.start")
             && err.contains("quasi-random seeds")
-            && err.contains("got within")
-            && err.contains("position"),
+            && err.contains("got within"),
         "{err}"
     );
 }

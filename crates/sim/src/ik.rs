@@ -287,6 +287,34 @@ pub fn solve_with_retries(
         Err(SimError::Unreachable { .. }) => {}
         Err(e) => return Err(e),
     }
+    // Beyond the arm's reach no seed helps: the tool point stays within the sum of the link
+    // lengths past the first joint (plus the prismatic strokes and the tool offset).
+    let joints = model.chain_joints(chain.tool.body);
+    if let Some(&first) = joints.first() {
+        let poses = model.body_poses(seed);
+        let j0 = &model.joints[first];
+        let base = (poses[j0.parent] * j0.origin).translation.vector;
+        let reach: f64 = joints[1..]
+            .iter()
+            .map(|&j| model.joints[j].origin.translation.vector.norm())
+            .chain(joints.iter().map(|&j| match model.joints[j].kind {
+                crate::model::JointKind::Prismatic => {
+                    model.joints[j].lower.abs().max(model.joints[j].upper.abs())
+                }
+                _ => 0.0,
+            }))
+            .sum::<f64>()
+            + chain.tool.pose.translation.vector.norm();
+        let distance = (target.translation.vector - base).norm();
+        if distance.is_finite() && reach.is_finite() && distance > reach * (1.0 + 1e-9) + 1e-9 {
+            return Err(SimError::Unreachable {
+                message: format!(
+                    "tool target at [{:.4}, {:.4}, {:.4}] m is {distance:.4} m from the arm's first joint, beyond its reach of {reach:.4} m: the position is off (move the start or the robot's base)",
+                    target.translation.x, target.translation.y, target.translation.z
+                ),
+            });
+        }
+    }
     const PRIMES: [u32; 16] = [2, 3, 5, 7, 11, 13, 17, 19, 23, 29, 31, 37, 41, 43, 47, 53];
     let halton = |mut i: u32, base: u32| {
         let (mut f, mut r) = (1.0, 0.0);
@@ -315,7 +343,16 @@ pub fn solve_with_retries(
                 lo + (hi - lo) * (0.02 + 0.96 * u)
             })
             .collect();
-        let (q, dp, dr) = descend(model, chain, target, &candidate, options)?;
+        // Screened with a fifth of the iterations; a seed that comes close is polished with
+        // the full descent (this keeps a hopeless target's cost near 7 full descents).
+        let screen = IkOptions {
+            max_iterations: (options.max_iterations / 5).max(1),
+            ..options.clone()
+        };
+        let (mut q, mut dp, mut dr) = descend(model, chain, target, &candidate, &screen)?;
+        if dp < 1e-3 && dr < 1e-2 {
+            (q, dp, dr) = descend(model, chain, target, &q, options)?;
+        }
         if dp <= options.position_tolerance && dr <= options.orientation_tolerance {
             return Ok((q, SeedUsed::Retry(n)));
         }
