@@ -11,13 +11,24 @@ use forcetrack::sim::scenario::Scenario;
 
 const F_D: f64 = 50.0;
 
-/// fig06 cut to 3 s with `extra` TOML appended (faults, watchdog keys).
-fn with_faults(tag: &str, extra: &str) -> (forcetrack::sim::scenario::LoadedScenario, RunLog) {
+/// fig06's text with its wall paths made absolute, to be edited and written elsewhere.
+fn fig06_text() -> String {
     let root = env!("CARGO_MANIFEST_DIR");
-    let text = std::fs::read_to_string(Path::new(root).join("assets/scenarios/fig06.toml"))
+    std::fs::read_to_string(Path::new(root).join("assets/scenarios/fig06.toml"))
         .expect("fig06")
         .replace("../walls/", &format!("{root}/assets/walls/"))
-        .replace("duration = 10.0", "duration = 3.0");
+}
+
+/// Whether every step in `[from, to)` reads the force within `tol` of f_d.
+fn at_f_d(log: &RunLog, from: f64, to: f64, tol: f64) -> bool {
+    window(log, from, to)
+        .iter()
+        .all(|r| (r.force - F_D).abs() < tol)
+}
+
+/// fig06 cut to 3 s with `extra` TOML appended (faults, watchdog keys).
+fn with_faults(tag: &str, extra: &str) -> (forcetrack::sim::scenario::LoadedScenario, RunLog) {
+    let text = fig06_text().replace("duration = 10.0", "duration = 3.0");
     let dir = std::env::temp_dir().join(format!("forcetrack-faults-{}-{tag}", std::process::id()));
     std::fs::create_dir_all(&dir).expect("dir");
     let path = dir.join("fault.toml");
@@ -78,11 +89,7 @@ fn nan_and_infinite_readings_never_reach_the_controller() {
                 .all(|r| r.force.is_finite() && r.offset.iter().all(|o| o.is_finite()))
         );
         // The force stayed at f_d (the reading held over 20 ms of steady contact).
-        assert!(
-            window(&log, 1.5, 1.6)
-                .iter()
-                .all(|r| (r.force - F_D).abs() < 1e-3)
-        );
+        assert!(at_f_d(&log, 1.5, 1.6, 1e-3));
         // With no hold allowed, the first bad reading stops the run.
         let (_, log) = with_faults(
             &format!("{kind}-stop"),
@@ -149,11 +156,7 @@ fn saturation_clamps_the_reading_and_the_loop_pushes() {
     let peak = w.iter().map(|r| true_force(r)).fold(0.0, f64::max);
     assert!(peak > F_D + 5.0, "true force peak {peak}");
     // And recovers after it.
-    assert!(
-        window(&log, 2.5, 3.0)
-            .iter()
-            .all(|r| (r.force - F_D).abs() < 1e-2)
-    );
+    assert!(at_f_d(&log, 2.5, 3.0, 1e-2));
 }
 
 /// A weak elbow (5 N·m for 0.3 s, where holding the arm against the wall takes more): the
@@ -173,17 +176,10 @@ fn a_weak_motor_gives_way_and_recovers() {
         .map(|r| (r.force - F_D).abs())
         .fold(0.0, f64::max);
     assert!(worst > 10.0, "the capped elbow held: {worst} N");
-    assert!(
-        window(&log, 2.7, 3.0)
-            .iter()
-            .all(|r| (r.force - F_D).abs() < 5e-2)
-    );
+    assert!(at_f_d(&log, 2.7, 3.0, 5e-2));
     let _ = compute(&loaded, &log);
     // A joint that is not in the arm is refused at load, naming the key.
-    let root = env!("CARGO_MANIFEST_DIR");
-    let text = std::fs::read_to_string(Path::new(root).join("assets/scenarios/fig06.toml"))
-        .expect("fig06")
-        .replace("../walls/", &format!("{root}/assets/walls/"));
+    let text = fig06_text();
     let dir = std::env::temp_dir().join(format!("forcetrack-faults-bad-{}", std::process::id()));
     std::fs::create_dir_all(&dir).expect("dir");
     let path = dir.join("bad.toml");
@@ -223,11 +219,7 @@ fn a_retreating_wall_loses_contact_and_comes_back() {
         .filter(|r| r.depth <= 0.0)
         .count();
     assert!(lost > 0, "contact never lost");
-    assert!(
-        window(&log, 2.7, 3.0)
-            .iter()
-            .all(|r| (r.force - F_D).abs() < 1e-2)
-    );
+    assert!(at_f_d(&log, 2.7, 3.0, 1e-2));
 }
 
 /// The bundled example ends, stopped by its last dropout, with its log and never a panic.

@@ -409,6 +409,7 @@ pub fn run_streaming(
         };
         let forces = [-f_world.dot(&ex), -f_world.dot(&ey), -f_world.dot(&ez)];
         let t1 = Instant::now();
+        let xd = desired(t);
         // 2. Control at the ticks.
         if k % per_tick == 0 {
             // What the wall estimators read: the tip position along the axis (the arm's
@@ -420,7 +421,6 @@ pub fn run_streaming(
                 ey * (motion.velocity(t) - command[1].offset_rate) - ez * command[2].offset_rate;
             let v_t = v - ex * v.dot(&ex);
             let f_t = f_world - ex * f_world.dot(&ex);
-            let xd = desired(t);
             let m = [
                 AxisMeasurement {
                     force: forces[0],
@@ -455,11 +455,12 @@ pub fn run_streaming(
         let q = arm.positions();
         let centre = sample.center.coords;
         let tip = centre + ex * r;
-        let xd = desired(t);
         // The command in force at time τ: the first-order hold of step 3.
         let held = |tau: f64| command.map(|c| c.offset + c.offset_rate * (tau - tick_end));
-        let compliant =
-            |tau: f64| desired(tau) - ex * held(tau)[0] - ey * held(tau)[1] - ez * held(tau)[2];
+        let compliant = |tau: f64| {
+            let o = held(tau);
+            desired(tau) - ex * o[0] - ey * o[1] - ez * o[2]
+        };
         let offset = held(t);
         let xc = compliant(t);
         row.t = t;
