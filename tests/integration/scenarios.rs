@@ -8,7 +8,7 @@ use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 use std::sync::{Mutex, OnceLock};
 
-use crate::forcetrack;
+use crate::{assert_close, forcetrack};
 
 use forcetrack::report::{PAPER_STEADY_ERROR, verdict};
 use forcetrack::sim::metrics::{Metrics, compute};
@@ -642,4 +642,121 @@ fn an_unreachable_start_says_how_far_and_what_is_off() {
             && err.contains("got within"),
         "{err}"
     );
+}
+
+/// Pressing down on a table: `table_down.toml` (target by `desired_depth`) completes and
+/// tracks the burr like fig10 does on the vertical wall (same controller, same burr turned).
+#[test]
+fn table_down_presses_down_and_crosses_the_burr() {
+    let loaded = Scenario::load(&scenario("table_down")).expect("loads");
+    // The surface found along into_wall = −z from the start: the table top at z = 0.2 m is
+    // the coordinate −0.2 along −z, and the depth puts x_d 1 cm beyond it.
+    assert_close(
+        loaded.surface_position.expect("surface"),
+        -0.2,
+        1e-12,
+        "x_e",
+    );
+    assert_close(loaded.scenario.task.desired_position, -0.19, 1e-12, "x_d");
+    let impact = loaded.impact().expect("estimate");
+    assert!(!impact.above_limit);
+    assert_close(impact.force_n, 1e4 * 0.01, 1e-6, "k_e·depth");
+    let m = metrics("table_down");
+    assert!(m.complete, "{:?}", m.stop_reason);
+    // e_ss = f_d/(1 + k0·k_f) on the flat part of the table, within the sensor-free 1e-6 N.
+    assert_close(
+        m.steady_force_error_n.expect("hold"),
+        50.0 / (1.0 + 1e6),
+        1e-6,
+        "e_ss",
+    );
+    // The burr crossed with the fig10 targets' 2 % of f_d (fig10 itself: 0.32 N).
+    assert!(
+        m.max_force_error_motion_n.expect("motion") < 1.0,
+        "{:?}",
+        m.max_force_error_motion_n
+    );
+}
+
+/// The sign mistake of a table task: `desired_position = 0.19` meant as world z = 0.19, but
+/// the coordinate is along `into_wall = −z`, i.e. world z = −0.19, 0.39 m into the table.
+/// `check` warns with the numbers and the likely fix, `run` refuses, `expect_large_impact`
+/// lets it run; giving both targets, or neither, is an error naming the keys.
+#[test]
+fn a_flipped_desired_position_is_warned_and_refused() {
+    let walls = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/walls");
+    let good = std::fs::read_to_string(scenario("table_down"))
+        .expect("read")
+        .replace("../walls/", &format!("{}/", walls.display()));
+    let dir = std::env::temp_dir().join(format!("forcetrack-flip-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("dir");
+    let flipped = good.replace(
+        "desired_depth = 0.01              # 1 cm beyond the surface",
+        "desired_position = 0.19",
+    );
+    assert_ne!(flipped, good);
+    let path = dir.join("flipped.toml");
+    std::fs::write(&path, &flipped).expect("write");
+    let loaded = Scenario::load(&path).expect("loads");
+    let impact = loaded.impact().expect("estimate");
+    assert!(impact.above_limit);
+    assert_close(impact.force_n, 1e4 * 0.39, 1e-6, "k_e·(x_d − x_e)");
+    for needle in [
+        "3900 N",
+        "watchdog.max_force",
+        "along into_wall",
+        "desired_position = -0.19",
+        "desired_depth",
+    ] {
+        assert!(
+            impact.message.contains(needle),
+            "{needle}: {}",
+            impact.message
+        );
+    }
+    let (ok, out, _) = forcetrack(&["check", path.to_str().expect("utf-8")]);
+    assert!(
+        ok && out.contains("WARNING") && out.contains("will refuse"),
+        "{out}"
+    );
+    let (ok, _, err) = forcetrack(&[
+        "run",
+        path.to_str().expect("utf-8"),
+        "--out",
+        dir.join("o").to_str().expect("utf-8"),
+    ]);
+    assert!(
+        !ok && err.contains("flipped.toml") && err.contains("3900 N"),
+        "{err}"
+    );
+    // Asked for, it runs (and the watchdog stops the impact, as promised).
+    let expected = flipped.replacen(
+        "duration = 10.0",
+        "duration = 0.5\nexpect_large_impact = true",
+        1,
+    );
+    std::fs::write(&path, expected).expect("write");
+    Scenario::load(&path)
+        .expect("loads")
+        .preflight()
+        .expect("accepted when expected");
+    // Exactly one of the two targets.
+    let both = good.replace(
+        "desired_depth = 0.01",
+        "desired_position = -0.19\ndesired_depth = 0.01",
+    );
+    let neither = good.replace("desired_depth = 0.01", "");
+    for (name, text, needle) in [
+        ("both", both, "exactly one"),
+        ("neither", neither, "task.desired_depth"),
+    ] {
+        let path = dir.join(format!("{name}.toml"));
+        std::fs::write(&path, text).expect("write");
+        let err = Scenario::load(&path).expect_err(name).to_string();
+        assert!(
+            err.contains(&format!("{name}.toml")) && err.contains(needle),
+            "{name}: {err}"
+        );
+    }
+    std::fs::remove_dir_all(&dir).ok();
 }

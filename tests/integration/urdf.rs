@@ -580,3 +580,70 @@ fn massless_moving_body_errors_or_is_bounded_with_a_warning() {
         .to_string();
     assert!(err.contains("hand") && err.contains("negative"), "{err}");
 }
+
+/// The Panda-style fixture (mimic finger, package:// meshes, massless TCP frame) doing the
+/// paper's flat-wall task: the force loop does not care whose arm it is. Closed form: the
+/// steady error of the variable-stiffness law is e_ss = f_d/(1 + k0·k_f) = 50/(1 + 1e6) N
+/// (eq. 9), met within 1e-8 N (measured 5e-15 N off: the first hold is settled; the issue
+/// asks 1e-4 N).
+#[test]
+fn panda_style_fixture_tracks_force_with_its_mimic_gripper() {
+    use forcetrack::sim::metrics::compute;
+    use forcetrack::sim::runner::run;
+    use forcetrack::sim::scenario::Scenario;
+    let dir = temp_dir("panda-run");
+    let urdf = write_panda(&dir);
+    let walls = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/walls/flat.toml");
+    let text = format!(
+        r#"name = "panda_flat"
+duration = 4.0
+[robot]
+urdf = "{}"
+package_paths = ["{}"]
+base_xyz = [-0.2, 0.0, -0.2]
+motor_stiffness = 1e6
+[tool]
+link = "panda_hand_tcp"
+sensor_link = "panda_hand"
+radius = 0.01
+[wall]
+file = "{}"
+[task]
+start = [0.4, 0.0, 0.3]
+into_wall = [1.0, 0.0, 0.0]
+desired_depth = 0.02
+desired_force = 50.0
+motion = {{ along = [0.0, 0.0, 1.0], distance = 0.1, start = 2.0, duration = 1.5 }}
+[controller]
+motion_damping = 632.5
+motion_stiffness = 1e5
+"#,
+        urdf.display(),
+        dir.display(),
+        walls.display()
+    );
+    let path = dir.join("panda_flat.toml");
+    std::fs::write(&path, text).expect("write");
+    let loaded = Scenario::load(&path).expect("the fixture scenario loads");
+    assert_eq!(
+        loaded.model.ndofs(),
+        8,
+        "7 arm joints and the finger leader"
+    );
+    loaded.preflight().expect("stable, no large impact");
+    let log = run(&loaded, &mut |_| {}).expect("runs");
+    assert!(log.complete, "{:?}", log.stop_reason);
+    let m = compute(&loaded, &log);
+    let e_ss = 50.0 / (1.0 + 1000.0 * 1000.0);
+    assert_close(
+        m.steady_force_error_n.expect("a first hold"),
+        e_ss,
+        1e-8,
+        "Panda fixture e_ss",
+    );
+    assert!(
+        m.max_force_error_motion_n.expect("a motion") < 2.0,
+        "sliding on the flat wall: {m:?}"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}

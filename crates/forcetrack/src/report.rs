@@ -90,6 +90,9 @@ pub struct Summary<'a> {
     pub reference_1d: Option<&'a CaseMetrics>,
     /// Whether the run met its paper targets, and why (paper scenarios only).
     pub verdict: Option<(bool, String)>,
+    /// The world directions of the CSV's and the figure's task axes x (into the wall), y
+    /// (along the motion) and z, e.g. `["−z", "+y", "−x"]`.
+    pub task_axes: [String; 3],
 }
 
 fn io(path: &Path) -> impl Fn(std::io::Error) -> ReportError + '_ {
@@ -217,6 +220,9 @@ impl RunWriter {
             scenario_hash: &loaded.hash,
             reference_1d: reference.map(|r| &r.metrics),
             verdict: verdict(&loaded.scenario.name, metrics),
+            task_axes: loaded
+                .axes
+                .map(|a| forcetrack_sim::scenario::direction_name(&a)),
         };
         let text = serde_json::to_string_pretty(&summary).map_err(|e| ReportError::Io {
             path: self.dir.join("summary.json"),
@@ -224,11 +230,16 @@ impl RunWriter {
         })?;
         write_atomic(&self.dir.join("summary.json"), (text + "\n").as_bytes())?;
         let title = format!("{}: {}", loaded.scenario.name, loaded.scenario.description);
+        // The task axes, named as world directions: x along into_wall.
+        let x_axis = format!(
+            "x [m], along world {}",
+            forcetrack_sim::scenario::direction_name(&loaded.axes[0])
+        );
         png_and_svg!(
             self.dir,
             "figure",
             (1400, 520),
-            draw(&title, &self.plot, reference)
+            draw(&title, &x_axis, &self.plot, reference)
         );
         Ok(self.plot)
     }
@@ -246,6 +257,7 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), ReportError> {
 fn draw<DB: DrawingBackend>(
     root: DrawingArea<DB, plotters::coord::Shift>,
     title: &str,
+    x_axis: &str,
     rows: &[forcetrack_sim::runner::Row],
     reference: Option<&Reference>,
 ) -> Result<(), String> {
@@ -299,7 +311,7 @@ fn draw<DB: DrawingBackend>(
     chart
         .configure_mesh()
         .x_desc("t [s]")
-        .y_desc("x [m]")
+        .y_desc(x_axis)
         .label_style(("sans-serif", 14))
         .draw()
         .map_err(err)?;

@@ -55,6 +55,15 @@ pub enum SimError {
         /// What is wrong.
         message: String,
     },
+    /// The checks before a run refuse the scenario (an unstable loop, a predicted impact above
+    /// the watchdog's limit); `message` says why and how to proceed.
+    #[error("{}: {message}", file.display())]
+    Refused {
+        /// The scenario file.
+        file: PathBuf,
+        /// Why, with the numbers.
+        message: String,
+    },
     /// A controller parameter is invalid.
     #[error(transparent)]
     Control(#[from] forcetrack_control::ControlError),

@@ -115,6 +115,12 @@ use crate::wall::{Feature, Wall};
 fn d_physics() -> f64 {
     1e-3
 }
+fn f64_nan() -> f64 {
+    f64::NAN
+}
+fn is_nan(v: &f64) -> bool {
+    v.is_nan()
+}
 fn d_control() -> f64 {
     2e-3
 }
@@ -270,8 +276,18 @@ pub struct TaskSpec {
     pub start: [f64; 3],
     /// Unit constrained axis, into the wall (the paper's x).
     pub into_wall: [f64; 3],
-    /// Desired position `x_d` along `into_wall` \[m\] (world coordinate).
+    /// Desired position `x_d` along `into_wall` \[m\]: the world position's coordinate along
+    /// `into_wall`, `x_d = p·into_wall` (so with `into_wall = [0, 0, -1]`, `0.25` is world
+    /// z = −0.25). Give exactly one of this and [`desired_depth`](Self::desired_depth); after
+    /// [`Scenario::resolve`] it always holds the resolved `x_d` (NaN in a parsed file that
+    /// gives the depth instead).
+    #[serde(default = "f64_nan", skip_serializing_if = "is_nan")]
     pub desired_position: f64,
+    /// Desired depth beyond the wall surface along `into_wall` \[m\], measured at the start
+    /// (where a ray from `start` along `into_wall` meets the wall): `x_d = x_e + depth`. The
+    /// direction-free alternative to `desired_position`. Default: not given.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub desired_depth: Option<f64>,
     /// Desired force `f_d` \[N\].
     pub desired_force: f64,
     /// The motion along the wall.
@@ -675,6 +691,10 @@ pub struct Scenario {
     /// Run even if the stability check predicts instability. Default: false.
     #[serde(default)]
     pub expect_unstable: bool,
+    /// Run even if the first impact is predicted above `watchdog.max_force`
+    /// ([`LoadedScenario::impact`]). Default: false.
+    #[serde(default)]
+    pub expect_large_impact: bool,
     /// The robot. Default: the bundled srs7.
     #[serde(default)]
     pub robot: RobotSpec,
@@ -740,6 +760,9 @@ pub struct LoadedScenario {
     pub faults: Vec<Fault>,
     /// The IK seed that found `q0`: `robot.ik_seed` (or the default), or a retry.
     pub start_seed: SeedUsed,
+    /// The wall surface along `into_wall` where a ray from `task.start` meets it \[m\]
+    /// ([`surface_along`]); `None` when the wall is not ahead of the tool.
+    pub surface_position: Option<f64>,
 }
 
 fn sc_err(file: &Path, field: &str, message: impl Into<String>) -> SimError {
@@ -853,8 +876,32 @@ impl Scenario {
             ));
         }
         let third = Unit::new_normalize(into.cross(&along));
+        match (t.desired_position.is_nan(), t.desired_depth) {
+            (true, None) => {
+                return Err(e(
+                    "task",
+                    "give the target as task.desired_position (x_d along into_wall) or task.desired_depth (m beyond the wall surface)".into(),
+                ));
+            }
+            (false, Some(_)) => {
+                return Err(e(
+                    "task.desired_depth",
+                    "give exactly one of task.desired_position and task.desired_depth, not both"
+                        .into(),
+                ));
+            }
+            (true, Some(d)) if !d.is_finite() => {
+                return Err(e("task.desired_depth", format!("must be finite, got {d}")));
+            }
+            (false, None) if !t.desired_position.is_finite() => {
+                return Err(e(
+                    "task.desired_position",
+                    format!("must be finite, got {}", t.desired_position),
+                ));
+            }
+            _ => {}
+        }
         for (f, v) in [
-            ("task.desired_position", t.desired_position),
             ("task.desired_force", t.desired_force),
             ("task.motion.distance", t.motion.distance),
             ("task.motion.start", t.motion.start),
@@ -972,6 +1019,25 @@ impl Scenario {
             .unwrap_or_else(|| StiffnessProfile::constant(wall.contact.stiffness));
         stiffness.validate().map_err(|m| e("wall.stiffness", m))?;
 
+        // Where the tool meets the wall: the surface along into_wall from the start.
+        let surface_position =
+            surface_along(&wall, &Vector3::from(t.start), &into, self.tool.radius);
+        let mut scenario = self.clone();
+        if let Some(depth) = t.desired_depth {
+            let x_e = surface_position.ok_or_else(|| {
+                e(
+                    "task.desired_depth",
+                    format!(
+                        "no surface of the wall '{}' along task.into_wall = {} from task.start = {:?}: the depth has nothing to be measured from (use task.desired_position, or check into_wall and start)",
+                        wall.name,
+                        direction_name(&into),
+                        t.start
+                    ),
+                )
+            })?;
+            scenario.task.desired_position = x_e + depth;
+        }
+
         // Initial configuration: the ball centre one radius behind the tip, tool z into the wall.
         let orientation =
             UnitQuaternion::rotation_between(&Vector3::z(), &into).unwrap_or_else(|| {
@@ -1011,7 +1077,7 @@ impl Scenario {
         Ok(LoadedScenario {
             path: path.to_path_buf(),
             hash: String::new(),
-            scenario: self.clone(),
+            scenario,
             model,
             tool,
             sensor_frame,
@@ -1022,8 +1088,59 @@ impl Scenario {
             orientation,
             faults,
             start_seed,
+            surface_position,
         })
     }
+}
+
+/// Where a ray from `start` along `into` meets the wall, as a coordinate along `into` \[m\]:
+/// the surface the tool first touches. The ray starts two tool radii behind `start` (a tool
+/// that starts just inside the wall still finds it) and looks 10 m ahead.
+pub fn surface_along(
+    wall: &Wall,
+    start: &Vector3<f64>,
+    into: &Unit<Vector3<f64>>,
+    radius: f64,
+) -> Option<f64> {
+    use rapier3d_f64::parry::query::{Ray, RayCast};
+    let back = 2.0 * radius;
+    let origin = start - into.into_inner() * back;
+    let ray = Ray::new(
+        crate::convert::to_vec(&origin),
+        crate::convert::to_vec(&into.into_inner()),
+    );
+    let toi = wall.mesh.cast_local_ray(&ray, back + 10.0, false)?;
+    Some((origin + into.into_inner() * toi).dot(into))
+}
+
+/// A unit vector as a world direction: `+x`, `−z`, or the components.
+pub fn direction_name(v: &Unit<Vector3<f64>>) -> String {
+    for (i, axis) in ["x", "y", "z"].iter().enumerate() {
+        if (v[i].abs() - 1.0).abs() < 1e-9 {
+            return format!("{}{axis}", if v[i] > 0.0 { "+" } else { "−" });
+        }
+    }
+    format!("[{}, {}, {}]", v[0], v[1], v[2])
+}
+
+/// The first impact as the 1-D reference predicts it: the wall pushed to the desired position
+/// by a stiff position loop, `k_e·(x_d − x_e)`.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ImpactEstimate {
+    /// Wall surface along `into_wall` at the start, `x_e` \[m\].
+    pub surface_position: f64,
+    /// Desired position `x_d` along `into_wall` \[m\].
+    pub desired_position: f64,
+    /// Wall stiffness at t = 0 \[N/m\].
+    pub wall_stiffness: f64,
+    /// `k_e·(x_d − x_e)` \[N\] (0 when `x_d` is in front of the wall).
+    pub force_n: f64,
+    /// `watchdog.max_force` \[N\].
+    pub max_force_n: f64,
+    /// Whether `force_n` is above `max_force_n`.
+    pub above_limit: bool,
+    /// What a user reads: the numbers, and the likely mistake when above the limit.
+    pub message: String,
 }
 
 impl LoadedScenario {
@@ -1082,8 +1199,92 @@ impl LoadedScenario {
         let into = self.axes[0].into_inner();
         match &self.wall.parametric {
             Some((plane, _)) => Vector3::from(plane.point).dot(&into),
-            None => Vector3::from(self.scenario.task.start).dot(&into),
+            None => self
+                .surface_position
+                .unwrap_or_else(|| Vector3::from(self.scenario.task.start).dot(&into)),
         }
+    }
+
+    /// The first impact predicted by the 1-D reference, `k_e·(x_d − x_e)` with `x_e` the
+    /// surface under the start; `None` when the wall is not ahead of the tool along
+    /// `into_wall`.
+    pub fn impact(&self) -> Option<ImpactEstimate> {
+        let x_e = self.surface_position?;
+        let s = &self.scenario;
+        let x_d = s.task.desired_position;
+        let k_e = self.stiffness.initial;
+        let force = k_e * (x_d - x_e).max(0.0);
+        let limit = s.watchdog.max_force;
+        let into = &self.axes[0];
+        let dir = direction_name(into);
+        let depth = x_d - x_e;
+        let mut message = format!(
+            "first impact predicted at k_e·(x_d − x_e) = {k_e} N/m × {depth:.4} m = {force:.0} N (x_d = {x_d:.4} and wall surface x_e = {x_e:.4} along into_wall = {dir})"
+        );
+        let above = force > limit;
+        if above {
+            message += &format!(
+                ", above watchdog.max_force = {limit} N: the run would end in an impact stop."
+            );
+            let typical = s.task.desired_force / k_e;
+            if s.task.desired_depth.is_none() {
+                message += &format!(
+                    " task.desired_position is a coordinate along into_wall (x_d = p·into_wall), not a world coordinate: {x_d} m is {depth:.4} m beyond the surface."
+                );
+                let flipped = -x_d - x_e;
+                if into.iter().any(|c| *c < -0.5) && (0.0..0.05).contains(&flipped) {
+                    message += &format!(
+                        " If you meant world {} = {x_d}: that is desired_position = {} ({flipped:.4} m beyond the surface), likely a sign mistake.",
+                        dir.trim_start_matches('−'),
+                        -x_d
+                    );
+                }
+            }
+            message += &format!(
+                " Give the target as task.desired_depth (m beyond the surface; f_d/k_e = {typical:.4} m for this force and wall), or set expect_large_impact = true to run it anyway."
+            );
+        }
+        Some(ImpactEstimate {
+            surface_position: x_e,
+            desired_position: x_d,
+            wall_stiffness: k_e,
+            force_n: force,
+            max_force_n: limit,
+            above_limit: above,
+            message,
+        })
+    }
+
+    /// The checks before a run, as `forcetrack run` makes them: the stability check over the
+    /// run's wall stiffness range, and the first impact. Returns the stability report, or
+    /// [`SimError::Refused`] when the check rejects the gains (unless `expect_unstable`) or
+    /// the predicted impact exceeds `watchdog.max_force` (unless `expect_large_impact`).
+    pub fn preflight(&self) -> Result<StabilityReport> {
+        let s = &self.scenario;
+        let report = self.stability()?;
+        if !self.predicted_stable(&report) && !s.expect_unstable {
+            return Err(SimError::Refused {
+                file: self.path.clone(),
+                message: format!(
+                    "the stability check rejects these gains (spectral radius {:.6} at k_e = {} N/m, control period {} s, inner loop {} Hz): \
+                     the run would diverge. Fix the gains (see `forcetrack stability`), or set `expect_unstable = true` to run it anyway.",
+                    report.spectral_radius,
+                    report.wall_stiffness,
+                    s.control_period,
+                    s.stability.inner_loop_hz
+                ),
+            });
+        }
+        if let Some(i) = self.impact()
+            && i.above_limit
+            && !s.expect_large_impact
+        {
+            return Err(SimError::Refused {
+                file: self.path.clone(),
+                message: i.message,
+            });
+        }
+        Ok(report)
     }
 
     /// The paper's 1-D continuous-time reference for this scenario (same wall profile,

@@ -106,23 +106,11 @@ pub fn load_with(path: &Path, duration: Option<f64>) -> Result<LoadedScenario> {
     Ok(loaded)
 }
 
-/// [`prepare`], optionally cutting the scenario to its first `duration` seconds.
+/// [`prepare`], optionally cutting the scenario to its first `duration` seconds: the checks
+/// of [`LoadedScenario::preflight`] (stability, first impact).
 pub fn prepare_with(path: &Path, duration: Option<f64>) -> Result<LoadedScenario> {
     let loaded = load_with(path, duration)?;
-    let report = loaded
-        .stability()
-        .with_context(|| format!("stability check of {}", path.display()))?;
-    if !loaded.predicted_stable(&report) && !loaded.scenario.expect_unstable {
-        bail!(
-            "{}: the stability check rejects these gains (spectral radius {} at k_e = {} N/m, control period {} s, inner loop {} Hz): \
-             the run would diverge. Fix the gains (see `forcetrack stability`), or set `expect_unstable = true` to run it anyway.",
-            path.display(),
-            num(report.spectral_radius),
-            num(report.wall_stiffness),
-            num(loaded.scenario.control_period),
-            num(loaded.scenario.stability.inner_loop_hz)
-        );
-    }
+    loaded.preflight()?;
     Ok(loaded)
 }
 
@@ -385,6 +373,7 @@ pub fn check(args: CheckArgs) -> Result<()> {
     let loaded = Scenario::load(&args.scenario)?;
     let rep = loaded.stability()?;
     let stable = loaded.predicted_stable(&rep);
+    let impact = loaded.impact();
     if args.json {
         println!(
             "{}",
@@ -393,6 +382,8 @@ pub fn check(args: CheckArgs) -> Result<()> {
                 "valid": true,
                 "stable": stable,
                 "expect_unstable": loaded.scenario.expect_unstable,
+                "expect_large_impact": loaded.scenario.expect_large_impact,
+                "impact": impact,
                 "spectral_radius": rep.spectral_radius,
                 "stable_ke_range_n_per_m": rep.scan.as_ref().and_then(|s| s.stable_range).map(|(a, b)| [a, b]),
                 "predicted_steady_error_n": rep.predicted_steady_error_n,
@@ -428,6 +419,18 @@ pub fn check(args: CheckArgs) -> Result<()> {
             println!(
                 "  `forcetrack run` will refuse it (set expect_unstable = true to run it anyway)"
             );
+        }
+        match &impact {
+            Some(i) if i.above_limit => {
+                println!("  WARNING: {}", i.message);
+                if !loaded.scenario.expect_large_impact {
+                    println!("  `forcetrack run` will refuse it");
+                }
+            }
+            Some(i) => println!("  {}", i.message),
+            None => println!(
+                "  first impact: no wall surface along into_wall from the start (the tool may never touch it)"
+            ),
         }
     }
     Ok(())
