@@ -760,3 +760,35 @@ fn a_flipped_desired_position_is_warned_and_refused() {
     }
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// The path check: fig06's path is reachable everywhere (IK residuals at round-off); the same
+/// motion stretched to 1.5 m leaves the arm's reach during the motion, and `check` names
+/// the first time, the target and the residual.
+#[test]
+fn the_path_check_names_the_first_unreachable_time() {
+    let ok = Scenario::load(&scenario("fig06"))
+        .expect("loads")
+        .check_path()
+        .expect("checks");
+    assert!(ok.first_failure.is_none(), "{ok:?}");
+    assert!(ok.max_position_residual_m < 1e-9, "{ok:?}");
+    let path = fig06_with("longpath", "", None);
+    let text = std::fs::read_to_string(&path)
+        .expect("read")
+        .replace("distance = 0.4", "distance = 1.5");
+    std::fs::write(&path, text).expect("write");
+    let loaded = Scenario::load(&path).expect("the start is reachable");
+    let check = loaded.check_path().expect("checks");
+    let f = check.first_failure.expect("the far end is out of reach");
+    // Inside the motion (1 s to 9 s), and the sample before it was fine.
+    assert!(f.time > 1.0 && f.time < 9.0, "{f:?}");
+    assert!(f.position_residual_m > 1e-4, "{f:?}");
+    let before = (f.time - 0.01).max(0.0);
+    let z_before = loaded.desired_tip(before).z;
+    assert!(z_before < f.target[2], "the path rises along z");
+    let (ok, out, _) = forcetrack(&["check", path.to_str().expect("utf-8")]);
+    assert!(
+        ok && out.contains("WARNING") && out.contains(&format!("t = {:.3} s", f.time)),
+        "{out}"
+    );
+}

@@ -218,9 +218,10 @@ pub fn solve(
     })
 }
 
-/// The damped least-squares descent of [`solve`] from `seed`: the configuration reached and
-/// its position \[m\] and orientation \[rad\] residuals.
-fn descend(
+/// The damped least-squares descent of [`solve`] from `seed`, without its verdict: the
+/// configuration reached (inside the joint limits, less their margin) and its position \[m\]
+/// and orientation \[rad\] residuals.
+pub fn descend(
     model: &RobotModel,
     chain: &Chain,
     target: &Isometry3<f64>,

@@ -1123,6 +1123,63 @@ pub fn direction_name(v: &Unit<Vector3<f64>>) -> String {
     format!("[{}, {}, {}]", v[0], v[1], v[2])
 }
 
+/// Sampling interval of [`LoadedScenario::check_path`] \[s\].
+pub const PATH_SAMPLE_S: f64 = 0.01;
+/// Largest IK residual along the desired path that [`LoadedScenario::check_path`] accepts,
+/// position \[m\]: a tenth of a millimetre (the IK converges to 1e-10 m where the pose is
+/// reachable; an unreachable one leaves millimetres or more).
+pub const PATH_POSITION_TOLERANCE: f64 = 1e-4;
+/// Orientation counterpart of [`PATH_POSITION_TOLERANCE`] \[rad\].
+pub const PATH_ORIENTATION_TOLERANCE: f64 = 1e-3;
+
+/// What [`LoadedScenario::check_path`] found.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct PathCheck {
+    /// Samples checked (up to the first failure).
+    pub samples: usize,
+    /// Largest position residual over the path \[m\].
+    pub max_position_residual_m: f64,
+    /// Largest orientation residual \[rad\].
+    pub max_orientation_residual_rad: f64,
+    /// The first step beyond the tolerances, if any.
+    pub first_failure: Option<PathFailure>,
+}
+
+/// Where the desired path first leaves what the arm can follow.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct PathFailure {
+    /// Time \[s\].
+    pub time: f64,
+    /// The ball-centre target then \[m, world\].
+    pub target: [f64; 3],
+    /// Position residual \[m\].
+    pub position_residual_m: f64,
+    /// Orientation residual \[rad\].
+    pub orientation_residual_rad: f64,
+    /// Joints of the chain at (within the IK's margin of) a limit then.
+    pub joints_at_limits: Vec<String>,
+}
+
+impl PathFailure {
+    /// One sentence with the numbers.
+    pub fn describe(&self) -> String {
+        format!(
+            "the desired path is not reachable with the held orientation at t = {:.3} s (ball centre at [{:.4}, {:.4}, {:.4}] m): the IK gets within {:.3e} m, {:.3e} rad{}",
+            self.time,
+            self.target[0],
+            self.target[1],
+            self.target[2],
+            self.position_residual_m,
+            self.orientation_residual_rad,
+            if self.joints_at_limits.is_empty() {
+                String::from(" (no joint at a limit: out of reach)")
+            } else {
+                format!("; at their limits: {}", self.joints_at_limits.join(", "))
+            }
+        )
+    }
+}
+
 /// The first impact as the 1-D reference predicts it: the wall pushed to the desired position
 /// by a stiff position loop, `k_e·(x_d − x_e)`.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -1253,6 +1310,76 @@ impl LoadedScenario {
             above_limit: above,
             message,
         })
+    }
+
+    /// The desired tip position `X_d(t)` \[m, world\]: the start moved to `x_d` along
+    /// `into_wall` and along the motion by the motion profile.
+    pub fn desired_tip(&self, t: f64) -> Vector3<f64> {
+        let s = &self.scenario;
+        let [ex, ey, _] = self.axes.map(|a| a.into_inner());
+        let start = Vector3::from(s.task.start);
+        start
+            + ex * (s.task.desired_position - start.dot(&ex))
+            + ey * s.task.motion.profile().position(t)
+    }
+
+    /// Whether the arm can reach the desired path with the held orientation and within its
+    /// joint limits: `X_d(t)` sampled every [`PATH_SAMPLE_S`] over the run (and at its end),
+    /// each sample solved by the IK from the previous sample's configuration (from `q0` at
+    /// first), as the inner loop follows it. A sample whose pose residual exceeds
+    /// [`PATH_POSITION_TOLERANCE`] or [`PATH_ORIENTATION_TOLERANCE`] fails; the first is
+    /// reported with the joints at their limits then. Static: the speed of the path against
+    /// the joints' velocity limits is not checked, nor the band of at most `x_d − x_e` by
+    /// which the force loop moves the tool off `X_d` along `into_wall`.
+    pub fn check_path(&self) -> Result<PathCheck> {
+        use crate::ik::{Chain, IkOptions, descend};
+        let s = &self.scenario;
+        let model = &self.model;
+        let ex = self.axes[0].into_inner();
+        let ik = IkOptions::default();
+        let chain = Chain::new(model, self.tool, &ik)?;
+        let samples = (s.duration / PATH_SAMPLE_S).ceil().max(1.0) as usize;
+        let limits = model.dof_limits();
+        let mut q = self.q0.clone();
+        let mut check = PathCheck {
+            samples: samples + 1,
+            max_position_residual_m: 0.0,
+            max_orientation_residual_rad: 0.0,
+            first_failure: None,
+        };
+        for k in 0..=samples {
+            let t = (k as f64 * PATH_SAMPLE_S).min(s.duration);
+            let target = Isometry3::from_parts(
+                Translation3::from(self.desired_tip(t) - ex * s.tool.radius),
+                self.orientation,
+            );
+            let (next, dp, dr) = descend(model, &chain, &target, &q, &ik)?;
+            check.max_position_residual_m = check.max_position_residual_m.max(dp);
+            check.max_orientation_residual_rad = check.max_orientation_residual_rad.max(dr);
+            if dp > PATH_POSITION_TOLERANCE || dr > PATH_ORIENTATION_TOLERANCE {
+                check.samples = k + 1;
+                let at_limits = chain
+                    .dofs
+                    .iter()
+                    .filter(|&&d| {
+                        let (lo, hi) = limits[d];
+                        next[d] <= lo + ik.limit_margin + 1e-6
+                            || next[d] >= hi - ik.limit_margin - 1e-6
+                    })
+                    .map(|&d| model.dof_names()[d].to_string())
+                    .collect();
+                check.first_failure = Some(PathFailure {
+                    time: t,
+                    target: target.translation.vector.into(),
+                    position_residual_m: dp,
+                    orientation_residual_rad: dr,
+                    joints_at_limits: at_limits,
+                });
+                break;
+            }
+            q = next;
+        }
+        Ok(check)
     }
 
     /// The checks before a run, as `forcetrack run` makes them: the stability check over the

@@ -374,6 +374,7 @@ pub fn check(args: CheckArgs) -> Result<()> {
     let rep = loaded.stability()?;
     let stable = loaded.predicted_stable(&rep);
     let impact = loaded.impact();
+    let path = loaded.check_path()?;
     if args.json {
         println!(
             "{}",
@@ -384,6 +385,7 @@ pub fn check(args: CheckArgs) -> Result<()> {
                 "expect_unstable": loaded.scenario.expect_unstable,
                 "expect_large_impact": loaded.scenario.expect_large_impact,
                 "impact": impact,
+                "path": path,
                 "spectral_radius": rep.spectral_radius,
                 "stable_ke_range_n_per_m": rep.scan.as_ref().and_then(|s| s.stable_range).map(|(a, b)| [a, b]),
                 "predicted_steady_error_n": rep.predicted_steady_error_n,
@@ -430,6 +432,15 @@ pub fn check(args: CheckArgs) -> Result<()> {
             Some(i) => println!("  {}", i.message),
             None => println!(
                 "  first impact: no wall surface along into_wall from the start (the tool may never touch it)"
+            ),
+        }
+        match &path.first_failure {
+            Some(f) => println!("  WARNING: {}", f.describe()),
+            None => println!(
+                "  path: reachable with the held orientation at {} samples (largest IK residual {} m, {} rad)",
+                path.samples,
+                num(path.max_position_residual_m),
+                num(path.max_orientation_residual_rad)
             ),
         }
     }
