@@ -269,6 +269,50 @@ fn without_compensation_the_joints_sag_by_the_gravity_torque_over_the_stiffness(
     }
 }
 
+/// The effort monitor's motor law against statics: without gravity compensation the settled
+/// motors hold exactly the gravity torque, `τ = k·(q* − q) = τ_g(q)` (the implicit law's
+/// velocity terms vanish at rest); with a joint's effort limit below its gravity torque the
+/// monitor reports saturation over the whole hold.
+#[test]
+fn effort_monitor_reads_the_gravity_torque_at_rest() {
+    use forcetrack::sim::arm::EffortMonitor;
+    let m = arm();
+    let q0 = [0.4, 0.7, -0.3, 1.2, 0.5, -0.8, 0.3];
+    let options = ArmOptions {
+        gravity_compensation: false,
+        motor_stiffness: 1e5,
+        ..ArmOptions::default()
+    };
+    let mut sim = ArmSim::new(m.clone(), &q0, options).expect("builds");
+    for _ in 0..3000 {
+        sim.step();
+    }
+    let mut monitor = EffortMonitor::new(&sim);
+    for _ in 0..100 {
+        sim.step();
+        monitor.record(&sim, &q0, &[0.0; 7]);
+    }
+    let tau_g = m.gravity_torque(sim.positions().as_slice(), &Vector3::new(0.0, 0.0, -9.81));
+    let report = monitor.report();
+    assert_eq!(monitor.steps(), 100);
+    for (i, e) in report.iter().enumerate() {
+        // 1e-3 N·m: the settled transient (a 1e-8 rad residual at k = 1e5), against gravity
+        // torques of up to tens of N·m.
+        assert_close(
+            e.peak_motor_torque,
+            tau_g[i].abs(),
+            1e-3,
+            &format!("joint {i}"),
+        );
+        let saturated = tau_g[i].abs() > e.effort_limit;
+        assert_eq!(e.saturated(), saturated, "{e:?}");
+    }
+    assert!(
+        tau_g.abs().max() > 1.0,
+        "gravity must load the joints: {tau_g}"
+    );
+}
+
 /// Start of the free-space line: tool tip at (0.75, 0, 0.3), pointing along +x (the paper's
 /// orientation perpendicular to a wall whose normal is x).
 fn line_pose(z: f64) -> Isometry3<f64> {

@@ -650,3 +650,179 @@ impl ArmSim {
         from_vec(rb.center_of_mass())
     }
 }
+
+impl ArmSim {
+    /// Writes the current generalized coordinates into `out` (no allocation).
+    pub fn positions_into(&self, out: &mut [f64]) {
+        let mb = self.multibody();
+        for (o, &j) in out.iter_mut().zip(&self.model.dof_joints) {
+            let s = self.slots[j];
+            *o = mb
+                .link(s.link)
+                .map_or(f64::NAN, |l| l.joint().coords()[s.coord]);
+        }
+    }
+
+    /// Writes the current generalized velocities into `out` (no allocation).
+    pub fn velocities_into(&self, out: &mut [f64]) {
+        let v = self.multibody().generalized_velocity();
+        for (o, &j) in out.iter_mut().zip(&self.model.dof_joints) {
+            *o = v[self.slots[j].assembly];
+        }
+    }
+}
+
+/// Each joint's motor torque against its URDF effort limit over a run.
+///
+/// Rapier reports no motor impulse for multibody joints, so the torque is computed from the
+/// motor law it solves. Its force-based motor is a soft velocity constraint, `q̇ → q̇* +
+/// k/(k·h + d)·(q* − q_n)` with compliance `1/(k·h² + d·h)` over a step `h`, whose impulse
+/// over the step is the implicit spring-damper with the target carried along by its
+/// velocity, `τ = k·(q* + h·q̇* − q_{n+1}) + d·(q̇* − q̇_{n+1})`: evaluated here after each
+/// step, with that step's targets, it is the torque the motor asked for. Rapier clamps the motor at the URDF
+/// effort (the motor's `max_force`), so a demand above it is time spent saturated. Gravity
+/// is compensated outside the motors (an external force on each body, the paper's ideal
+/// compensation); a real drive carries it too, so the monitor also keeps the peak of
+/// `|τ + τ_g(q)|`, with `τ_g` the model's gravity torque, sampled every
+/// [`EffortMonitor::GRAVITY_EVERY`] steps.
+#[derive(Debug, Clone)]
+pub struct EffortMonitor {
+    names: Vec<String>,
+    limits: Vec<f64>,
+    stiffness: Vec<f64>,
+    damping: Vec<f64>,
+    gravity: Option<Vector3<f64>>,
+    dt: f64,
+    q: Vec<f64>,
+    qd: Vec<f64>,
+    peak: Vec<f64>,
+    peak_with_gravity: Vec<f64>,
+    saturated_steps: Vec<usize>,
+    longest: Vec<usize>,
+    current: Vec<usize>,
+    first: Vec<Option<usize>>,
+    last: Vec<Option<usize>>,
+    steps: usize,
+}
+
+/// One joint's record from an [`EffortMonitor`].
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct JointEffort {
+    /// The joint (generalized coordinate) name.
+    pub joint: String,
+    /// URDF `<limit effort>` \[N·m or N\] (infinite when the URDF gives none).
+    pub effort_limit: f64,
+    /// Largest motor-law torque \[N·m or N\].
+    pub peak_motor_torque: f64,
+    /// Largest `|τ + τ_g|` (motor plus the gravity the model compensates) \[N·m or N\].
+    pub peak_with_gravity: f64,
+    /// Time the motor law asked for more than the effort limit \[s\] (Rapier clamped it).
+    pub saturated_s: f64,
+    /// The longest single stretch of saturation \[s\].
+    pub longest_saturation_s: f64,
+    /// End time of the first and of the last saturated step \[s\].
+    pub saturated_between_s: Option<[f64; 2]>,
+}
+
+impl JointEffort {
+    /// Whether the motor saturated at all.
+    pub fn saturated(&self) -> bool {
+        self.saturated_s > 0.0
+    }
+}
+
+impl EffortMonitor {
+    /// Steps between two samples of the gravity torque (it changes with the configuration
+    /// only, slowly; computing it allocates).
+    pub const GRAVITY_EVERY: usize = 10;
+
+    /// A monitor for `arm`'s motors, with its gains and the URDF effort limits.
+    pub fn new(arm: &ArmSim) -> Self {
+        let model = arm.model();
+        let n = model.ndofs();
+        let (k, d) = arm.motor_gains();
+        Self {
+            names: model.dof_names().into_iter().map(str::to_string).collect(),
+            limits: model
+                .dof_joints
+                .iter()
+                .map(|&j| model.joints[j].effort_limit)
+                .collect(),
+            stiffness: k.to_vec(),
+            damping: d.to_vec(),
+            gravity: arm
+                .options()
+                .gravity_compensation
+                .then_some(arm.options().gravity),
+            dt: arm.options().timestep,
+            q: vec![0.0; n],
+            qd: vec![0.0; n],
+            peak: vec![0.0; n],
+            peak_with_gravity: vec![0.0; n],
+            saturated_steps: vec![0; n],
+            longest: vec![0; n],
+            current: vec![0; n],
+            first: vec![None; n],
+            last: vec![None; n],
+            steps: 0,
+        }
+    }
+
+    /// Records the step just taken: `arm` after the step, the motor targets it stepped with.
+    pub fn record(&mut self, arm: &ArmSim, q_target: &[f64], qd_target: &[f64]) {
+        arm.positions_into(&mut self.q);
+        arm.velocities_into(&mut self.qd);
+        let tau_g = match self.gravity {
+            Some(g) if self.steps.is_multiple_of(Self::GRAVITY_EVERY) => {
+                Some(arm.model().gravity_torque(&self.q, &g))
+            }
+            _ => None,
+        };
+        for i in 0..self.q.len() {
+            let tau = self.stiffness[i] * (q_target[i] + self.dt * qd_target[i] - self.q[i])
+                + self.damping[i] * (qd_target[i] - self.qd[i]);
+            let a = tau.abs();
+            if a.is_finite() {
+                self.peak[i] = self.peak[i].max(a);
+            }
+            if let Some(tg) = &tau_g {
+                let total = (tau + tg[i]).abs();
+                if total.is_finite() {
+                    self.peak_with_gravity[i] = self.peak_with_gravity[i].max(total);
+                }
+            }
+            if a > self.limits[i] {
+                self.saturated_steps[i] += 1;
+                self.current[i] += 1;
+                self.longest[i] = self.longest[i].max(self.current[i]);
+                self.first[i].get_or_insert(self.steps);
+                self.last[i] = Some(self.steps);
+            } else {
+                self.current[i] = 0;
+            }
+        }
+        self.steps += 1;
+    }
+
+    /// Steps recorded.
+    pub fn steps(&self) -> usize {
+        self.steps
+    }
+
+    /// Each joint's record so far.
+    pub fn report(&self) -> Vec<JointEffort> {
+        (0..self.names.len())
+            .map(|i| JointEffort {
+                joint: self.names[i].clone(),
+                effort_limit: self.limits[i],
+                peak_motor_torque: self.peak[i],
+                peak_with_gravity: self.peak_with_gravity[i],
+                saturated_s: self.saturated_steps[i] as f64 * self.dt,
+                longest_saturation_s: self.longest[i] as f64 * self.dt,
+                saturated_between_s: self.first[i]
+                    .zip(self.last[i])
+                    .map(|(a, b)| [(a + 1) as f64 * self.dt, (b + 1) as f64 * self.dt]),
+            })
+            .collect()
+    }
+}

@@ -6,6 +6,7 @@
 use forcetrack_control::{AxisMode, Realization};
 use serde::Serialize;
 
+use crate::arm::JointEffort;
 use crate::runner::{Row, RunLog, RunStats};
 use crate::scenario::LoadedScenario;
 
@@ -73,6 +74,11 @@ pub struct Metrics {
     pub physics_steps: usize,
     /// Wall-clock time of the run.
     pub wall_time_s: f64,
+    /// Each joint's peak motor torque against its URDF effort limit, and the time it spent
+    /// saturated ([`crate::arm::EffortMonitor`]).
+    pub joint_efforts: Vec<JointEffort>,
+    /// The joints whose motor saturated (asked for more than the effort limit) at any time.
+    pub saturated_joints: Vec<String>,
 }
 
 fn mean(v: impl Iterator<Item = f64>) -> Option<f64> {
@@ -340,6 +346,13 @@ impl MetricsBuilder {
             adapted_stiffness_steady_n_per_m,
             physics_steps: stats.physics_steps,
             wall_time_s: stats.wall_time_s,
+            joint_efforts: stats.efforts.clone(),
+            saturated_joints: stats
+                .efforts
+                .iter()
+                .filter(|e| e.saturated())
+                .map(|e| e.joint.clone())
+                .collect(),
         }
     }
 }

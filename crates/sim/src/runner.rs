@@ -28,7 +28,7 @@ use forcetrack_control::{AxisCommand, AxisMeasurement, ImpedanceController};
 use nalgebra::{Isometry3, Translation3, Vector3, Vector6};
 use serde::Serialize;
 
-use crate::arm::{ArmOptions, ArmSim};
+use crate::arm::{ArmOptions, ArmSim, EffortMonitor, JointEffort};
 use crate::contact::ToolContact;
 use crate::error::{Result, SimError};
 use crate::faults::{FaultKind, Reading, SensorFaults, wall_retreat};
@@ -85,6 +85,8 @@ pub struct RunStats {
     pub wall_time_s: f64,
     /// Wall-clock split per step \[µs\]: contact, control, inner loop, physics.
     pub breakdown_us: Breakdown,
+    /// Each joint's motor torque against its effort limit ([`EffortMonitor`]).
+    pub efforts: Vec<JointEffort>,
 }
 
 /// A finished (or stopped) run held in memory.
@@ -104,6 +106,8 @@ pub struct RunLog {
     pub wall_time_s: f64,
     /// Wall-clock split per step \[µs\]: contact, control, inner loop, physics.
     pub breakdown_us: Breakdown,
+    /// Each joint's motor torque against its effort limit ([`EffortMonitor`]).
+    pub efforts: Vec<JointEffort>,
 }
 
 /// Wall-clock time per physics step of each stage \[µs\].
@@ -140,6 +144,7 @@ impl RunLog {
             last_time: self.rows.last().map_or(0.0, |r| r.t),
             wall_time_s: self.wall_time_s,
             breakdown_us: self.breakdown_us,
+            efforts: self.efforts.clone(),
         }
     }
 }
@@ -236,6 +241,7 @@ pub fn run_observed(
         physics_steps: stats.physics_steps,
         wall_time_s: stats.wall_time_s,
         breakdown_us: stats.breakdown_us,
+        efforts: stats.efforts,
     })
 }
 
@@ -361,6 +367,7 @@ pub fn run_streaming(
     let mut q_target = loaded.q0.clone();
     let mut stop_reason = None;
     let mut bd = Breakdown::default();
+    let mut efforts = EffortMonitor::new(&arm);
     let clock = Instant::now();
     let report_every = (steps / 100).max(1);
     for k in 0..steps {
@@ -536,12 +543,13 @@ pub fn run_streaming(
             Isometry3::from_parts(Translation3::from(xc_next - ex * r), loaded.orientation);
         let cmd = inner.update(&model, &target, dt);
         arm.set_targets(&cmd.positions, &cmd.velocities)?;
-        q_target = cmd.positions;
         let t3 = Instant::now();
         // 4. Physics.
         contact.apply(&mut arm, &sample);
         arm.step();
         let t4 = Instant::now();
+        efforts.record(&arm, &cmd.positions, &cmd.velocities);
+        q_target = cmd.positions;
         bd.contact += (t1 - t0).as_secs_f64();
         bd.control += (t2 - t1).as_secs_f64();
         bd.inner_loop += (t3 - t2).as_secs_f64();
@@ -570,5 +578,6 @@ pub fn run_streaming(
             physics: bd.physics / n,
         },
         joints: model.dof_names().into_iter().map(str::to_string).collect(),
+        efforts: efforts.report(),
     })
 }

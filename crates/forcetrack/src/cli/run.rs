@@ -220,6 +220,29 @@ fn line(m: &Metrics) -> String {
     )
 }
 
+/// The joints whose motors asked for more than their URDF effort, for how long and when.
+pub fn saturation_line(m: &Metrics) -> Option<String> {
+    let parts: Vec<String> = m
+        .joint_efforts
+        .iter()
+        .filter(|e| e.saturated())
+        .map(|e| {
+            let [a, b] = e.saturated_between_s.unwrap_or([0.0, 0.0]);
+            format!(
+                "{} {} s between t = {} and {} s (peak {} of {} N·m)",
+                e.joint,
+                num(e.saturated_s),
+                num(a),
+                num(b),
+                num(e.peak_motor_torque),
+                num(e.effort_limit)
+            )
+        })
+        .collect();
+    (!parts.is_empty())
+        .then(|| format!("motors saturated at the URDF effort: {}", parts.join("; ")))
+}
+
 /// `forcetrack run`.
 pub fn run_one(args: RunArgs) -> Result<()> {
     let loaded = prepare_with(&args.scenario, args.duration)?;
@@ -257,6 +280,9 @@ pub fn run_one(args: RunArgs) -> Result<()> {
         );
     }
     println!("  {}", line(&metrics));
+    if let Some(s) = saturation_line(&metrics) {
+        println!("  {s}");
+    }
     if let Some((ok, why)) = report::verdict(&loaded.scenario.name, &metrics) {
         println!(
             "  paper targets: {} ({why})",
