@@ -17,6 +17,7 @@ mod reference;
 mod render;
 mod scenarios;
 mod stability;
+mod sweep;
 mod urdf;
 
 /// Asserts `|actual − expected| ≤ tol`, naming the quantity.

@@ -9,8 +9,11 @@
 //! - [`sim`] (`forcetrack-sim`): URDF arms as Rapier multibodies, walls, contact, the F/T
 //!   sensor, scenarios and the closed loop.
 //! - [`report`]: a run's CSV, summary and paper-style figures, and the paper targets.
+//! - [`sweep`]: parameter sweeps over a scenario (grid and seeded random points, shards for
+//!   a cluster, merging their outputs).
 
 pub mod report;
+pub mod sweep;
 
 pub use forcetrack_control as control;
 /// The wgpu view (cargo feature `render`, on by default).

@@ -130,6 +130,16 @@ enum Command {
     /// the generalized coordinates, limits and efforts, mimic couplings. Use it to check a
     /// third-party URDF (meshes found through --package-path) before writing a scenario.
     Robot(cli::robot::Args),
+    /// Runs a parameter sweep: one scenario over a grid and/or a seeded random sample of
+    /// overrides (any key of the scenario format, by dotted path), points in parallel.
+    ///
+    /// Writes one row per point (its values, the summary metrics, complete, stop_reason) to
+    /// sweep.csv and sweep.json, prints a table sorted by the sweep's metric, and draws a
+    /// heatmap of the metric over exactly two grid keys. A point the stability check rejects,
+    /// or whose run fails, is a row with the reason, not a failure of the sweep. --shard I/N
+    /// runs every N-th point (a Slurm array task); `forcetrack sweep merge DIR...` joins the
+    /// shards. See docs/sweeps.md.
+    Sweep(cli::sweep::Args),
     /// Wall files: export a wall's mesh as OBJ, or inspect a wall.
     #[command(subcommand)]
     Wall(cli::wall::Command),
@@ -149,6 +159,7 @@ fn main() -> ExitCode {
         Command::Reference(args) => cli::reference::run(args),
         Command::Robot(args) => cli::robot::run(args),
         Command::Wall(command) => cli::wall::run(command),
+        Command::Sweep(args) => cli::sweep::run(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -7,6 +7,7 @@ pub mod render;
 pub mod robot;
 pub mod run;
 pub mod stability;
+pub mod sweep;
 pub mod wall;
 
 /// Formats a number compactly for tables: plain for moderate magnitudes, else scientific.

@@ -1,0 +1,192 @@
+//! `forcetrack sweep`: a parameter sweep over a scenario, and `sweep merge` of its shards.
+//! The logic is the library's (`forcetrack::sweep`); this is the command line around it.
+
+use std::io::IsTerminal;
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result, bail};
+use forcetrack::sweep::{self, Sweep, SweepOutput};
+use indicatif::{ProgressBar, ProgressStyle};
+
+use super::num;
+
+/// Options of `forcetrack sweep`.
+#[derive(Debug, clap::Args)]
+#[command(args_conflicts_with_subcommands = true, subcommand_negates_reqs = true)]
+pub struct Args {
+    #[command(subcommand)]
+    command: Option<Command>,
+    /// The sweep file (TOML): `scenario`, `metric`, `[grid]` and/or `[random]`; see
+    /// docs/sweeps.md.
+    #[arg(required = true)]
+    sweep: Option<PathBuf>,
+    /// Print sweep.json to stdout instead of the table.
+    #[arg(long)]
+    json: bool,
+    /// Output folder: sweep.csv, sweep.json and, over two grid keys, heatmap.png/svg
+    /// [default: out/sweeps/<sweep file name>, or .../shard_<I>_of_<N> with --shard].
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Run only shard I of N (1-based): points I-1, I-1+N, I-1+2N, … of the fixed point
+    /// order (a Slurm array task: --shard $((SLURM_ARRAY_TASK_ID+1))/$SLURM_ARRAY_TASK_COUNT).
+    #[arg(long, value_name = "I/N")]
+    shard: Option<String>,
+    /// Simulate only the first SECONDS of every point's scenario.
+    #[arg(long, value_name = "SECONDS")]
+    duration: Option<f64>,
+    /// Points run at once [default: the number of cores].
+    #[arg(long, value_name = "N")]
+    jobs: Option<usize>,
+    /// No progress bar even on a terminal.
+    #[arg(long)]
+    quiet: bool,
+}
+
+#[derive(Debug, clap::Subcommand)]
+enum Command {
+    /// Joins the outputs of a sweep's shards (each DIR/sweep.json) into the whole sweep's
+    /// sweep.csv, sweep.json and heatmap, rows in point order. Refuses shards of different
+    /// sweeps, and names points held twice or by no shard.
+    Merge(MergeArgs),
+}
+
+/// Options of `forcetrack sweep merge`.
+#[derive(Debug, clap::Args)]
+struct MergeArgs {
+    /// The shard output folders.
+    #[arg(required = true, value_name = "DIR")]
+    dirs: Vec<PathBuf>,
+    /// Output folder [default: merged/, beside the first DIR].
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Print the merged sweep.json to stdout instead of the table.
+    #[arg(long)]
+    json: bool,
+}
+
+fn progress_bar(points: usize, quiet: bool) -> Option<ProgressBar> {
+    if quiet || !std::io::stderr().is_terminal() || std::env::var_os("CI").is_some() {
+        return None;
+    }
+    let b = ProgressBar::new(points as u64);
+    if let Ok(style) = ProgressStyle::with_template(
+        "{prefix:>12} [{bar:40}] {pos}/{len} points {elapsed_precise} eta {eta}",
+    ) {
+        b.set_style(style.progress_chars("=> "));
+    }
+    b.set_prefix("sweep");
+    Some(b)
+}
+
+/// Runs the command.
+pub fn run(args: Args) -> Result<()> {
+    if let Some(Command::Merge(m)) = args.command {
+        return merge(m);
+    }
+    let Some(file) = args.sweep else {
+        bail!("name a sweep file (or `forcetrack sweep merge DIR...`)");
+    };
+    let sweep = Sweep::load(&file)?.with_duration(args.duration)?;
+    let (index, count) = match &args.shard {
+        Some(s) => sweep::parse_shard(s)?,
+        None => (1, 1),
+    };
+    let points = sweep.shard(index, count)?;
+    let out = args.out.unwrap_or_else(|| {
+        let stem = file
+            .file_stem()
+            .map_or_else(|| "sweep".into(), |s| s.to_string_lossy().into_owned());
+        let base = PathBuf::from("out").join("sweeps").join(stem);
+        if count > 1 {
+            base.join(format!("shard_{index}_of_{count}"))
+        } else {
+            base
+        }
+    });
+    let jobs = args.jobs.unwrap_or_else(sweep::default_jobs);
+    if jobs == 0 {
+        bail!("--jobs 0: run at least one point at a time");
+    }
+    let bar = progress_bar(points.len(), args.quiet);
+    let rows = sweep::run(&sweep, &points, jobs, &|done| {
+        if let Some(b) = &bar {
+            b.set_position(done as u64);
+        }
+    })?;
+    if let Some(b) = bar {
+        b.finish_and_clear();
+    }
+    let output = SweepOutput::new(&sweep, (index, count), rows);
+    let files = output
+        .write(&out)
+        .with_context(|| format!("writing the sweep into {}", out.display()))?;
+    present(&output, &out, &files, args.json)
+}
+
+fn merge(args: MergeArgs) -> Result<()> {
+    let output = sweep::merge_dirs(&args.dirs)?;
+    let out = args.out.unwrap_or_else(|| {
+        args.dirs
+            .first()
+            .and_then(|d| d.parent())
+            .unwrap_or(Path::new("."))
+            .join("merged")
+    });
+    let files = output
+        .write(&out)
+        .with_context(|| format!("writing the merged sweep into {}", out.display()))?;
+    present(&output, &out, &files, args.json)
+}
+
+fn present(output: &SweepOutput, out: &Path, files: &[String], json: bool) -> Result<()> {
+    if json {
+        println!("{}", serde_json::to_string_pretty(output)?);
+        return Ok(());
+    }
+    let mut header: Vec<&str> = vec!["point"];
+    header.extend(output.keys.iter().map(String::as_str));
+    header.extend([output.metric.as_str(), "outcome"]);
+    let cell = |v: Option<&serde_json::Value>| match v {
+        Some(serde_json::Value::Number(n)) => n.as_f64().map_or_else(|| n.to_string(), num),
+        Some(serde_json::Value::String(s)) => s.clone(),
+        Some(serde_json::Value::Null) | None => "—".into(),
+        Some(other) => other.to_string(),
+    };
+    let rows: Vec<Vec<String>> = output
+        .sorted_by_metric()
+        .into_iter()
+        .map(|r| {
+            let mut cells = vec![r.point.to_string()];
+            cells.extend(output.keys.iter().map(|k| cell(r.values.get(k))));
+            cells.push(r.metric(&output.metric).map_or_else(|| "—".into(), num));
+            cells.push(match &r.stop_reason {
+                Some(why) if r.outcome != sweep::Outcome::Complete => {
+                    let short: String = why.chars().take(60).collect();
+                    if short.len() < why.len() {
+                        format!("{}: {short}…", r.outcome.name())
+                    } else {
+                        format!("{}: {short}", r.outcome.name())
+                    }
+                }
+                _ => r.outcome.name().to_string(),
+            });
+            cells
+        })
+        .collect();
+    print!("{}", forcetrack::report::markdown_table(&header, &rows));
+    let count = |o: sweep::Outcome| output.rows.iter().filter(|r| r.outcome == o).count();
+    println!(
+        "{} of {} points (shard {}/{}), sorted by {}: {} complete, {} stopped, {} unstable, {} error",
+        output.rows.len(),
+        output.points_total,
+        output.shard[0],
+        output.shard[1],
+        output.metric,
+        count(sweep::Outcome::Complete),
+        count(sweep::Outcome::Stopped),
+        count(sweep::Outcome::Unstable),
+        count(sweep::Outcome::Error),
+    );
+    println!("outputs: {}/{{{}}}", out.display(), files.join(", "));
+    Ok(())
+}
