@@ -830,8 +830,8 @@ fn draw_heatmap<DB: DrawingBackend>(
     root.fill(&WHITE).map_err(err)?;
     let (top, body) = root.split_vertically(40);
     top.titled(&map.title, ("sans-serif", 20)).map_err(err)?;
-    let width = body.dim_in_pixel().0;
-    let (left, right) = body.split_horizontally(width.saturating_sub(170));
+    let width = i32::try_from(body.dim_in_pixel().0).unwrap_or(i32::MAX);
+    let (left, right) = body.split_horizontally((width - 170).max(100));
     let (nx, ny) = (map.x_labels.len(), map.y_labels.len());
     let finite: Vec<f64> = map
         .cells
@@ -854,9 +854,10 @@ fn draw_heatmap<DB: DrawingBackend>(
         .margin(12)
         .x_label_area_size(50)
         .y_label_area_size(90)
+        // A segmented range covers its end too: 0..n−1 gives the n cells.
         .build_cartesian_2d(
-            (0..nx.max(1) as i32).into_segmented(),
-            (0..ny.max(1) as i32).into_segmented(),
+            (0..nx.max(1) as i32 - 1).into_segmented(),
+            (0..ny.max(1) as i32 - 1).into_segmented(),
         )
         .map_err(err)?;
     let label = |labels: &[String], v: &SegmentValue<i32>| match v {
@@ -870,8 +871,8 @@ fn draw_heatmap<DB: DrawingBackend>(
     chart
         .configure_mesh()
         .disable_mesh()
-        .x_labels(nx + 1)
-        .y_labels(ny + 1)
+        .x_labels(nx)
+        .y_labels(ny)
         .x_label_formatter(&|v| label(&map.x_labels, v))
         .y_label_formatter(&|v| label(&map.y_labels, v))
         .x_desc(map.x_key.as_str())
@@ -918,7 +919,8 @@ fn draw_heatmap<DB: DrawingBackend>(
         }
     }
     // The colour bar, with the missing colour's meaning below it.
-    let (bar, _) = right.split_vertically(right.dim_in_pixel().1.saturating_sub(60));
+    let h = i32::try_from(right.dim_in_pixel().1).unwrap_or(i32::MAX);
+    let (bar, _) = right.split_vertically((h - 60).max(60));
     let mut cb = ChartBuilder::on(&bar)
         .margin(12)
         .caption(
@@ -958,17 +960,16 @@ fn draw_heatmap<DB: DrawingBackend>(
         Rectangle::new([(0.0, a), (1.0, b)], viridis(0.5 * (a + b)).filled())
     }))
     .map_err(err)?;
-    let h = right.dim_in_pixel().1;
     right
         .draw(&Rectangle::new(
-            [(12, h as i32 - 50), (32, h as i32 - 30)],
+            [(12, h - 50), (32, h - 30)],
             MISSING_COLOUR.filled(),
         ))
         .map_err(err)?;
     right
         .draw(&Text::new(
             "no value",
-            (40, h as i32 - 46),
+            (40, h - 46),
             ("sans-serif", 13).into_font(),
         ))
         .map_err(err)?;

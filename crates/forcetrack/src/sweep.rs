@@ -42,7 +42,7 @@
 //! is plain text to ship to a worker, which loads it with
 //! `Scenario::load_str(text, sweep.scenario_path())`; or call [`run_point`] in the worker.
 
-use std::collections::{BTreeMap, BTreeSet, HashMap};
+use std::collections::{BTreeMap, BTreeSet, HashSet};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};
 
@@ -109,7 +109,7 @@ pub enum SweepError {
         /// Its values, `key = value, …`.
         values: String,
         /// The scenario's error.
-        source: SimError,
+        source: Box<SimError>,
     },
     /// The metric is not a summary metric.
     #[error("metric `{metric}` is not a summary metric (known: {known})")]
@@ -661,10 +661,9 @@ impl Sweep {
                 probes.extend(d.probes().into_iter().map(|v| (k.as_str(), v)));
             }
         }
-        let mut done = HashMap::new();
+        let mut done = HashSet::new();
         for (k, v) in probes {
-            let text = v.to_string();
-            if done.insert((k, text), ()).is_some() {
+            if !done.insert((k, v.to_string())) {
                 continue;
             }
             self.check_one(k, &v)?;
@@ -811,11 +810,11 @@ impl Sweep {
         self.render(table).map_err(|reason| SweepError::Point {
             index: point.index,
             values: point.describe(),
-            source: SimError::Scenario {
+            source: Box::new(SimError::Scenario {
                 file: self.scenario_path.clone(),
                 field: "toml".into(),
                 message: reason,
-            },
+            }),
         })
     }
 
@@ -833,7 +832,7 @@ impl Sweep {
             SweepError::Point {
                 index: point.index,
                 values: point.describe(),
-                source,
+                source: Box::new(source),
             }
         })
     }
@@ -1281,9 +1280,13 @@ impl SweepOutput {
         {
             let label = |v: &serde_json::Value| match v {
                 serde_json::Value::String(s) => s.clone(),
-                serde_json::Value::Number(n) => n
-                    .as_f64()
-                    .map_or_else(|| n.to_string(), report::format_number),
+                serde_json::Value::Number(n) => n.as_f64().map_or_else(
+                    || n.to_string(),
+                    |v| {
+                        let plain = format!("{v}");
+                        if plain.len() <= 8 { plain } else { format!("{v:.3e}") }
+                    },
+                ),
                 other => other.to_string(),
             };
             let mut cells = vec![(None, String::new()); self.points_total];
