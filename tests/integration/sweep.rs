@@ -66,12 +66,20 @@ fn grid_gives_one_row_per_point_in_the_documented_order() {
         assert_eq!(r.outcome, Outcome::Complete, "{r:?}");
         assert!(r.complete && r.stop_reason.is_none());
         let m = r.metrics.as_ref().expect("metrics");
-        assert!(!m.contains_key("wall_time_s"), "no wall-clock time in a row");
+        assert!(
+            !m.contains_key("wall_time_s"),
+            "no wall-clock time in a row"
+        );
         assert_eq!(m["physics_steps"], 300);
     }
     // The overrides took effect: 0.3 s into the hold, the force heads for f_d.
     let peak = |i: usize| rows[i].metric("peak_force_n").expect("peak");
-    assert!(peak(2) > peak(0) + 5.0, "f_d 50 vs 20: {} vs {}", peak(2), peak(0));
+    assert!(
+        peak(2) > peak(0) + 5.0,
+        "f_d 50 vs 20: {} vs {}",
+        peak(2),
+        peak(0)
+    );
     std::fs::remove_dir_all(&dir).ok();
 }
 
@@ -127,7 +135,10 @@ fn shards_union_is_the_full_run_and_merge_rebuilds_its_files() {
     }
     match sweep::merge_dirs(&[dir.join("shard_0")]) {
         Err(e @ SweepError::MissingPoints { count: 2, .. }) => {
-            assert!(e.to_string().contains("1, 3"), "names the missing points: {e}");
+            assert!(
+                e.to_string().contains("1, 3"),
+                "names the missing points: {e}"
+            );
         }
         other => panic!("expected missing points 1, 3, got {other:?}"),
     }
@@ -152,14 +163,26 @@ fn shards_union_is_the_full_run_and_merge_rebuilds_its_files() {
 fn unknown_keys_and_wrong_types_are_errors_naming_the_key() {
     let dir = temp_dir("sweep-keys");
     for (body, key, hint) in [
-        ("[grid]\n\"controller.kff\" = [1.0]\n", "controller.kff", "kff"),
-        ("[grid]\n\"controller.kf\" = [\"fast\"]\n", "controller.kf", "string"),
+        (
+            "[grid]\n\"controller.kff\" = [1.0]\n",
+            "controller.kff",
+            "kff",
+        ),
+        (
+            "[grid]\n\"controller.kf\" = [\"fast\"]\n",
+            "controller.kf",
+            "string",
+        ),
         (
             "[grid]\n\"controller.kf\" = [1000.0, true]\n",
             "controller.kf",
             "bool",
         ),
-        ("[grid]\n\"controller.kf.x\" = [1.0]\n", "controller.kf.x", "not a table"),
+        (
+            "[grid]\n\"controller.kf.x\" = [1.0]\n",
+            "controller.kf.x",
+            "not a table",
+        ),
         (
             "[random]\nsamples = 2\n\"task.desired_force\" = { choice = [20.0, \"x\"] }\n",
             "task.desired_force",
@@ -189,7 +212,10 @@ fn unknown_keys_and_wrong_types_are_errors_naming_the_key() {
     assert_eq!(l.stiffness.initial, 5e3);
     // Sweep file mistakes name the file and the key.
     for (body, key) in [
-        ("metrik = \"x\"\n[grid]\n\"controller.kf\" = [1.0]\n", "metrik"),
+        (
+            "metrik = \"x\"\n[grid]\n\"controller.kf\" = [1.0]\n",
+            "metrik",
+        ),
         ("[grid]\n\"controller.kf\" = []\n", "grid.\"controller.kf\""),
         (
             "[random]\nsamples = 2\n\"controller.kf\" = { gauss = [1.0, 2.0] }\n",
@@ -242,7 +268,13 @@ fn an_unstable_point_is_a_row_with_the_reason() {
     let out = SweepOutput::new(&s, (1, 1), rows);
     assert_eq!(out.sorted_by_metric()[1].point, 0);
     let csv = out.to_csv();
-    assert!(csv.lines().nth(1).expect("row").contains(",unstable,false,"), "{csv}");
+    assert!(
+        csv.lines()
+            .nth(1)
+            .expect("row")
+            .contains(",unstable,false,"),
+        "{csv}"
+    );
     std::fs::remove_dir_all(&dir).ok();
 }
 
@@ -265,7 +297,10 @@ fn the_random_sample_is_deterministic_for_a_seed_and_crosses_the_grid() {
     assert_eq!(a.points().len(), 6);
     for (i, p) in a.points().iter().enumerate() {
         assert_eq!(p.index, i);
-        assert_eq!(p.values[0].1.as_float(), Some(if i < 3 { 500.0 } else { 1000.0 }));
+        assert_eq!(
+            p.values[0].1.as_float(),
+            Some(if i < 3 { 500.0 } else { 1000.0 })
+        );
         assert_eq!(p.values[1..], a.points()[i % 3].values[1..]);
         let k = p.values[1].1.as_float().expect("float");
         let f = p.values[2].1.as_float().expect("float");
@@ -278,7 +313,10 @@ fn the_random_sample_is_deterministic_for_a_seed_and_crosses_the_grid() {
         .iter()
         .map(|p| p.values[1].1.as_float().expect("float"))
         .collect();
-    assert!(samples[0] != samples[1] && samples[1] != samples[2], "{samples:?}");
+    assert!(
+        samples[0] != samples[1] && samples[1] != samples[2],
+        "{samples:?}"
+    );
     // No heatmap without a full two-key grid.
     assert!(!SweepOutput::new(&a, (1, 1), Vec::new()).has_heatmap());
     std::fs::remove_dir_all(&dir).ok();
@@ -310,7 +348,15 @@ fn sweep_command_writes_the_table_and_merges_shards() {
     let f = file.to_str().expect("utf-8 path");
     let out = |name: &str| dir.join(name).to_str().expect("utf-8").to_string();
     let (ok, stdout, err) = bin(&[
-        "sweep", f, "--duration", "0.3", "--jobs", "2", "--json", "--out", &out("whole"),
+        "sweep",
+        f,
+        "--duration",
+        "0.3",
+        "--jobs",
+        "2",
+        "--json",
+        "--out",
+        &out("whole"),
     ]);
     assert!(ok, "{err}");
     let v: serde_json::Value = serde_json::from_str(&stdout).expect("JSON");

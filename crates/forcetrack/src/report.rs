@@ -949,7 +949,11 @@ fn draw_heatmap<DB: DrawingBackend>(
         .y_labels(5)
         .y_label_formatter(&|t| {
             let v = value_at(*t);
-            if v.is_finite() { fmt_num(v) } else { String::new() }
+            if v.is_finite() {
+                fmt_num(v)
+            } else {
+                String::new()
+            }
         })
         .label_style(("sans-serif", 12))
         .draw()

@@ -219,7 +219,10 @@ impl Distribution {
             }
             Self::Choice(values) => {
                 let i = ((u * values.len() as f64) as usize).min(values.len().saturating_sub(1));
-                values.get(i).cloned().unwrap_or(toml::Value::Boolean(false))
+                values
+                    .get(i)
+                    .cloned()
+                    .unwrap_or(toml::Value::Boolean(false))
             }
         }
     }
@@ -236,8 +239,12 @@ impl Distribution {
 
     fn check(&self) -> std::result::Result<(), String> {
         match self {
-            Self::Uniform { low, high } if !(low.is_finite() && high.is_finite() && low <= high) => {
-                Err(format!("uniform [{low}, {high}]: needs finite bounds, low <= high"))
+            Self::Uniform { low, high }
+                if !(low.is_finite() && high.is_finite() && low <= high) =>
+            {
+                Err(format!(
+                    "uniform [{low}, {high}]: needs finite bounds, low <= high"
+                ))
             }
             Self::LogUniform { low, high }
                 if !(low.is_finite() && high.is_finite() && *low > 0.0 && low <= high) =>
@@ -427,9 +434,8 @@ impl Sweep {
 
     /// [`load`](Self::load) from the text of a sweep file, as if read from `path`.
     pub fn load_str(text: &str, path: &Path) -> Result<Self> {
-        let table: toml::Table = toml::from_str(text).map_err(|e| {
-            parse_err(path, "toml", e.to_string().trim_end().to_string())
-        })?;
+        let table: toml::Table = toml::from_str(text)
+            .map_err(|e| parse_err(path, "toml", e.to_string().trim_end().to_string()))?;
         let mut scenario = None;
         let mut metric = None;
         let mut grid = Vec::new();
@@ -437,9 +443,10 @@ impl Sweep {
         for (k, v) in &table {
             match k.as_str() {
                 "scenario" => {
-                    scenario = Some(v.as_str().ok_or_else(|| {
-                        parse_err(path, k, "must be the path of a scenario file")
-                    })?)
+                    scenario =
+                        Some(v.as_str().ok_or_else(|| {
+                            parse_err(path, k, "must be the path of a scenario file")
+                        })?)
                 }
                 "metric" => {
                     metric = Some(
@@ -452,34 +459,37 @@ impl Sweep {
                         .as_table()
                         .ok_or_else(|| parse_err(path, k, "must be a table of key = [values]"))?;
                     for (key, values) in t {
-                        let list = values.as_array().filter(|a| !a.is_empty()).ok_or_else(|| {
-                            parse_err(
-                                path,
-                                &format!("grid.\"{key}\""),
-                                "must be a non-empty list of values",
-                            )
-                        })?;
+                        let list =
+                            values.as_array().filter(|a| !a.is_empty()).ok_or_else(|| {
+                                parse_err(
+                                    path,
+                                    &format!("grid.\"{key}\""),
+                                    "must be a non-empty list of values",
+                                )
+                            })?;
                         grid.push((key.clone(), list.clone()));
                     }
                 }
                 "random" => {
                     let t = v.as_table().ok_or_else(|| {
-                        parse_err(path, k, "must be a table: samples, seed, key = {distribution}")
+                        parse_err(
+                            path,
+                            k,
+                            "must be a table: samples, seed, key = {distribution}",
+                        )
                     })?;
                     let mut samples = None;
                     let mut seed = 0;
                     let mut keys = Vec::new();
                     for (key, v) in t {
                         match key.as_str() {
-                            "samples" => {
-                                samples = Some(parse_count(path, "random.samples", v, 1)?)
-                            }
+                            "samples" => samples = Some(parse_count(path, "random.samples", v, 1)?),
                             "seed" => seed = parse_count(path, "random.seed", v, 0)?,
                             _ => keys.push((key.clone(), parse_distribution(path, key, v)?)),
                         }
                     }
-                    let samples = samples
-                        .ok_or_else(|| parse_err(path, "random.samples", "is required"))?;
+                    let samples =
+                        samples.ok_or_else(|| parse_err(path, "random.samples", "is required"))?;
                     if keys.is_empty() {
                         return Err(parse_err(path, "random", "names no key to draw"));
                     }
@@ -538,13 +548,9 @@ impl Sweep {
                     .map_err(|m| parse_err(parts, &format!("random.\"{k}\""), m))?;
             }
         }
-        let definition = serde_json::to_string(&(
-            scenario_path.display().to_string(),
-            &grid,
-            &random,
-            metric,
-        ))
-        .map_err(|e| parse_err(parts, "toml", e.to_string()))?;
+        let definition =
+            serde_json::to_string(&(scenario_path.display().to_string(), &grid, &random, metric))
+                .map_err(|e| parse_err(parts, "toml", e.to_string()))?;
         Self::build(None, definition, scenario_path, grid, random, metric)
     }
 
@@ -558,7 +564,8 @@ impl Sweep {
     ) -> Result<Self> {
         let file = source.clone().unwrap_or_else(|| PathBuf::from("<parts>"));
         let scenario_text = read(scenario_path)?;
-        let base = Scenario::load_str(&scenario_text, scenario_path).map_err(SweepError::Scenario)?;
+        let base =
+            Scenario::load_str(&scenario_text, scenario_path).map_err(SweepError::Scenario)?;
         let scenario: toml::Table = toml::from_str(&scenario_text).map_err(|e| {
             SweepError::Scenario(SimError::Scenario {
                 file: scenario_path.to_path_buf(),
@@ -593,13 +600,13 @@ impl Sweep {
                 "the sweep varies nothing: add a [grid] or a [random] key",
             ));
         }
-        let grid_points = grid.iter().try_fold(1usize, |n, (_, v)| n.checked_mul(v.len()));
+        let grid_points = grid
+            .iter()
+            .try_fold(1usize, |n, (_, v)| n.checked_mul(v.len()));
         let total = grid_points
             .and_then(|n| n.checked_mul(random.as_ref().map_or(1, |r| r.samples)))
             .filter(|&n| n <= MAX_POINTS)
-            .ok_or_else(|| {
-                parse_err(&file, "grid", format!("more than {MAX_POINTS} points"))
-            })?;
+            .ok_or_else(|| parse_err(&file, "grid", format!("more than {MAX_POINTS} points")))?;
         let mut sweep = Self {
             source,
             definition,
@@ -622,7 +629,10 @@ impl Sweep {
     }
 
     fn make_points(&self) -> Vec<Point> {
-        let draws = self.random.as_ref().map_or_else(|| vec![Vec::new()], RandomSample::draw);
+        let draws = self
+            .random
+            .as_ref()
+            .map_or_else(|| vec![Vec::new()], RandomSample::draw);
         let mut cells: Vec<Vec<(String, toml::Value)>> = vec![Vec::new()];
         for (key, values) in &self.grid {
             cells = cells
@@ -936,7 +946,9 @@ fn metric_keys(loaded: &LoadedScenario) -> Vec<String> {
         wall_time_s: 0.0,
         breakdown_us: Breakdown::default(),
     });
-    metric_map(&m).map(|m| m.into_keys().collect()).unwrap_or_default()
+    metric_map(&m)
+        .map(|m| m.into_keys().collect())
+        .unwrap_or_default()
 }
 
 fn metric_map(
@@ -1110,9 +1122,17 @@ pub fn parse_shard(spec: &str) -> Result<(usize, usize)> {
         spec: spec.to_string(),
         message: message.to_string(),
     };
-    let (i, n) = spec.split_once('/').ok_or_else(|| bad("expected I/N, e.g. 2/8"))?;
-    let i: usize = i.trim().parse().map_err(|_| bad("I is not a whole number"))?;
-    let n: usize = n.trim().parse().map_err(|_| bad("N is not a whole number"))?;
+    let (i, n) = spec
+        .split_once('/')
+        .ok_or_else(|| bad("expected I/N, e.g. 2/8"))?;
+    let i: usize = i
+        .trim()
+        .parse()
+        .map_err(|_| bad("I is not a whole number"))?;
+    let n: usize = n
+        .trim()
+        .parse()
+        .map_err(|_| bad("N is not a whole number"))?;
     if n == 0 || i == 0 || i > n {
         return Err(bad("needs 1 <= I <= N"));
     }
@@ -1284,7 +1304,11 @@ impl SweepOutput {
                     || n.to_string(),
                     |v| {
                         let plain = format!("{v}");
-                        if plain.len() <= 8 { plain } else { format!("{v:.3e}") }
+                        if plain.len() <= 8 {
+                            plain
+                        } else {
+                            format!("{v:.3e}")
+                        }
                     },
                 ),
                 other => other.to_string(),
@@ -1295,7 +1319,10 @@ impl SweepOutput {
                     let v = r.metric(&self.metric).filter(|v| v.is_finite());
                     *c = match (v, r.outcome) {
                         (Some(v), Outcome::Complete) => (Some(v), report::format_number(v)),
-                        (Some(v), o) => (Some(v), format!("{} ({})", report::format_number(v), o.name())),
+                        (Some(v), o) => (
+                            Some(v),
+                            format!("{} ({})", report::format_number(v), o.name()),
+                        ),
                         (None, o) => (None, o.name().to_string()),
                     };
                 }
