@@ -334,6 +334,12 @@ fn bundled_example_sweep_is_valid() {
     assert_eq!(s.metric(), "max_force_error_motion_n");
     sweep::run(&s, &s.points()[..0], 1, &|_| {}).expect("validates");
     s.validate(s.points()).expect("every point loads");
+    let soak = Sweep::load(Path::new(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/assets/sweeps/soak_gains_4x4.toml"
+    )))
+    .expect("the bundled 16-point sweep loads");
+    assert_eq!(soak.points().len(), 16);
     assert!(matches!(
         sweep::parse_shard("3/2"),
         Err(SweepError::Shard { .. })
