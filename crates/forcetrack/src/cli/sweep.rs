@@ -86,7 +86,9 @@ pub fn run(args: Args) -> Result<()> {
     let Some(file) = args.sweep else {
         bail!("name a sweep file (or `forcetrack sweep merge DIR...`)");
     };
-    let sweep = Sweep::load(&file)?.with_duration(args.duration)?;
+    let sweep = Sweep::load(&file)
+        .and_then(|s| s.with_duration(args.duration))
+        .with_context(|| format!("sweep {}", file.display()))?;
     let (index, count) = match &args.shard {
         Some(s) => sweep::parse_shard(s)?,
         None => (1, 1),
