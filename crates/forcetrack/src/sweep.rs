@@ -63,7 +63,14 @@ pub const MAX_POINTS: usize = 10_000_000;
 
 /// Summary keys that are row fields of their own (or wall-clock time, which would make
 /// reruns differ) and so are not among a row's [`SweepRow::metrics`].
-const NOT_METRICS: [&str; 4] = ["scenario", "complete", "stop_reason", "wall_time_s"];
+const NOT_METRICS: [&str; 5] = [
+    "scenario",
+    "complete",
+    "stop_reason",
+    "wall_time_s",
+    // Per-joint records: `saturated_joints` stays as the row's summary of them.
+    "joint_efforts",
+];
 
 /// What can go wrong with a sweep.
 #[derive(Debug, thiserror::Error)]
@@ -945,6 +952,7 @@ fn metric_keys(loaded: &LoadedScenario) -> Vec<String> {
         last_time: 0.0,
         wall_time_s: 0.0,
         breakdown_us: Breakdown::default(),
+        efforts: Vec::new(),
     });
     metric_map(&m)
         .map(|m| m.into_keys().collect())
