@@ -982,6 +982,9 @@ pub enum Outcome {
     Stopped,
     /// The stability check rejected the gains; nothing ran.
     Unstable,
+    /// The predicted first impact exceeds `watchdog.max_force` (and the scenario does not
+    /// set `expect_large_impact`); nothing ran.
+    Refused,
     /// Loading or running failed; `stop_reason` has the message.
     Error,
 }
@@ -993,6 +996,7 @@ impl Outcome {
             Self::Complete => "complete",
             Self::Stopped => "stopped",
             Self::Unstable => "unstable",
+            Self::Refused => "refused",
             Self::Error => "error",
         }
     }
@@ -1065,6 +1069,15 @@ pub fn run_point(sweep: &Sweep, point: &Point) -> SweepRow {
             return row;
         }
         Ok(_) => {}
+    }
+    // The first-impact check of `forcetrack run` (LoadedScenario::preflight).
+    if let Some(i) = loaded.impact()
+        && i.above_limit
+        && !loaded.scenario.expect_large_impact
+    {
+        row.outcome = Outcome::Refused;
+        row.stop_reason = Some(format!("refused: {}", i.message));
+        return row;
     }
     let mut builder = MetricsBuilder::new(&loaded);
     let stats = run_streaming(&loaded, &mut |_| {}, &mut |o| {

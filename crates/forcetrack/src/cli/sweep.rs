@@ -178,7 +178,7 @@ fn present(output: &SweepOutput, out: &Path, files: &[String], json: bool) -> Re
     print!("{}", forcetrack::report::markdown_table(&header, &rows));
     let count = |o: sweep::Outcome| output.rows.iter().filter(|r| r.outcome == o).count();
     println!(
-        "{} of {} points (shard {}/{}), sorted by {}: {} complete, {} stopped, {} unstable, {} error",
+        "{} of {} points (shard {}/{}), sorted by {}: {} complete, {} stopped, {} unstable, {} refused, {} error",
         output.rows.len(),
         output.points_total,
         output.shard[0],
@@ -187,6 +187,7 @@ fn present(output: &SweepOutput, out: &Path, files: &[String], json: bool) -> Re
         count(sweep::Outcome::Complete),
         count(sweep::Outcome::Stopped),
         count(sweep::Outcome::Unstable),
+        count(sweep::Outcome::Refused),
         count(sweep::Outcome::Error),
     );
     println!("outputs: {}/{{{}}}", out.display(), files.join(", "));
