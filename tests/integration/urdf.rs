@@ -647,3 +647,74 @@ motion_stiffness = 1e5
     );
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// `forcetrack robot` on each fixture: the bodies with their (bounded) masses and the joints;
+/// a massless moving link is an error naming it, and with the bounds a warning naming it.
+#[test]
+fn robot_command_prints_each_fixture() {
+    use crate::forcetrack;
+    let dir = temp_dir("robot-cli");
+    let panda = write_panda(&dir);
+    let (ok, out, err) = forcetrack(&[
+        "robot",
+        panda.to_str().expect("utf-8"),
+        "--package-path",
+        dir.to_str().expect("utf-8"),
+    ]);
+    assert!(ok, "{err}");
+    for needle in [
+        "9 moving bodies",
+        "panda_link7, panda_link8, panda_hand, panda_hand_tcp",
+        "mimic 1·panda_finger_joint1",
+        "effort     87",
+    ] {
+        assert!(out.contains(needle), "{needle}: {out}");
+    }
+    let published = dir.join("published.urdf");
+    std::fs::write(&published, PUBLISHED).expect("write");
+    let (ok, out, err) = forcetrack(&["robot", published.to_str().expect("utf-8")]);
+    assert!(ok, "{err}");
+    assert!(
+        out.contains("1 moving bodies") || out.contains("1 moving body"),
+        "{out}"
+    );
+    assert!(
+        out.contains("1.5 kg") && out.contains("flange_frame"),
+        "{out}"
+    );
+    let massless = dir.join("massless.urdf");
+    std::fs::write(
+        &massless,
+        PUBLISHED
+            .replace(
+                r#"<link name="hand"><inertial><mass value="0.5"/><inertia ixx="0.001" ixy="0" ixz="0" iyy="0.001" iyz="0" izz="0.001"/></inertial></link>"#,
+                r#"<link name="hand"/><link name="finger"/>"#,
+            )
+            .replace(
+                "</robot>",
+                r#"<joint name="slide" type="prismatic"><parent link="hand"/><child link="finger"/><axis xyz="1 0 0"/><limit lower="0" upper="0.04" effort="20" velocity="0.2"/></joint></robot>"#,
+            ),
+    )
+    .expect("write");
+    let (ok, _, err) = forcetrack(&["robot", massless.to_str().expect("utf-8")]);
+    // The loader's message names the link and the scenario key that bounds it.
+    assert!(
+        !ok && err.contains("finger") && err.contains("min_link_mass"),
+        "{err}"
+    );
+    let (ok, out, err) = forcetrack(&[
+        "robot",
+        massless.to_str().expect("utf-8"),
+        "--min-link-mass",
+        "0.01",
+        "--min-link-inertia",
+        "1e-6",
+    ]);
+    assert!(ok, "{err}");
+    assert!(out.contains("finger") && out.contains("0.01 kg"), "{out}");
+    assert!(
+        (out + &err).to_lowercase().contains("warning"),
+        "the bounds are applied with a warning"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
