@@ -311,3 +311,67 @@ mod wall_estimate {
         assert_eq!(e.stiffness, kept);
     }
 }
+
+#[test]
+fn impedance_schedule_keeps_the_state_and_matches_a_controller_built_with_it() {
+    // Setting the impedance in force changes nothing, to the bit.
+    let mut a = AxisController::new(AxisConfig::paper_force_tracking()).expect("valid");
+    let mut b = a.clone();
+    for _ in 0..5 {
+        a.update(&meas(40.0), 2e-3).expect("tick");
+        b.update(&meas(40.0), 2e-3).expect("tick");
+    }
+    b.set_impedance(AxisConfig::paper_force_tracking().impedance)
+        .expect("same impedance");
+    assert_eq!(
+        a.update(&meas(41.0), 2e-3).expect("tick"),
+        b.update(&meas(41.0), 2e-3).expect("tick")
+    );
+    // A new k0 keeps (x_dc, ẋ_dc) and the estimates, and from then on the steady error is
+    // the new k0's, f_d/(1 + k0·k_f).
+    let before = b.offset();
+    let stiff = TargetImpedance {
+        stiffness: 2000.0,
+        ..AxisConfig::paper_force_tracking().impedance
+    };
+    b.set_impedance(stiff).expect("valid impedance");
+    assert_eq!(b.offset(), before);
+    assert_eq!(b.config().impedance, stiff);
+    // At the new equilibrium force the filter input vanishes (to round-off): x_dc stays
+    // (its rate decays within microseconds under b_eff = b + k0·k_v·k̄_e).
+    let f_eq = 50.0 - ForceTrackingGains::default().steady_error(2000.0, 50.0);
+    let c0 = b.offset();
+    let c1 = b.update(&meas(f_eq), 2e-3).expect("tick");
+    assert!(
+        (c1.offset - c0.0).abs() < 1e-9 && c1.offset_rate.abs() < 1e-9,
+        "{c1:?} from {c0:?}"
+    );
+    // Under the old k0 the same force is off its equilibrium: x_dc moves.
+    let c2 = a.update(&meas(f_eq), 2e-3).expect("tick");
+    assert!(c2.offset_rate.abs() > 1e-6, "{c2:?}");
+    // Invalid impedances and the peers are refused, the controller untouched.
+    let bad = TargetImpedance {
+        stiffness: -1.0,
+        ..stiff
+    };
+    assert!(b.set_impedance(bad).is_err());
+    assert_eq!(b.config().impedance, stiff);
+    let mut jung = ImpedanceController::new([
+        AxisConfig {
+            impedance: TargetImpedance::default(),
+            mode: AxisMode::JungHsiaBonitz {
+                params: Default::default(),
+            },
+        },
+        AxisConfig::paper_motion(),
+        AxisConfig::paper_motion(),
+    ])
+    .expect("valid");
+    assert!(matches!(
+        jung.set_impedance(0, stiff),
+        Err(ControlError::Inconsistent(_))
+    ));
+    assert!(jung.set_impedance(3, stiff).is_err());
+    jung.set_impedance(1, stiff)
+        .expect("a motion axis takes it");
+}

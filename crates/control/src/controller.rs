@@ -365,6 +365,42 @@ impl AxisController {
         }
     }
 
+    /// Replaces the target impedance `(m, b, k0)` from the next tick on, keeping the filter's
+    /// state `(x_dc, ẋ_dc)` and every estimate: a per-period stiffness/damping schedule (e.g.
+    /// a learned policy's, as robosuite's `variable_kp` impedance mode). The filter's exact
+    /// discretization is recomputed only when a coefficient changes; setting the impedance in
+    /// force is free.
+    ///
+    /// Fails, leaving the controller untouched, on an invalid impedance, or on the peer laws
+    /// ([`AxisMode::JungHsiaBonitz`], [`AxisMode::SerajiColbaugh`]), which set their own
+    /// reference from the impedance they were built with.
+    pub fn set_impedance(&mut self, impedance: TargetImpedance) -> Result<()> {
+        if matches!(
+            self.config.mode,
+            AxisMode::JungHsiaBonitz { .. } | AxisMode::SerajiColbaugh { .. }
+        ) {
+            return Err(ControlError::Inconsistent(format!(
+                "the {} law does not take an impedance schedule",
+                self.config.mode.name()
+            )));
+        }
+        impedance.validate()?;
+        if impedance == self.config.impedance {
+            return Ok(());
+        }
+        let config = AxisConfig {
+            impedance,
+            ..self.config
+        };
+        let (m, b, k) = config.filter_coefficients();
+        let mut filter = SecondOrderFilter::new(m, b, k)?;
+        let (x, v) = self.filter.state();
+        filter.set_state(x, v);
+        self.filter = filter;
+        self.config = config;
+        Ok(())
+    }
+
     /// Back to rest, forgetting the previous measurement.
     pub fn reset(&mut self) {
         self.filter.set_state(0.0, 0.0);
@@ -518,6 +554,18 @@ impl ImpedanceController {
     /// All axes back to rest.
     pub fn reset(&mut self) {
         self.axes.iter_mut().for_each(AxisController::reset);
+    }
+
+    /// [`AxisController::set_impedance`] on axis `axis` (0, 1, 2: task-frame order); fails on
+    /// an axis index out of range.
+    pub fn set_impedance(&mut self, axis: usize, impedance: TargetImpedance) -> Result<()> {
+        let n = self.axes.len();
+        self.axes
+            .get_mut(axis)
+            .ok_or_else(|| {
+                ControlError::Inconsistent(format!("axis {axis} out of range (0..{n})"))
+            })?
+            .set_impedance(impedance)
     }
 
     /// One control tick on all three axes (see [`AxisController::update`]). Either all axes

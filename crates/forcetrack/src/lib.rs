@@ -9,7 +9,9 @@
 //! - [`sim`] (`forcetrack-sim`): URDF arms as Rapier multibodies, walls, contact, the F/T
 //!   sensor, scenarios and the closed loop.
 //! - [`report`]: a run's CSV, summary and paper-style figures, and the paper targets.
+//! - [`prepare`]: the stability refusal of `forcetrack run`, shared with the Python bindings.
 
+pub mod prepare;
 pub mod report;
 
 pub use forcetrack_control as control;

@@ -92,6 +92,34 @@ pub struct Summary<'a> {
     pub verdict: Option<(bool, String)>,
 }
 
+impl<'a> Summary<'a> {
+    /// The summary of a run of `loaded` with `metrics` and its 1-D `reference`.
+    pub fn new(
+        loaded: &'a LoadedScenario,
+        metrics: &'a Metrics,
+        reference: Option<&'a Reference>,
+    ) -> Self {
+        Summary {
+            metrics,
+            version: env!("CARGO_PKG_VERSION"),
+            scenario_file: loaded.path.display().to_string(),
+            scenario_hash: &loaded.hash,
+            reference_1d: reference.map(|r| &r.metrics),
+            verdict: verdict(&loaded.scenario.name, metrics),
+        }
+    }
+}
+
+/// The text of `summary.json` (pretty-printed, with a final newline), as `forcetrack run`
+/// writes it: one definition of its keys for the CLI and the Python bindings.
+pub fn summary_json(
+    loaded: &LoadedScenario,
+    metrics: &Metrics,
+    reference: Option<&Reference>,
+) -> serde_json::Result<String> {
+    serde_json::to_string_pretty(&Summary::new(loaded, metrics, reference)).map(|t| t + "\n")
+}
+
 fn io(path: &Path) -> impl Fn(std::io::Error) -> ReportError + '_ {
     move |source| ReportError::Io {
         path: path.to_path_buf(),
@@ -210,19 +238,11 @@ impl RunWriter {
         self.flush()?;
         let csv = self.dir.join("run.csv");
         std::fs::rename(&self.csv_partial, &csv).map_err(io(&csv))?;
-        let summary = Summary {
-            metrics,
-            version: env!("CARGO_PKG_VERSION"),
-            scenario_file: loaded.path.display().to_string(),
-            scenario_hash: &loaded.hash,
-            reference_1d: reference.map(|r| &r.metrics),
-            verdict: verdict(&loaded.scenario.name, metrics),
-        };
-        let text = serde_json::to_string_pretty(&summary).map_err(|e| ReportError::Io {
+        let text = summary_json(loaded, metrics, reference).map_err(|e| ReportError::Io {
             path: self.dir.join("summary.json"),
             source: std::io::Error::other(e),
         })?;
-        write_atomic(&self.dir.join("summary.json"), (text + "\n").as_bytes())?;
+        write_atomic(&self.dir.join("summary.json"), text.as_bytes())?;
         let title = format!("{}: {}", loaded.scenario.name, loaded.scenario.description);
         png_and_svg!(
             self.dir,

@@ -109,20 +109,7 @@ pub fn load_with(path: &Path, duration: Option<f64>) -> Result<LoadedScenario> {
 /// [`prepare`], optionally cutting the scenario to its first `duration` seconds.
 pub fn prepare_with(path: &Path, duration: Option<f64>) -> Result<LoadedScenario> {
     let loaded = load_with(path, duration)?;
-    let report = loaded
-        .stability()
-        .with_context(|| format!("stability check of {}", path.display()))?;
-    if !loaded.predicted_stable(&report) && !loaded.scenario.expect_unstable {
-        bail!(
-            "{}: the stability check rejects these gains (spectral radius {} at k_e = {} N/m, control period {} s, inner loop {} Hz): \
-             the run would diverge. Fix the gains (see `forcetrack stability`), or set `expect_unstable = true` to run it anyway.",
-            path.display(),
-            num(report.spectral_radius),
-            num(report.wall_stiffness),
-            num(loaded.scenario.control_period),
-            num(loaded.scenario.stability.inner_loop_hz)
-        );
-    }
+    forcetrack::prepare::refuse_unstable(&loaded, path)?;
     Ok(loaded)
 }
 
