@@ -469,8 +469,17 @@ impl Stepper {
     fn preview_row(&mut self) {
         let [ex, ey, ez] = self.axes;
         let coords = |v: &Vector3<f64>| [v.dot(&ex), v.dot(&ey), v.dot(&ez)];
-        let tool = self.arm.body_pose(self.loaded.tool.body) * self.loaded.tool.pose;
-        let tip = tool.translation.vector + ex * self.loaded.scenario.tool.radius;
+        // The ball centre by forward kinematics of q0 (the arm's body poses are Rapier's
+        // only after a step).
+        let centre = self
+            .loaded
+            .model
+            .body_poses(&self.loaded.q0)
+            .get(self.loaded.tool.body)
+            .map_or(self.start, |p| {
+                (p * self.loaded.tool.pose).translation.vector
+            });
+        let tip = centre + ex * self.loaded.scenario.tool.radius;
         let xd = self.desired(0.0);
         self.row.desired = coords(&xd);
         self.row.compliant = coords(&xd);

@@ -1,0 +1,594 @@
+//! Python bindings of forcetrack (the module `forcetrack._forcetrack`; the package
+//! `forcetrack` in `python/forcetrack/` re-exports it and adds the gymnasium environment).
+//!
+//! - [`run`]: one scenario end to end, as `forcetrack run` (the same stability refusal, the
+//!   same `summary.json` keys), its time series as numpy arrays keyed by the CSV's columns;
+//! - [`Sim`]: the closed loop one control period (or physics step) at a time, over
+//!   [`forcetrack_sim::runner::Stepper`], with the offsets or the force axis's impedance
+//!   set from Python.
+//!
+//! Every error forcetrack reports arrives as `forcetrack.ForceTrackError` with the message the
+//! CLI prints after `error: `; wrong argument types are `TypeError`s. The GIL is released
+//! while Rust simulates.
+//!
+//! A spot is kept for the sweep bindings (`forcetrack.sweep`, over the Rust sweep library):
+//! they are to be registered in [`_forcetrack`] beside [`run`].
+
+use std::path::{Path, PathBuf};
+
+use forcetrack::report;
+use forcetrack_sim::metrics::MetricsBuilder;
+use forcetrack_sim::runner::{Row, Stepper, csv_header, run_streaming};
+use forcetrack_sim::scenario::{LoadedScenario, Scenario};
+use numpy::{IntoPyArray, PyArray1};
+use pyo3::create_exception;
+use pyo3::exceptions::{PyException, PyTypeError};
+use pyo3::prelude::*;
+use pyo3::types::{PyBool, PyDict, PyFloat, PyInt, PyList, PyString, PyTuple};
+
+create_exception!(
+    _forcetrack,
+    ForceTrackError,
+    PyException,
+    "An error forcetrack reports: a scenario that does not load or validate, gains the \
+     stability check rejects, a run that fails, a step of a run that has ended. The message \
+     is the one `forcetrack` prints after `error: `."
+);
+
+/// The Python exception of an error chain, with its `{:#}` message as the CLI prints it.
+fn py_err(e: impl Into<anyhow::Error>) -> PyErr {
+    ForceTrackError::new_err(format!("{:#}", e.into()))
+}
+
+/// The name a scenario given as TOML text goes by (in errors; relative paths in it resolve
+/// against the current directory).
+const TEXT_SOURCE: &str = "<string>";
+
+/// Where a scenario comes from: a file, or TOML text.
+enum Source {
+    File(PathBuf),
+    Text(String),
+}
+
+/// A `str` is TOML text when it holds a newline, or an `=` and names no file; otherwise (and
+/// for any `os.PathLike`) a path.
+fn source_of(obj: &Bound<'_, PyAny>) -> PyResult<Source> {
+    if let Ok(s) = obj.cast::<PyString>() {
+        let s = s.to_str()?.to_string();
+        let is_text = s.contains('\n') || (s.contains('=') && !Path::new(&s).exists());
+        return Ok(if is_text {
+            Source::Text(s)
+        } else {
+            Source::File(PathBuf::from(s))
+        });
+    }
+    obj.extract::<PathBuf>().map(Source::File).map_err(|_| {
+        PyTypeError::new_err("the scenario is a path (str or os.PathLike) or TOML text (str)")
+    })
+}
+
+/// A Python value as a TOML value: bool, int, float, str, list/tuple of them, dict of them.
+fn toml_value(key: &str, v: &Bound<'_, PyAny>) -> PyResult<toml::Value> {
+    if let Ok(b) = v.cast::<PyBool>() {
+        return Ok(toml::Value::Boolean(b.is_true()));
+    }
+    if v.is_instance_of::<PyInt>() {
+        return Ok(toml::Value::Integer(v.extract::<i64>()?));
+    }
+    if v.is_instance_of::<PyFloat>() {
+        return Ok(toml::Value::Float(v.extract::<f64>()?));
+    }
+    if let Ok(s) = v.cast::<PyString>() {
+        return Ok(toml::Value::String(s.to_str()?.to_string()));
+    }
+    if v.is_instance_of::<PyList>() || v.is_instance_of::<PyTuple>() {
+        let items: Vec<Bound<'_, PyAny>> = v.try_iter()?.collect::<PyResult<_>>()?;
+        return items
+            .iter()
+            .map(|x| toml_value(key, x))
+            .collect::<PyResult<Vec<_>>>()
+            .map(toml::Value::Array);
+    }
+    if let Ok(d) = v.cast::<PyDict>() {
+        let mut t = toml::Table::new();
+        for (k, x) in d.iter() {
+            let k: String = k.extract()?;
+            let value = toml_value(&k, &x)?;
+            t.insert(k, value);
+        }
+        return Ok(toml::Value::Table(t));
+    }
+    Err(PyTypeError::new_err(format!(
+        "override '{key}': a bool, int, float, str, list or dict, got {}",
+        v.get_type().name()?
+    )))
+}
+
+/// The overrides as `(dotted key, TOML value)` pairs.
+fn overrides_of(overrides: Option<&Bound<'_, PyDict>>) -> PyResult<Vec<(String, toml::Value)>> {
+    let Some(d) = overrides else {
+        return Ok(Vec::new());
+    };
+    d.iter()
+        .map(|(k, v)| {
+            let k: String = k
+                .extract()
+                .map_err(|_| PyTypeError::new_err("override keys are dotted str keys"))?;
+            let value = toml_value(&k, &v)?;
+            Ok((k, value))
+        })
+        .collect()
+}
+
+/// Sets the dotted `key` (`controller.kf`, `faults.0.start`: a number indexes an array) of
+/// the document `doc` to `value`, creating missing tables.
+fn set_dotted(doc: &mut toml::Table, key: &str, value: toml::Value) -> anyhow::Result<()> {
+    let parts: Vec<&str> = key.split('.').collect();
+    if parts.iter().any(|p| p.is_empty()) {
+        anyhow::bail!("override '{key}': an empty part in the dotted key");
+    }
+    let (last, path) = parts
+        .split_last()
+        .ok_or_else(|| anyhow::anyhow!("override '{key}': an empty key"))?;
+    let mut here = doc
+        .entry(path.first().copied().unwrap_or(last).to_string())
+        .or_insert_with(|| toml::Value::Table(toml::Table::new()));
+    if path.is_empty() {
+        *here = value;
+        return Ok(());
+    }
+    for part in path.iter().skip(1).chain(std::iter::once(last)) {
+        here = match here {
+            toml::Value::Table(t) => t
+                .entry(part.to_string())
+                .or_insert_with(|| toml::Value::Table(toml::Table::new())),
+            toml::Value::Array(a) => {
+                let n = a.len();
+                let i: usize = part.parse().map_err(|_| {
+                    anyhow::anyhow!("override '{key}': '{part}' indexes an array: a number")
+                })?;
+                a.get_mut(i).ok_or_else(|| {
+                    anyhow::anyhow!("override '{key}': index {i} beyond the array's {n} items")
+                })?
+            }
+            _ => anyhow::bail!("override '{key}': '{part}' is inside a value, not a table"),
+        };
+    }
+    *here = value;
+    Ok(())
+}
+
+/// Loads a scenario as the CLI does (`Scenario::load` on a file: the same errors and hash),
+/// with the overrides applied to its text first (the hash is then the edited text's), cut to
+/// `duration` seconds, and checked for stability unless `check` is false.
+fn load(
+    source: Source,
+    overrides: Vec<(String, toml::Value)>,
+    duration: Option<f64>,
+    check: bool,
+) -> anyhow::Result<LoadedScenario> {
+    let mut loaded = match (source, overrides.is_empty()) {
+        (Source::File(path), true) => Scenario::load(&path)?,
+        (source, _) => {
+            let (text, path) = match source {
+                Source::File(path) => (
+                    std::fs::read_to_string(&path)
+                        .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?,
+                    path,
+                ),
+                Source::Text(text) => (text, PathBuf::from(TEXT_SOURCE)),
+            };
+            let text = if overrides.is_empty() {
+                text
+            } else {
+                let mut doc: toml::Table = text.parse().map_err(|e: toml::de::Error| {
+                    anyhow::anyhow!("{}: toml: {}", path.display(), e.to_string().trim_end())
+                })?;
+                for (k, v) in overrides {
+                    set_dotted(&mut doc, &k, v)?;
+                }
+                toml::to_string(&doc)?
+            };
+            Scenario::load_str(&text, &path)?
+        }
+    };
+    if let Some(d) = duration {
+        if !(d.is_finite() && d > 0.0) {
+            anyhow::bail!("duration = {d}: must be a positive number of seconds");
+        }
+        loaded.scenario.duration = d.min(loaded.scenario.duration);
+    }
+    if check {
+        forcetrack::prepare::refuse_unstable(&loaded, &loaded.path)?;
+    }
+    Ok(loaded)
+}
+
+/// The CSV's columns of a row, in [`csv_header`]'s order (`k_n_per_m` NaN where undefined).
+fn push_columns(cols: &mut [Vec<f64>], r: &Row) {
+    let fixed = [
+        r.t,
+        r.desired[0],
+        r.desired[1],
+        r.desired[2],
+        r.compliant[0],
+        r.compliant[1],
+        r.compliant[2],
+        r.actual[0],
+        r.actual[1],
+        r.actual[2],
+        r.desired_force,
+        r.force,
+        r.force_error,
+        r.stiffness.unwrap_or(f64::NAN),
+        r.offset[0],
+        r.offset[1],
+        r.offset[2],
+        r.depth,
+        r.wall_stiffness,
+    ];
+    for (c, v) in cols
+        .iter_mut()
+        .zip(fixed.iter().chain(&r.q).chain(&r.q_target))
+    {
+        c.push(*v);
+    }
+}
+
+/// What a run gives back, computed without the GIL.
+struct Outcome {
+    summary: String,
+    names: Vec<String>,
+    columns: Vec<Vec<f64>>,
+    complete: bool,
+    stop_reason: Option<String>,
+}
+
+/// The run of `forcetrack run` without its files: the rows every `log.every`-th step into
+/// columns, the metrics of every row, the summary's text.
+fn simulate(loaded: &LoadedScenario) -> anyhow::Result<Outcome> {
+    let joints: Vec<String> = loaded
+        .model
+        .dof_names()
+        .into_iter()
+        .map(str::to_string)
+        .collect();
+    let header = csv_header(&joints);
+    let names: Vec<String> = header.trim_end().split(',').map(str::to_string).collect();
+    let s = &loaded.scenario;
+    let every = s.log.every.max(1);
+    let rows = ((s.duration / s.physics_dt).round() as usize).div_ceil(every);
+    let mut columns: Vec<Vec<f64>> = names.iter().map(|_| Vec::with_capacity(rows)).collect();
+    let mut builder = MetricsBuilder::new(loaded);
+    let mut seen = 0usize;
+    let stats = run_streaming(loaded, &mut |_| {}, &mut |o| {
+        builder.push(o.row);
+        if seen.is_multiple_of(every) {
+            push_columns(&mut columns, o.row);
+        }
+        seen += 1;
+        Ok(())
+    })?;
+    let metrics = builder.finish(&stats);
+    let reference = report::reference(loaded);
+    let summary = report::summary_json(loaded, &metrics, reference.as_ref())?;
+    Ok(Outcome {
+        summary,
+        names,
+        columns,
+        complete: stats.complete,
+        stop_reason: stats.stop_reason,
+    })
+}
+
+/// A finished (or stopped) run: its summary and its time series.
+#[pyclass(module = "forcetrack._forcetrack", frozen)]
+pub struct Run {
+    /// `summary.json` as a dict (exactly its keys).
+    #[pyo3(get)]
+    summary: Py<PyDict>,
+    /// The time series: one float64 array per CSV column, keyed by the column's name.
+    #[pyo3(get)]
+    data: Py<PyDict>,
+    /// Whether the run reached its duration.
+    #[pyo3(get)]
+    complete: bool,
+    /// Why it stopped early (`None` when complete).
+    #[pyo3(get)]
+    stop_reason: Option<String>,
+    /// The column names, in the CSV's order.
+    #[pyo3(get)]
+    columns: Vec<String>,
+}
+
+#[pymethods]
+impl Run {
+    fn __repr__(&self, py: Python<'_>) -> PyResult<String> {
+        let name = self
+            .summary
+            .bind(py)
+            .get_item("scenario")?
+            .map(|v| v.to_string())
+            .unwrap_or_default();
+        Ok(format!(
+            "Run(scenario={name:?}, complete={}, rows={})",
+            if self.complete { "True" } else { "False" },
+            self.data
+                .bind(py)
+                .get_item("t_s")?
+                .map_or(Ok(0), |a| a.len())?
+        ))
+    }
+}
+
+/// Runs a scenario as `forcetrack run` does, without writing files.
+///
+/// `scenario` is a path (str or os.PathLike) or TOML text. `overrides` maps dotted keys of
+/// the scenario file to values (`{"controller.kf": 500.0, "task.desired_force": 30.0}`),
+/// applied to its text before it is parsed. `duration` simulates only the first seconds, as
+/// `--duration`. Refuses gains the stability check rejects (unless the scenario sets
+/// `expect_unstable = true`) with the CLI's message. The GIL is released while it runs.
+#[pyfunction]
+#[pyo3(signature = (scenario, overrides = None, *, duration = None))]
+fn run(
+    py: Python<'_>,
+    scenario: &Bound<'_, PyAny>,
+    overrides: Option<&Bound<'_, PyDict>>,
+    duration: Option<f64>,
+) -> PyResult<Run> {
+    let source = source_of(scenario)?;
+    let overrides = overrides_of(overrides)?;
+    let out = py
+        .detach(move || {
+            let loaded = load(source, overrides, duration, true)?;
+            simulate(&loaded)
+        })
+        .map_err(py_err)?;
+    let summary = py
+        .import("json")?
+        .call_method1("loads", (out.summary,))?
+        .cast_into::<PyDict>()?
+        .unbind();
+    let data = PyDict::new(py);
+    for (name, col) in out.names.iter().zip(out.columns) {
+        data.set_item(name, col.into_pyarray(py))?;
+    }
+    Ok(Run {
+        summary,
+        data: data.unbind(),
+        complete: out.complete,
+        stop_reason: out.stop_reason,
+        columns: out.names,
+    })
+}
+
+/// A fresh float64 array of `v`.
+fn array<'py>(py: Python<'py>, v: &[f64]) -> Bound<'py, PyArray1<f64>> {
+    PyArray1::from_slice(py, v)
+}
+
+/// The closed loop of a scenario, stepped from Python.
+///
+/// `Sim(scenario, overrides=None, *, duration=None)` loads it as `run` does (the same
+/// stability refusal). `step()` runs one control period with the built-in controller,
+/// `step(offset)` one period with the offsets `x_dc` on the three task axes given instead
+/// (metres, held, the built-in controller frozen meanwhile); `step_physics()` one physics
+/// step. The watchdog applies either way. Observations are dicts of fresh arrays and floats.
+#[pyclass(module = "forcetrack._forcetrack")]
+pub struct Sim {
+    loaded: LoadedScenario,
+    stepper: Stepper,
+    seed: Option<u64>,
+}
+
+impl Sim {
+    fn check_offset(offset: Option<Vec<f64>>) -> PyResult<Option<[f64; 3]>> {
+        offset
+            .map(|o| {
+                <[f64; 3]>::try_from(o.as_slice()).map_err(|_| {
+                    PyTypeError::new_err(format!(
+                        "offset: three floats (x_dc on the task axes, m), got {}",
+                        o.len()
+                    ))
+                })
+            })
+            .transpose()
+    }
+}
+
+#[pymethods]
+impl Sim {
+    #[new]
+    #[pyo3(signature = (scenario, overrides = None, *, duration = None))]
+    fn new(
+        py: Python<'_>,
+        scenario: &Bound<'_, PyAny>,
+        overrides: Option<&Bound<'_, PyDict>>,
+        duration: Option<f64>,
+    ) -> PyResult<Self> {
+        let source = source_of(scenario)?;
+        let overrides = overrides_of(overrides)?;
+        py.detach(move || {
+            let loaded = load(source, overrides, duration, true)?;
+            let stepper = Stepper::new(&loaded)?;
+            Ok::<Sim, anyhow::Error>(Sim {
+                loaded,
+                stepper,
+                seed: None,
+            })
+        })
+        .map_err(py_err)
+    }
+
+    /// Back to `t = 0`; `seed` (an int ≥ 0) seeds the sensor noise instead of the scenario's
+    /// (kept for later resets until another is given). Returns the observation.
+    #[pyo3(signature = (seed = None))]
+    fn reset<'py>(&mut self, py: Python<'py>, seed: Option<u64>) -> PyResult<Bound<'py, PyDict>> {
+        if seed.is_some() {
+            self.seed = seed;
+        }
+        let (loaded, seed) = (&self.loaded, self.seed);
+        self.stepper = py
+            .detach(|| match seed {
+                Some(s) => Stepper::with_sensor_seed(loaded, s),
+                None => Stepper::new(loaded),
+            })
+            .map_err(py_err)?;
+        self.obs(py)
+    }
+
+    /// One control period (the physics steps up to the next control tick); `offset`, three
+    /// floats, replaces the built-in controller's offsets `x_dc` for it. Returns the
+    /// observation (the last logged row). Raises `ForceTrackError` once the run has ended.
+    #[pyo3(signature = (offset = None))]
+    fn step<'py>(
+        &mut self,
+        py: Python<'py>,
+        offset: Option<Vec<f64>>,
+    ) -> PyResult<Bound<'py, PyDict>> {
+        let offset = Self::check_offset(offset)?;
+        let stepper = &mut self.stepper;
+        py.detach(|| stepper.step_period(offset)).map_err(py_err)?;
+        self.obs(py)
+    }
+
+    /// One physics step (`offset` as in `step`). Returns the observation.
+    #[pyo3(signature = (offset = None))]
+    fn step_physics<'py>(
+        &mut self,
+        py: Python<'py>,
+        offset: Option<Vec<f64>>,
+    ) -> PyResult<Bound<'py, PyDict>> {
+        let offset = Self::check_offset(offset)?;
+        let stepper = &mut self.stepper;
+        py.detach(|| stepper.step_physics(offset)).map_err(py_err)?;
+        self.obs(py)
+    }
+
+    /// Sets the force axis's target stiffness `k0` \[N/m\] and damping `b` \[N·s/m\] from the
+    /// next control tick on (the filter's state kept).
+    fn set_force_impedance(&mut self, stiffness: f64, damping: f64) -> PyResult<()> {
+        self.stepper
+            .set_force_impedance(stiffness, damping)
+            .map_err(py_err)
+    }
+
+    /// The force axis's target impedance in force, `(mass, damping, stiffness)`.
+    #[getter]
+    fn force_impedance(&self) -> (f64, f64, f64) {
+        let i = self.stepper.force_impedance();
+        (i.mass, i.damping, i.stiffness)
+    }
+
+    /// The observation after the last step (before the first: the initial pose, no force):
+    /// `time` (of the row, s), `force` (3, N, along the task axes, compressive positive on
+    /// the first), `tool_position`, `desired_position`, `compliant_position` (3 each, m, on
+    /// the task axes), `q` (joint positions, rad), `x_dc` (3, m), `k` (k(t), N/m, NaN where
+    /// undefined), `force_error` (`f_d − f`, N), `desired_force` (N), `depth` (penetration,
+    /// m), `wall_stiffness` (N/m).
+    #[getter]
+    fn obs<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let r = self.stepper.row();
+        let d = PyDict::new(py);
+        d.set_item("time", r.t)?;
+        d.set_item("force", array(py, &self.stepper.forces()))?;
+        d.set_item("tool_position", array(py, &r.actual))?;
+        d.set_item("desired_position", array(py, &r.desired))?;
+        d.set_item("compliant_position", array(py, &r.compliant))?;
+        d.set_item("q", array(py, &r.q))?;
+        d.set_item("x_dc", array(py, &r.offset))?;
+        d.set_item("k", r.stiffness.unwrap_or(f64::NAN))?;
+        d.set_item("force_error", r.force_error)?;
+        d.set_item("desired_force", r.desired_force)?;
+        d.set_item("depth", r.depth)?;
+        d.set_item("wall_stiffness", r.wall_stiffness)?;
+        Ok(d)
+    }
+
+    /// Whether the run has ended (complete or stopped): step no further, reset.
+    #[getter]
+    fn done(&self) -> bool {
+        self.stepper.done()
+    }
+
+    /// Whether the run reached the scenario's duration without a stop.
+    #[getter]
+    fn complete(&self) -> bool {
+        self.stepper.complete()
+    }
+
+    /// The simulated time reached \[s\] (whole physics steps taken × dt).
+    #[getter]
+    fn time(&self) -> f64 {
+        self.stepper.time()
+    }
+
+    /// Why the run stopped (the watchdog's message, as in a summary), or `None`.
+    #[getter]
+    fn stop_reason(&self) -> Option<String> {
+        self.stepper.stop_reason().map(str::to_string)
+    }
+
+    /// The physics step \[s\].
+    #[getter]
+    fn physics_dt(&self) -> f64 {
+        self.loaded.scenario.physics_dt
+    }
+
+    /// The control period \[s\].
+    #[getter]
+    fn control_period(&self) -> f64 {
+        self.loaded.scenario.control_period
+    }
+
+    /// The scenario's duration \[s\] (after `duration=`).
+    #[getter]
+    fn duration(&self) -> f64 {
+        self.loaded.scenario.duration
+    }
+
+    /// The desired force `f_d` \[N\].
+    #[getter]
+    fn desired_force(&self) -> f64 {
+        self.loaded.scenario.task.desired_force
+    }
+
+    /// The scenario's name.
+    #[getter]
+    fn name(&self) -> String {
+        self.loaded.scenario.name.clone()
+    }
+
+    /// The joint names, in the order of `obs["q"]`.
+    #[getter]
+    fn joint_names(&self) -> Vec<String> {
+        self.stepper.joint_names()
+    }
+
+    /// The sensor-noise seed of the last `reset(seed=...)`, or `None` (the scenario's).
+    #[getter]
+    fn seed(&self) -> Option<u64> {
+        self.seed
+    }
+
+    fn __repr__(&self) -> String {
+        format!(
+            "Sim(scenario={:?}, time={}, done={})",
+            self.loaded.scenario.name,
+            self.stepper.time(),
+            if self.stepper.done() { "True" } else { "False" }
+        )
+    }
+}
+
+/// The module `forcetrack._forcetrack`.
+#[pymodule]
+fn _forcetrack(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add("ForceTrackError", m.py().get_type::<ForceTrackError>())?;
+    m.add_function(wrap_pyfunction!(run, m)?)?;
+    m.add_class::<Run>()?;
+    m.add_class::<Sim>()?;
+    // forcetrack.sweep: to be bound here over the Rust sweep library.
+    m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    Ok(())
+}
