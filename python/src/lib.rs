@@ -1,9 +1,9 @@
 //! Python bindings of forcetrack (the module `forcetrack._forcetrack`; the package
 //! `forcetrack` in `python/forcetrack/` re-exports it and adds the gymnasium environment).
 //!
-//! - [`run`]: one scenario end to end, as `forcetrack run` (the same stability refusal, the
+//! - `run`: one scenario end to end, as `forcetrack run` (the same stability refusal, the
 //!   same `summary.json` keys), its time series as numpy arrays keyed by the CSV's columns;
-//! - [`Sim`]: the closed loop one control period (or physics step) at a time, over
+//! - `Sim`: the closed loop one control period (or physics step) at a time, over
 //!   [`forcetrack_sim::runner::Stepper`], with the offsets or the force axis's impedance
 //!   set from Python.
 //!
@@ -12,7 +12,7 @@
 //! while Rust simulates.
 //!
 //! A spot is kept for the sweep bindings (`forcetrack.sweep`, over the Rust sweep library):
-//! they are to be registered in [`_forcetrack`] beside [`run`].
+//! they are to be registered in the module function `_forcetrack` beside `run`.
 
 use std::path::{Path, PathBuf};
 
