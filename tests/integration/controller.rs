@@ -346,9 +346,16 @@ fn impedance_schedule_keeps_the_state_and_matches_a_controller_built_with_it() {
         (c1.offset - c0.0).abs() < 1e-9 && c1.offset_rate.abs() < 1e-9,
         "{c1:?} from {c0:?}"
     );
-    // Under the old k0 the same force is off its equilibrium: x_dc moves.
+    // Under the old k0 the same force is off its equilibrium: the filter input is
+    // u = f − k0·k_f·e_f ≈ f_d/2 and x_dc drifts at u/b_eff, b_eff = b + k0·k_v·k̄_e.
     let c2 = a.update(&meas(f_eq), 2e-3).expect("tick");
-    assert!(c2.offset_rate.abs() > 1e-6, "{c2:?}");
+    let u = f_eq - 1e3 * 1e3 * (50.0 - f_eq);
+    assert_close(
+        c2.offset_rate,
+        u / (100.0 + 1e3 * 26.0 * 1e4),
+        1e-10,
+        "drift under the old k0",
+    );
     // Invalid impedances and the peers are refused, the controller untouched.
     let bad = TargetImpedance {
         stiffness: -1.0,
