@@ -95,6 +95,37 @@ pub struct Summary<'a> {
     pub task_axes: [String; 3],
 }
 
+impl<'a> Summary<'a> {
+    /// The summary of a run of `loaded` with `metrics` and its 1-D `reference`.
+    pub fn new(
+        loaded: &'a LoadedScenario,
+        metrics: &'a Metrics,
+        reference: Option<&'a Reference>,
+    ) -> Self {
+        Summary {
+            metrics,
+            version: env!("CARGO_PKG_VERSION"),
+            scenario_file: loaded.path.display().to_string(),
+            scenario_hash: &loaded.hash,
+            reference_1d: reference.map(|r| &r.metrics),
+            verdict: verdict(&loaded.scenario.name, metrics),
+            task_axes: loaded
+                .axes
+                .map(|a| forcetrack_sim::scenario::direction_name(&a)),
+        }
+    }
+}
+
+/// The text of `summary.json` (pretty-printed, with a final newline), as `forcetrack run`
+/// writes it: one definition of its keys for the CLI and the Python bindings.
+pub fn summary_json(
+    loaded: &LoadedScenario,
+    metrics: &Metrics,
+    reference: Option<&Reference>,
+) -> serde_json::Result<String> {
+    serde_json::to_string_pretty(&Summary::new(loaded, metrics, reference)).map(|t| t + "\n")
+}
+
 fn io(path: &Path) -> impl Fn(std::io::Error) -> ReportError + '_ {
     move |source| ReportError::Io {
         path: path.to_path_buf(),
@@ -213,22 +244,11 @@ impl RunWriter {
         self.flush()?;
         let csv = self.dir.join("run.csv");
         std::fs::rename(&self.csv_partial, &csv).map_err(io(&csv))?;
-        let summary = Summary {
-            metrics,
-            version: env!("CARGO_PKG_VERSION"),
-            scenario_file: loaded.path.display().to_string(),
-            scenario_hash: &loaded.hash,
-            reference_1d: reference.map(|r| &r.metrics),
-            verdict: verdict(&loaded.scenario.name, metrics),
-            task_axes: loaded
-                .axes
-                .map(|a| forcetrack_sim::scenario::direction_name(&a)),
-        };
-        let text = serde_json::to_string_pretty(&summary).map_err(|e| ReportError::Io {
+        let text = summary_json(loaded, metrics, reference).map_err(|e| ReportError::Io {
             path: self.dir.join("summary.json"),
             source: std::io::Error::other(e),
         })?;
-        write_atomic(&self.dir.join("summary.json"), (text + "\n").as_bytes())?;
+        write_atomic(&self.dir.join("summary.json"), text.as_bytes())?;
         let title = format!("{}: {}", loaded.scenario.name, loaded.scenario.description);
         // The task axes, named as world directions: x along into_wall.
         let x_axis = format!(

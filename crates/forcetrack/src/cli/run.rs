@@ -110,7 +110,7 @@ pub fn load_with(path: &Path, duration: Option<f64>) -> Result<LoadedScenario> {
 /// of [`LoadedScenario::preflight`] (stability, first impact).
 pub fn prepare_with(path: &Path, duration: Option<f64>) -> Result<LoadedScenario> {
     let loaded = load_with(path, duration)?;
-    loaded.preflight()?;
+    forcetrack::prepare::refuse_unsafe(&loaded, path)?;
     Ok(loaded)
 }
 

@@ -1,0 +1,36 @@
+//! Getting a scenario ready for a run as `forcetrack run` does: the refusal of gains the
+//! stability check rejects and of a first impact above the watchdog's limit, with one
+//! message for the CLI and the Python bindings.
+
+use std::path::Path;
+
+use anyhow::{Context, Result};
+use forcetrack_sim::scenario::LoadedScenario;
+
+/// A number for messages and tables: `0`, six decimals with trailing zeros dropped, or six
+/// significant digits in exponent form outside `[1e-3, 1e6)`.
+pub fn num(v: f64) -> String {
+    let a = v.abs();
+    if v == 0.0 {
+        "0".into()
+    } else if !(1e-3..1e6).contains(&a) {
+        format!("{v:.6e}")
+    } else {
+        let s = format!("{v:.6}");
+        s.trim_end_matches('0').trim_end_matches('.').to_string()
+    }
+}
+
+/// The checks of [`LoadedScenario::preflight`] as `forcetrack run` makes them, for the CLI
+/// and the Python bindings alike: refuses gains the stability check rejects (unless
+/// `expect_unstable = true`) and a predicted first impact above `watchdog.max_force` (unless
+/// `expect_large_impact = true`), with one message naming the file. `path` names the file
+/// when the check itself fails.
+pub fn refuse_unsafe(loaded: &LoadedScenario, path: &Path) -> Result<()> {
+    match loaded.preflight() {
+        Ok(_) => Ok(()),
+        Err(e @ forcetrack_sim::SimError::Refused { .. }) => Err(e.into()),
+        Err(e) => Err(anyhow::Error::new(e))
+            .with_context(|| format!("stability check of {}", path.display())),
+    }
+}
