@@ -103,3 +103,33 @@ class Sim:
     @property
     def seed(self) -> int | None:
         """The sensor-noise seed of the last ``reset(seed=...)``, or ``None``."""
+
+# Sweep primitives (use forcetrack.sweep): JSON texts in and out.
+def _sweep_run(
+    path: str,
+    grid: dict[str, list[Any]] | None = None,
+    *,
+    metric: str | None = None,
+    duration: float | None = None,
+    jobs: int = 0,
+) -> str:
+    """A whole sweep on local threads: the text of its ``sweep.json``."""
+def _sweep_plan(
+    path: str,
+    grid: dict[str, list[Any]] | None = None,
+    *,
+    metric: str | None = None,
+    duration: float | None = None,
+) -> tuple[list[tuple[str, str]], str]:
+    """Each point's pending row (JSON) and scenario TOML text, and the base scenario's path."""
+def _sweep_point(pending: str, text: str, scenario_path: str) -> str:
+    """One planned point run from its text: its row's JSON."""
+def _sweep_assemble(
+    path: str,
+    rows: list[str],
+    grid: dict[str, list[Any]] | None = None,
+    *,
+    metric: str | None = None,
+    duration: float | None = None,
+) -> str:
+    """The ``sweep.json`` text of rows run elsewhere."""

@@ -11,12 +11,13 @@
 //! CLI prints after `error: `; wrong argument types are `TypeError`s. The GIL is released
 //! while Rust simulates.
 //!
-//! A spot is kept for the sweep bindings (`forcetrack.sweep`, over the Rust sweep library):
-//! they are to be registered in the module function `_forcetrack` beside `run`.
+//! - the sweep primitives under `forcetrack.sweep` (in Python): a whole sweep on local
+//!   threads, or its points planned as TOML texts, run one by one (a Ray task each) and
+//!   assembled into the same `sweep.json`.
 
 use std::path::{Path, PathBuf};
 
-use forcetrack::report;
+use forcetrack::{report, sweep};
 use forcetrack_sim::metrics::MetricsBuilder;
 use forcetrack_sim::runner::{Row, Stepper, csv_header, run_streaming};
 use forcetrack_sim::scenario::{LoadedScenario, Scenario};
@@ -581,6 +582,127 @@ impl Sim {
     }
 }
 
+/// The sweep of a sweep file (`grid` is `None`) or of a scenario file and a grid (a dict of
+/// dotted key → list of values), cut to `duration` when given.
+fn sweep_of(
+    path: PathBuf,
+    grid: Option<&Bound<'_, PyDict>>,
+    metric: Option<String>,
+    duration: Option<f64>,
+) -> PyResult<sweep::Sweep> {
+    let sw = match grid {
+        None => {
+            if metric.is_some() {
+                return Err(PyTypeError::new_err(
+                    "metric is given in the sweep file (or pass a grid with a scenario path)",
+                ));
+            }
+            sweep::Sweep::load(&path).map_err(py_err)?
+        }
+        Some(g) => {
+            let mut axes = Vec::with_capacity(g.len());
+            for (k, values) in g.iter() {
+                let key: String = k.extract()?;
+                let values = match toml_value(&key, &values)? {
+                    toml::Value::Array(a) => a,
+                    _ => {
+                        return Err(PyTypeError::new_err(format!(
+                            "grid '{key}': a list of values"
+                        )));
+                    }
+                };
+                axes.push((key, values));
+            }
+            let metric = metric.unwrap_or_else(|| "max_force_error_motion_n".to_string());
+            sweep::Sweep::from_parts(&path, axes, None, &metric).map_err(py_err)?
+        }
+    };
+    sw.with_duration(duration).map_err(py_err)
+}
+
+/// Runs a sweep's every point on `jobs` local threads (0: the cores), as `forcetrack sweep`
+/// does, the GIL released: the text of its `sweep.json`.
+#[pyfunction]
+#[pyo3(signature = (path, grid = None, *, metric = None, duration = None, jobs = 0))]
+fn _sweep_run(
+    py: Python<'_>,
+    path: PathBuf,
+    grid: Option<&Bound<'_, PyDict>>,
+    metric: Option<String>,
+    duration: Option<f64>,
+    jobs: usize,
+) -> PyResult<String> {
+    let sw = sweep_of(path, grid, metric, duration)?;
+    py.detach(move || -> anyhow::Result<String> {
+        let points = sw.points().to_vec();
+        let rows = sweep::run(&sw, &points, jobs, &|_| {})?;
+        let out = sweep::SweepOutput::new(&sw, (1, 1), rows);
+        Ok(serde_json::to_string(&out)?)
+    })
+    .map_err(py_err)
+}
+
+/// A sweep's points for workers elsewhere (Ray tasks), each checked to load: a list of
+/// `(pending row JSON, scenario TOML text)`, and the base scenario's path that the texts'
+/// relative paths resolve against.
+#[pyfunction]
+#[pyo3(signature = (path, grid = None, *, metric = None, duration = None))]
+fn _sweep_plan(
+    py: Python<'_>,
+    path: PathBuf,
+    grid: Option<&Bound<'_, PyDict>>,
+    metric: Option<String>,
+    duration: Option<f64>,
+) -> PyResult<(Vec<(String, String)>, PathBuf)> {
+    let sw = sweep_of(path, grid, metric, duration)?;
+    py.detach(
+        move || -> anyhow::Result<(Vec<(String, String)>, PathBuf)> {
+            sw.validate(sw.points())?;
+            let mut plan = Vec::with_capacity(sw.points().len());
+            for p in sw.points() {
+                let pending = serde_json::to_string(&sweep::SweepRow::pending(p))?;
+                plan.push((pending, sw.scenario_text(p)?));
+            }
+            Ok((plan, sw.scenario_path().to_path_buf()))
+        },
+    )
+    .map_err(py_err)
+}
+
+/// Runs one planned point (see `_sweep_plan`) from its scenario text: its row's JSON.
+#[pyfunction]
+fn _sweep_point(
+    py: Python<'_>,
+    pending: String,
+    text: String,
+    scenario_path: PathBuf,
+) -> PyResult<String> {
+    let pending: sweep::SweepRow = serde_json::from_str(&pending)
+        .map_err(|e| PyTypeError::new_err(format!("not a pending sweep row: {e}")))?;
+    py.detach(move || serde_json::to_string(&sweep::run_point_text(&text, &scenario_path, pending)))
+        .map_err(py_err)
+}
+
+/// The `sweep.json` text of a sweep from rows run elsewhere (each a row's JSON, any order).
+#[pyfunction]
+#[pyo3(signature = (path, rows, grid = None, *, metric = None, duration = None))]
+fn _sweep_assemble(
+    path: PathBuf,
+    rows: Vec<String>,
+    grid: Option<&Bound<'_, PyDict>>,
+    metric: Option<String>,
+    duration: Option<f64>,
+) -> PyResult<String> {
+    let sw = sweep_of(path, grid, metric, duration)?;
+    let mut rows = rows
+        .iter()
+        .map(|r| serde_json::from_str::<sweep::SweepRow>(r))
+        .collect::<Result<Vec<_>, _>>()
+        .map_err(|e| PyTypeError::new_err(format!("not a sweep row: {e}")))?;
+    rows.sort_by_key(|r| r.point);
+    serde_json::to_string(&sweep::SweepOutput::new(&sw, (1, 1), rows)).map_err(py_err)
+}
+
 /// The module `forcetrack._forcetrack`.
 #[pymodule]
 fn _forcetrack(m: &Bound<'_, PyModule>) -> PyResult<()> {
@@ -588,7 +710,10 @@ fn _forcetrack(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(run, m)?)?;
     m.add_class::<Run>()?;
     m.add_class::<Sim>()?;
-    // forcetrack.sweep: to be bound here over the Rust sweep library.
+    m.add_function(wrap_pyfunction!(_sweep_run, m)?)?;
+    m.add_function(wrap_pyfunction!(_sweep_plan, m)?)?;
+    m.add_function(wrap_pyfunction!(_sweep_point, m)?)?;
+    m.add_function(wrap_pyfunction!(_sweep_assemble, m)?)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())
 }

@@ -1021,6 +1021,23 @@ pub struct SweepRow {
 }
 
 impl SweepRow {
+    /// The row of `point` before it runs: its values, outcome `error` and no metrics (what
+    /// [`run_point_text`] fills in).
+    pub fn pending(point: &Point) -> Self {
+        SweepRow {
+            point: point.index,
+            values: point
+                .values
+                .iter()
+                .map(|(k, v)| (k.clone(), json_value(v)))
+                .collect(),
+            outcome: Outcome::Error,
+            complete: false,
+            stop_reason: None,
+            metrics: None,
+        }
+    }
+
     /// A metric's value as a number, if there is one.
     pub fn metric(&self, name: &str) -> Option<f64> {
         self.metrics.as_ref()?.get(name)?.as_f64()
@@ -1035,23 +1052,26 @@ fn json_value(v: &toml::Value) -> serde_json::Value {
 /// would when the stability check rejects its gains, and streams the run into the metrics.
 /// Never fails: a refusal or an error is the row's outcome.
 pub fn run_point(sweep: &Sweep, point: &Point) -> SweepRow {
-    let mut row = SweepRow {
-        point: point.index,
-        values: point
-            .values
-            .iter()
-            .map(|(k, v)| (k.clone(), json_value(v)))
-            .collect(),
-        outcome: Outcome::Error,
-        complete: false,
-        stop_reason: None,
-        metrics: None,
-    };
+    run_loaded(SweepRow::pending(point), sweep.load_point(point))
+}
+
+/// [`run_point`] from the point's scenario text ([`Sweep::scenario_text`], loaded as if read
+/// from `scenario_path`, the sweep's base scenario) and its [`SweepRow::pending`] row: what a
+/// worker that has neither the sweep nor its files in memory (a Ray task) runs. A point that
+/// loads gives the same row either way (a load error's message may differ).
+pub fn run_point_text(text: &str, scenario_path: &Path, pending: SweepRow) -> SweepRow {
+    run_loaded(pending, Scenario::load_str(text, scenario_path))
+}
+
+fn run_loaded<E: std::fmt::Display>(
+    mut row: SweepRow,
+    loaded: std::result::Result<LoadedScenario, E>,
+) -> SweepRow {
     let error = |mut row: SweepRow, message: String| {
         row.stop_reason = Some(format!("error: {message}"));
         row
     };
-    let loaded = match sweep.load_point(point) {
+    let loaded = match loaded {
         Ok(l) => l,
         Err(e) => return error(row, e.to_string()),
     };

@@ -734,7 +734,7 @@ impl JointEffort {
 impl EffortMonitor {
     /// Steps between two samples of the gravity torque (it changes with the configuration
     /// only, slowly; computing it allocates).
-    pub const GRAVITY_EVERY: usize = 10;
+    pub const GRAVITY_EVERY: usize = 50;
 
     /// A monitor for `arm`'s motors, with its gains and the URDF effort limits.
     pub fn new(arm: &ArmSim) -> Self {
