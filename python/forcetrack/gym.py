@@ -11,9 +11,10 @@ on their desired path: the policy is the force controller.
 
 Observation (float32): ``[e_f / f_d, ė_f · 0.01 s / f_d, depth / 1 mm, v_x / 0.1 m/s, v_y /
 0.1 m/s]`` — the force error, its rate, the penetration (a proxy of the contact's state), the
-tool's velocity along the force axis and the motion axis (differences over the period). 
-Each entry is clipped to ±1e4. Reward: ``−|e_f| − action_penalty · |a|²`` (N). ``terminated`` on a watchdog stop or on contact
-lost (``f ≤ 0`` after contact was made); ``truncated`` at the scenario's end.
+tool's velocity along the force axis and the motion axis (differences over the period).
+Each entry is clipped to ±1e4. Reward: ``−|e_f| − action_penalty · |a|²`` (N).
+``terminated`` on a watchdog stop or on contact lost (``f ≤ 0`` after contact was made);
+``truncated`` at the scenario's end.
 """
 
 from __future__ import annotations
