@@ -407,3 +407,31 @@ fn sweep_command_writes_the_table_and_merges_shards() {
     assert!(!dir.join("bad").exists(), "nothing written");
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// A cancelled sweep (Ctrl-C in the CLI) keeps the rows of the points that finished, each
+/// equal to the full run's, in point order; merge then names the missing points.
+#[test]
+fn a_cancelled_sweep_keeps_the_finished_rows() {
+    use std::sync::atomic::{AtomicUsize, Ordering};
+    let dir = temp_dir("sweep-cancel");
+    let s = load(&sweep_file(&dir, "grid.toml", GRID_2X2));
+    let full = run_all(&s, s.points());
+    let done = AtomicUsize::new(0);
+    // One job, cancelled once two points have finished.
+    let rows = sweep::run_until(
+        &s,
+        s.points(),
+        1,
+        &|n| done.store(n, Ordering::Relaxed),
+        &|| done.load(Ordering::Relaxed) >= 2,
+    )
+    .expect("runs");
+    assert_eq!(rows.len(), 2);
+    assert_eq!(rows, full[..2]);
+    let out = dir.join("partial");
+    SweepOutput::new(&s, (1, 1), rows)
+        .write(&out)
+        .expect("write");
+    let err = sweep::merge_dirs(&[out]).expect_err("points 2 and 3 are missing");
+    assert!(err.to_string().contains("2, 3"), "{err}");
+}

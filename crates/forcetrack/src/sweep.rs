@@ -1052,7 +1052,17 @@ fn json_value(v: &toml::Value) -> serde_json::Value {
 /// would when the stability check rejects its gains, and streams the run into the metrics.
 /// Never fails: a refusal or an error is the row's outcome.
 pub fn run_point(sweep: &Sweep, point: &Point) -> SweepRow {
-    run_loaded(SweepRow::pending(point), sweep.load_point(point))
+    let pending = SweepRow::pending(point);
+    finished(
+        run_loaded(pending.clone(), sweep.load_point(point), &|| false),
+        pending,
+    )
+}
+
+/// The row of a run that no cancel can stop (`run_loaded` returns `None` only when its
+/// cancel returned true).
+fn finished(row: Option<SweepRow>, pending: SweepRow) -> SweepRow {
+    row.unwrap_or(pending)
 }
 
 /// [`run_point`] from the point's scenario text ([`Sweep::scenario_text`], loaded as if read
@@ -1060,23 +1070,32 @@ pub fn run_point(sweep: &Sweep, point: &Point) -> SweepRow {
 /// worker that has neither the sweep nor its files in memory (a Ray task) runs. A point that
 /// loads gives the same row either way (a load error's message may differ).
 pub fn run_point_text(text: &str, scenario_path: &Path, pending: SweepRow) -> SweepRow {
-    run_loaded(pending, Scenario::load_str(text, scenario_path))
+    finished(
+        run_loaded(
+            pending.clone(),
+            Scenario::load_str(text, scenario_path),
+            &|| false,
+        ),
+        pending,
+    )
 }
 
+/// The row of one point: `None` when `cancel` stopped its run.
 fn run_loaded<E: std::fmt::Display>(
     mut row: SweepRow,
     loaded: std::result::Result<LoadedScenario, E>,
-) -> SweepRow {
+    cancel: &(dyn Fn() -> bool + Sync),
+) -> Option<SweepRow> {
     let error = |mut row: SweepRow, message: String| {
         row.stop_reason = Some(format!("error: {message}"));
         row
     };
     let loaded = match loaded {
         Ok(l) => l,
-        Err(e) => return error(row, e.to_string()),
+        Err(e) => return Some(error(row, e.to_string())),
     };
     match loaded.stability() {
-        Err(e) => return error(row, format!("stability check: {e}")),
+        Err(e) => return Some(error(row, format!("stability check: {e}"))),
         Ok(rep) if !loaded.predicted_stable(&rep) && !loaded.scenario.expect_unstable => {
             row.outcome = Outcome::Unstable;
             row.stop_reason = Some(format!(
@@ -1086,7 +1105,7 @@ fn run_loaded<E: std::fmt::Display>(
                 loaded.scenario.control_period,
                 loaded.scenario.stability.inner_loop_hz
             ));
-            return row;
+            return Some(row);
         }
         Ok(_) => {}
     }
@@ -1097,14 +1116,20 @@ fn run_loaded<E: std::fmt::Display>(
     {
         row.outcome = Outcome::Refused;
         row.stop_reason = Some(format!("refused: {}", i.message));
-        return row;
+        return Some(row);
     }
     let mut builder = MetricsBuilder::new(&loaded);
     let stats = run_streaming(&loaded, &mut |_| {}, &mut |o| {
         builder.push(o.row);
+        if cancel() {
+            return Err(forcetrack_sim::SimError::Interrupted);
+        }
         Ok(())
     });
-    match stats {
+    if cancel() {
+        return None;
+    }
+    Some(match stats {
         Err(e) => error(row, e.to_string()),
         Ok(stats) => match metric_map(&builder.finish(&stats)) {
             Err(e) => error(row, format!("metrics: {e}")),
@@ -1120,7 +1145,7 @@ fn run_loaded<E: std::fmt::Display>(
                 row
             }
         },
-    }
+    })
 }
 
 /// The number of cores (the default of `jobs`).
@@ -1137,6 +1162,20 @@ pub fn run(
     jobs: usize,
     progress: &(dyn Fn(usize) + Sync),
 ) -> Result<Vec<SweepRow>> {
+    run_until(sweep, points, jobs, progress, &|| false)
+}
+
+/// [`run`], stopping early when `cancel` returns true (e.g. after Ctrl-C): points not yet
+/// started are skipped and a point running then is abandoned, so the rows returned are the
+/// points that finished, in point order, fewer than `points` if cancelled. Written as a
+/// shard, such an output shows its missing points to [`merge`].
+pub fn run_until(
+    sweep: &Sweep,
+    points: &[Point],
+    jobs: usize,
+    progress: &(dyn Fn(usize) + Sync),
+    cancel: &(dyn Fn() -> bool + Sync),
+) -> Result<Vec<SweepRow>> {
     let jobs = if jobs == 0 { default_jobs() } else { jobs };
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(jobs)
@@ -1145,15 +1184,19 @@ pub fn run(
     pool.install(|| {
         sweep.validate(points)?;
         let done = AtomicUsize::new(0);
-        Ok(points
+        let rows: Vec<Option<SweepRow>> = points
             .par_iter()
             .with_max_len(1)
             .map(|p| {
-                let row = run_point(sweep, p);
+                if cancel() {
+                    return None;
+                }
+                let row = run_loaded(SweepRow::pending(p), sweep.load_point(p), cancel)?;
                 progress(done.fetch_add(1, Ordering::Relaxed) + 1);
-                row
+                Some(row)
             })
-            .collect())
+            .collect();
+        Ok(rows.into_iter().flatten().collect())
     })
 }
 

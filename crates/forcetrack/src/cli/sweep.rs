@@ -110,18 +110,34 @@ pub fn run(args: Args) -> Result<()> {
         bail!("--jobs 0: run at least one point at a time");
     }
     let bar = progress_bar(points.len(), args.quiet);
-    let rows = sweep::run(&sweep, &points, jobs, &|done| {
-        if let Some(b) = &bar {
-            b.set_position(done as u64);
-        }
-    })?;
+    // Ctrl-C (or SIGTERM): the points that finished are written, the rest skipped.
+    crate::cli::run::catch_interrupts();
+    let rows = sweep::run_until(
+        &sweep,
+        &points,
+        jobs,
+        &|done| {
+            if let Some(b) = &bar {
+                b.set_position(done as u64);
+            }
+        },
+        &crate::cli::run::interrupted,
+    )?;
     if let Some(b) = bar {
         b.finish_and_clear();
     }
+    let finished = rows.len();
     let output = SweepOutput::new(&sweep, (index, count), rows);
     let files = output
         .write(&out)
         .with_context(|| format!("writing the sweep into {}", out.display()))?;
+    if finished < points.len() {
+        bail!(
+            "interrupted: {finished} of {} points finished; their rows are in {} (`forcetrack sweep merge` names the missing points)",
+            points.len(),
+            out.display()
+        );
+    }
     present(&output, &out, &files, args.json)
 }
 
