@@ -528,25 +528,21 @@ impl ArmSim {
         if !q.iter().chain(qd).all(|v| v.is_finite()) {
             return Err(invalid("motor targets", "must be finite"));
         }
-        let items: Vec<(JointSlot, f64, f64, f64, f64)> = self
-            .model
-            .dof_joints
-            .iter()
-            .enumerate()
-            .map(|(dof, &j)| {
-                (
-                    self.slots[j],
+        // Borrow the fields apart (no per-step buffer): the multibody mutably, the layout and
+        // the gains shared.
+        let Some((mb, _)) = self.world.multibody_joints.get_mut(self.handle) else {
+            return Err(invalid("arm", "the multibody is gone"));
+        };
+        for (dof, &j) in self.model.dof_joints.iter().enumerate() {
+            let s = self.slots[j];
+            if let Some(link) = mb.link_mut(s.link) {
+                link.joint.data.set_motor(
+                    s.axis,
                     q[dof],
                     qd[dof],
                     self.stiffness[dof],
                     self.damping[dof],
-                )
-            })
-            .collect();
-        let mb = self.multibody_mut();
-        for (s, qt, vt, k, d) in items {
-            if let Some(link) = mb.link_mut(s.link) {
-                link.joint.data.set_motor(s.axis, qt, vt, k, d);
+                );
             }
         }
         Ok(())

@@ -396,6 +396,10 @@ pub struct InnerLoop {
     chain: Chain,
     options: IkOptions,
     command: Vec<f64>,
+    /// The command before the step (reused: no allocation per step).
+    before: Vec<f64>,
+    /// The last step's targets (reused).
+    targets: MotorTargets,
 }
 
 /// Joint motor targets for one physics step.
@@ -419,6 +423,12 @@ impl InnerLoop {
             chain,
             options,
             command: q0.to_vec(),
+            before: q0.to_vec(),
+            targets: MotorTargets {
+                positions: q0.to_vec(),
+                velocities: vec![0.0; q0.len()],
+                error: Vector6::zeros(),
+            },
         })
     }
 
@@ -432,10 +442,17 @@ impl InnerLoop {
         &self.command
     }
 
-    /// One physics step of length `dt` towards `target`: returns the motor targets. The step
-    /// is scaled down, direction kept, so that no joint exceeds its URDF velocity limit.
-    pub fn update(&mut self, model: &RobotModel, target: &Isometry3<f64>, dt: f64) -> MotorTargets {
-        let before = self.command.clone();
+    /// One physics step of length `dt` towards `target`: returns the motor targets (held
+    /// in the loop until the next step). The step is scaled down, direction kept, so that no
+    /// joint exceeds its URDF velocity limit.
+    pub fn update(
+        &mut self,
+        model: &RobotModel,
+        target: &Isometry3<f64>,
+        dt: f64,
+    ) -> &MotorTargets {
+        self.before.copy_from_slice(&self.command);
+        let before = &self.before;
         let error = self
             .chain
             .step(model, &mut self.command, target, &self.options);
@@ -453,16 +470,12 @@ impl InnerLoop {
                 self.command[d] = before[d] + (self.command[d] - before[d]) / excess;
             }
         }
-        let velocities = self
-            .command
-            .iter()
-            .zip(&before)
-            .map(|(a, b)| (a - b) / dt)
-            .collect();
-        MotorTargets {
-            positions: self.command.clone(),
-            velocities,
-            error,
+        let t = &mut self.targets;
+        for ((v, a), b) in t.velocities.iter_mut().zip(&self.command).zip(before) {
+            *v = (a - b) / dt;
         }
+        t.positions.copy_from_slice(&self.command);
+        t.error = error;
+        &self.targets
     }
 }

@@ -772,7 +772,7 @@ impl Stepper {
         let t4 = Instant::now();
         self.efforts
             .record(&self.arm, &cmd.positions, &cmd.velocities);
-        self.q_target = cmd.positions;
+        self.q_target.copy_from_slice(&cmd.positions);
         self.bd.contact += (t1 - t0).as_secs_f64();
         self.bd.control += (t2 - t1).as_secs_f64();
         self.bd.inner_loop += (t3 - t2).as_secs_f64();
