@@ -532,11 +532,10 @@ fn zero_mass_base_and_massless_flange_frame_load() {
     assert!(model.frame("flange_frame").is_some());
 }
 
-/// A moving body without mass: the error names the link and says how to fix it; with the
-/// bounds set it loads, with a warning naming the body and what was raised.
-#[test]
-fn massless_moving_body_errors_or_is_bounded_with_a_warning() {
-    let text = PUBLISHED
+/// [`PUBLISHED`] with a massless hand and a massless finger sliding on it: a moving body
+/// without mass.
+fn massless_finger() -> String {
+    PUBLISHED
         .replace(
             r#"<link name="hand"><inertial><mass value="0.5"/><inertia ixx="0.001" ixy="0" ixz="0" iyy="0.001" iyz="0" izz="0.001"/></inertial></link>"#,
             r#"<link name="hand"/><link name="finger"/>"#,
@@ -544,7 +543,14 @@ fn massless_moving_body_errors_or_is_bounded_with_a_warning() {
         .replace(
             "</robot>",
             r#"<joint name="slide" type="prismatic"><parent link="hand"/><child link="finger"/><axis xyz="1 0 0"/><limit lower="0" upper="0.04" effort="20" velocity="0.2"/></joint></robot>"#,
-        );
+        )
+}
+
+/// A moving body without mass: the error names the link and says how to fix it; with the
+/// bounds set it loads, with a warning naming the body and what was raised.
+#[test]
+fn massless_moving_body_errors_or_is_bounded_with_a_warning() {
+    let text = massless_finger();
     let err = load_str(&text, Path::new("fixture.urdf"), &LoaderOptions::default())
         .expect_err("a massless moving body is refused")
         .to_string();
@@ -683,19 +689,7 @@ fn robot_command_prints_each_fixture() {
         "{out}"
     );
     let massless = dir.join("massless.urdf");
-    std::fs::write(
-        &massless,
-        PUBLISHED
-            .replace(
-                r#"<link name="hand"><inertial><mass value="0.5"/><inertia ixx="0.001" ixy="0" ixz="0" iyy="0.001" iyz="0" izz="0.001"/></inertial></link>"#,
-                r#"<link name="hand"/><link name="finger"/>"#,
-            )
-            .replace(
-                "</robot>",
-                r#"<joint name="slide" type="prismatic"><parent link="hand"/><child link="finger"/><axis xyz="1 0 0"/><limit lower="0" upper="0.04" effort="20" velocity="0.2"/></joint></robot>"#,
-            ),
-    )
-    .expect("write");
+    std::fs::write(&massless, massless_finger()).expect("write");
     let (ok, _, err) = forcetrack(&["robot", massless.to_str().expect("utf-8")]);
     // The loader's message names the link and the scenario key that bounds it.
     assert!(

@@ -49,7 +49,7 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use forcetrack_sim::SimError;
 use forcetrack_sim::metrics::MetricsBuilder;
 use forcetrack_sim::runner::{Breakdown, RunStats, run_streaming};
-use forcetrack_sim::scenario::{LoadedScenario, Scenario, fnv1a};
+use forcetrack_sim::scenario::{LoadedScenario, Refusal, Scenario, fnv1a};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
@@ -1094,29 +1094,23 @@ fn run_loaded<E: std::fmt::Display>(
         Ok(l) => l,
         Err(e) => return Some(error(row, e.to_string())),
     };
-    match loaded.stability() {
+    // The refusals of `forcetrack run` (LoadedScenario::preflight), as rows.
+    let report = match loaded.stability() {
+        Ok(r) => r,
         Err(e) => return Some(error(row, format!("stability check: {e}"))),
-        Ok(rep) if !loaded.predicted_stable(&rep) && !loaded.scenario.expect_unstable => {
+    };
+    match loaded.refusal(&report) {
+        Some(Refusal::Unstable(m)) => {
             row.outcome = Outcome::Unstable;
-            row.stop_reason = Some(format!(
-                "unstable: the stability check rejects these gains (spectral radius {} at k_e = {} N/m, control period {} s, inner loop {} Hz)",
-                rep.spectral_radius,
-                rep.wall_stiffness,
-                loaded.scenario.control_period,
-                loaded.scenario.stability.inner_loop_hz
-            ));
+            row.stop_reason = Some(format!("unstable: {m}"));
             return Some(row);
         }
-        Ok(_) => {}
-    }
-    // The first-impact check of `forcetrack run` (LoadedScenario::preflight).
-    if let Some(i) = loaded.impact()
-        && i.above_limit
-        && !loaded.scenario.expect_large_impact
-    {
-        row.outcome = Outcome::Refused;
-        row.stop_reason = Some(format!("refused: {}", i.message));
-        return Some(row);
+        Some(Refusal::LargeImpact(m)) => {
+            row.outcome = Outcome::Refused;
+            row.stop_reason = Some(format!("refused: {m}"));
+            return Some(row);
+        }
+        None => {}
     }
     let mut builder = MetricsBuilder::new(&loaded);
     let stats = run_streaming(&loaded, &mut |_| {}, &mut |o| {

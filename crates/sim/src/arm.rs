@@ -456,15 +456,9 @@ impl ArmSim {
 
     /// Current generalized coordinates `q`.
     pub fn positions(&self) -> DVector<f64> {
-        let mb = self.multibody();
-        DVector::from_iterator(
-            self.model.ndofs(),
-            self.model.dof_joints.iter().map(|&j| {
-                let s = self.slots[j];
-                mb.link(s.link)
-                    .map_or(f64::NAN, |l| l.joint().coords()[s.coord])
-            }),
-        )
+        let mut q = DVector::zeros(self.model.ndofs());
+        self.positions_into(q.as_mut_slice());
+        q
     }
 
     /// Current value of every model joint (mimic followers included).
@@ -481,14 +475,9 @@ impl ArmSim {
 
     /// Current generalized velocities `q̇`.
     pub fn velocities(&self) -> DVector<f64> {
-        let v = self.multibody().generalized_velocity();
-        DVector::from_iterator(
-            self.model.ndofs(),
-            self.model
-                .dof_joints
-                .iter()
-                .map(|&j| v[self.slots[j].assembly]),
-        )
+        let mut v = DVector::zeros(self.model.ndofs());
+        self.velocities_into(v.as_mut_slice());
+        v
     }
 
     /// World pose of a model body, as Rapier has it.

@@ -503,11 +503,7 @@ impl Stepper {
 
     /// The desired tip position `X_d(t)` \[m, world\].
     fn desired(&self, t: f64) -> Vector3<f64> {
-        let s = &self.loaded.scenario;
-        let ex = self.axes[0];
-        self.start
-            + ex * (s.task.desired_position - self.start.dot(&ex))
-            + self.axes[1] * self.motion.position(t)
+        self.loaded.desired_tip(t)
     }
 
     /// The offsets `x_dc` in force at time `tau`: the first-order hold of the command.

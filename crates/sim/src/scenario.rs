@@ -1180,6 +1180,25 @@ impl PathFailure {
     }
 }
 
+/// Why a run is refused ([`LoadedScenario::refusal`]), with the message `forcetrack run`
+/// prints.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Refusal {
+    /// The stability check rejects the gains.
+    Unstable(String),
+    /// The predicted first impact exceeds `watchdog.max_force`.
+    LargeImpact(String),
+}
+
+impl Refusal {
+    /// The message: the numbers, and how to proceed.
+    pub fn message(&self) -> &str {
+        match self {
+            Self::Unstable(m) | Self::LargeImpact(m) => m,
+        }
+    }
+}
+
 /// The first impact as the 1-D reference predicts it: the wall pushed to the desired position
 /// by a stiff position loop, `k_e·(x_d − x_e)`.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -1382,36 +1401,38 @@ impl LoadedScenario {
         Ok(check)
     }
 
+    /// Why `forcetrack run` refuses this scenario, given its stability `report`: gains the
+    /// check rejects (unless `expect_unstable`), or a predicted first impact above
+    /// `watchdog.max_force` (unless `expect_large_impact`); `None` when it runs.
+    pub fn refusal(&self, report: &StabilityReport) -> Option<Refusal> {
+        let s = &self.scenario;
+        if !self.predicted_stable(report) && !s.expect_unstable {
+            return Some(Refusal::Unstable(format!(
+                "the stability check rejects these gains (spectral radius {:.6} at k_e = {} N/m, control period {} s, inner loop {} Hz): \
+                 the run would diverge. Fix the gains (see `forcetrack stability`), or set `expect_unstable = true` to run it anyway.",
+                report.spectral_radius,
+                report.wall_stiffness,
+                s.control_period,
+                s.stability.inner_loop_hz
+            )));
+        }
+        self.impact()
+            .filter(|i| i.above_limit && !s.expect_large_impact)
+            .map(|i| Refusal::LargeImpact(i.message))
+    }
+
     /// The checks before a run, as `forcetrack run` makes them: the stability check over the
     /// run's wall stiffness range, and the first impact. Returns the stability report, or
-    /// [`SimError::Refused`] when the check rejects the gains (unless `expect_unstable`) or
-    /// the predicted impact exceeds `watchdog.max_force` (unless `expect_large_impact`).
+    /// [`SimError::Refused`] with the [`refusal`](Self::refusal)'s message.
     pub fn preflight(&self) -> Result<StabilityReport> {
-        let s = &self.scenario;
         let report = self.stability()?;
-        if !self.predicted_stable(&report) && !s.expect_unstable {
-            return Err(SimError::Refused {
+        match self.refusal(&report) {
+            Some(r) => Err(SimError::Refused {
                 file: self.path.clone(),
-                message: format!(
-                    "the stability check rejects these gains (spectral radius {:.6} at k_e = {} N/m, control period {} s, inner loop {} Hz): \
-                     the run would diverge. Fix the gains (see `forcetrack stability`), or set `expect_unstable = true` to run it anyway.",
-                    report.spectral_radius,
-                    report.wall_stiffness,
-                    s.control_period,
-                    s.stability.inner_loop_hz
-                ),
-            });
+                message: r.message().to_string(),
+            }),
+            None => Ok(report),
         }
-        if let Some(i) = self.impact()
-            && i.above_limit
-            && !s.expect_large_impact
-        {
-            return Err(SimError::Refused {
-                file: self.path.clone(),
-                message: i.message,
-            });
-        }
-        Ok(report)
     }
 
     /// The paper's 1-D continuous-time reference for this scenario (same wall profile,
