@@ -688,6 +688,9 @@ pub struct EffortMonitor {
     first: Vec<Option<usize>>,
     last: Vec<Option<usize>>,
     steps: usize,
+    /// The sampled gravity torque and the buffers that compute it (no allocation per step).
+    tau_g: nalgebra::DVector<f64>,
+    kinematics: crate::model::KinematicsScratch,
 }
 
 /// One joint's record from an [`EffortMonitor`].
@@ -718,7 +721,7 @@ impl JointEffort {
 
 impl EffortMonitor {
     /// Steps between two samples of the gravity torque (it changes with the configuration
-    /// only, slowly; computing it allocates).
+    /// only, slowly; a sample costs a forward kinematics and a Jacobian per body).
     pub const GRAVITY_EVERY: usize = 50;
 
     /// A monitor for `arm`'s motors, with its gains and the URDF effort limits.
@@ -750,6 +753,8 @@ impl EffortMonitor {
             first: vec![None; n],
             last: vec![None; n],
             steps: 0,
+            tau_g: nalgebra::DVector::zeros(n),
+            kinematics: crate::model::KinematicsScratch::default(),
         }
     }
 
@@ -759,7 +764,9 @@ impl EffortMonitor {
         arm.velocities_into(&mut self.qd);
         let tau_g = match self.gravity {
             Some(g) if self.steps.is_multiple_of(Self::GRAVITY_EVERY) => {
-                Some(arm.model().gravity_torque(&self.q, &g))
+                arm.model()
+                    .gravity_torque_with(&self.q, &g, &mut self.kinematics, &mut self.tau_g);
+                Some(&self.tau_g)
             }
             _ => None,
         };

@@ -168,16 +168,39 @@ pub fn ball_contact_within(
     blend_width: f64,
     search_depth: f64,
 ) -> Option<BallContact> {
+    ball_contact_using(
+        wall,
+        center,
+        radius,
+        blend_width,
+        search_depth,
+        &mut Vec::new(),
+    )
+}
+
+/// A triangle near the ball centre: its closest point and distance.
+#[derive(Debug, Clone)]
+struct Candidate {
+    tri: u32,
+    point: Point3<f64>,
+    dist: f64,
+    inside: bool,
+}
+
+/// [`ball_contact_within`] with the candidate triangles in `cands` (cleared first; no
+/// allocation once it has the capacity).
+fn ball_contact_using(
+    wall: &Wall,
+    center: &Point3<f64>,
+    radius: f64,
+    blend_width: f64,
+    search_depth: f64,
+    cands: &mut Vec<Candidate>,
+) -> Option<BallContact> {
     let reach = radius + blend_width.max(0.0) + search_depth.max(0.0);
     let r = Vector3::repeat(reach);
     let aabb = Aabb::new(to_vec(&(center.coords - r)), to_vec(&(center.coords + r)));
-    struct Candidate {
-        tri: u32,
-        point: Point3<f64>,
-        dist: f64,
-        inside: bool,
-    }
-    let mut cands: Vec<Candidate> = Vec::new();
+    cands.clear();
     for tri in wall.mesh.bvh().intersect_aabb(&aabb) {
         let [a, b, c] = wall.triangles[tri as usize].map(|i| wall.vertices[i as usize]);
         let (point, inside) = closest_on_triangle(center, &a, &b, &c);
@@ -452,6 +475,8 @@ pub struct ToolContact {
         rapier3d_f64::geometry::ColliderHandle,
         Vec<rapier3d_f64::geometry::ColliderHandle>,
     )>,
+    /// The candidate triangles of the last query (reused: a step allocates nothing).
+    candidates: Vec<Candidate>,
 }
 
 impl ToolContact {
@@ -513,6 +538,9 @@ impl ToolContact {
             walls,
             model,
             colliders,
+            // Room for the triangles near the ball on the bundled walls (a query meets up to
+            // ~20 on the burr's and the indent's creases): the steady step never grows it.
+            candidates: Vec::with_capacity(64),
         })
     }
 
@@ -531,6 +559,33 @@ impl ToolContact {
         stiffness: &[f64],
         shift: &Vector3<f64>,
     ) -> ContactSample {
+        let mut sample = ContactSample::default();
+        self.evaluate_using(arm, stiffness, shift, &mut sample, &mut Vec::new());
+        sample
+    }
+
+    /// [`evaluate_shifted`](Self::evaluate_shifted) into `sample` (overwritten), with the
+    /// contact's own buffers: no allocation once they have their working size.
+    pub fn evaluate_shifted_into(
+        &mut self,
+        arm: &mut crate::ArmSim,
+        stiffness: &[f64],
+        shift: &Vector3<f64>,
+        sample: &mut ContactSample,
+    ) {
+        let mut cands = std::mem::take(&mut self.candidates);
+        self.evaluate_using(arm, stiffness, shift, sample, &mut cands);
+        self.candidates = cands;
+    }
+
+    fn evaluate_using(
+        &self,
+        arm: &mut crate::ArmSim,
+        stiffness: &[f64],
+        shift: &Vector3<f64>,
+        sample: &mut ContactSample,
+        cands: &mut Vec<Candidate>,
+    ) {
         if self.colliders.is_some() {
             arm.world.detect_collisions(&(), &());
         }
@@ -538,11 +593,11 @@ impl ToolContact {
         let center = Point3::from(pose.translation.vector);
         let v = arm.world.bodies[arm.body_handle(self.tool.body)]
             .velocity_at_point(to_vec(&center.coords));
-        let mut sample = ContactSample {
-            center,
-            velocity: Vector3::new(v.x, v.y, v.z),
-            ..ContactSample::default()
-        };
+        sample.center = center;
+        sample.velocity = Vector3::new(v.x, v.y, v.z);
+        sample.force = Vector3::zeros();
+        sample.contacts.clear();
+        sample.narrow_phase.clear();
         for (i, wall) in self.walls.iter().enumerate() {
             if let Some((tool_collider, walls)) = &self.colliders
                 && let Some(pair) = arm.world.contact_pair(*tool_collider, walls[i])
@@ -557,12 +612,13 @@ impl ToolContact {
                     sample.narrow_phase.push((i, deepest));
                 }
             }
-            let Some(mut contact) = ball_contact_within(
+            let Some(mut contact) = ball_contact_using(
                 wall,
                 &(center - shift),
                 self.radius,
                 self.model.blend_width,
                 self.model.search_depth,
+                cands,
             ) else {
                 continue;
             };
@@ -581,7 +637,6 @@ impl ToolContact {
                 stiffness: k,
             });
         }
-        sample
     }
 
     /// Queues the sample's forces on the tool body for the next physics step.

@@ -16,10 +16,10 @@
 //! and each joint is clamped to its limits (minus a margin). The damping vanishes away from
 //! singularities, so steps are exact Gauss-Newton steps there.
 
-use nalgebra::{DMatrix, DVector, Isometry3, Matrix6, Matrix6xX, Vector6};
+use nalgebra::{Isometry3, Matrix6, Matrix6xX, Point3, Vector6};
 
 use crate::error::{Result, SimError, invalid};
-use crate::model::{BodyFrame, RobotModel, pose_error};
+use crate::model::{BodyFrame, KinematicsScratch, RobotModel, pose_error};
 
 /// Options of the IK; each default is stated on its field.
 #[derive(Debug, Clone, PartialEq)]
@@ -67,6 +67,35 @@ pub struct Chain {
     pub dofs: Vec<usize>,
     limits: Vec<(f64, f64)>,
     posture: Vec<f64>,
+    scratch: StepScratch,
+}
+
+/// The buffers of one [`Chain::step`], sized for the chain: a step allocates nothing.
+#[derive(Debug, Clone, Default)]
+struct StepScratch {
+    kinematics: KinematicsScratch,
+    /// The tool frame's 6×n Jacobian over all generalized coordinates.
+    full: Matrix6xX<f64>,
+    /// Its chain columns, 6×m.
+    jac: Matrix6xX<f64>,
+    /// `(J·Jᵀ + λ²·I)⁻ᵀ·J`, the transpose of the damped pseudo-inverse `J⁺_λ`, 6×m.
+    pinv_t: Matrix6xX<f64>,
+    /// The step `Δq` and the posture pull, m each.
+    dq: Vec<f64>,
+    pull: Vec<f64>,
+}
+
+impl StepScratch {
+    fn new(ndofs: usize, m: usize) -> Self {
+        Self {
+            kinematics: KinematicsScratch::default(),
+            full: Matrix6xX::zeros(ndofs),
+            jac: Matrix6xX::zeros(m),
+            pinv_t: Matrix6xX::zeros(m),
+            dq: vec![0.0; m],
+            pull: vec![0.0; m],
+        }
+    }
 }
 
 impl Chain {
@@ -78,11 +107,13 @@ impl Chain {
         }
         let all = model.dof_limits();
         let limits: Vec<(f64, f64)> = dofs.iter().map(|&d| all[d]).collect();
+        let scratch = StepScratch::new(model.ndofs(), dofs.len());
         let mut chain = Self {
             tool,
             dofs,
             limits,
             posture: Vec::new(),
+            scratch,
         };
         match &options.posture {
             Some(p) => chain.set_posture(p)?,
@@ -109,27 +140,72 @@ impl Chain {
         model: &RobotModel,
         q: &[f64],
     ) -> (Isometry3<f64>, Matrix6xX<f64>) {
-        let (pose, full) = model.frame_jacobian(q, &self.tool);
-        let mut jac = Matrix6xX::zeros(self.dofs.len());
+        let mut scratch = StepScratch::new(model.ndofs(), self.dofs.len());
+        let pose = self.pose_and_jacobian_with(model, q, &mut scratch);
+        (pose, scratch.jac)
+    }
+
+    /// The tool pose; its chain Jacobian into `scratch.jac` (no allocation).
+    fn pose_and_jacobian_with(
+        &self,
+        model: &RobotModel,
+        q: &[f64],
+        scratch: &mut StepScratch,
+    ) -> Isometry3<f64> {
+        let poses = model.body_poses_with(q, &mut scratch.kinematics);
+        let pose = poses[self.tool.body] * self.tool.pose;
+        scratch.full.fill(0.0);
+        model.add_point_jacobian(
+            poses,
+            self.tool.body,
+            &Point3::from(pose.translation.vector),
+            &mut scratch.full,
+        );
         for (c, &d) in self.dofs.iter().enumerate() {
-            jac.set_column(c, &full.column(d));
+            for r in 0..6 {
+                scratch.jac[(r, c)] = scratch.full[(r, d)];
+            }
         }
-        (pose, jac)
+        pose
     }
 
     /// One damped-least-squares step towards `target` from `q`, in place; returns the pose
-    /// error before the step.
+    /// error before the step. Allocates nothing (the chain holds its buffers).
     pub fn step(
-        &self,
+        &mut self,
         model: &RobotModel,
         q: &mut [f64],
         target: &Isometry3<f64>,
         options: &IkOptions,
     ) -> Vector6<f64> {
-        let (pose, jac) = self.pose_and_jacobian(model, q);
+        // Taken out for the step (an empty scratch holds no heap memory) and put back.
+        let mut scratch = std::mem::take(&mut self.scratch);
+        let e = self.step_with(model, q, target, options, &mut scratch);
+        self.scratch = scratch;
+        e
+    }
+
+    fn step_with(
+        &self,
+        model: &RobotModel,
+        q: &mut [f64],
+        target: &Isometry3<f64>,
+        options: &IkOptions,
+        s: &mut StepScratch,
+    ) -> Vector6<f64> {
+        let pose = self.pose_and_jacobian_with(model, q, s);
         let e = pose_error(target, &pose);
         let m = self.dofs.len();
-        let jjt: Matrix6<f64> = &jac * jac.transpose();
+        let jac = &s.jac;
+        let mut jjt = Matrix6::<f64>::zeros();
+        for c in 0..m {
+            let col = jac.column(c);
+            for k in 0..6 {
+                for r in 0..6 {
+                    jjt[(r, k)] += col[r] * col[k];
+                }
+            }
+        }
         let w = jjt.determinant().max(0.0).sqrt();
         let w0 = options.manipulability_threshold;
         let lambda2 = if w < w0 {
@@ -141,27 +217,35 @@ impl Chain {
         let Some(inv) = reg.try_inverse() else {
             return e;
         };
-        let pinv: DMatrix<f64> =
-            DMatrix::from_iterator(m, 6, (jac.transpose() * inv).iter().copied());
-        let jd = DMatrix::from_iterator(6, m, jac.iter().copied());
-        let mut dq: DVector<f64> = &pinv * DVector::from_column_slice(e.as_slice());
+        // J⁺_λ = Jᵀ·inv, kept transposed: pinv_t[(k, c)] = Σ_r inv[(r, k)]·J[(r, c)].
+        for c in 0..m {
+            for k in 0..6 {
+                s.pinv_t[(k, c)] = (0..6).map(|r| inv[(r, k)] * jac[(r, c)]).sum();
+            }
+        }
+        // Δq = J⁺_λ·e + (I − J⁺_λ·J)·pull, the projector applied as pull − J⁺_λ·(J·pull).
+        for c in 0..m {
+            s.dq[c] = (0..6).map(|k| s.pinv_t[(k, c)] * e[k]).sum();
+        }
         if options.posture_gain > 0.0 {
-            let null = DMatrix::<f64>::identity(m, m) - &pinv * &jd;
-            let pull = DVector::from_iterator(
-                m,
-                self.dofs
-                    .iter()
-                    .zip(&self.posture)
-                    .map(|(&d, &p)| options.posture_gain * (p - q[d])),
-            );
-            dq += null * pull;
+            for (c, (&d, &p)) in self.dofs.iter().zip(&self.posture).enumerate() {
+                s.pull[c] = options.posture_gain * (p - q[d]);
+            }
+            let mut jp = Vector6::zeros();
+            for c in 0..m {
+                jp += jac.column(c) * s.pull[c];
+            }
+            for c in 0..m {
+                let back: f64 = (0..6).map(|k| s.pinv_t[(k, c)] * jp[k]).sum();
+                s.dq[c] += s.pull[c] - back;
+            }
         }
         // Keep every joint inside its limits minus the margin (a joint at its limit stops
         // there; the others go on, and the next step re-plans around it).
         for (c, &d) in self.dofs.iter().enumerate() {
             let (lo, hi) = self.limits[c];
             let (lo, hi) = (lo + options.limit_margin, hi - options.limit_margin);
-            let next = q[d] + dq[c];
+            let next = q[d] + s.dq[c];
             q[d] = if next > hi {
                 hi.max(q[d].min(next))
             } else if next < lo {

@@ -262,8 +262,20 @@ impl RobotModel {
     /// # Panics
     /// If `q.len() != self.ndofs()`.
     pub fn joint_values(&self, q: &[f64]) -> Vec<f64> {
+        let mut values = Vec::new();
+        self.joint_values_into(q, &mut values);
+        values
+    }
+
+    /// [`joint_values`](Self::joint_values) into `values` (resized; no allocation once it has
+    /// the capacity).
+    ///
+    /// # Panics
+    /// If `q.len() != self.ndofs()`.
+    pub fn joint_values_into(&self, q: &[f64], values: &mut Vec<f64>) {
         assert_eq!(q.len(), self.ndofs(), "q has the wrong length");
-        let mut values = vec![0.0; self.joints.len()];
+        values.clear();
+        values.resize(self.joints.len(), 0.0);
         for (i, j) in self.joints.iter().enumerate() {
             if let JointRole::Actuated { dof } = j.role {
                 values[i] = q[dof];
@@ -279,7 +291,6 @@ impl RobotModel {
                 values[i] = multiplier * values[leader] + offset;
             }
         }
-        values
     }
 
     /// `∂q_joint/∂q_dof` for every joint: the generalized coordinate the joint follows and the
@@ -299,12 +310,26 @@ impl RobotModel {
 
     /// World poses of all bodies at `q`.
     pub fn body_poses(&self, q: &[f64]) -> Vec<Isometry3<f64>> {
-        let values = self.joint_values(q);
-        let mut poses = vec![self.base_pose; self.bodies.len()];
+        let mut scratch = KinematicsScratch::default();
+        self.body_poses_with(q, &mut scratch);
+        scratch.poses
+    }
+
+    /// [`body_poses`](Self::body_poses) into `scratch` (no allocation once it is sized):
+    /// returns the poses, body order.
+    pub fn body_poses_with<'a>(
+        &self,
+        q: &[f64],
+        scratch: &'a mut KinematicsScratch,
+    ) -> &'a [Isometry3<f64>] {
+        self.joint_values_into(q, &mut scratch.values);
+        let poses = &mut scratch.poses;
+        poses.clear();
+        poses.resize(self.bodies.len(), self.base_pose);
         for (i, body) in self.bodies.iter().enumerate().skip(1) {
             if let Some(j) = body.parent_joint {
                 let joint = &self.joints[j];
-                poses[i] = poses[joint.parent] * joint.origin * joint.motion(values[j]);
+                poses[i] = poses[joint.parent] * joint.origin * joint.motion(scratch.values[j]);
             }
         }
         poses
@@ -350,7 +375,23 @@ impl RobotModel {
         point: &Point3<f64>,
     ) -> Matrix6xX<f64> {
         let mut jac = Matrix6xX::zeros(self.ndofs());
-        for j in self.chain_joints(body) {
+        self.add_point_jacobian(poses, body, point, &mut jac);
+        jac
+    }
+
+    /// Adds the 6×n Jacobian of a point fixed to `body` (see
+    /// [`point_jacobian`](Self::point_jacobian)) to `jac`, which must have `ndofs` columns
+    /// (no allocation). The joints are visited from `body` towards the root.
+    pub fn add_point_jacobian(
+        &self,
+        poses: &[Isometry3<f64>],
+        body: usize,
+        point: &Point3<f64>,
+        jac: &mut Matrix6xX<f64>,
+    ) {
+        let mut b = body;
+        while let Some(j) = self.bodies[b].parent_joint {
+            b = self.joints[j].parent;
             let joint = &self.joints[j];
             let (dof, factor) = self.joint_dof(j);
             if dof == usize::MAX {
@@ -371,7 +412,6 @@ impl RobotModel {
                 jac[(r + 3, dof)] += factor * ang[r];
             }
         }
-        jac
     }
 
     /// Pose and 6×n Jacobian of a body-attached frame at `q`.
@@ -411,12 +451,37 @@ impl RobotModel {
     /// The joint torques that hold the arm against gravity `g` at `q`:
     /// `τ_g = −Σ_i J_v,iᵀ·m_i·g` (applying `τ_g` at the joints cancels gravity exactly).
     pub fn gravity_torque(&self, q: &[f64], gravity: &Vector3<f64>) -> DVector<f64> {
-        let jacs = self.com_jacobians(q);
         let mut tau = DVector::zeros(self.ndofs());
-        for (body, jac) in self.bodies.iter().zip(&jacs).skip(1) {
-            tau -= jac.fixed_rows::<3>(0).transpose() * (gravity * body.mass);
-        }
+        self.gravity_torque_with(q, gravity, &mut KinematicsScratch::default(), &mut tau);
         tau
+    }
+
+    /// [`gravity_torque`](Self::gravity_torque) into `tau` (`ndofs` entries) with the buffers
+    /// of `scratch` (no allocation once it is sized).
+    pub fn gravity_torque_with(
+        &self,
+        q: &[f64],
+        gravity: &Vector3<f64>,
+        scratch: &mut KinematicsScratch,
+        tau: &mut DVector<f64>,
+    ) {
+        self.body_poses_with(q, scratch);
+        let KinematicsScratch {
+            poses, jacobian, ..
+        } = scratch;
+        if jacobian.ncols() != self.ndofs() {
+            *jacobian = Matrix6xX::zeros(self.ndofs());
+        }
+        tau.fill(0.0);
+        for (i, body) in self.bodies.iter().enumerate().skip(1) {
+            jacobian.fill(0.0);
+            let com = poses[i] * Point3::from(body.com);
+            self.add_point_jacobian(poses, i, &com, jacobian);
+            let w = gravity * body.mass;
+            for (d, t) in tau.iter_mut().enumerate() {
+                *t -= jacobian[(0, d)] * w.x + jacobian[(1, d)] * w.y + jacobian[(2, d)] * w.z;
+            }
+        }
     }
 
     /// Limits of every generalized coordinate, `(lower, upper)`.
@@ -447,6 +512,22 @@ pub fn orientation_error(
         e = UnitQuaternion::new_unchecked(-e.into_inner());
     }
     e.scaled_axis()
+}
+
+/// Reusable buffers of the kinematics: joint values, body poses and one 6×n Jacobian (see
+/// [`RobotModel::body_poses_with`]). Sized on first use; no allocation after that.
+#[derive(Debug, Clone, Default)]
+pub struct KinematicsScratch {
+    values: Vec<f64>,
+    poses: Vec<Isometry3<f64>>,
+    jacobian: Matrix6xX<f64>,
+}
+
+impl KinematicsScratch {
+    /// The body poses of the last [`RobotModel::body_poses_with`].
+    pub fn poses(&self) -> &[Isometry3<f64>] {
+        &self.poses
+    }
 }
 
 /// The 6-vector pose error `[p_target − p; log(R_target·R⁻¹)]`.

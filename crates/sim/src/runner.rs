@@ -30,7 +30,7 @@ use nalgebra::{Isometry3, Translation3, Vector3, Vector6};
 use serde::Serialize;
 
 use crate::arm::{ArmOptions, ArmSim, EffortMonitor, JointEffort};
-use crate::contact::ToolContact;
+use crate::contact::{ContactSample, ToolContact};
 use crate::error::{Result, SimError};
 use crate::faults::{Fault, FaultKind, Reading, SensorFaults, wall_retreat};
 use crate::ik::{Chain, IkOptions, InnerLoop};
@@ -330,6 +330,9 @@ pub struct Stepper {
     command: [AxisCommand; 3],
     tick_end: f64,
     q_target: Vec<f64>,
+    /// This step's contact sample and joint positions (reused buffers).
+    sample: ContactSample,
+    q_now: Vec<f64>,
     row: Row,
     forces: [f64; 3],
     contact_force: Vector3<f64>,
@@ -441,6 +444,8 @@ impl Stepper {
             command: [AxisCommand::default(); 3],
             tick_end: 0.0,
             q_target: loaded.q0.clone(),
+            sample: ContactSample::default(),
+            q_now: loaded.q0.clone(),
             row: Row {
                 t: 0.0,
                 desired: [0.0; 3],
@@ -570,7 +575,9 @@ impl Stepper {
         let t0 = Instant::now();
         let k_e = loaded.stiffness.at(t);
         let shift = ex * wall_retreat(&loaded.faults, t);
-        let sample = self.contact.evaluate_shifted(&mut self.arm, &[k_e], &shift);
+        self.contact
+            .evaluate_shifted_into(&mut self.arm, &[k_e], &shift, &mut self.sample);
+        let sample = &self.sample;
         for (fault, dof, cap, effort, on) in self.weak.iter_mut() {
             let active = fault.active(t);
             if active != *on {
@@ -663,7 +670,8 @@ impl Stepper {
         }
         let t2 = Instant::now();
         // Log the observation at t with the command in force.
-        let q = self.arm.positions();
+        self.arm.positions_into(&mut self.q_now);
+        let q = &self.q_now;
         let centre = sample.center.coords;
         let tip = centre + ex * r;
         let offset = self.held(t);
@@ -763,7 +771,7 @@ impl Stepper {
         self.arm.set_targets(&cmd.positions, &cmd.velocities)?;
         let t3 = Instant::now();
         // 4. Physics.
-        self.contact.apply(&mut self.arm, &sample);
+        self.contact.apply(&mut self.arm, sample);
         self.arm.step();
         let t4 = Instant::now();
         self.efforts
