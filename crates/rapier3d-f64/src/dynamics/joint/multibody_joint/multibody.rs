@@ -885,10 +885,27 @@ impl Multibody {
             let rb_mass_matrix_wo_gyro = concat_rb_mass_matrix(rb_mass, rb_inertia.into());
             #[allow(clippy::useless_conversion)] // Needed in 3D, no-op in 2D
             let rb_mass_matrix = concat_rb_mass_matrix(rb_mass, augmented_inertia.into());
-            self.augmented_mass
-                .quadform(1.0, &rb_mass_matrix_wo_gyro, body_jacobian, 1.0);
-            self.acc_augmented_mass
-                .quadform(1.0, &rb_mass_matrix, body_jacobian, 1.0);
+            // forcetrack patch: the link's Jacobian is zero beyond the dofs up to its own (its
+            // ancestors' and its own; assembly ids grow from the root), so Jᵀ·M·J only touches
+            // that leading block: the same entries, computed the same way, at a fraction of the
+            // cost (Σ(i+1)² instead of n² per link on a chain).
+            // (A root without dofs, k = 0, adds nothing.)
+            let k = link.assembly_id + link.joint.ndofs();
+            if k > 0 {
+                let body_jacobian_k = body_jacobian.columns(0, k);
+                self.augmented_mass.view_mut((0, 0), (k, k)).quadform(
+                    1.0,
+                    &rb_mass_matrix_wo_gyro,
+                    &body_jacobian_k,
+                    1.0,
+                );
+                self.acc_augmented_mass.view_mut((0, 0), (k, k)).quadform(
+                    1.0,
+                    &rb_mass_matrix,
+                    &body_jacobian_k,
+                    1.0,
+                );
+            }
 
             /*
              *
@@ -1015,8 +1032,16 @@ impl Multibody {
                 i_coriolis_dt_w.gemm(dt, &mat_to_na(rb_inertia), coriolis_w, 0.0);
             }
 
-            self.acc_augmented_mass
-                .gemm_tr(1.0, rb_j, &self.i_coriolis_dt, 1.0);
+            // forcetrack patch: the same leading block as above (both factors are zero beyond
+            // the link's dofs).
+            if k > 0 {
+                self.acc_augmented_mass.view_mut((0, 0), (k, k)).gemm_tr(
+                    1.0,
+                    &rb_j.columns(0, k),
+                    &self.i_coriolis_dt.columns(0, k),
+                    1.0,
+                );
+            }
         }
 
         /*
