@@ -168,16 +168,15 @@ pub fn csv_header(joints: &[String]) -> String {
 }
 
 /// Appends one CSV line for `r` to `out`. `k_n_per_m` is empty where undefined. Numbers are
-/// written in shortest round-trip form.
+/// written in shortest round-trip form (see [`push_number`]).
 pub fn write_csv_row(out: &mut String, r: &Row) {
-    use std::fmt::Write;
     let mut first = true;
     let mut field = |out: &mut String, v: f64| {
         if !first {
             out.push(',');
         }
         first = false;
-        let _ = write!(out, "{v}");
+        push_number(out, v);
     };
     field(out, r.t);
     for &v in r.desired.iter().chain(&r.compliant).chain(&r.actual) {
@@ -188,11 +187,11 @@ pub fn write_csv_row(out: &mut String, r: &Row) {
     field(out, r.force_error);
     out.push(',');
     if let Some(k) = r.stiffness {
-        let _ = write!(out, "{k}");
+        push_number(out, k);
     }
     for &v in &r.offset {
         out.push(',');
-        let _ = write!(out, "{v}");
+        push_number(out, v);
     }
     for &v in [r.depth, r.wall_stiffness]
         .iter()
@@ -200,9 +199,21 @@ pub fn write_csv_row(out: &mut String, r: &Row) {
         .chain(&r.q_target)
     {
         out.push(',');
-        let _ = write!(out, "{v}");
+        push_number(out, v);
     }
     out.push('\n');
+}
+
+/// Appends `v` in the shortest form that parses back to the same `f64`: plain decimals
+/// (`0.42`, `50`, `-0.0000086`), scientific notation for very small or large magnitudes
+/// (`8.852837377670027e-36`), `NaN`, `inf`, `-inf`. (std's `Display` writes the same digits
+/// but spells a tiny number out in full, 36 zeros for that one, and is several times slower:
+/// the CSV's formatting was a tenth of `reproduce`.)
+pub fn push_number(out: &mut String, v: f64) {
+    let mut buffer = zmij::Buffer::new();
+    let s = buffer.format(v);
+    // Whole numbers as `Display` writes them: `50`, not `50.0`.
+    out.push_str(s.strip_suffix(".0").unwrap_or(s));
 }
 
 /// What an observer sees after each logged step: the row just logged, the contact force on
