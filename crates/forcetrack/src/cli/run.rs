@@ -318,7 +318,12 @@ pub fn reproduce(args: ReproduceArgs) -> Result<()> {
     if files.is_empty() {
         bail!("no scenario (*.toml) in {}", dir.display());
     }
-    let loaded: Vec<LoadedScenario> = files.iter().map(|f| prepare(f)).collect::<Result<_>>()?;
+    // Loaded and checked in parallel too (the start-pose IK, the path check and the
+    // stability scan are a tenth of the whole), all before any run starts.
+    let loaded: Vec<LoadedScenario> = files
+        .par_iter()
+        .map(|f| prepare(f))
+        .collect::<Result<_>>()?;
     catch_interrupts();
     let results: Vec<(Metrics, Option<Reference>)> = loaded
         .par_iter()
