@@ -222,6 +222,11 @@ pub struct WallEstimate {
     /// The extra depth commanded for a tilted surface at the last tick,
     /// `x_t = (f_d/k̂_e)·(sec θ̂ − 1)·sec θ̂` \[m\].
     pub tilt_depth: f64,
+    /// The surface observer's predicted target `ξ` \[m\] for the next tick and the
+    /// `(f_d, k̂_e)` it was computed with, while the tool slides in contact (`None` otherwise).
+    pub surface: Option<(f64, f64, f64)>,
+    /// The observer's innovation `ν = x̂* − ξ` at the last tick \[m\].
+    pub innovation: f64,
 }
 
 impl WallEstimate {
@@ -305,15 +310,38 @@ impl WallEstimate {
                 }
             }
         }
+        let tilt_depth = m.desired_force * (sec - 1.0) * sec / stiffness;
+        // The surface observer: where the tool should be along the axis for f_d, less the
+        // tilt depth (one Newton step on f = k̂_e·cos²θ̂·(x − x_0)), against its prediction ξ
+        // from the previous tick's rate; a fraction a_o of the innovation joins the rate.
+        let target =
+            |desired: f64, k: f64| m.position - tilt_depth + (desired - f) * (1.0 + tan2) / k;
+        let observed = target(m.desired_force, stiffness);
+        let mut corrected = direction_rate;
+        let mut innovation = 0.0;
+        let surface = if p.observer_cutoff_hz > 0.0 && speed > p.min_sliding_speed {
+            // A change of f_d (known) or of k̂_e moves the target, not the wall: ξ moves with it.
+            let predicted = match self.surface {
+                Some((xi, desired, k)) => xi + observed - target(desired, k),
+                None => observed,
+            };
+            innovation = observed - predicted;
+            corrected += low_pass_coefficient(p.observer_cutoff_hz, dt) * innovation / dt;
+            Some((predicted + dt * corrected, m.desired_force, stiffness))
+        } else {
+            None
+        };
         WallEstimate {
             error_lp,
             settled_for,
             friction,
-            wall_rate: direction_rate + friction * speed,
-            tilt_depth: m.desired_force * (sec - 1.0) * sec / stiffness,
+            wall_rate: corrected + friction * speed,
+            tilt_depth,
             stiffness,
             moments,
             previous: Some((m.position, f)),
+            surface,
+            innovation,
         }
     }
 }

@@ -232,11 +232,20 @@ pub struct WallFollowing {
     pub flat_tilt: f64,
     /// `k̂_e` is kept within `[k̄_e/r, k̄_e·r]` for this `r`; 10 by default.
     pub stiffness_range: f64,
+    /// Bandwidth `f_o` \[Hz\] of the surface observer's correction of the direction rate,
+    /// applied per period as the fraction `a_o = 1 − exp(−2π·f_o·T)` of the innovation;
+    /// 0 disables it (the force direction alone). 100 Hz by default (`a_o = 0.72` at 2 ms).
+    #[serde(default = "default_observer_hz")]
+    pub observer_cutoff_hz: f64,
+}
+
+fn default_observer_hz() -> f64 {
+    100.0
 }
 
 impl Default for WallFollowing {
     /// `k̄_e = 1e4 N/m`, `f_min = 1 N`, friction 0.2 Hz, settle 2 Hz, 0.5 N for 0.5 s,
-    /// `v_min = 5 mm/s`.
+    /// `v_min = 5 mm/s`, surface observer 100 Hz.
     fn default() -> Self {
         Self {
             nominal_stiffness: 1e4,
@@ -250,6 +259,7 @@ impl Default for WallFollowing {
             min_increment: 1e-6,
             flat_tilt: 0.02,
             stiffness_range: 10.0,
+            observer_cutoff_hz: default_observer_hz(),
         }
     }
 }
@@ -275,6 +285,7 @@ impl WallFollowing {
         positive("min_increment", self.min_increment)?;
         positive("flat_tilt", self.flat_tilt)?;
         positive("stiffness_range", self.stiffness_range)?;
+        non_negative("observer_cutoff_hz", self.observer_cutoff_hz)?;
         if self.stiffness_range < 1.0 {
             return Err(crate::error::ControlError::OutOfRange {
                 name: "stiffness_range",

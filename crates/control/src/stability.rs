@@ -192,16 +192,23 @@ pub struct OperatingPoint {
     /// sensed force direction is tilted by `−μ·|v_t|` (see [`crate::law::WallFollowing`]).
     #[serde(default)]
     pub friction: f64,
+    /// The wall stiffness `k̂_e` \[N/m\] that the surface observer of
+    /// [`Realization::WallVelocityFeedForward`] divides by while sliding; `None` (the default):
+    /// its converged value, the wall's `k_e` clamped to the estimate's range
+    /// `[k̄_e/r, k̄_e·r]`. The observer's loop gain scales with `k_e/k̂_e`.
+    #[serde(default)]
+    pub stiffness_estimate: Option<f64>,
 }
 
 impl Default for OperatingPoint {
-    /// `f_d = 50 N`, `x_d − x_e = 0.02 m`.
+    /// `f_d = 50 N`, `x_d − x_e = 0.02 m`, at rest, frictionless, `k̂_e` converged.
     fn default() -> Self {
         Self {
             desired_force: 50.0,
             desired_penetration: 0.02,
             sliding_speed: 0.0,
             friction: 0.0,
+            stiffness_estimate: None,
         }
     }
 }
@@ -339,6 +346,18 @@ pub fn closed_loop(
             (labels.len() - 1, p, gains)
         })
     });
+    // The surface observer's predicted target ξ, while sliding with the observer on.
+    let observer_state = wall_ff.and_then(|(p, _)| {
+        (operating.sliding_speed.abs() > p.min_sliding_speed && p.observer_cutoff_hz > 0.0).then(
+            || {
+                labels.push("surface_target");
+                (labels.len() - 1, p)
+            },
+        )
+    });
+    if let Some(k) = operating.stiffness_estimate {
+        positive("stiffness_estimate", k)?;
+    }
     labels.push("1");
     let n1 = labels.len();
     let one = n1 - 1;
@@ -364,6 +383,25 @@ pub fn closed_loop(
     // the constant d = −μ·v; μ̂ integrates the error about e_ss; ẋ̂_e = d + μ̂·v.
     let speed = operating.sliding_speed.abs();
     let direction_rate = -operating.friction * speed;
+    // The surface observer on a flat wall (θ̂ = 0 at the equilibrium, x_t constant):
+    // x̂* = x + (f_d − f)/k̂_e, ν = x̂* − ξ, the rate gains a_o·ν/T and ξ ← ξ + T·d + a_o·ν.
+    let mut observer_row = None;
+    let correction = observer_state.map(|(i, p)| {
+        let k_hat = operating.stiffness_estimate.unwrap_or_else(|| {
+            wall_stiffness.clamp(
+                p.nominal_stiffness / p.stiffness_range,
+                p.nominal_stiffness * p.stiffness_range,
+            )
+        });
+        let target = unit(ix) + (unit(one) * f_d - &f_meas) / k_hat;
+        let innovation = target - unit(i);
+        let a = low_pass_coefficient(p.observer_cutoff_hz, t);
+        observer_row = Some((
+            i,
+            unit(i) + unit(one) * (t * direction_rate) + &innovation * a,
+        ));
+        innovation * (a / t)
+    });
     let mut friction_row = None;
     let wall_rate = wall_ff.map(|_| match friction_state {
         Some((i, p, gains)) => {
@@ -377,6 +415,10 @@ pub fn closed_loop(
         }
         None => unit(one) * direction_rate,
     });
+    let wall_rate = match (wall_rate, correction) {
+        (Some(r), Some(c)) => Some(r + c),
+        (r, _) => r,
+    };
     let mut peer_row = None;
     let u = match model.axis.mode {
         AxisMode::Impedance | AxisMode::SerajiColbaugh { .. } => f_meas.clone(),
@@ -447,6 +489,9 @@ pub fn closed_loop(
         rows[i] = f_true;
     }
     if let Some((i, r)) = friction_row {
+        rows[i] = r;
+    }
+    if let Some((i, r)) = observer_row {
         rows[i] = r;
     }
     if let Some((i, r)) = peer_row {

@@ -58,6 +58,7 @@
 //! settle_hold = 0.5                   #   it [s]
 //! friction_cutoff_hz = 0.2            #   friction-ratio estimate cut-off [Hz]
 //! min_sliding_speed = 0.005           #   estimate friction above this speed [m/s]
+//! observer_cutoff_hz = 100.0          #   surface observer bandwidth while sliding [Hz]
 //! eta = 0.08                          # jung-hsia-bonitz: adaptation rate η
 //! forgetting = 0.995                  # seraji-colbaugh: estimator forgetting per tick
 //! stiffness_prior = 1e4               # seraji-colbaugh: estimator's k_e prior [N/m]
@@ -373,6 +374,9 @@ fn d_friction_hz() -> f64 {
 fn d_min_speed() -> f64 {
     d_wall().min_sliding_speed
 }
+fn d_observer_hz() -> f64 {
+    d_wall().observer_cutoff_hz
+}
 
 /// The controller.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -426,6 +430,10 @@ pub struct ControllerSpec {
     /// Default: 0.005.
     #[serde(default = "d_min_speed")]
     pub min_sliding_speed: f64,
+    /// Wall-velocity feed-forward: bandwidth of the surface observer that corrects the
+    /// direction rate while sliding \[Hz\]; 0 disables it. Default: 100.
+    #[serde(default = "d_observer_hz")]
+    pub observer_cutoff_hz: f64,
     /// Jung-Hsia-Bonitz: adaptation rate η. Default: 0.08.
     #[serde(default = "d_eta")]
     pub eta: f64,
@@ -464,6 +472,7 @@ impl Default for ControllerSpec {
             settle_hold: d_settle_hold(),
             friction_cutoff_hz: d_friction_hz(),
             min_sliding_speed: d_min_speed(),
+            observer_cutoff_hz: d_observer_hz(),
             eta: d_eta(),
             forgetting: d_forgetting(),
             stiffness_prior: d_prior(),
@@ -519,6 +528,7 @@ impl ControllerSpec {
                                 settle_hold: self.settle_hold,
                                 friction_cutoff_hz: self.friction_cutoff_hz,
                                 min_sliding_speed: self.min_sliding_speed,
+                                observer_cutoff_hz: self.observer_cutoff_hz,
                                 ..WallFollowing::default()
                             })
                         }
@@ -1246,10 +1256,11 @@ impl LoadedScenario {
             desired_penetration: (self.scenario.task.desired_position - self.wall_position())
                 .max(0.0),
             // The sliding phase at the motion's peak speed, on the wall's friction: the
-            // wall-velocity feed-forward's friction estimate runs then (other realizations
-            // do not depend on either).
+            // wall-velocity feed-forward's friction estimate and surface observer run then
+            // (other realizations do not depend on either), with the converged k̂_e.
             sliding_speed: self.scenario.task.motion.profile().peak_speed(),
             friction: self.wall.contact.friction,
+            stiffness_estimate: None,
         };
         let scan = StiffnessScan {
             min: lo,

@@ -322,6 +322,7 @@ pub fn run(args: Args) -> Result<()> {
         desired_penetration: args.penetration.unwrap_or(0.02),
         sliding_speed: args.sliding_speed.unwrap_or(0.0),
         friction: args.friction.unwrap_or(0.0),
+        stiffness_estimate: None,
     };
     let report = analyze(&model, ke, &operating, Some(&scan))
         .with_context(|| format!("invalid stability input from {source}"))?;
