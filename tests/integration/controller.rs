@@ -263,6 +263,8 @@ mod wall_estimate {
         // flat wall.
         let mut e2 = e1;
         e2.friction = mu;
+        // (A fresh surface observer, so that only μ̂ acts on the rate: its own test below.)
+        e2.surface = None;
         let e3 = e2.update(
             &p,
             &g,
@@ -278,6 +280,72 @@ mod wall_estimate {
         );
         assert_close(e3.wall_rate, 0.0, 1e-15, "wall rate with μ̂ = μ");
         assert_close(e3.tilt_depth, 0.0, 1e-18, "tilt with μ̂ = μ");
+    }
+
+    /// The surface observer against closed forms. A tool sliding up a frictionless ramp
+    /// `x_e = x_e0 + s·y` at `f = f_d`, on the path `x = x_e + f_d·sec²θ/k_e`: the target
+    /// `x̂*` moves at `s·v`, exactly what the direction says, so the innovation stays 0 and the
+    /// rate is `s·v`. A bias `β` of the direction rate on a flat wall (tool at rest along the
+    /// axis, `f = f_d`): `ν_k = −(T·β/a_o)·(1 − (1 − a_o)^k)`, so the fed-forward rate is
+    /// `β·(1 − a_o)^k` → 0.
+    #[test]
+    fn surface_observer_ramp_and_bias_closed_forms() {
+        let p = WallFollowing::default();
+        let g = ForceTrackingGains::default();
+        let (s, v, dt) = (0.2_f64, 0.094, 2e-3);
+        let a = -(-2.0 * std::f64::consts::PI * p.observer_cutoff_hz * dt).exp_m1();
+        let root = (1.0 + s * s).sqrt();
+        let (f, ft) = (50.0, 50.0 * s);
+        let mut e = WallEstimate::default();
+        for k in 0..50 {
+            let x = 0.4 + s * v * dt * k as f64 + 50.0 * root * root / 1e4;
+            e = e.update(&p, &g, K0, &at(f, x, ft * v, v, ft), dt);
+            assert_close(e.innovation, 0.0, 1e-15, "innovation on the ramp");
+            assert_close(e.wall_rate, s * v, 1e-12, "rate on the ramp");
+        }
+        let beta = -0.01;
+        let mut e = WallEstimate::default();
+        for k in 0..50 {
+            e = e.update(
+                &p,
+                &g,
+                K0,
+                &at(f, 0.405, beta * f, v, beta.abs() * f / v),
+                dt,
+            );
+            let nu = -(dt * beta / a) * (1.0 - (1.0 - a).powi(k));
+            assert_close(e.innovation, nu, 1e-15, "innovation under a direction bias");
+            assert_close(e.wall_rate, beta * (1.0 - a).powi(k), 1e-12, "rate");
+        }
+        assert!(
+            e.wall_rate.abs() < 1e-9,
+            "the bias is gone: {}",
+            e.wall_rate
+        );
+    }
+
+    /// Told changes: a step of f_d (known to the controller) moves the target `x̂*` and
+    /// `ξ` with it, so the innovation stays 0; a step of the wall's stiffness (unknown) moves
+    /// the force and is read, as it should, as a position error `Δf·sec²θ̂/k̂_e`. At rest
+    /// (below `v_min`) the observer is off and the rate is the direction's alone.
+    #[test]
+    fn surface_observer_is_told_of_force_steps_and_off_at_rest() {
+        let p = WallFollowing::default();
+        let g = ForceTrackingGains::default();
+        let (v, dt) = (0.05, 2e-3);
+        let mut e = WallEstimate::default();
+        for _ in 0..10 {
+            e = e.update(&p, &g, K0, &at(50.0, 0.405, 0.0, v, 0.0), dt);
+        }
+        let mut m = at(50.0, 0.405, 0.0, v, 0.0);
+        m.desired_force = 60.0;
+        let stepped = e.update(&p, &g, K0, &m, dt);
+        assert_close(stepped.innovation, 0.0, 1e-15, "f_d step");
+        assert_close(stepped.wall_rate, 0.0, 1e-12, "f_d step rate");
+        let softer = e.update(&p, &g, K0, &at(25.0, 0.405, 0.0, v, 0.0), dt);
+        assert_close(softer.innovation, 25.0 / 1e4, 1e-15, "wall stiffness step");
+        let rest = e.update(&p, &g, K0, &at(25.0, 0.405, 0.0, 0.0, 0.0), dt);
+        assert_eq!((rest.surface, rest.wall_rate), (None, 0.0));
     }
 
     /// The wall-stiffness estimate: exact increments of f = k_e·(x − x_e) on a flat wall give

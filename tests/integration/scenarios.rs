@@ -103,20 +103,38 @@ fn fig10_burr_is_tracked_within_one_percent() {
     assert_eq!(m.contact_lost_motion_s, 0.0);
 }
 
-/// fig09 meets the RMS target but not the max one (0.86 N at the indent's concave vertex,
-/// where the contact model blends the two faces' normals within 1 mm and the sensed force
-/// direction stops describing the surface): the verdict must say so with the number, not
-/// call it "agrees".
+/// The same targets on the indent: its concave vertex, where the contact model blends the
+/// two faces' normals within 1 mm and the sensed force direction turns flat early, left
+/// 0.86 N with the direction alone; the surface observer corrects it (0.43 N).
 #[test]
-fn fig09_indent_rms_met_and_verdict_is_honest() {
-    let m = metrics("fig09");
-    assert!(m.complete);
+fn fig09_indent_is_tracked_within_one_percent() {
+    let m = check("fig09");
+    assert!(m.max_force_error_motion_n.expect("motion") <= 0.5);
     assert!(m.rms_force_error_motion_n.expect("motion") <= 0.05);
     assert_eq!(m.contact_lost_motion_s, 0.0);
-    let max = m.max_force_error_motion_n.expect("motion");
-    let (ok, why) = verdict("fig09", &m).expect("a paper scenario");
-    assert_eq!(ok, max <= 0.5, "{why}");
-    assert!(why.contains(&format!("{max:.2} N")), "{why}");
+}
+
+/// The indent's max is not a lucky phase of the 2 ms ticks against the vertex crossing: with
+/// the motion 2 % slower or faster, or starting 0.7 ms later (a third of a tick), it stays
+/// within 0.5 N, and so does the burr's.
+#[test]
+fn fig09_and_fig10_max_holds_when_the_timing_shifts() {
+    for base in ["fig09", "fig10"] {
+        for (tag, start, duration) in [
+            ("slow", 1.0, 8.16),
+            ("fast", 1.0, 7.84),
+            ("late", 1.0007, 8.0),
+        ] {
+            let m = variant_of(base, &format!("{base}-{tag}"), |t| {
+                t.replace(
+                    "start = 1.0, duration = 8.0",
+                    &format!("start = {start}, duration = {duration}"),
+                )
+            });
+            let max = m.max_force_error_motion_n.expect("motion");
+            assert!(max <= 0.5, "{base} {tag}: max |e_f| {max} N");
+        }
+    }
 }
 
 #[test]
@@ -124,6 +142,25 @@ fn fig11_recovers_while_crossing_the_burr() {
     let m = check("fig11");
     assert!(m.recovery_time_after_stiffness_step_s.expect("a step") <= 0.3);
     assert_eq!(m.contact_lost_motion_s, 0.0);
+}
+
+/// A bundled scenario's text edited, run to the end.
+fn variant_of(base: &str, tag: &str, edit: impl Fn(String) -> String) -> Metrics {
+    let dir = std::env::temp_dir().join(format!("forcetrack-var-{}-{tag}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("dir");
+    let text = edit(scenario_text(base));
+    assert!(
+        text != scenario_text(base),
+        "{tag}: the edit changed nothing"
+    );
+    let path = dir.join(format!("{base}.toml"));
+    std::fs::write(&path, text).expect("write");
+    let loaded = Scenario::load(&path).expect("variant loads");
+    let log = run(&loaded, &mut |_| {}).expect("runs");
+    let m = compute(&loaded, &log);
+    assert!(m.complete, "{tag}: {:?}", m.stop_reason);
+    std::fs::remove_dir_all(&dir).ok();
+    m
 }
 
 /// fig10's scenario with its `[controller]` section edited (and optionally its wall's

@@ -362,14 +362,27 @@ fn wall_feedforward_at_rest_is_the_equivalent_damping() {
     }
 }
 
-/// Sliding on a flat wall with friction μ: the friction ratio joins the state; its fixed
-/// point is `μ̂ = μ` with `e_ss = f_d/(1 + k0·k_f)` unchanged (the integral action removes
-/// the friction bias of the force direction, `−μ·v`), and the loop stays stable over the
-/// issue's 1e3..5e4 N/m with a 20 Hz inner loop.
+/// The paper's axis with the surface observer off (`observer_cutoff_hz = 0`).
+fn without_observer() -> AxisConfig {
+    let mut axis = AxisConfig::paper_force_tracking();
+    if let AxisMode::ForceTracking {
+        realization: Realization::WallVelocityFeedForward(p),
+        ..
+    } = &mut axis.mode
+    {
+        p.observer_cutoff_hz = 0.0;
+    }
+    axis
+}
+
+/// Sliding on a flat wall with friction μ, the surface observer off: the friction ratio
+/// joins the state; its fixed point is `μ̂ = μ` with `e_ss = f_d/(1 + k0·k_f)` unchanged
+/// (the integral action removes the friction bias of the force direction, `−μ·v`), and the
+/// loop stays stable over the 1e3..5e4 N/m with a 20 Hz inner loop.
 #[test]
 fn wall_feedforward_friction_estimate_converges_to_mu() {
     let model = LoopModel {
-        axis: AxisConfig::paper_force_tracking(),
+        axis: without_observer(),
         inner_loop: inner_20hz(),
         ..LoopModel::default()
     };
@@ -406,6 +419,71 @@ fn wall_feedforward_friction_estimate_converges_to_mu() {
     )
     .expect("builds");
     assert!(!cl.labels.contains(&"friction_ratio"));
+}
+
+/// With the surface observer (the default) the observer takes the friction bias: the fixed
+/// point has `ν = μ·v·T/a_o`, `μ̂ = 0` and the same `e_ss`; the loop is stable over
+/// 1e3..5e4 N/m with the converged `k̂_e`, and with `k̂_e` off by a factor 2 either way (the
+/// observer's gain per period is `a_o·k_e/k̂_e`); with `k̂_e` ten times too soft (a_o·k_e/k̂_e
+/// ≈ 7) it is not.
+#[test]
+fn wall_feedforward_surface_observer_in_the_map() {
+    let model = LoopModel {
+        axis: AxisConfig::paper_force_tracking(),
+        inner_loop: inner_20hz(),
+        ..LoopModel::default()
+    };
+    let (v, mu, t) = (0.094, 0.1, 2e-3);
+    let a = -(-2.0 * std::f64::consts::PI * wall_ff().observer_cutoff_hz * t).exp_m1();
+    let cl = closed_loop(&model, 1e4, &sliding(v, mu)).expect("builds");
+    let state = |name: &str| cl.labels.iter().position(|l| *l == name).expect(name);
+    let (i_mu, i_xi, i_x) = (
+        state("friction_ratio"),
+        state("surface_target"),
+        cl.position_index,
+    );
+    let z = cl.fixed_point().expect("fixed point");
+    assert_close(z[i_mu], 0.0, 1e-9, "μ̂ at the fixed point");
+    assert_close(50.0 - cl.force(&z), ESS, 1e-9, "e_ss while sliding");
+    let target = z[i_x] + (50.0 - cl.force(&z)) / 1e4;
+    assert_close(
+        target - z[i_xi],
+        mu * v * t / a,
+        1e-12,
+        "ν at the fixed point",
+    );
+    let scan = StiffnessScan {
+        min: 1e3,
+        max: 5e4,
+        points: 41,
+    };
+    let rep = analyze(&model, 1e4, &sliding(v, mu), Some(&scan)).expect("analysis");
+    assert!(rep.stable && rep.scan.expect("scan").all_stable);
+    for ke in [1e3, 1e4, 5e4] {
+        for ratio in [0.5, 2.0] {
+            let op = OperatingPoint {
+                stiffness_estimate: Some(ke * ratio),
+                ..sliding(v, mu)
+            };
+            assert!(
+                analyze(&model, ke, &op, None).expect("analysis").stable,
+                "k_e = {ke}, k̂_e = {}",
+                ke * ratio
+            );
+        }
+    }
+    let op = OperatingPoint {
+        stiffness_estimate: Some(5e3),
+        ..sliding(v, mu)
+    };
+    assert!(!analyze(&model, 5e4, &op, None).expect("analysis").stable);
+    // Off (or at rest) the state is absent.
+    let off = LoopModel {
+        axis: without_observer(),
+        ..model
+    };
+    let cl = closed_loop(&off, 1e4, &sliding(v, mu)).expect("builds");
+    assert!(!cl.labels.contains(&"surface_target"));
 }
 
 /// The friction estimate is an integral action on the force error with the filter's gain:

@@ -176,6 +176,16 @@ pub enum Realization {
 ///   k̂_e  = Σλ Δx·Δf / Σλ Δx²                      on flat patches, exciting increments only
 /// ```
 ///
+/// and, while the tool slides in contact, a surface observer that corrects `d` from the tip
+/// position `x` (joint encoders through forward kinematics) and the force:
+///
+/// ```text
+///   x̂*_k = x_k − x_t,k + (f_d − f_k)·sec²θ̂_k / k̂_e    where the tool should be for f_d
+///   ν_k  = x̂*_k − ξ_k                                  innovation against the prediction
+///   ẋ̂_e  = d_k + a_o·ν_k/T + μ̂·|v_t|,   a_o = 1 − exp(−2π·f_o·T)
+///   ξ_{k+1} = ξ_k + T·d_k + a_o·ν_k                     (ξ = x̂* when sliding begins)
+/// ```
+///
 /// - **Wall velocity.** On a frictionless wall the contact force is along the surface normal
 ///   `ν`, so for a surface `x = x_e(y, z)` under a tool sliding at `v_t` (the commanded
 ///   tangential velocity), `ẋ_e = −(ν_t·v_t)/ν_x = (F_t·v_t)/f` exactly; for a ball tool the
@@ -195,13 +205,36 @@ pub enum Realization {
 ///   force increments on the position increments (joint encoders through forward
 ///   kinematics) with forgetting, where the wall is flat (it does not move under the tool
 ///   there), bounded, starting from `k̄_e`. It enters no feedback gain: the filter keeps `k̄_e`.
+/// - **Surface observer.** `d` is the rate of the surface only where the force direction is
+///   the surface normal: friction tilts it (above), and so does the contact model at a
+///   concave corner, where the two faces' normals are blended within `blend_width` of the
+///   bisector and the sensed direction turns flat ~1 mm before the geometry does (fig09's
+///   indent vertex: 0.86 N from `d` alone). The tool position says where the surface really
+///   is: on a face tilted by `θ`, `f = k_e·cos²θ·(x − x_0)`, so one Newton step
+///   `x + (f_d − f)·sec²θ̂/k̂_e` is where the tool should be, and less the commanded `x_t` it
+///   moves at the rate `d` describes (the path at constant normal depth). `ξ` integrates the
+///   rate the observer fed forward; the innovation `ν` is what `d` missed, and a fraction
+///   `a_o` of it per period joins the rate: a complementary filter, `d` at high frequency
+///   (no lag), the position at low frequency (no bias). In steady sliding on a face
+///   `ν → 0`; with friction it settles at `ν = μ·|v_t|·T/a_o` and takes over from `μ̂`
+///   (which then settles at 0 on a flat wall). A change of `f_d` or of `k̂_e` moves `x̂*`,
+///   not the wall: `ξ` is moved with it, so neither reads as wall motion. A step of the
+///   wall's own stiffness (unknown to the controller) does: the observer then acts as a
+///   force feedback normalised by `k̂_e`, which speeds the recovery (fig08: 0.205 → 0.095 s).
+///   Its loop gain per period is `a_o·k_e/k̂_e` about a flat wall (`x̂*` does not depend on
+///   `x` when `k̂_e = k_e`): the stability map carries `ξ` as a state, at the converged
+///   `k̂_e` unless told otherwise ([`crate::stability::OperatingPoint::stiffness_estimate`]).
+///   It runs only while sliding (`|v_t| > v_min`); at rest the realization is the
+///   equivalent damping's, entry for entry.
 ///
 /// On a flat frictionless wall `F_t = 0`, so everything the equivalent damping guarantees
 /// holds unchanged: `e_ss = f_d/(1 + k0·k_f)` for any `k_e`. Nothing here scales with the
-/// unknown `k_e` in a feedback path: `d` and `θ̂` are ratios of forces, `μ̂` integrates the
-/// error with a gain set by the filter, so the loop stays as stable at high `k_e` as the
-/// equivalent damping's (the stability map includes `μ̂`; `x_t` has zero gain about a flat
-/// wall's equilibrium).
+/// unknown `k_e` in a feedback path but the observer's `k_e/k̂_e`: `d` and `θ̂` are ratios
+/// of forces, `μ̂` integrates the error with a gain set by the filter, the observer divides
+/// by the on-line `k̂_e`, so the loop stays as stable at high `k_e` as the equivalent
+/// damping's (the stability map includes `μ̂` and `ξ`; `x_t` has zero gain about a
+/// frictionless flat wall's equilibrium; with friction it depends on `μ̂` through `θ̂`, a slow
+/// second-order path the map leaves out).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct WallFollowing {

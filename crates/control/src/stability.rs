@@ -22,10 +22,12 @@
 //! The wall-velocity feed-forward on a flat wall, at rest or sliding at
 //! [`OperatingPoint::sliding_speed`] with friction [`OperatingPoint::friction`]: the force
 //! direction then gives the constant `d = −μ·v`, and the friction-ratio estimate `μ̂` is a
-//! state (an integral action on the force error, taken with its settled gate open); at rest
-//! the map is the equivalent damping's entry for entry. The tilt depth `x_t` has zero gain
-//! about a flat wall's equilibrium and the stiffness estimate `k̂_e` enters only `x_t`, so
-//! neither is a state. Not covered: the estimators' transients (`μ̂` while the gate opens and
+//! state (an integral action on the force error, taken with its settled gate open), and so is
+//! the surface observer's prediction `ξ` (`surface_target`), with `k̂_e` at its converged
+//! value or the one given in [`OperatingPoint::stiffness_estimate`]; at rest the map is the
+//! equivalent damping's entry for entry. The tilt depth `x_t` has zero gain about a
+//! frictionless flat wall's equilibrium and the stiffness estimate `k̂_e` enters `x_t` and the
+//! observer as a parameter, so neither is a state. Not covered: the estimators' transients (`μ̂` while the gate opens and
 //! closes, `k̂_e` while it converges), the feed-forward on a slope or at a slope
 //! discontinuity (inputs, not feedback, on a frictionless wall), contact loss. Jung-Hsia-
 //! Bonitz exactly (its adaptive term `Φ̃` is a state). After Seraji-Colbaugh with exact,
