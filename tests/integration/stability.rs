@@ -459,24 +459,30 @@ fn wall_feedforward_surface_observer_in_the_map() {
     };
     let rep = analyze(&model, 1e4, &sliding(v, mu), Some(&scan)).expect("analysis");
     assert!(rep.stable && rep.scan.expect("scan").all_stable);
-    for ke in [1e3, 1e4, 5e4] {
-        for ratio in [0.5, 2.0] {
-            let op = OperatingPoint {
-                stiffness_estimate: Some(ke * ratio),
-                ..sliding(v, mu)
-            };
-            assert!(
-                analyze(&model, ke, &op, None).expect("analysis").stable,
-                "k_e = {ke}, k̂_e = {}",
-                ke * ratio
-            );
+    // A mismatched k̂_e in the observer (the map with the 20 Hz inner-loop model): any
+    // underestimate down to a tenth is stable; an overestimate is stable up to about the
+    // loop's own stiffness edge with this model (6.4e4 N/m), not beyond. Measured with this
+    // map (spectral radius): k̂_e = 5e4 gives 0.9974-0.9975 for k_e from 1e4 to 5e4, while
+    // k̂_e = 1e5 gives 1.0031 (k_e = 1e4) to 1.0117 (5e4). The estimator bounds k̂_e to
+    // [k̄_e/10, 10·k̄_e] = [1e3, 1e5], so the top of that range is outside what the map
+    // supports with this inner-loop model (which is ~4x conservative in k_e on the arm:
+    // `stability_check_agrees_with_the_runs_beyond_its_edge`).
+    let stable = |ke: f64, khat: f64| {
+        let op = OperatingPoint {
+            stiffness_estimate: Some(khat),
+            ..sliding(v, mu)
+        };
+        analyze(&model, ke, &op, None).expect("analysis").stable
+    };
+    for ke in [1e3, 1e4, 2e4, 3e4, 5e4] {
+        for ratio in [0.1, 0.5, 1.0] {
+            assert!(stable(ke, ke * ratio), "k_e = {ke}, k̂_e = {}", ke * ratio);
         }
     }
-    let op = OperatingPoint {
-        stiffness_estimate: Some(5e3),
-        ..sliding(v, mu)
-    };
-    assert!(!analyze(&model, 5e4, &op, None).expect("analysis").stable);
+    for ke in [1e4, 2e4, 3e4, 5e4] {
+        assert!(stable(ke, 5e4), "k_e = {ke}, k̂_e = 5e4");
+        assert!(!stable(ke, 1e5), "k_e = {ke}, k̂_e = 1e5");
+    }
     // Off (or at rest) the state is absent.
     let off = LoopModel {
         axis: without_observer(),

@@ -220,12 +220,30 @@ pub enum Realization {
 ///   (which then settles at 0 on a flat wall). A change of `f_d` or of `k̂_e` moves `x̂*`,
 ///   not the wall: `ξ` is moved with it, so neither reads as wall motion. A step of the
 ///   wall's own stiffness (unknown to the controller) does: the observer then acts as a
-///   force feedback normalised by `k̂_e`, which speeds the recovery (fig08: 0.205 → 0.095 s).
+///   force feedback normalised by `k̂_e`, which speeds the recovery (fig08: 0.205 → 0.104 s).
 ///   Its loop gain per period is `a_o·k_e/k̂_e` about a flat wall (`x̂*` does not depend on
 ///   `x` when `k̂_e = k_e`): the stability map carries `ξ` as a state, at the converged
 ///   `k̂_e` unless told otherwise ([`crate::stability::OperatingPoint::stiffness_estimate`]).
 ///   It runs only while sliding (`|v_t| > v_min`); at rest the realization is the
 ///   equivalent damping's, entry for entry.
+/// - **Observer guards.** The observer believes that the force responds to the position
+///   with the stiffness `k̂_e`. A reading that does not (stuck, saturated) makes `x̂*` move
+///   with the tool, and the rate it feeds forward would chase it into the wall (fig10_faults'
+///   45 N saturation diverged within 0.1 s). Two guards keep it to what a moving surface can
+///   explain: the correction is clamped to `|a_o·ν/T| ≤ s_max·|v_t|` (`observer_slope_limit`,
+///   a slope error of at most `atan s_max`; the indent's vertex needs 0.14, friction `μ`
+///   needs `μ`), and an innovation worth more than `observer_gate` in force (`|ν|·k̂_e > 2 N`;
+///   the bundled walls' largest is 0.36 N) restarts it from the measurement (`ξ = x̂*`)
+///   without a correction that tick: a wall-stiffness step (25 N at fig08's step), an
+///   impact, a faulty reading. With them the saturation fault ends at 83 N of true force
+///   (69 N without the observer) and the run completes. Both are inactive about the
+///   equilibrium, so the map's linearization is unchanged; what they do in a transient is
+///   not covered by it.
+/// - **Stability with a wrong `k̂_e`.** The map with the 20 Hz inner-loop model is stable for
+///   any underestimate down to `k̄_e/10` and for overestimates up to about the loop's own
+///   stiffness edge (`k̂_e = 5e4` stable, `1e5` not, for `k_e` from 1e4 to 5e4; the test
+///   `wall_feedforward_surface_observer_in_the_map`). The estimate's bound `10·k̄_e = 1e5`
+///   lies beyond that with this conservative model; the arm itself tracks `k_e = 1e5`.
 ///
 /// On a flat frictionless wall `F_t = 0`, so everything the equivalent damping guarantees
 /// holds unchanged: `e_ss = f_d/(1 + k0·k_f)` for any `k_e`. Nothing here scales with the
@@ -270,10 +288,30 @@ pub struct WallFollowing {
     /// 0 disables it (the force direction alone). 100 Hz by default (`a_o = 0.72` at 2 ms).
     #[serde(default = "default_observer_hz")]
     pub observer_cutoff_hz: f64,
+    /// The observer's correction of the direction rate is kept within this many times the
+    /// sliding speed, `|a_o·ν/T| ≤ s_max·|v_t|` (a slope correction of at most `atan s_max`);
+    /// 0.25 by default (the bundled indent's vertex uses 0.14, friction μ uses μ).
+    #[serde(default = "default_observer_slope_limit")]
+    pub observer_slope_limit: f64,
+    /// Innovation gate \[N\]: an innovation worth more than this in force, `|ν|·k̂_e`, is not
+    /// a moving surface but a model mismatch (a wall stiffness change, an impact, a stuck or
+    /// saturated reading): the observer restarts from the measurement and corrects nothing
+    /// that tick. 2 N by default (the bundled walls' largest is 0.36 N, at the indent's
+    /// vertex).
+    #[serde(default = "default_observer_gate")]
+    pub observer_gate: f64,
 }
 
 fn default_observer_hz() -> f64 {
     100.0
+}
+
+fn default_observer_slope_limit() -> f64 {
+    0.25
+}
+
+fn default_observer_gate() -> f64 {
+    2.0
 }
 
 impl Default for WallFollowing {
@@ -293,6 +331,8 @@ impl Default for WallFollowing {
             flat_tilt: 0.02,
             stiffness_range: 10.0,
             observer_cutoff_hz: default_observer_hz(),
+            observer_slope_limit: default_observer_slope_limit(),
+            observer_gate: default_observer_gate(),
         }
     }
 }
@@ -319,6 +359,8 @@ impl WallFollowing {
         positive("flat_tilt", self.flat_tilt)?;
         positive("stiffness_range", self.stiffness_range)?;
         non_negative("observer_cutoff_hz", self.observer_cutoff_hz)?;
+        non_negative("observer_slope_limit", self.observer_slope_limit)?;
+        positive("observer_gate", self.observer_gate)?;
         if self.stiffness_range < 1.0 {
             return Err(crate::error::ControlError::OutOfRange {
                 name: "stiffness_range",

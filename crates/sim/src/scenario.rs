@@ -59,6 +59,8 @@
 //! friction_cutoff_hz = 0.2            #   friction-ratio estimate cut-off [Hz]
 //! min_sliding_speed = 0.005           #   estimate friction above this speed [m/s]
 //! observer_cutoff_hz = 100.0          #   surface observer bandwidth while sliding [Hz]
+//! observer_slope_limit = 0.25         #   its correction ≤ this × sliding speed
+//! observer_gate = 2.0                 #   innovations above this [N] restart it
 //! eta = 0.08                          # jung-hsia-bonitz: adaptation rate η
 //! forgetting = 0.995                  # seraji-colbaugh: estimator forgetting per tick
 //! stiffness_prior = 1e4               # seraji-colbaugh: estimator's k_e prior [N/m]
@@ -377,6 +379,12 @@ fn d_min_speed() -> f64 {
 fn d_observer_hz() -> f64 {
     d_wall().observer_cutoff_hz
 }
+fn d_observer_slope_limit() -> f64 {
+    d_wall().observer_slope_limit
+}
+fn d_observer_gate() -> f64 {
+    d_wall().observer_gate
+}
 
 /// The controller.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -434,6 +442,14 @@ pub struct ControllerSpec {
     /// direction rate while sliding \[Hz\]; 0 disables it. Default: 100.
     #[serde(default = "d_observer_hz")]
     pub observer_cutoff_hz: f64,
+    /// Wall-velocity feed-forward: the observer's correction stays within this times the
+    /// sliding speed. Default: 0.25.
+    #[serde(default = "d_observer_slope_limit")]
+    pub observer_slope_limit: f64,
+    /// Wall-velocity feed-forward: innovations above this in force (|ν|·k̂_e) restart the
+    /// observer instead of correcting \[N\]. Default: 2.
+    #[serde(default = "d_observer_gate")]
+    pub observer_gate: f64,
     /// Jung-Hsia-Bonitz: adaptation rate η. Default: 0.08.
     #[serde(default = "d_eta")]
     pub eta: f64,
@@ -473,6 +489,8 @@ impl Default for ControllerSpec {
             friction_cutoff_hz: d_friction_hz(),
             min_sliding_speed: d_min_speed(),
             observer_cutoff_hz: d_observer_hz(),
+            observer_slope_limit: d_observer_slope_limit(),
+            observer_gate: d_observer_gate(),
             eta: d_eta(),
             forgetting: d_forgetting(),
             stiffness_prior: d_prior(),
@@ -529,6 +547,8 @@ impl ControllerSpec {
                                 friction_cutoff_hz: self.friction_cutoff_hz,
                                 min_sliding_speed: self.min_sliding_speed,
                                 observer_cutoff_hz: self.observer_cutoff_hz,
+                                observer_slope_limit: self.observer_slope_limit,
+                                observer_gate: self.observer_gate,
                                 ..WallFollowing::default()
                             })
                         }
