@@ -478,7 +478,7 @@ fn streaming_outputs_equal_the_in_memory_run() {
 /// One solver substep (the default) against Rapier's 4: the paper's metrics stay within
 /// stated tolerances — e_ss within 1e-6 N of each other (both within 1e-6 N of eq. 13), the
 /// sliding RMS on the flat wall within 30 % (1.2e-4 vs 1.4e-4 N measured), the burr's max
-/// |e_f| within 0.15 N (0.42 vs 0.32 N), the recovery after the stiffness step within 10 ms.
+/// |e_f| within 0.15 N (0.42 vs 0.29 N), the recovery after the stiffness step within 10 ms.
 #[test]
 fn one_substep_keeps_the_papers_metrics() {
     let with = |name: &str, substeps: usize| {
@@ -707,7 +707,7 @@ fn table_down_presses_down_and_crosses_the_burr() {
         1e-6,
         "e_ss",
     );
-    // The burr crossed with the fig10 targets' 2 % of f_d (fig10 itself: 0.32 N).
+    // The burr crossed within 2 % of f_d (measured 0.48 N; fig10 itself: 0.42 N).
     assert!(
         m.max_force_error_motion_n.expect("motion") < 1.0,
         "{:?}",
