@@ -931,30 +931,38 @@ impl Multibody {
                 coriolis_v.copy_from(parent_coriolis_v);
                 coriolis_w.copy_from(parent_coriolis_w);
 
+                // forcetrack patch: the parent's Jacobian and Coriolis workspaces are zero beyond
+                // its leading `kp` dofs, so the products below only touch those columns (the
+                // others stay the parent's zeros): the same entries, computed the same way.
+                let kp = parent_link.assembly_id + parent_link.joint.ndofs();
+                let parent_j_w = parent_j_w.columns(0, kp);
+                let mut coriolis_v_p = coriolis_v.columns_mut(0, kp);
+                let mut coriolis_w_p = coriolis_w.columns_mut(0, kp);
+
                 // [c1 - c0].gcross() * (JDot + JDot/u * qdot)"
                 let shift_cross_tr = vect_to_na(link.shift02).gcross_matrix_tr();
-                coriolis_v.gemm(1.0, &shift_cross_tr, parent_coriolis_w, 1.0);
+                coriolis_v_p.gemm(1.0, &shift_cross_tr, &parent_coriolis_w.columns(0, kp), 1.0);
 
                 // JDot (but the 2.0 originates from the sum of two identical terms in JDot and JDot/u * gdot)
                 let dvel_cross = vect_to_na(
                     rb.vels.angvel.gcross(link.shift02) + 2.0 * link.joint_velocity.linvel,
                 )
                 .gcross_matrix_tr();
-                coriolis_v.gemm(1.0, &dvel_cross, &parent_j_w, 1.0);
+                coriolis_v_p.gemm(1.0, &dvel_cross, &parent_j_w, 1.0);
 
                 // JDot/u * qdot
-                coriolis_v.gemm(
+                coriolis_v_p.gemm(
                     1.0,
                     &vect_to_na(link.joint_velocity.linvel).gcross_matrix_tr(),
                     &parent_j_w,
                     1.0,
                 );
-                coriolis_v.gemm(1.0, &(parent_w * shift_cross_tr), &parent_j_w, 1.0);
+                coriolis_v_p.gemm(1.0, &(parent_w * shift_cross_tr), &parent_j_w, 1.0);
 
                 #[cfg(feature = "dim3")]
                 {
                     let vel_wrt_joint_w = vect_to_na(link.joint_velocity.angvel).gcross_matrix();
-                    coriolis_w.gemm(-1.0, &vel_wrt_joint_w, &parent_j_w, 1.0);
+                    coriolis_w_p.gemm(-1.0, &vel_wrt_joint_w, &parent_j_w, 1.0);
                 }
 
                 // JDot (but the 2.0 originates from the sum of two identical terms in JDot and JDot/u * gdot)
@@ -988,9 +996,15 @@ impl Multibody {
             let coriolis_w = &mut self.coriolis_w[i];
 
             {
+                // forcetrack patch: this link's workspaces and Jacobian are zero beyond its
+                // leading `k` dofs (see above): the products touch those columns only.
+                let mut coriolis_v = coriolis_v.columns_mut(0, k);
+                let coriolis_w = coriolis_w.columns(0, k);
+                let rb_j_w = rb_j_w.columns(0, k);
+
                 // [c3 - c2].gcross() * (JDot + JDot/u * qdot)
                 let shift_cross_tr = vect_to_na(link.shift23).gcross_matrix_tr();
-                coriolis_v.gemm(1.0, &shift_cross_tr, coriolis_w, 1.0);
+                coriolis_v.gemm(1.0, &shift_cross_tr, &coriolis_w, 1.0);
 
                 // JDot
                 let dvel_cross = vect_to_na(rb.vels.angvel.gcross(link.shift23)).gcross_matrix_tr();
