@@ -25,13 +25,17 @@ thread_local! {
 }
 
 fn note() {
+    // The tracer's own allocations (capturing a backtrace) are not counted.
+    if INSIDE.try_with(Cell::get).unwrap_or(true) {
+        return;
+    }
     let _ = COUNT.try_with(|c| c.set(c.get() + 1));
     // Where it came from, for the failure message (the capture allocates: not counted).
     let tracing = TRACE.try_with(Cell::get).unwrap_or(0) > 0;
-    if tracing && !INSIDE.try_with(Cell::get).unwrap_or(true) {
+    if tracing {
         INSIDE.with(|i| i.set(true));
         let bt = std::backtrace::Backtrace::force_capture().to_string();
-        // The first frames with a location in this workspace or in Rapier, parry, nalgebra.
+        // The first frames with a location in this workspace, in Rapier or in parry.
         let lines: Vec<&str> = bt.lines().map(str::trim).collect();
         let frames: Vec<String> = lines
             .windows(2)

@@ -344,8 +344,65 @@ mod wall_estimate {
         assert_close(stepped.wall_rate, 0.0, 1e-12, "f_d step rate");
         let softer = e.update(&p, &g, K0, &at(25.0, 0.405, 0.0, v, 0.0), dt);
         assert_close(softer.innovation, 25.0 / 1e4, 1e-15, "wall stiffness step");
+        // 25 N of innovation is beyond the 2 N gate: nothing is fed forward, and the observer
+        // restarts from the measurement, so the next tick sees no innovation.
+        assert_close(softer.wall_rate, 0.0, 1e-15, "gated rate");
+        let after = softer.update(&p, &g, K0, &at(25.0, 0.405, 0.0, v, 0.0), dt);
+        assert_close(after.innovation, 0.0, 1e-15, "innovation after the restart");
         let rest = e.update(&p, &g, K0, &at(25.0, 0.405, 0.0, 0.0, 0.0), dt);
         assert_eq!((rest.surface, rest.wall_rate), (None, 0.0));
+    }
+
+    /// The observer's guards, on a reading stuck at 45 N (below f_d = 50 N, a saturated
+    /// sensor) while the tool slides at 5 cm/s on a flat wall and a force loop pushes it in at
+    /// 2 cm/s: `x̂*` then moves with the tool, and an unguarded observer feeds that motion
+    /// back as wall rate, which grows (to 0.7 m/s, 14 times the sliding speed, within 0.1 s). With the guards
+    /// the observer's part of the rate never exceeds `observer_slope_limit·|v_t|` (here the
+    /// clamp does it: the stuck force also drags the stiffness estimate `k̂_e` down, so
+    /// `|ν|·k̂_e` stays under the gate; the gate's own closed form is the wall-stiffness step
+    /// of the next test).
+    #[test]
+    fn surface_observer_guards_bound_a_stuck_reading() {
+        let g = ForceTrackingGains::default();
+        let (v, dt, push) = (0.05, 2e-3, 0.02);
+        let run = |p: &WallFollowing| {
+            let mut e = WallEstimate::default();
+            let mut x = 0.405;
+            let mut rates = Vec::new();
+            for _ in 0..50 {
+                e = e.update(p, &g, K0, &at(45.0, x, 0.0, v, 0.0), dt);
+                rates.push((e.wall_rate, e.innovation * e.stiffness));
+                x += dt * (e.wall_rate + push);
+            }
+            rates
+        };
+        let guarded = WallFollowing::default();
+        let limit = guarded.observer_slope_limit * v;
+        for (k, &(rate, nu_force)) in run(&guarded).iter().enumerate() {
+            assert!(
+                rate.abs() <= limit + 1e-15,
+                "tick {k}: rate {rate} above {limit}"
+            );
+            if nu_force.abs() > guarded.observer_gate {
+                assert_eq!(
+                    rate, 0.0,
+                    "tick {k}: a gated innovation feeds nothing forward"
+                );
+            }
+        }
+        let unguarded = WallFollowing {
+            observer_slope_limit: 1e9,
+            observer_gate: 1e9,
+            ..WallFollowing::default()
+        };
+        let peak = run(&unguarded)
+            .iter()
+            .map(|r| r.0.abs())
+            .fold(0.0, f64::max);
+        assert!(
+            peak > 10.0 * v,
+            "without the guards it runs away: peak rate {peak} m/s"
+        );
     }
 
     /// The wall-stiffness estimate: exact increments of f = k_e·(x − x_e) on a flat wall give

@@ -237,8 +237,9 @@ pub enum Realization {
 ///   without a correction that tick: a wall-stiffness step (25 N at fig08's step), an
 ///   impact, a faulty reading. With them the saturation fault ends at 83 N of true force
 ///   (69 N without the observer) and the run completes. Both are inactive about the
-///   equilibrium, so the map's linearization is unchanged; what they do in a transient is
-///   not covered by it.
+///   equilibrium (the gate always; the clamp for friction `μ < s_max`, where the observer's
+///   steady correction `μ·|v_t|` stays inside it), so the map's linearization is unchanged;
+///   what they do in a transient is not covered by it.
 /// - **Stability with a wrong `k̂_e`.** The map with the 20 Hz inner-loop model is stable for
 ///   any underestimate down to `k̄_e/10` and for overestimates up to about the loop's own
 ///   stiffness edge (`k̂_e = 5e4` stable, `1e5` not, for `k_e` from 1e4 to 5e4; the test

@@ -28,7 +28,8 @@
 //! equivalent damping's entry for entry. The tilt depth `x_t` has zero gain about a
 //! frictionless flat wall's equilibrium and the stiffness estimate `k̂_e` enters `x_t` and the
 //! observer as a parameter, so neither is a state. Not covered: the estimators' transients (`μ̂` while the gate opens and
-//! closes, `k̂_e` while it converges), the feed-forward on a slope or at a slope
+//! closes, `k̂_e` while it converges), the surface observer's clamp and innovation gate (inactive
+//! about the equilibrium for friction below `observer_slope_limit`), the feed-forward on a slope or at a slope
 //! discontinuity (inputs, not feedback, on a frictionless wall), contact loss. Jung-Hsia-
 //! Bonitz exactly (its adaptive term `Φ̃` is a state). After Seraji-Colbaugh with exact,
 //! frozen estimates, where the loop is the plain impedance about the adapted reference; its
