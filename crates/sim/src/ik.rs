@@ -152,6 +152,19 @@ impl Chain {
         q: &[f64],
         scratch: &mut StepScratch,
     ) -> Isometry3<f64> {
+        // Sized at construction; resized only if the model or the chain's dofs changed since.
+        let m = self.dofs.len();
+        if scratch.full.ncols() != model.ndofs() {
+            scratch.full = Matrix6xX::zeros(model.ndofs());
+        }
+        if scratch.jac.ncols() != m || scratch.dq.len() != m {
+            let kinematics = std::mem::take(&mut scratch.kinematics);
+            *scratch = StepScratch {
+                kinematics,
+                full: std::mem::take(&mut scratch.full),
+                ..StepScratch::new(0, m)
+            };
+        }
         let poses = model.body_poses_with(q, &mut scratch.kinematics);
         let pose = poses[self.tool.body] * self.tool.pose;
         scratch.full.fill(0.0);
