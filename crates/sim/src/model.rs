@@ -456,8 +456,8 @@ impl RobotModel {
         tau
     }
 
-    /// [`gravity_torque`](Self::gravity_torque) into `tau` (`ndofs` entries) with the buffers
-    /// of `scratch` (no allocation once it is sized).
+    /// [`gravity_torque`](Self::gravity_torque) into `tau` (resized to `ndofs` entries if it
+    /// has another length) with the buffers of `scratch` (no allocation once it is sized).
     pub fn gravity_torque_with(
         &self,
         q: &[f64],
@@ -471,6 +471,9 @@ impl RobotModel {
         } = scratch;
         if jacobian.ncols() != self.ndofs() {
             *jacobian = Matrix6xX::zeros(self.ndofs());
+        }
+        if tau.len() != self.ndofs() {
+            *tau = DVector::zeros(self.ndofs());
         }
         tau.fill(0.0);
         for (i, body) in self.bodies.iter().enumerate().skip(1) {
