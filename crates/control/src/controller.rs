@@ -326,16 +326,17 @@ impl WallEstimate {
                 None => observed,
             };
             innovation = observed - predicted;
-            if innovation.abs() * stiffness > p.observer_gate {
-                // Not a moving surface (a stiffness change, an impact, a stuck or saturated
-                // reading): restart from the measurement, correct nothing.
-                Some((observed + dt * corrected, m.desired_force, stiffness))
+            // Beyond the gate it is not a moving surface (a stiffness change, an impact, a
+            // stuck or saturated reading): restart from the measurement, correct nothing.
+            let start = if innovation.abs() * stiffness > p.observer_gate {
+                observed
             } else {
                 let limit = p.observer_slope_limit * speed;
                 let correction = low_pass_coefficient(p.observer_cutoff_hz, dt) * innovation / dt;
                 corrected += correction.clamp(-limit, limit);
-                Some((predicted + dt * corrected, m.desired_force, stiffness))
-            }
+                predicted
+            };
+            Some((start + dt * corrected, m.desired_force, stiffness))
         } else {
             None
         };

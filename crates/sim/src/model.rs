@@ -526,13 +526,6 @@ pub struct KinematicsScratch {
     jacobian: Matrix6xX<f64>,
 }
 
-impl KinematicsScratch {
-    /// The body poses of the last [`RobotModel::body_poses_with`].
-    pub fn poses(&self) -> &[Isometry3<f64>] {
-        &self.poses
-    }
-}
-
 /// The 6-vector pose error `[p_target − p; log(R_target·R⁻¹)]`.
 pub fn pose_error(target: &Isometry3<f64>, current: &Isometry3<f64>) -> nalgebra::Vector6<f64> {
     let dp = target.translation.vector - current.translation.vector;
