@@ -116,6 +116,10 @@ impl VelocitySolver {
             let multibody = multibodies
                 .get_multibody_mut_internal(link.multibody)
                 .unwrap();
+            // forcetrack patch: which limits get a row this step, before the rows are counted.
+            for link in multibody.links_mut() {
+                link.joint.latch_limit_rows();
+            }
             multibody.update_velocities(bodies);
             multibody.update_mass_matrix(params.dt, bodies);
             multibody.update_acceleration(params.dt, bodies);
