@@ -9,7 +9,11 @@
 //!   τ_i = k_i·(q_target,i − q_i) + d_i·(q̇_target,i − q̇_i),   |τ_i| ≤ effort limit
 //! ```
 //!
-//! with `k_i` in N·m/rad (N/m for prismatic joints) and `d_i` in N·m·s/rad. Mimic joints are
+//! with `k_i` in N·m/rad (N/m for prismatic joints) and `d_i` in N·m·s/rad. Over a step `h`
+//! the law is backward Euler, `τ = k·(q* + h·q̇* − q_{n+1}) + d·(q̇* − q̇_{n+1})`, and
+//! [`ArmOptions::motors`] chooses how it is solved (see [`MotorSolver`]): by default exactly,
+//! as an implicit joint spring-damper inside the multibody's own factorization, with the
+//! constraint solver's motor row taking over a joint whose torque nears its effort limit. Mimic joints are
 //! held to their leader by a holonomic coupling. Rapier's hidden default joint damping is set
 //! to zero, bodies never sleep, and the links do not collide with each other.
 //!
@@ -64,7 +68,60 @@ pub struct ArmOptions {
     /// Rapier's solver substeps per physics step (`num_solver_iterations`): each rebuilds
     /// the multibody's mass matrix and its factorization. Default: 4 (Rapier's).
     pub substeps: usize,
+    /// How the motor law is solved. Default: [`MotorSolver::Implicit`].
+    pub motors: MotorSolver,
+    /// How the multibody's velocity-product forces (Coriolis, centrifugal, gyroscopic) are
+    /// integrated. Default: [`Coriolis::Explicit`].
+    pub coriolis: Coriolis,
 }
+
+/// How the velocity-product forces `C(q, q̇)·q̇` of the arm's dynamics enter a step.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Coriolis {
+    /// Evaluated at the step's start velocity, `q̇_n`: the step solves with the one
+    /// factorization of `M + h·D + h²·K` that the constraints use. The difference from
+    /// [`Coriolis::SemiImplicit`] per step is `h²·C·q̈` (with `C` their derivative in `q̇`),
+    /// negligible where `h·|q̇|` ≪ 1 rad: the bundled scenarios reach `|q̇|` = 5.4 rad/s
+    /// (`h·|q̇|` = 5e-3 rad, on the approach), and their paper metrics agree with
+    /// semi-implicit ones to 4–6 significant digits, at a quarter less work per step.
+    #[default]
+    Explicit,
+    /// Rapier's own: `C` is added to the step's mass matrix, `(M + h·D + h·C)·Δq̇ = …`, which
+    /// stays stable at high joint rates, at the cost of a second mass matrix, its
+    /// factorization and `C`'s per-link products every step.
+    SemiImplicit,
+}
+
+/// How the joint motors' backward-Euler spring-damper law
+/// `τ = k·(q* + h·q̇* − q_{n+1}) + d·(q̇* − q̇_{n+1})`, `|τ| ≤ τ_max`, is solved each step.
+///
+/// Both solve the same law; they differ in how exactly and at what cost.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum MotorSolver {
+    /// Exactly, in the multibody's own linear solve: each joint whose predicted torque is
+    /// within [`IMPLICIT_MOTOR_CAP_FRACTION`] of its effort cap gets Rapier's implicit joint
+    /// spring, stiffness `k` at rest position `q* + h·q̇* + (d/k)·q̇*`, and the joint damping
+    /// `d`. Rapier integrates the spring at `q_{n+1} = q_n + h·q̇_{n+1}` and the damping at
+    /// `q̇_{n+1}` (their `h²·k + h·d` on the mass matrix's diagonal), which is the law above
+    /// term by term. A joint whose predicted torque, `k·(q* + h·q̇* − q_n − h·q̇_n) + d·(q̇* −
+    /// q̇_n)`, is beyond that fraction of its cap is solved by [`MotorSolver::Pgs`]'s row
+    /// that step, which clamps it at the cap. Cheaper than the rows (no solver row, no
+    /// iteration) and converged where 8 PGS iterations are not quite.
+    #[default]
+    Implicit,
+    /// Rapier's `ForceBased` motor: a soft velocity row per joint in the constraint solver,
+    /// `q̇ → q̇* + k/(k·h + d)·(q* − q_n)` with compliance `1/(k·h² + d·h)` and its impulse
+    /// clamped at `h·τ_max`, solved by projected Gauss–Seidel (`pgs_iterations`), coupled
+    /// through the mass matrix.
+    Pgs,
+}
+
+/// The fraction of a joint's effort cap above which [`MotorSolver::Implicit`] hands the
+/// joint to the clamping row for the step: the torque is predicted from the step's start
+/// (`q̇_n` for `q̇_{n+1}`), so the margin covers what it can change within one step.
+pub const IMPLICIT_MOTOR_CAP_FRACTION: f64 = 0.5;
 
 impl Default for ArmOptions {
     fn default() -> Self {
@@ -79,6 +136,8 @@ impl Default for ArmOptions {
             self_collisions: false,
             pgs_iterations: 8,
             substeps: 4,
+            motors: MotorSolver::default(),
+            coriolis: Coriolis::default(),
         }
     }
 }
@@ -341,6 +400,7 @@ impl ArmSim {
         mb.forward_kinematics(&self.world.bodies, true);
         mb.damping_mut().fill(0.0);
         mb.set_self_contacts_enabled(self.options.self_collisions);
+        mb.set_implicit_coriolis(self.options.coriolis == Coriolis::SemiImplicit);
         let mut slots = Vec::with_capacity(self.model.joints.len());
         for joint in &self.model.joints {
             let link_id = self
@@ -559,8 +619,50 @@ impl ArmSim {
             rb.add_force_at_point(to_vec(&w.force), to_vec(&w.point), false);
             rb.add_torque(to_vec(&w.torque), false);
         }
+        if self.options.motors == MotorSolver::Implicit {
+            self.place_implicit_motors();
+        }
         self.world.step();
         self.time += self.options.timestep;
+    }
+
+    /// [`MotorSolver::Implicit`]: gives each actuated joint, for the coming step, either the
+    /// implicit spring-damper equal to its motor law or (near its effort cap) the motor row.
+    /// The motor's targets, gains and cap stay where [`Self::set_targets`] and
+    /// [`Self::set_motor_max_force`] keep them, in the joint's motor.
+    fn place_implicit_motors(&mut self) {
+        let h = self.options.timestep;
+        let Some((mb, _)) = self.world.multibody_joints.get_mut(self.handle) else {
+            return;
+        };
+        for &j in &self.model.dof_joints {
+            let s = self.slots[j];
+            let v = mb.generalized_velocity()[s.assembly];
+            let Some(link) = mb.link_mut(s.link) else {
+                continue;
+            };
+            let q = link.joint.coords()[s.coord];
+            let data = &mut link.joint.data;
+            let m = data.motors[s.axis as usize];
+            let (k, d) = (m.stiffness, m.damping);
+            // The row clamps q̇* so as not to cross a limit within the step: so does the spring.
+            let mut qd = m.target_vel;
+            if data.limit_axes.contains(s.axis.into()) {
+                let l = data.limits[s.axis as usize];
+                qd = qd.clamp((l.min - q) / h, (l.max - q) / h);
+            }
+            let tau = k * (m.target_pos + h * qd - q - h * v) + d * (qd - v);
+            let exact = k > 0.0 && tau.abs() <= IMPLICIT_MOTOR_CAP_FRACTION * m.max_force;
+            if exact {
+                data.motor_axes.remove(s.axis.into());
+                link.joint
+                    .set_spring(s.coord, k, m.target_pos + h * qd + d / k * qd);
+            } else {
+                data.motor_axes.insert(s.axis.into());
+                link.joint.set_spring(s.coord, 0.0, 0.0);
+            }
+            mb.damping_mut()[s.assembly] = if exact { d } else { 0.0 };
+        }
     }
 
     /// Rapier's own 6×ndofs body Jacobian (rows linear, angular; columns in `q` order), for

@@ -387,6 +387,8 @@ impl Stepper {
                 motor_damping: s.robot.motor_damping,
                 substeps: s.physics.substeps,
                 pgs_iterations: s.physics.pgs_iterations,
+                motors: s.physics.motors,
+                coriolis: s.physics.coriolis,
                 ..ArmOptions::default()
             },
         )?;

@@ -82,6 +82,8 @@
 //! [physics]                           # optional: solver settings
 //! substeps = 1                        # Rapier solver substeps per physics step
 //! pgs_iterations = 8                  # inner PGS iterations per substep
+//! motors = "implicit"                 # or "pgs": how the motor law is solved
+//! coriolis = "explicit"               # or "semi-implicit": the velocity-product forces
 //! [log]                               # optional
 //! every = 1                           # write every N-th step to run.csv (summary: all steps)
 //! [stability]                         # optional: the inner-loop model of the pre-run check
@@ -640,6 +642,15 @@ pub struct PhysicsSpec {
     /// Rapier's inner PGS iterations per substep. Default: 8.
     #[serde(default = "d_pgs")]
     pub pgs_iterations: usize,
+    /// How the joint motors are solved: `"implicit"` (the default: exactly, as implicit joint
+    /// springs, with the motor row near an effort cap) or `"pgs"` (Rapier's motor rows). See
+    /// [`crate::arm::MotorSolver`].
+    #[serde(default)]
+    pub motors: crate::arm::MotorSolver,
+    /// How the arm's velocity-product forces enter a step: `"explicit"` (the default) or
+    /// `"semi-implicit"` (Rapier's own). See [`crate::arm::Coriolis`].
+    #[serde(default)]
+    pub coriolis: crate::arm::Coriolis,
 }
 
 impl Default for PhysicsSpec {
@@ -647,6 +658,8 @@ impl Default for PhysicsSpec {
         Self {
             substeps: d_substeps(),
             pgs_iterations: d_pgs(),
+            motors: Default::default(),
+            coriolis: Default::default(),
         }
     }
 }

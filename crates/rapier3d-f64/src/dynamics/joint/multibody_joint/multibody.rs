@@ -132,6 +132,8 @@ pub struct Multibody {
     coriolis_v: Vec<OMatrix<Real, Dim, Dyn>>,
     coriolis_w: Vec<OMatrix<Real, AngDim, Dyn>>,
     i_coriolis_dt: Jacobian<Real>,
+    /// forcetrack patch: see [`Multibody::set_implicit_coriolis`].
+    implicit_coriolis: bool,
 }
 impl Default for Multibody {
     fn default() -> Self {
@@ -165,6 +167,7 @@ impl Multibody {
             coriolis_v: Vec::new(),
             coriolis_w: Vec::new(),
             i_coriolis_dt: Jacobian::zeros(0),
+            implicit_coriolis: true,
             root_is_dynamic: false,
             self_contacts_enabled,
             couplings: Vec::new(),
@@ -365,6 +368,28 @@ impl Multibody {
         &self.inv_augmented_mass
     }
 
+    /// forcetrack patch: whether the velocity-product forces are semi-implicit (the default,
+    /// Rapier's own) or explicit.
+    pub fn implicit_coriolis(&self) -> bool {
+        self.implicit_coriolis
+    }
+
+    /// forcetrack patch: makes the velocity-product (Coriolis, centrifugal, gyroscopic) forces
+    /// semi-implicit (`true`, the default) or explicit (`false`).
+    ///
+    /// Semi-implicit, the free velocity solves `(M + h·D + h·C(q, q̇_n))·(q̇_{n+1} − q̇_n) =
+    /// h·(f − C(q, q̇_n)·q̇_n − D·q̇_n)`, with `C` the derivative of the velocity products (and
+    /// of the gyroscopic torques) in `q̇`: a second mass matrix per step, its factorization,
+    /// and the per-link products that build `C`. Explicit, `C` is left out of the matrix: the
+    /// velocity products are evaluated at `q̇_n` (they are in the right-hand side either
+    /// way), and the free velocity uses the same factorization as the constraints, `M +
+    /// h·D`. The difference per step is `h²·C·q̈`, small wherever `h·|C|` is small next to
+    /// `M` (slow motion: `h·|q̇|` ≪ 1 rad); the explicit form skips about two thirds of
+    /// [`Self::update_mass_matrix`]'s work, and the energy guard of the semi-implicit solve.
+    pub fn set_implicit_coriolis(&mut self, implicit: bool) {
+        self.implicit_coriolis = implicit;
+    }
+
     /// The first link of this multibody.
     #[inline]
     pub fn root(&self) -> &MultibodyLink {
@@ -534,7 +559,9 @@ impl Multibody {
         // occasionally cause instabilities due to the matrix being near singular.
         // To prevent that, we enable a check that verifies the result and fallbacks
         // to the explicit term if needed
-        let check_implicit_coriolis_divergence = dt * self.velocities.amax() >= 1.0e-3;
+        // forcetrack patch: no divergence of a semi-implicit term to check when it is explicit.
+        let check_implicit_coriolis_divergence =
+            self.implicit_coriolis && dt * self.velocities.amax() >= 1.0e-3;
         // Generalized forces that derive from positions or external inputs
         // (gravity, user forces, spring position terms).
         let mut pos_forces = DVector::zeros(if check_implicit_coriolis_divergence {
@@ -649,9 +676,16 @@ impl Multibody {
             DVector::zeros(0)
         };
 
+        // forcetrack patch: the semi-implicit or the plain factorization (see
+        // `set_implicit_coriolis`).
+        let lu = if self.implicit_coriolis {
+            &self.acc_inv_augmented_mass
+        } else {
+            &self.inv_augmented_mass
+        };
         self.augmented_mass_indices
             .with_rearranged_rows_mut(&mut self.accelerations, |accs| {
-                self.acc_inv_augmented_mass.solve_mut(accs);
+                lu.solve_mut(accs);
             });
 
         if check_implicit_coriolis_divergence {
@@ -825,8 +859,12 @@ impl Multibody {
             self.acc_augmented_mass = DMatrix::zeros(self.ndofs, self.ndofs);
         } else {
             self.augmented_mass.fill(0.0);
-            self.acc_augmented_mass.fill(0.0);
+            // forcetrack patch: the semi-implicit matrix only where it is used.
+            if self.implicit_coriolis {
+                self.acc_augmented_mass.fill(0.0);
+            }
         }
+        let implicit_coriolis = self.implicit_coriolis;
 
         self.augmented_mass_indices.clear();
 
@@ -899,12 +937,20 @@ impl Multibody {
                     &body_jacobian_k,
                     1.0,
                 );
-                self.acc_augmented_mass.view_mut((0, 0), (k, k)).quadform(
-                    1.0,
-                    &rb_mass_matrix,
-                    &body_jacobian_k,
-                    1.0,
-                );
+                if implicit_coriolis {
+                    self.acc_augmented_mass.view_mut((0, 0), (k, k)).quadform(
+                        1.0,
+                        &rb_mass_matrix,
+                        &body_jacobian_k,
+                        1.0,
+                    );
+                }
+            }
+
+            // forcetrack patch: explicit velocity products (`set_implicit_coriolis(false)`)
+            // need neither the Coriolis workspaces nor the semi-implicit matrix.
+            if !implicit_coriolis {
+                continue;
             }
 
             /*
@@ -1068,7 +1114,9 @@ impl Multibody {
          */
         for i in 0..self.ndofs {
             let diag = self.damping[i] * dt + self.armature[i];
-            self.acc_augmented_mass[(i, i)] += diag;
+            if implicit_coriolis {
+                self.acc_augmented_mass[(i, i)] += diag;
+            }
             self.augmented_mass[(i, i)] += diag;
         }
 
@@ -1084,7 +1132,9 @@ impl Multibody {
                     let k = self.links[li].joint.spring_stiffness[a];
                     if k != 0.0 {
                         let d = k * dt2;
-                        self.acc_augmented_mass[(idx, idx)] += d;
+                        if implicit_coriolis {
+                            self.acc_augmented_mass[(idx, idx)] += d;
+                        }
                         self.augmented_mass[(idx, idx)] += d;
                     }
                     idx += 1;
@@ -1094,27 +1144,33 @@ impl Multibody {
 
         let effective_dim = self
             .augmented_mass_indices
-            .dim_after_removal(self.acc_augmented_mass.nrows());
+            .dim_after_removal(self.augmented_mass.nrows());
 
         // PERF: since we clone the matrix anyway for LU, should be directly output
         //       a new matrix instead of applying permutations?
-        self.augmented_mass_indices
-            .rearrange_columns(&mut self.acc_augmented_mass, true);
+        if implicit_coriolis {
+            self.augmented_mass_indices
+                .rearrange_columns(&mut self.acc_augmented_mass, true);
+        }
         self.augmented_mass_indices
             .rearrange_columns(&mut self.augmented_mass, true);
 
-        self.augmented_mass_indices
-            .rearrange_rows(&mut self.acc_augmented_mass, true);
+        if implicit_coriolis {
+            self.augmented_mass_indices
+                .rearrange_rows(&mut self.acc_augmented_mass, true);
+        }
         self.augmented_mass_indices
             .rearrange_rows(&mut self.augmented_mass, true);
 
         // forcetrack patch: factored into reused storage (`LU::new` of an owned copy allocated
-        // four times per step).
-        self.acc_inv_augmented_mass.factor(
-            &self
-                .acc_augmented_mass
-                .view((0, 0), (effective_dim, effective_dim)),
-        );
+        // four times per step); the semi-implicit one only where it is used.
+        if implicit_coriolis {
+            self.acc_inv_augmented_mass.factor(
+                &self
+                    .acc_augmented_mass
+                    .view((0, 0), (effective_dim, effective_dim)),
+            );
+        }
         self.inv_augmented_mass.factor(
             &self
                 .augmented_mass
