@@ -96,7 +96,8 @@ pub enum Coriolis {
 /// How the joint motors' backward-Euler spring-damper law
 /// `τ = k·(q* + h·q̇* − q_{n+1}) + d·(q̇* − q̇_{n+1})`, `|τ| ≤ τ_max`, is solved each step.
 ///
-/// Both solve the same law; they differ in how exactly and at what cost.
+/// Both solve the same law; they differ in how exactly and at what cost. With several solver
+/// substeps per step, `h` is the substep, for both.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum MotorSolver {
@@ -631,7 +632,8 @@ impl ArmSim {
     /// The motor's targets, gains and cap stay where [`Self::set_targets`] and
     /// [`Self::set_motor_max_force`] keep them, in the joint's motor.
     fn place_implicit_motors(&mut self) {
-        let h = self.options.timestep;
+        // The law holds over each solver substep, as the row's does.
+        let h = self.options.timestep / self.options.substeps.max(1) as f64;
         let Some((mb, _)) = self.world.multibody_joints.get_mut(self.handle) else {
             return;
         };

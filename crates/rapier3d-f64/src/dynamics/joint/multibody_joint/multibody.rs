@@ -134,6 +134,53 @@ pub struct Multibody {
     i_coriolis_dt: Jacobian<Real>,
     /// forcetrack patch: see [`Multibody::set_implicit_coriolis`].
     implicit_coriolis: bool,
+    /// forcetrack patch: what the last [`Multibody::forward_kinematics`] computed from, see
+    /// [`Multibody::forward_kinematics_at_step_start`].
+    #[cfg_attr(feature = "serde-serialize", serde(skip))]
+    fk_inputs: Vec<FkInputs>,
+}
+
+/// forcetrack patch: one link's inputs to forward kinematics (with its rigid body's).
+#[derive(Copy, Clone, Debug, PartialEq)]
+struct FkInputs {
+    rigid_body: RigidBodyHandle,
+    parent: usize,
+    assembly_id: usize,
+    kinematic: bool,
+    locked_axes: u8,
+    local_frame1: Pose,
+    local_frame2: Pose,
+    coords: crate::math::SpatialVector,
+    joint_rot: crate::math::Rotation,
+    body_type: RigidBodyType,
+    body_position: Pose,
+    local_com: Vector,
+}
+
+impl FkInputs {
+    fn of(link: &MultibodyLink, bodies: &RigidBodySet) -> Option<Self> {
+        let rb = bodies.get(link.rigid_body)?;
+        Some(Self {
+            rigid_body: link.rigid_body,
+            parent: link.parent_internal_id,
+            assembly_id: link.assembly_id,
+            kinematic: link.joint.kinematic,
+            locked_axes: link.joint.data.locked_axes.bits(),
+            local_frame1: link.joint.data.local_frame1,
+            local_frame2: link.joint.data.local_frame2,
+            coords: link.joint.coords,
+            joint_rot: link.joint.joint_rot,
+            body_type: rb.body_type,
+            // Only the root's pose is read (`read_root_pose_from_rigid_body`); the others are
+            // outputs.
+            body_position: if link.internal_id == 0 {
+                *rb.position()
+            } else {
+                Pose::IDENTITY
+            },
+            local_com: rb.mprops.local_mprops.local_com,
+        })
+    }
 }
 impl Default for Multibody {
     fn default() -> Self {
@@ -168,6 +215,7 @@ impl Multibody {
             coriolis_w: Vec::new(),
             i_coriolis_dt: Jacobian::zeros(0),
             implicit_coriolis: true,
+            fk_inputs: Vec::new(),
             root_is_dynamic: false,
             self_contacts_enabled,
             couplings: Vec::new(),
@@ -1559,6 +1607,46 @@ impl Multibody {
          * Compute body jacobians.
          */
         self.update_body_jacobians();
+
+        // forcetrack patch: remember what this was computed from (no allocation once sized).
+        self.fk_inputs.clear();
+        for link in self.links.iter() {
+            match FkInputs::of(link, bodies) {
+                Some(inputs) => self.fk_inputs.push(inputs),
+                None => {
+                    self.fk_inputs.clear();
+                    break;
+                }
+            }
+        }
+    }
+
+    /// forcetrack patch: [`Self::forward_kinematics`] reading the root pose from its rigid body,
+    /// skipped where it would recompute what the last call left: when nothing it reads changed
+    /// since (every link's joint coordinates, frames, locked axes and kinematic flag, the tree,
+    /// the bodies' types and local centres of mass, and the root body's pose), it is a pure
+    /// function of the same inputs. Returns whether it ran. The pipeline calls this at the start
+    /// of each step (Rapier's `TODO: do this only on user-change`), where the solver's last
+    /// forward kinematics, after the previous step's integration, is usually still current.
+    /// A multibody with a dynamic (free) root always recomputes.
+    pub(crate) fn forward_kinematics_at_step_start(&mut self, bodies: &RigidBodySet) -> bool {
+        let current = !self.root_is_dynamic
+            && self.fk_inputs.len() == self.links.len()
+            && self
+                .links
+                .iter()
+                .zip(&self.fk_inputs)
+                .all(|(link, last)| FkInputs::of(link, bodies).as_ref() == Some(last));
+        // The root joint's frame is read from its body by the full call: it must agree too.
+        let root_agrees = current
+            && bodies
+                .get(self.links[0].rigid_body)
+                .is_some_and(|rb| !rb.is_dynamic() && *rb.position() == self.links[0].joint.data.local_frame1);
+        if root_agrees {
+            return false;
+        }
+        self.forward_kinematics(bodies, true);
+        true
     }
 
     /// Computes the ids of all the links between the root and the link identified by `link_id`.
