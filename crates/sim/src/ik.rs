@@ -219,23 +219,28 @@ impl Chain {
                 }
             }
         }
-        let w = jjt.determinant().max(0.0).sqrt();
+        // J·Jᵀ is symmetric positive semi-definite: one Cholesky factor gives both the
+        // manipulability w = √det(J·Jᵀ) = Π L_ii and, where no damping is needed, the solve.
+        let plain = jjt.cholesky();
+        let w = plain
+            .as_ref()
+            .map_or(0.0, |c| c.l_dirty().diagonal().iter().product::<f64>().abs());
         let w0 = options.manipulability_threshold;
         let lambda2 = if w < w0 {
             options.max_damping.powi(2) * (1.0 - (w / w0).powi(2))
         } else {
             0.0
         };
-        let reg = jjt + Matrix6::identity() * lambda2;
-        let Some(inv) = reg.try_inverse() else {
+        let factor = match plain {
+            Some(c) if lambda2 == 0.0 => Some(c),
+            _ => (jjt + Matrix6::identity() * lambda2).cholesky(),
+        };
+        let Some(factor) = factor else {
             return e;
         };
-        // J⁺_λ = Jᵀ·inv, kept transposed: pinv_t[(k, c)] = Σ_r inv[(r, k)]·J[(r, c)].
-        for c in 0..m {
-            for k in 0..6 {
-                s.pinv_t[(k, c)] = (0..6).map(|r| inv[(r, k)] * jac[(r, c)]).sum();
-            }
-        }
+        // J⁺_λ = Jᵀ·(J·Jᵀ + λ²·I)⁻¹, kept transposed: pinv_t = (J·Jᵀ + λ²·I)⁻¹·J.
+        s.pinv_t.copy_from(jac);
+        factor.solve_mut(&mut s.pinv_t);
         // Δq = J⁺_λ·e + (I − J⁺_λ·J)·pull, the projector applied as pull − J⁺_λ·(J·pull).
         for c in 0..m {
             s.dq[c] = (0..6).map(|k| s.pinv_t[(k, c)] * e[k]).sum();
