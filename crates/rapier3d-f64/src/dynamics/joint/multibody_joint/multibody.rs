@@ -45,6 +45,50 @@ fn concat_rb_mass_matrix(mass: Vector, inertia: Real) -> SMatrix<Real, SPATIAL_D
     result
 }
 
+/// forcetrack patch: the upper triangle (row ≤ column) of `out[..k, ..k] += J_kᵀ·diag(m, I)·J_k`
+/// for one rigid body, where `J_k` is the first `k` columns of its 6×n spatial Jacobian
+/// (linear rows first), `m` its per-axis mass and `I` its world inertia about its centre of
+/// mass: `m`-weighted dots of the linear rows plus `J_ωᵀ·(I·J_ω)`. The caller mirrors the
+/// triangle once all bodies are added ([`mirror_upper_triangle`]). The same matrix as
+/// `quadform` with [`concat_rb_mass_matrix`] (which multiplies the 6×6 block's zeros as
+/// well, and both triangles), up to the order of the additions.
+#[cfg(feature = "dim3")]
+fn add_body_quadform_upper(
+    out: &mut DMatrix<Real>,
+    mass: Vector,
+    inertia: &na::Matrix3<Real>,
+    jacobian: &Jacobian<Real>,
+    k: usize,
+) {
+    let n = out.nrows();
+    let o = out.as_mut_slice();
+    let j = jacobian.as_slice();
+    for (c, jc) in j.chunks_exact(6).take(k).enumerate() {
+        let mv = [mass.x * jc[0], mass.y * jc[1], mass.z * jc[2]];
+        let iw = inertia * na::Vector3::new(jc[3], jc[4], jc[5]);
+        let column = &mut o[c * n..c * n + c + 1];
+        for (dst, jr) in column.iter_mut().zip(j.chunks_exact(6)) {
+            *dst += jr[0] * mv[0]
+                + jr[1] * mv[1]
+                + jr[2] * mv[2]
+                + jr[3] * iw.x
+                + jr[4] * iw.y
+                + jr[5] * iw.z;
+        }
+    }
+}
+
+/// forcetrack patch: copies the upper triangle of a square matrix onto its lower one.
+fn mirror_upper_triangle(m: &mut DMatrix<Real>) {
+    let n = m.nrows();
+    let o = m.as_mut_slice();
+    for c in 0..n {
+        for r in 0..c {
+            o[r * n + c] = o[c * n + r];
+        }
+    }
+}
+
 #[cfg(feature = "dim3")]
 fn concat_rb_mass_matrix(
     mass: Vector,
@@ -977,7 +1021,24 @@ impl Multibody {
             // cost (Σ(i+1)² instead of n² per link on a chain).
             // (A root without dofs, k = 0, adds nothing.)
             let k = link.assembly_id + link.joint.ndofs();
-            if k > 0 {
+            // forcetrack patch: with explicit velocity products, the plain matrix's product uses
+            // the rigid body's block-diagonal mass (`add_body_quadform_upper`); Rapier's own
+            // semi-implicit form keeps its general product, as published.
+            #[cfg(feature = "dim3")]
+            if k > 0 && !implicit_coriolis {
+                add_body_quadform_upper(
+                    &mut self.augmented_mass,
+                    rb_mass,
+                    &mat_to_na(rb_inertia),
+                    body_jacobian,
+                    k,
+                );
+            }
+            #[cfg(feature = "dim3")]
+            let general_product = implicit_coriolis;
+            #[cfg(not(feature = "dim3"))]
+            let general_product = true;
+            if k > 0 && general_product {
                 let body_jacobian_k = body_jacobian.columns(0, k);
                 self.augmented_mass.view_mut((0, 0), (k, k)).quadform(
                     1.0,
@@ -1150,6 +1211,13 @@ impl Multibody {
                     1.0,
                 );
             }
+        }
+
+        // forcetrack patch: the bodies' products filled the upper triangle only (explicit
+        // velocity products, see `add_body_quadform_upper`).
+        #[cfg(feature = "dim3")]
+        if !implicit_coriolis {
+            mirror_upper_triangle(&mut self.augmented_mass);
         }
 
         /*
