@@ -88,6 +88,7 @@ impl StagedIslandSolver {
                     joint_overflow: 0..0,
                     num_substeps,
                     num_pgs_iterations,
+                no_rows: false,
                     dt: base_params.dt / num_substeps as Real,
                 });
             }
@@ -106,6 +107,7 @@ impl StagedIslandSolver {
                 joint_overflow: 0..0,
                 num_substeps,
                 num_pgs_iterations,
+                no_rows: false,
                 dt: base_params.dt / num_substeps as Real,
             });
         }
@@ -615,6 +617,22 @@ impl StagedIslandSolver {
          * Parallel phase.
          */
         self.sync.reset(num_workers);
+
+        // forcetrack patch: with no contact chunk, no generic contact, no impulse joint, no
+        // multibody row (motor, limit, friction, coupling) and no soft constraint, every solver
+        // pass is a no-op (each only applies constraint impulses): skip them, with their stage
+        // synchronizations. The velocity increments and the integration still run.
+        let no_rows = num_chunks == 0
+            && joint_indices.is_empty()
+            && self.joint_constraints.generic_velocity_constraints.is_empty()
+            && self.joint_constraints.velocity_constraints.is_empty()
+            && self.joint_constraints.simd_velocity_constraints.is_empty()
+            && set.generic_velocity_constraints.is_empty()
+            && num_soft_slots == 0
+            && self.soft_constraints.is_empty();
+        for g in &mut self.groups {
+            g.no_rows = no_rows;
+        }
 
         let ctx = SharedCtx {
             sync: &self.sync,

@@ -141,6 +141,9 @@ struct GroupLayout {
     /// Internal PGS iterations per substep for this group (`num_internal_pgs_iterations` plus the
     /// group's `additional_pgs_iterations`).
     num_pgs_iterations: usize,
+    /// forcetrack patch: the island has no constraint row of any kind this step, so its
+    /// solver passes (biased and unbiased) would change nothing and are skipped.
+    no_rows: bool,
     /// This group's substep length (`base_dt / num_substeps`).
     dt: Real,
 }

@@ -613,7 +613,9 @@ pub(super) unsafe fn run_worker(ctx: &SharedCtx, worker_id: usize) {
              * request (`RigidBody::additional_pgs_iterations`, 3 by default for soft bodies), so
              * the substep's constraints converge against each other at the same positions.
              */
-            for pgs_iter in 0..group.num_pgs_iterations {
+            // forcetrack patch: no pass where there is no row (`GroupLayout::no_rows`).
+            let num_pgs_iterations = if group.no_rows { 0 } else { group.num_pgs_iterations };
+            for pgs_iter in 0..num_pgs_iterations {
                 // Joint warm-starting is fused into the first biased pass: each claimed joint
                 // applies its warm impulse right before being solved. Soft-body constraints do
                 // the same and update their geometry on the first iteration of the pass.
@@ -710,7 +712,13 @@ pub(super) unsafe fn run_worker(ctx: &SharedCtx, worker_id: usize) {
             /*
              * Stages: solve without bias.
              */
-            for stab_iter in 0..params.num_internal_stabilization_iterations {
+            // forcetrack patch: as above.
+            let num_stabilization_iterations = if group.no_rows {
+                0
+            } else {
+                params.num_internal_stabilization_iterations
+            };
+            for stab_iter in 0..num_stabilization_iterations {
                 stage = unsafe {
                     solve_pass(
                         ctx,
