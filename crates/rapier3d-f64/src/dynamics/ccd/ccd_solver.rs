@@ -70,6 +70,11 @@ impl CCDSolver {
             if rb.is_soft_frame() {
                 // A cluster proxy's pose is derived from its particles: it is never swept.
                 rb.ccd.ccd_active = false;
+            } else if rb.colliders().is_empty() {
+                // forcetrack patch: a body without colliders has nothing to sweep (the CCD
+                // passes only ever look at colliders), so it is never a CCD origin; the
+                // fast-motion test (per body and step) is skipped.
+                rb.ccd.ccd_active = false;
             } else if rb.is_dynamic() {
                 let moving_fast = if include_forces {
                     // Pre-solve (substep splitter): `next_position` isn't solved yet, use the
