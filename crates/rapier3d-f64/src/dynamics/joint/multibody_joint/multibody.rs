@@ -78,6 +78,23 @@ fn add_body_quadform_upper(
     }
 }
 
+/// forcetrack patch: `J_v += A·J_ω` over the first `k` columns of a 6×n Jacobian stored
+/// column-major (linear rows first), with each entry computed as nalgebra's small `gemm`
+/// (`y ← A[r,0]·w₀ + y`, then `+ A[r,1]·w₁`, then `+ A[r,2]·w₂`), so bit for bit the same.
+/// (This crate is the 3-D one: 3 linear and 3 angular rows.)
+fn shifted_add(j: &mut [Real], k: usize, a: &na::Matrix3<Real>) {
+    for col in j.chunks_exact_mut(SPATIAL_DIM).take(k) {
+        let (w0, w1, w2) = (col[3], col[4], col[5]);
+        for r in 0..3 {
+            let mut y = col[r];
+            y = a[(r, 0)] * w0 + y;
+            y = a[(r, 1)] * w1 + y;
+            y = a[(r, 2)] * w2 + y;
+            col[r] = y;
+        }
+    }
+}
+
 /// forcetrack patch: copies the upper triangle of a square matrix onto its lower one.
 fn mirror_upper_triangle(m: &mut DMatrix<Real>) {
     let n = m.nrows();
@@ -898,23 +915,26 @@ impl Multibody {
                 self.body_jacobians[i] = Jacobian::zeros(self.ndofs);
             }
 
+            // forcetrack patch: a link's Jacobian is zero beyond its leading `k` columns (its
+            // ancestors' and its own dofs; assembly ids grow from the root), so only those are
+            // computed: the parent's leading `kp` are copied and shifted, the rest zeroed, and
+            // `[c3 − c2]×ᵀ·J_ω` is added over the leading `k`. Each entry gets the same
+            // operations in the same order as nalgebra's `gemm` did over all columns
+            // (`shifted_add`), so the Jacobians are bit for bit the same.
+            let k = link.assembly_id + link.joint.ndofs();
             let parent_to_world;
 
             if i != 0 {
                 let parent_id = link.parent_internal_id;
                 let parent_link = &self.links[parent_id];
                 parent_to_world = parent_link.local_to_world;
+                let kp = parent_link.assembly_id + parent_link.joint.ndofs();
 
                 let (link_j, parent_j) = self.body_jacobians.index_mut_const(i, parent_id);
-                link_j.copy_from(parent_j);
-
-                {
-                    let mut link_j_v = link_j.fixed_rows_mut::<DIM>(0);
-                    let parent_j_w = parent_j.fixed_rows::<ANG_DIM>(DIM);
-
-                    let shift_tr = vect_to_na(link.shift02).gcross_matrix_tr();
-                    link_j_v.gemm(1.0, &shift_tr, &parent_j_w, 1.0);
-                }
+                let dst = link_j.as_mut_slice();
+                dst[..SPATIAL_DIM * kp].copy_from_slice(&parent_j.as_slice()[..SPATIAL_DIM * kp]);
+                dst[SPATIAL_DIM * kp..].fill(0.0);
+                shifted_add(dst, kp, &vect_to_na(link.shift02).gcross_matrix_tr());
             } else {
                 self.body_jacobians[i].fill(0.0);
                 parent_to_world = Pose::IDENTITY;
@@ -930,13 +950,11 @@ impl Multibody {
             );
             link_j_part += link_joint_j;
 
-            {
-                let link_j = &mut self.body_jacobians[i];
-                let (mut link_j_v, link_j_w) =
-                    link_j.rows_range_pair_mut(0..DIM, DIM..DIM + ANG_DIM);
-                let shift_tr = vect_to_na(link.shift23).gcross_matrix_tr();
-                link_j_v.gemm(1.0, &shift_tr, &link_j_w, 1.0);
-            }
+            shifted_add(
+                self.body_jacobians[i].as_mut_slice(),
+                k,
+                &vect_to_na(link.shift23).gcross_matrix_tr(),
+            );
         }
     }
 
