@@ -733,9 +733,12 @@ impl Multibody {
                 rb.forces.force - rb_mass * acc.linvel,
                 rb.forces.torque - gyroscopic - rb_inertia * acc.angvel,
             );
-            self.accelerations.gemv_tr(
+            // forcetrack patch: the link's Jacobian is zero beyond its leading `k` columns (see
+            // `update_body_jacobians`): the other entries only ever added zeros.
+            let k = link.assembly_id + link.joint.ndofs();
+            self.accelerations.rows_mut(0, k).gemv_tr(
                 1.0,
-                &self.body_jacobians[i],
+                &self.body_jacobians[i].columns(0, k),
                 external_forces.as_vector(),
                 1.0,
             );
@@ -1015,24 +1018,6 @@ impl Multibody {
                 }
             }
 
-            #[allow(unused_mut)] // mut is needed for 3D but not for 2D.
-            let mut augmented_inertia = rb_inertia;
-
-            #[cfg(feature = "dim3")]
-            {
-                // Derivative of gyroscopic forces.
-                let gyroscopic_matrix = rb.vels.angvel.gcross_matrix() * rb_inertia
-                    - (rb_inertia * rb.vels.angvel).gcross_matrix();
-
-                augmented_inertia += gyroscopic_matrix * dt;
-            }
-
-            // TODO: optimize that (knowing the structure of the augmented inertia matrix).
-            // TODO: this could be better optimized in 2D.
-            #[allow(clippy::useless_conversion)] // Needed in 3D, no-op in 2D
-            let rb_mass_matrix_wo_gyro = concat_rb_mass_matrix(rb_mass, rb_inertia.into());
-            #[allow(clippy::useless_conversion)] // Needed in 3D, no-op in 2D
-            let rb_mass_matrix = concat_rb_mass_matrix(rb_mass, augmented_inertia.into());
             // forcetrack patch: the link's Jacobian is zero beyond the dofs up to its own (its
             // ancestors' and its own; assembly ids grow from the root), so Jᵀ·M·J only touches
             // that leading block: the same entries, computed the same way, at a fraction of the
@@ -1057,6 +1042,24 @@ impl Multibody {
             #[cfg(not(feature = "dim3"))]
             let general_product = true;
             if k > 0 && general_product {
+                #[allow(unused_mut)] // mut is needed for 3D but not for 2D.
+                let mut augmented_inertia = rb_inertia;
+
+                #[cfg(feature = "dim3")]
+                {
+                    // Derivative of gyroscopic forces.
+                    let gyroscopic_matrix = rb.vels.angvel.gcross_matrix() * rb_inertia
+                        - (rb_inertia * rb.vels.angvel).gcross_matrix();
+
+                    augmented_inertia += gyroscopic_matrix * dt;
+                }
+
+                // TODO: optimize that (knowing the structure of the augmented inertia matrix).
+                // TODO: this could be better optimized in 2D.
+                #[allow(clippy::useless_conversion)] // Needed in 3D, no-op in 2D
+                let rb_mass_matrix_wo_gyro = concat_rb_mass_matrix(rb_mass, rb_inertia.into());
+                #[allow(clippy::useless_conversion)] // Needed in 3D, no-op in 2D
+                let rb_mass_matrix = concat_rb_mass_matrix(rb_mass, augmented_inertia.into());
                 let body_jacobian_k = body_jacobian.columns(0, k);
                 self.augmented_mass.view_mut((0, 0), (k, k)).quadform(
                     1.0,
