@@ -11,7 +11,7 @@ use forcetrack::sim::nalgebra::{
     DVector, Isometry3, Point3, Translation3, UnitQuaternion, Vector3,
 };
 use forcetrack::sim::robots::{SRS7_TOOL_FRAME, srs7, srs7_tool};
-use forcetrack::sim::{ArmOptions, ArmSim, LoaderOptions, RobotModel};
+use forcetrack::sim::{ArmOptions, ArmSim, LoaderOptions, MotorSolver, RobotModel};
 
 use crate::assert_close;
 
@@ -311,6 +311,121 @@ fn effort_monitor_reads_the_gravity_torque_at_rest() {
         tau_g.abs().max() > 1.0,
         "gravity must load the joints: {tau_g}"
     );
+}
+
+/// The elbow's trajectory over `steps` after its target moves by `delta` [rad] from `q0`,
+/// with its effort capped at `cap` [N·m] and the other joints held.
+fn elbow_step(
+    m: &Arc<RobotModel>,
+    q0: &[f64; 7],
+    options: ArmOptions,
+    delta: f64,
+    cap: f64,
+    steps: usize,
+) -> Vec<f64> {
+    let mut sim = ArmSim::new(m.clone(), q0, options).expect("builds");
+    sim.set_motor_max_force(3, cap).expect("cap");
+    let mut target = q0.to_vec();
+    target[3] += delta;
+    sim.set_targets(&target, &[0.0; 7]).expect("targets");
+    (0..steps)
+        .map(|_| {
+            sim.step();
+            sim.positions()[3]
+        })
+        .collect()
+}
+
+/// The implicit motors and the effort cap: a joint whose predicted torque passes half its
+/// cap is handed to the clamping row for the step. A 0.2 rad step of the elbow capped at
+/// 1 N·m: the uncapped motor is there within tens of ms; capped, the elbow moves under its
+/// constant cap torque, `Δq ≈ τ_max·t²/(2·M_33)` with the other joints held by their stiff
+/// motors, as with Rapier's motor rows (which clamp every step).
+#[test]
+fn implicit_motors_clamp_at_the_effort_cap_as_the_rows_do() {
+    let m = arm();
+    let q0 = [0.4, 0.7, -0.3, 1.2, 0.5, -0.8, 0.3];
+    let with = |motors| ArmOptions {
+        motors,
+        substeps: 1,
+        ..ArmOptions::default()
+    };
+    let cap = 1.0;
+    let implicit = elbow_step(&m, &q0, with(MotorSolver::Implicit), 0.2, cap, 100);
+    let rows = elbow_step(&m, &q0, with(MotorSolver::Pgs), 0.2, cap, 100);
+    let free = elbow_step(
+        &m,
+        &q0,
+        with(MotorSolver::Implicit),
+        0.2,
+        f64::INFINITY,
+        100,
+    );
+    assert!(
+        (free[99] - q0[3] - 0.2).abs() < 1e-3,
+        "uncapped: the elbow reaches its target, got {}",
+        free[99] - q0[3]
+    );
+    let m33 = m.mass_matrix(&q0)[(3, 3)];
+    let dt = ArmOptions::default().timestep;
+    for k in [49, 99] {
+        // Semi-implicit Euler under a constant acceleration a: Δq_n = a·h²·n(n+1)/2.
+        let n = (k + 1) as f64;
+        let closed = cap / m33 * dt * dt * n * (n + 1.0) / 2.0;
+        let (a, b) = (implicit[k] - q0[3], rows[k] - q0[3]);
+        // 1.5 %: in the first ~20 ms the other joints' springs have not yet locked them, and
+        // the elbow sees the free arm's smaller inertia 1/(M⁻¹)_33 (half M_33); measured
+        // 0.8 % at 50 ms, 0.2 % at 100 ms. The two solvers of the clamp agree to 1e-4 of the
+        // motion (measured 1e-6: the rows' 8 PGS iterations are not quite converged).
+        assert!(
+            (a - closed).abs() <= 0.015 * closed,
+            "step {n}: implicit {a} rad, closed form {closed} rad"
+        );
+        assert!(
+            (a - b).abs() <= 1e-4 * closed,
+            "step {n}: implicit {a} vs rows {b}"
+        );
+    }
+}
+
+/// The joint limits hold with the implicit motors (their rows are latched once per step,
+/// only where a limit is violated): a target 0.35 rad past the elbow's upper limit, at the
+/// URDF effort, leaves the elbow at the limit, as with Rapier's motor rows; without limits
+/// it goes on to the target.
+#[test]
+fn joint_limits_hold_against_a_target_past_them() {
+    let m = arm();
+    let (_, upper) = m.dof_limits()[3];
+    let effort = m.joints[m.dof_joints[3]].effort_limit;
+    let q0 = [0.4, 0.7, -0.3, upper - 0.05, 0.5, -0.8, 0.3];
+    let with = |motors, joint_limits| ArmOptions {
+        motors,
+        joint_limits,
+        substeps: 1,
+        ..ArmOptions::default()
+    };
+    for motors in [MotorSolver::Implicit, MotorSolver::Pgs] {
+        let q = elbow_step(&m, &q0, with(motors, true), 0.35, effort, 1000);
+        let peak = q.iter().copied().fold(f64::MIN, f64::max);
+        // 5 mrad: the limit row is soft (Rapier's default joint softness) and starts a step
+        // after the crossing, against the elbow's effort pushing into it (measured 2.1 mrad);
+        // the target is 350 mrad past the limit.
+        assert!(
+            peak <= upper + 5e-3,
+            "{motors:?}: elbow peaked at {peak}, limit {upper}"
+        );
+        assert!(
+            (q[999] - upper).abs() <= 1e-6,
+            "{motors:?}: elbow held at {}, limit {upper}",
+            q[999]
+        );
+        let free = elbow_step(&m, &q0, with(motors, false), 0.35, effort, 1000);
+        assert!(
+            free[999] > upper + 0.1,
+            "{motors:?}: without limits the elbow passes the limit, got {}",
+            free[999]
+        );
+    }
 }
 
 /// Start of the free-space line: tool tip at (0.75, 0, 0.3), pointing along +x (the paper's

@@ -518,6 +518,75 @@ fn one_substep_keeps_the_papers_metrics() {
     assert!((ta - tb).abs() <= 0.01, "recovery {ta} vs {tb}");
 }
 
+/// The default solver forms (exact implicit motors, explicit velocity products) against
+/// Rapier's own (`motors = "pgs"`, `coriolis = "semi-implicit"`): the paper's metrics agree —
+/// measured: fig06 e_ss 4.98424e-5 vs 4.98430e-5 N, sliding RMS 1.3719e-4 vs 1.3709e-4 N,
+/// fig10 max 0.42476 vs 0.42479 N, fig08 recovery 0.104 s both. Tolerances: e_ss within
+/// 1e-8 N of each other (and both within 1e-6 N of eq. 13), the RMS within 1 %, the burr's
+/// max within 5 mN, the recovery within 2 ms: ten times and more what was measured, and
+/// small next to the targets (5e-5 N, 3e-4 N, 0.5 N, 0.3 s).
+#[test]
+fn default_solver_forms_keep_the_papers_metrics() {
+    let with = |name: &str, rapier: bool| {
+        let dir = std::env::temp_dir().join(format!(
+            "forcetrack-forms-{}-{name}-{rapier}",
+            std::process::id()
+        ));
+        std::fs::create_dir_all(&dir).expect("dir");
+        let path = dir.join(format!("{name}.toml"));
+        let physics = if rapier {
+            "\n[physics]\nmotors = \"pgs\"\ncoriolis = \"semi-implicit\"\n"
+        } else {
+            ""
+        };
+        std::fs::write(&path, scenario_text(name) + physics).expect("write");
+        let loaded = Scenario::load(&path).expect("loads");
+        compute(&loaded, &run(&loaded, &mut |_| {}).expect("runs"))
+    };
+    let (a, b) = (with("fig06", false), with("fig06", true));
+    let (ea, eb) = (
+        a.steady_force_error_n.expect("hold"),
+        b.steady_force_error_n.expect("hold"),
+    );
+    assert!((ea - eb).abs() <= 1e-8, "e_ss {ea} vs {eb}");
+    assert!((ea - PAPER_STEADY_ERROR).abs() <= 1e-6 && (eb - PAPER_STEADY_ERROR).abs() <= 1e-6);
+    let (ra, rb) = (
+        a.rms_force_error_motion_n.expect("motion"),
+        b.rms_force_error_motion_n.expect("motion"),
+    );
+    assert!((ra - rb).abs() <= 0.01 * rb, "sliding RMS {ra} vs {rb}");
+    let (a, b) = (with("fig10", false), with("fig10", true));
+    let (ma, mb) = (
+        a.max_force_error_motion_n.expect("motion"),
+        b.max_force_error_motion_n.expect("motion"),
+    );
+    assert!((ma - mb).abs() <= 5e-3, "burr max {ma} vs {mb}");
+    let (a, b) = (with("fig08", false), with("fig08", true));
+    let (ta, tb) = (
+        a.recovery_time_after_stiffness_step_s.expect("step"),
+        b.recovery_time_after_stiffness_step_s.expect("step"),
+    );
+    assert!((ta - tb).abs() <= 2e-3, "recovery {ta} vs {tb}");
+}
+
+/// An unknown solver form is refused with the file and the key named.
+#[test]
+fn an_unknown_solver_form_names_the_file_and_the_key() {
+    let dir = std::env::temp_dir().join(format!("forcetrack-forms-bad-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("dir");
+    let path = dir.join("bad_motors.toml");
+    std::fs::write(
+        &path,
+        scenario_text("fig06") + "\n[physics]\nmotors = \"fast\"\n",
+    )
+    .expect("write");
+    let err = Scenario::load(&path).expect_err("refused").to_string();
+    assert!(
+        err.contains("bad_motors.toml") && err.contains("motors") && err.contains("pgs"),
+        "{err}"
+    );
+}
+
 /// Force-error statistics (RMS, max |e_f|, mean) of the steps in `[from, to)`.
 #[derive(Debug, Clone, Copy, Default)]
 struct Window {

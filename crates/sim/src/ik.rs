@@ -222,9 +222,9 @@ impl Chain {
         // J·Jᵀ is symmetric positive semi-definite: one Cholesky factor gives both the
         // manipulability w = √det(J·Jᵀ) = Π L_ii and, where no damping is needed, the solve.
         let plain = jjt.cholesky();
-        let w = plain
-            .as_ref()
-            .map_or(0.0, |c| c.l_dirty().diagonal().iter().product::<f64>().abs());
+        let w = plain.as_ref().map_or(0.0, |c| {
+            c.l_dirty().diagonal().iter().product::<f64>().abs()
+        });
         let w0 = options.manipulability_threshold;
         let lambda2 = if w < w0 {
             options.max_damping.powi(2) * (1.0 - (w / w0).powi(2))

@@ -31,7 +31,7 @@ pub mod sensor;
 pub mod urdf;
 pub mod wall;
 
-pub use arm::{ArmOptions, ArmSim};
+pub use arm::{ArmOptions, ArmSim, Coriolis, MotorSolver};
 pub use error::{Result, SimError};
 pub use model::{BodyFrame, RobotModel};
 pub use urdf::LoaderOptions;
