@@ -180,6 +180,10 @@ pub struct ArmSim {
     damping: Vec<f64>,
     options: ArmOptions,
     wrenches: Vec<AppliedWrench>,
+    /// Bodies that carried a queued wrench in the last step (their forces are reset in the
+    /// next one), and those that carry one in this step.
+    wrenched: Vec<bool>,
+    wrenched_now: Vec<bool>,
     time: f64,
 }
 
@@ -374,6 +378,8 @@ impl ArmSim {
             handle,
             options,
             wrenches: Vec::new(),
+            wrenched: vec![false; model.bodies.len()],
+            wrenched_now: vec![false; model.bodies.len()],
             time: 0.0,
         };
         sim.finish_setup(&values)?;
@@ -386,6 +392,9 @@ impl ArmSim {
         };
         sim.damping = damping;
         sim.set_targets(q0, &vec![0.0; n])?;
+        for i in 1..model.bodies.len() {
+            sim.reset_body_forces(i);
+        }
         Ok(sim)
     }
 
@@ -606,15 +615,22 @@ impl ArmSim {
     /// Advances one physics step: applies gravity compensation and the queued wrenches, steps
     /// Rapier, and clears the wrenches.
     pub fn step(&mut self) {
-        let g = self.options.gravity;
-        for (i, body) in self.model.bodies.iter().enumerate().skip(1) {
-            let rb = &mut self.world.bodies[self.body_handles[i]];
-            rb.reset_forces(false);
-            rb.reset_torques(false);
-            if self.options.gravity_compensation {
-                rb.add_force(to_vec(&(-g * body.mass)), false);
+        // Rapier's user forces persist between steps: each moving body holds its gravity
+        // compensation from the last reset, and only the bodies that carried a wrench in the
+        // last step or carry one in this one are reset (touching a body marks it modified,
+        // which Rapier then processes).
+        self.wrenched_now.fill(false);
+        for w in &self.wrenches {
+            if let Some(flag) = self.wrenched_now.get_mut(w.body) {
+                *flag = true;
             }
         }
+        for i in 1..self.model.bodies.len() {
+            if self.wrenched[i] || self.wrenched_now[i] {
+                self.reset_body_forces(i);
+            }
+        }
+        std::mem::swap(&mut self.wrenched, &mut self.wrenched_now);
         for w in self.wrenches.drain(..) {
             let rb = &mut self.world.bodies[self.body_handles[w.body]];
             rb.add_force_at_point(to_vec(&w.force), to_vec(&w.point), false);
@@ -625,6 +641,18 @@ impl ArmSim {
         }
         self.world.step();
         self.time += self.options.timestep;
+    }
+
+    /// Sets a moving body's force to its gravity compensation alone (`−m·g` at its centre of
+    /// mass, if enabled) and its torque to zero.
+    fn reset_body_forces(&mut self, body: usize) {
+        let g = self.options.gravity;
+        let rb = &mut self.world.bodies[self.body_handles[body]];
+        rb.reset_forces(false);
+        rb.reset_torques(false);
+        if self.options.gravity_compensation {
+            rb.add_force(to_vec(&(-g * self.model.bodies[body].mass)), false);
+        }
     }
 
     /// [`MotorSolver::Implicit`]: gives each actuated joint, for the coming step, either the
