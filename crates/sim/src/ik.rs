@@ -165,11 +165,11 @@ impl Chain {
                 ..StepScratch::new(0, m)
             };
         }
-        let poses = model.body_poses_with(q, &mut scratch.kinematics);
-        let pose = poses[self.tool.body] * self.tool.pose;
+        let pose =
+            model.body_poses_with(q, &mut scratch.kinematics)[self.tool.body] * self.tool.pose;
         scratch.full.fill(0.0);
-        model.add_point_jacobian(
-            poses,
+        model.add_point_jacobian_in(
+            scratch.kinematics.joint_frames(),
             self.tool.body,
             &Point3::from(pose.translation.vector),
             &mut scratch.full,

@@ -323,13 +323,30 @@ impl RobotModel {
         scratch: &'a mut KinematicsScratch,
     ) -> &'a [Isometry3<f64>] {
         self.joint_values_into(q, &mut scratch.values);
-        let poses = &mut scratch.poses;
+        let KinematicsScratch {
+            values,
+            poses,
+            frames,
+            ..
+        } = scratch;
         poses.clear();
         poses.resize(self.bodies.len(), self.base_pose);
+        frames.clear();
+        frames.resize(self.joints.len(), Isometry3::identity());
         for (i, body) in self.bodies.iter().enumerate().skip(1) {
             if let Some(j) = body.parent_joint {
                 let joint = &self.joints[j];
-                poses[i] = poses[joint.parent] * joint.origin * joint.motion(scratch.values[j]);
+                // The joint frame in the world (its axis is fixed in it), kept for the
+                // Jacobians; a revolute motion adds a rotation only.
+                let frame = poses[joint.parent] * joint.origin;
+                frames[j] = frame;
+                poses[i] = match joint.kind {
+                    JointKind::Revolute | JointKind::Continuous => Isometry3::from_parts(
+                        frame.translation,
+                        frame.rotation * UnitQuaternion::from_axis_angle(&joint.axis, values[j]),
+                    ),
+                    JointKind::Prismatic => frame * joint.motion(values[j]),
+                };
             }
         }
         poses
@@ -389,6 +406,33 @@ impl RobotModel {
         point: &Point3<f64>,
         jac: &mut Matrix6xX<f64>,
     ) {
+        self.add_point_jacobian_from(
+            |j| poses[self.joints[j].parent] * self.joints[j].origin,
+            body,
+            point,
+            jac,
+        );
+    }
+
+    /// [`add_point_jacobian`](Self::add_point_jacobian) from the joint frames of
+    /// [`KinematicsScratch::joint_frames`] (the same frames, not recomposed).
+    pub fn add_point_jacobian_in(
+        &self,
+        frames: &[Isometry3<f64>],
+        body: usize,
+        point: &Point3<f64>,
+        jac: &mut Matrix6xX<f64>,
+    ) {
+        self.add_point_jacobian_from(|j| frames[j], body, point, jac);
+    }
+
+    fn add_point_jacobian_from(
+        &self,
+        frame_of: impl Fn(usize) -> Isometry3<f64>,
+        body: usize,
+        point: &Point3<f64>,
+        jac: &mut Matrix6xX<f64>,
+    ) {
         let mut b = body;
         while let Some(j) = self.bodies[b].parent_joint {
             b = self.joints[j].parent;
@@ -399,7 +443,7 @@ impl RobotModel {
             }
             // Joint frame in the world: the parent's pose times the origin (the axis is fixed
             // in it whatever the joint's own value).
-            let frame = poses[joint.parent] * joint.origin;
+            let frame = frame_of(j);
             let axis = frame.rotation * joint.axis.into_inner();
             let (lin, ang) = match joint.kind {
                 JointKind::Revolute | JointKind::Continuous => {
@@ -467,7 +511,10 @@ impl RobotModel {
     ) {
         self.body_poses_with(q, scratch);
         let KinematicsScratch {
-            poses, jacobian, ..
+            poses,
+            frames,
+            jacobian,
+            ..
         } = scratch;
         if jacobian.ncols() != self.ndofs() {
             *jacobian = Matrix6xX::zeros(self.ndofs());
@@ -479,7 +526,7 @@ impl RobotModel {
         for (i, body) in self.bodies.iter().enumerate().skip(1) {
             jacobian.fill(0.0);
             let com = poses[i] * Point3::from(body.com);
-            self.add_point_jacobian(poses, i, &com, jacobian);
+            self.add_point_jacobian_in(frames, i, &com, jacobian);
             let w = gravity * body.mass;
             for (d, t) in tau.iter_mut().enumerate() {
                 *t -= jacobian[(0, d)] * w.x + jacobian[(1, d)] * w.y + jacobian[(2, d)] * w.z;
@@ -523,7 +570,17 @@ pub fn orientation_error(
 pub struct KinematicsScratch {
     values: Vec<f64>,
     poses: Vec<Isometry3<f64>>,
+    /// Each joint's frame in the world, `pose(parent)·origin`, as of the last poses.
+    frames: Vec<Isometry3<f64>>,
     jacobian: Matrix6xX<f64>,
+}
+
+impl KinematicsScratch {
+    /// The joint frames in the world (`pose(parent)·origin`, joint order) of the last
+    /// [`RobotModel::body_poses_with`] into this scratch.
+    pub fn joint_frames(&self) -> &[Isometry3<f64>] {
+        &self.frames
+    }
 }
 
 /// The 6-vector pose error `[p_target − p; log(R_target·R⁻¹)]`.
