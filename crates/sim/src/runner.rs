@@ -111,7 +111,8 @@ pub struct RunLog {
     pub efforts: Vec<JointEffort>,
 }
 
-/// Wall-clock time per physics step of each stage \[µs\].
+/// Wall-clock time per physics step of each stage \[µs\], the mean over the steps timed
+/// (one in [`BREAKDOWN_EVERY`]).
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize)]
 pub struct Breakdown {
     /// Contact (narrow phase and the exact geometry) and the sensor.
@@ -356,9 +357,16 @@ pub struct Stepper {
     produced: usize,
     last_time: f64,
     bd: Breakdown,
+    /// Steps whose stages were timed into `bd` (one in [`BREAKDOWN_EVERY`]).
+    bd_samples: usize,
     efforts: EffortMonitor,
     clock: Instant,
 }
+
+/// The stage split of [`Breakdown`] is timed on one physics step in this many (five clock
+/// reads a step, ~0.1 µs, would be a few per cent of the step they measure), at an offset
+/// that cycles through the run so that every phase of a slower stage is sampled.
+pub const BREAKDOWN_EVERY: usize = 8;
 
 impl Stepper {
     /// The scenario's loop at `t = 0`, the arm at its initial configuration and the
@@ -482,6 +490,7 @@ impl Stepper {
             produced: 0,
             last_time: 0.0,
             bd: Breakdown::default(),
+            bd_samples: 0,
             efforts,
             clock: Instant::now(),
             loaded: loaded.clone(),
@@ -585,7 +594,11 @@ impl Stepper {
         let coords = |v: &Vector3<f64>| [v.dot(&ex), v.dot(&ey), v.dot(&ez)];
         let t = k as f64 * dt;
         // 1. Observe.
-        let t0 = Instant::now();
+        // One step in each run of BREAKDOWN_EVERY, at an offset that cycles through them all,
+        // so that stages running at a fraction of the rate (the controller) are timed fairly.
+        let timed = k % BREAKDOWN_EVERY == (k / BREAKDOWN_EVERY) % BREAKDOWN_EVERY;
+        let now = || timed.then(Instant::now);
+        let t0 = now();
         let k_e = loaded.stiffness.at(t);
         let shift = ex * wall_retreat(&loaded.faults, t);
         self.contact
@@ -631,7 +644,7 @@ impl Stepper {
             }
         };
         let forces = [-f_world.dot(&ex), -f_world.dot(&ey), -f_world.dot(&ez)];
-        let t1 = Instant::now();
+        let t1 = now();
         let xd = self.desired(t);
         // 2. Control at the ticks (or the caller's offsets).
         if let Some(o) = offset_override {
@@ -681,7 +694,7 @@ impl Stepper {
                 }
             }
         }
-        let t2 = Instant::now();
+        let t2 = now();
         // Log the observation at t with the command in force.
         self.arm.positions_into(&mut self.q_now);
         let q = &self.q_now;
@@ -782,18 +795,21 @@ impl Stepper {
             Isometry3::from_parts(Translation3::from(xc_next - ex * r), loaded.orientation);
         let cmd = self.inner.update(&loaded.model, &target, dt);
         self.arm.set_targets(&cmd.positions, &cmd.velocities)?;
-        let t3 = Instant::now();
+        let t3 = now();
         // 4. Physics.
         self.contact.apply(&mut self.arm, sample);
         self.arm.step();
-        let t4 = Instant::now();
+        let t4 = now();
         self.efforts
             .record(&self.arm, &cmd.positions, &cmd.velocities);
         self.q_target.copy_from_slice(&cmd.positions);
-        self.bd.contact += (t1 - t0).as_secs_f64();
-        self.bd.control += (t2 - t1).as_secs_f64();
-        self.bd.inner_loop += (t3 - t2).as_secs_f64();
-        self.bd.physics += (t4 - t3).as_secs_f64();
+        if let (Some(t0), Some(t1), Some(t2), Some(t3), Some(t4)) = (t0, t1, t2, t3, t4) {
+            self.bd.contact += (t1 - t0).as_secs_f64();
+            self.bd.control += (t2 - t1).as_secs_f64();
+            self.bd.inner_loop += (t3 - t2).as_secs_f64();
+            self.bd.physics += (t4 - t3).as_secs_f64();
+            self.bd_samples += 1;
+        }
         self.k += 1;
         Ok(if self.k >= self.steps {
             StepOutcome::Complete
@@ -942,7 +958,7 @@ impl Stepper {
 
     /// How the run has gone so far, as [`run_streaming`] returns it at its end.
     pub fn stats(&self) -> RunStats {
-        let n = self.produced.max(1) as f64 / 1e6;
+        let n = self.bd_samples.max(1) as f64 / 1e6;
         let bd = &self.bd;
         RunStats {
             complete: self.complete(),
