@@ -287,6 +287,9 @@ impl ArmSim {
             return Err(invalid("substeps", "must be >= 1"));
         }
         world.integration_parameters.num_solver_iterations = options.substeps;
+        // Rapier's step statistics (constraint and contact counts, summed every step) are not
+        // read by forcetrack; they cost ~2 % of a step.
+        world.physics_pipeline.counters.disable();
 
         let poses0 = model.body_poses(&vec![0.0; n]);
         let mut body_handles = Vec::with_capacity(model.bodies.len());
