@@ -80,6 +80,14 @@ impl ParallelInteractionGroups {
                 .unwrap_or(0)
         };
 
+        // forcetrack patch: no interaction, no coloring: the same (empty) groups as the
+        // passes below would leave, without their two 129-entry tables.
+        if interaction_indices.is_empty() {
+            self.bodies_color.resize(num_island_bodies, 0u128);
+            self.groups.push(0);
+            return;
+        }
+
         // Color 128 is the "couldn't color" overflow bucket (used when a body's
         // 128-bit color mask is exhausted); consumers must solve it serially.
         let mut color_len = [0; 129];
