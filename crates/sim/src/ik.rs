@@ -210,13 +210,18 @@ impl Chain {
         let e = pose_error(target, &pose);
         let m = self.dofs.len();
         let jac = &s.jac;
+        // J·Jᵀ, one triangle summed over the columns in order, then mirrored (the same sums).
         let mut jjt = Matrix6::<f64>::zeros();
-        for c in 0..m {
-            let col = jac.column(c);
+        for col in jac.as_slice().chunks_exact(6).take(m) {
             for k in 0..6 {
-                for r in 0..6 {
+                for r in k..6 {
                     jjt[(r, k)] += col[r] * col[k];
                 }
+            }
+        }
+        for k in 0..6 {
+            for r in k + 1..6 {
+                jjt[(k, r)] = jjt[(r, k)];
             }
         }
         // J·Jᵀ is symmetric positive semi-definite: one Cholesky factor gives both the
