@@ -2,8 +2,7 @@
 //!
 //! [`ArmSim`] owns the mutable physics state of one [`RobotModel`]: a Rapier world with the
 //! root body fixed at the model's base pose and one dynamic body per moving model body, joined
-//! by multibody joints. Every actuated joint has a `ForceBased` position motor, implicit in the
-//! constraint solver,
+//! by multibody joints. Every actuated joint has a position motor,
 //!
 //! ```text
 //!   τ_i = k_i·(q_target,i − q_i) + d_i·(q̇_target,i − q̇_i),   |τ_i| ≤ effort limit
@@ -13,8 +12,8 @@
 //! the law is backward Euler, `τ = k·(q* + h·q̇* − q_{n+1}) + d·(q̇* − q̇_{n+1})`, and
 //! [`ArmOptions::motors`] chooses how it is solved (see [`MotorSolver`]): by default exactly,
 //! as an implicit joint spring-damper inside the multibody's own factorization, with the
-//! constraint solver's motor row taking over a joint whose torque nears its effort limit. Mimic joints are
-//! held to their leader by a holonomic coupling. Rapier's hidden default joint damping is set
+//! constraint solver's `ForceBased` motor row taking over a joint whose torque nears its
+//! effort limit. Mimic joints are held to their leader by a holonomic coupling. Rapier's hidden default joint damping is set
 //! to zero, bodies never sleep, and the links do not collide with each other.
 //!
 //! Gravity compensation applies, every step, the force `−m_i·g` at each moving body's centre
@@ -60,10 +59,12 @@ pub struct ArmOptions {
     /// Collisions between non-adjacent links of the arm (adjacent links never collide).
     /// Default: false.
     pub self_collisions: bool,
-    /// Rapier's inner PGS iterations per solver iteration. Default: 8. The motors of a chain
-    /// are coupled through the mass matrix, and Rapier's default (1) leaves the static
-    /// deflection under gravity 2 % off `K⁻¹·τ_g` on the srs7 arm; 8 brings it to 1e-11 rad,
-    /// at no measurable cost (≈ 40 µs a step either way).
+    /// Rapier's inner PGS iterations per solver iteration. Default: 8. They solve the rows of
+    /// the constraint solver (joint limits, mimic couplings, contacts of link colliders, and
+    /// the motors as rows: [`MotorSolver::Pgs`], or a joint near its effort cap); a step with
+    /// no row runs none. Rows of a chain are coupled through the mass matrix: with the motors
+    /// as rows, Rapier's default (1) left the static deflection under gravity 2 % off
+    /// `K⁻¹·τ_g` on the srs7 arm, and 8 bring it to 1e-11 rad.
     pub pgs_iterations: usize,
     /// Rapier's solver substeps per physics step (`num_solver_iterations`): each rebuilds
     /// the multibody's mass matrix and its factorization. Default: 4 (Rapier's).

@@ -174,10 +174,10 @@ impl Chain {
             &Point3::from(pose.translation.vector),
             &mut scratch.full,
         );
-        for (c, &d) in self.dofs.iter().enumerate() {
-            for r in 0..6 {
-                scratch.jac[(r, c)] = scratch.full[(r, d)];
-            }
+        // The chain's columns, in chain order (column-major: one 6-entry block per column).
+        let full = scratch.full.as_slice();
+        for (dst, &d) in scratch.jac.as_mut_slice().chunks_exact_mut(6).zip(&self.dofs) {
+            dst.copy_from_slice(&full[6 * d..6 * d + 6]);
         }
         pose
     }
