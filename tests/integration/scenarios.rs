@@ -475,6 +475,20 @@ fn streaming_outputs_equal_the_in_memory_run() {
     assert_eq!(strip(&streamed), strip(&memory));
 }
 
+/// The metrics of bundled scenario `name` with `extra` appended to its text (e.g. a
+/// `[physics]` section), run from a folder of its own named by `tag`.
+fn metrics_with(name: &str, tag: &str, extra: &str) -> Metrics {
+    let dir = std::env::temp_dir().join(format!(
+        "forcetrack-with-{}-{name}-{tag}",
+        std::process::id()
+    ));
+    std::fs::create_dir_all(&dir).expect("dir");
+    let path = dir.join(format!("{name}.toml"));
+    std::fs::write(&path, scenario_text(name) + extra).expect("write");
+    let loaded = Scenario::load(&path).expect("loads");
+    compute(&loaded, &run(&loaded, &mut |_| {}).expect("runs"))
+}
+
 /// One solver substep (the default) against Rapier's 4: the paper's metrics stay within
 /// stated tolerances — e_ss within 1e-6 N of each other (both within 1e-6 N of eq. 13), the
 /// sliding RMS on the flat wall within 30 % (1.2e-4 vs 1.4e-4 N measured), the burr's max
@@ -482,16 +496,11 @@ fn streaming_outputs_equal_the_in_memory_run() {
 #[test]
 fn one_substep_keeps_the_papers_metrics() {
     let with = |name: &str, substeps: usize| {
-        let dir = std::env::temp_dir().join(format!(
-            "forcetrack-sub-{}-{name}-{substeps}",
-            std::process::id()
-        ));
-        std::fs::create_dir_all(&dir).expect("dir");
-        let path = dir.join(format!("{name}.toml"));
-        let text = scenario_text(name) + &format!("\n[physics]\nsubsteps = {substeps}\n");
-        std::fs::write(&path, text).expect("write");
-        let loaded = Scenario::load(&path).expect("loads");
-        compute(&loaded, &run(&loaded, &mut |_| {}).expect("runs"))
+        metrics_with(
+            name,
+            &format!("sub{substeps}"),
+            &format!("\n[physics]\nsubsteps = {substeps}\n"),
+        )
     };
     let (a, b) = (with("fig06", 1), with("fig06", 4));
     let (ea, eb) = (
@@ -528,20 +537,12 @@ fn one_substep_keeps_the_papers_metrics() {
 #[test]
 fn default_solver_forms_keep_the_papers_metrics() {
     let with = |name: &str, rapier: bool| {
-        let dir = std::env::temp_dir().join(format!(
-            "forcetrack-forms-{}-{name}-{rapier}",
-            std::process::id()
-        ));
-        std::fs::create_dir_all(&dir).expect("dir");
-        let path = dir.join(format!("{name}.toml"));
         let physics = if rapier {
             "\n[physics]\nmotors = \"pgs\"\ncoriolis = \"semi-implicit\"\n"
         } else {
             ""
         };
-        std::fs::write(&path, scenario_text(name) + physics).expect("write");
-        let loaded = Scenario::load(&path).expect("loads");
-        compute(&loaded, &run(&loaded, &mut |_| {}).expect("runs"))
+        metrics_with(name, &format!("forms-{rapier}"), physics)
     };
     let (a, b) = (with("fig06", false), with("fig06", true));
     let (ea, eb) = (

@@ -176,7 +176,12 @@ impl Chain {
         );
         // The chain's columns, in chain order (column-major: one 6-entry block per column).
         let full = scratch.full.as_slice();
-        for (dst, &d) in scratch.jac.as_mut_slice().chunks_exact_mut(6).zip(&self.dofs) {
+        for (dst, &d) in scratch
+            .jac
+            .as_mut_slice()
+            .chunks_exact_mut(6)
+            .zip(&self.dofs)
+        {
             dst.copy_from_slice(&full[6 * d..6 * d + 6]);
         }
         pose
