@@ -13,8 +13,9 @@
 //! [`ArmOptions::motors`] chooses how it is solved (see [`MotorSolver`]): by default exactly,
 //! as an implicit joint spring-damper inside the multibody's own factorization, with the
 //! constraint solver's `ForceBased` motor row taking over a joint whose torque nears its
-//! effort limit. Mimic joints are held to their leader by a holonomic coupling. Rapier's hidden default joint damping is set
-//! to zero, bodies never sleep, and the links do not collide with each other.
+//! effort limit. Mimic joints are held to their leader by a holonomic coupling. Rapier's
+//! hidden default joint damping is set to zero, bodies never sleep, and the links do not
+//! collide with each other.
 //!
 //! Gravity compensation applies, every step, the force `−m_i·g` at each moving body's centre
 //! of mass. Its generalized force is `Σ_i J_v,iᵀ·(−m_i·g) = τ_g`, exactly the holding torque of
@@ -683,7 +684,8 @@ impl ArmSim {
             let mut qd = m.target_vel;
             if data.limit_axes.contains(s.axis.into()) {
                 let l = data.limits[s.axis as usize];
-                qd = qd.clamp((l.min - q) / h, (l.max - q) / h);
+                // max/min, not clamp: no panic on a NaN coordinate (the watchdog reports it).
+                qd = qd.max((l.min - q) / h).min((l.max - q) / h);
             }
             let tau = k * (m.target_pos + h * qd - q - h * v) + d * (qd - v);
             let exact = k > 0.0 && tau.abs() <= IMPLICIT_MOTOR_CAP_FRACTION * m.max_force;
