@@ -492,13 +492,14 @@ impl Multibody {
     /// forcetrack patch: makes the velocity-product (Coriolis, centrifugal, gyroscopic) forces
     /// semi-implicit (`true`, the default) or explicit (`false`).
     ///
-    /// Semi-implicit, the free velocity solves `(M + h·D + h·C(q, q̇_n))·(q̇_{n+1} − q̇_n) =
-    /// h·(f − C(q, q̇_n)·q̇_n − D·q̇_n)`, with `C` the derivative of the velocity products (and
+    /// Semi-implicit, the free velocity solves `(M + h·D + h²·K + h·C(q, q̇_n))·(q̇_{n+1} − q̇_n)
+    /// = h·f(q, q̇_n)`, `f` holding every force at the step's start, with `C` the derivative
+    /// of the velocity products (and
     /// of the gyroscopic torques) in `q̇`: a second mass matrix per step, its factorization,
     /// and the per-link products that build `C`. Explicit, `C` is left out of the matrix: the
     /// velocity products are evaluated at `q̇_n` (they are in the right-hand side either
     /// way), and the free velocity uses the same factorization as the constraints, `M +
-    /// h·D`. The difference per step is `h²·C·q̈`, small wherever `h·|C|` is small next to
+    /// h·D + h²·K`. The difference per step is `h²·C·q̈`, small wherever `h·|C|` is small next to
     /// `M` (slow motion: `h·|q̇|` ≪ 1 rad); the explicit form skips about two thirds of
     /// [`Self::update_mass_matrix`]'s work, and the energy guard of the semi-implicit solve.
     pub fn set_implicit_coriolis(&mut self, implicit: bool) {
