@@ -199,11 +199,6 @@ pub struct Multibody {
     /// [`Multibody::forward_kinematics_at_step_start`].
     #[cfg_attr(feature = "serde-serialize", serde(skip))]
     fk_inputs: Vec<FkInputs>,
-    /// forcetrack patch: each link's `effective_angular_inertia()` (the inverse of its world
-    /// inverse inertia), computed by `update_mass_matrix` and reused by the
-    /// `update_acceleration` that always follows it (one 3×3 inversion per link, not two).
-    #[cfg_attr(feature = "serde-serialize", serde(skip))]
-    link_inertias: Vec<crate::math::AngularInertia>,
 }
 
 /// forcetrack patch: one link's inputs to forward kinematics (with its rigid body's).
@@ -282,7 +277,6 @@ impl Multibody {
             i_coriolis_dt: Jacobian::zeros(0),
             implicit_coriolis: true,
             fk_inputs: Vec::new(),
-            link_inertias: Vec::new(),
             root_is_dynamic: false,
             self_contacts_enabled,
             couplings: Vec::new(),
@@ -722,11 +716,7 @@ impl Multibody {
             // TODO: should gyroscopic forces already be computed by the rigid-body itself
             //       (at the same time that we add the gravity force)?
             let gyroscopic;
-            // forcetrack patch: the inertia `update_mass_matrix` computed for this step.
-            let rb_inertia = match self.link_inertias.get(i) {
-                Some(inertia) if self.link_inertias.len() == self.links.len() => *inertia,
-                _ => rb.mprops.effective_angular_inertia(),
-            };
+            let rb_inertia = rb.mprops.effective_angular_inertia();
             let rb_mass = rb.mprops.effective_mass();
 
             #[cfg(feature = "dim3")]
@@ -1007,13 +997,7 @@ impl Multibody {
             let link = &self.links[i];
             let rb = &bodies[link.rigid_body];
             let rb_mass = rb.mprops.effective_mass();
-            let inertia = rb.mprops.effective_angular_inertia();
-            // forcetrack patch: kept for `update_acceleration`.
-            if i == 0 {
-                self.link_inertias.clear();
-            }
-            self.link_inertias.push(inertia);
-            let rb_inertia = inertia.into_matrix();
+            let rb_inertia = rb.mprops.effective_angular_inertia().into_matrix();
             let body_jacobian = &self.body_jacobians[i];
 
             // NOTE: the mass matrix index reordering operates on the assumption that the assembly
