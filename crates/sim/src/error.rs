@@ -55,6 +55,17 @@ pub enum SimError {
         /// What is wrong.
         message: String,
     },
+    /// An override of a scenario's key (a sweep point's value, Python's `overrides=`) cannot
+    /// be set: the key walks into a value, or indexes past an array.
+    #[error("{}: override '{key}': {message}", file.display())]
+    Override {
+        /// The scenario file.
+        file: PathBuf,
+        /// The dotted key, as given.
+        key: String,
+        /// What is wrong.
+        message: String,
+    },
     /// The checks before a run refuse the scenario (an unstable loop, a predicted impact above
     /// the watchdog's limit); `message` says why and how to proceed.
     #[error("{}: {message}", file.display())]

@@ -18,6 +18,7 @@
 pub mod arm;
 pub mod contact;
 pub mod convert;
+pub mod edit;
 pub mod error;
 pub mod faults;
 pub mod ik;

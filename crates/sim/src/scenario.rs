@@ -808,7 +808,7 @@ pub struct LoadedScenario {
     pub surface_position: Option<f64>,
 }
 
-fn sc_err(file: &Path, field: &str, message: impl Into<String>) -> SimError {
+pub(crate) fn sc_err(file: &Path, field: &str, message: impl Into<String>) -> SimError {
     SimError::Scenario {
         file: file.to_path_buf(),
         field: field.into(),
@@ -827,19 +827,24 @@ pub fn fnv1a(bytes: &[u8]) -> u64 {
 pub const SRS7_SEED: [f64; 7] = [0.0, 0.3, 0.0, 1.4, 0.0, 1.0, 0.0];
 
 impl Scenario {
-    /// Reads, parses, validates and loads a scenario file and everything it names.
+    /// Reads, parses, validates and loads a scenario file and everything it names, as the
+    /// file says (to change it first, see [`Edits`](crate::edit::Edits)).
     pub fn load(path: &Path) -> Result<LoadedScenario> {
         let (scenario, text): (Scenario, String) = crate::error::read_toml(path, sc_err)?;
-        let mut loaded = scenario.resolve(path)?;
-        loaded.hash = format!("{:016x}", fnv1a(text.as_bytes()));
-        Ok(loaded)
+        scenario.resolve_hashed(path, &text)
     }
 
     /// [`load`](Self::load) from the text of a scenario file, as if read from `path` (which
     /// names it in errors and anchors its relative paths).
     pub fn load_str(text: &str, path: &Path) -> Result<LoadedScenario> {
         let scenario: Scenario = crate::error::parse_toml(text, path, sc_err)?;
-        let mut loaded = scenario.resolve(path)?;
+        scenario.resolve_hashed(path, text)
+    }
+
+    /// [`resolve`](Self::resolve), the loaded scenario identified by the hash of `text`, the
+    /// text it was parsed from.
+    pub(crate) fn resolve_hashed(&self, path: &Path, text: &str) -> Result<LoadedScenario> {
+        let mut loaded = self.resolve(path)?;
         loaded.hash = format!("{:016x}", fnv1a(text.as_bytes()));
         Ok(loaded)
     }
@@ -1263,6 +1268,79 @@ pub struct ImpactEstimate {
 }
 
 impl LoadedScenario {
+    /// The scenario file (or the path its text stands for).
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// The FNV-1a 64-bit hash (hex) of the text it was parsed from, after any overrides
+    /// (identifies the exact input of a run).
+    pub fn hash(&self) -> &str {
+        &self.hash
+    }
+
+    /// The parsed file, with the [`Edits`](crate::edit::Edits) it was loaded with.
+    pub fn scenario(&self) -> &Scenario {
+        &self.scenario
+    }
+
+    /// The robot model.
+    pub fn model(&self) -> &Arc<RobotModel> {
+        &self.model
+    }
+
+    /// The ball centre's frame on its body.
+    pub fn tool(&self) -> BodyFrame {
+        self.tool
+    }
+
+    /// The F/T sensor's frame on its body.
+    pub fn sensor_frame(&self) -> BodyFrame {
+        self.sensor_frame
+    }
+
+    /// The wall.
+    pub fn wall(&self) -> &Wall {
+        &self.wall
+    }
+
+    /// The wall's stiffness in time, `k_e(t)`.
+    pub fn stiffness(&self) -> &StiffnessProfile {
+        &self.stiffness
+    }
+
+    /// The initial configuration (tool at `task.start`, axis along `into_wall`) \[rad\].
+    pub fn q0(&self) -> &[f64] {
+        &self.q0
+    }
+
+    /// The task axes: the constrained axis (into the wall), the motion axis, and their cross
+    /// product.
+    pub fn axes(&self) -> &[Unit<Vector3<f64>>; 3] {
+        &self.axes
+    }
+
+    /// The tool orientation held throughout.
+    pub fn orientation(&self) -> &UnitQuaternion<f64> {
+        &self.orientation
+    }
+
+    /// The injected faults, checked (weak motors name a joint of the arm).
+    pub fn faults(&self) -> &[Fault] {
+        &self.faults
+    }
+
+    /// The IK seed that found [`q0`](Self::q0).
+    pub fn start_seed(&self) -> &SeedUsed {
+        &self.start_seed
+    }
+
+    /// The wall surface along `into_wall` where a ray from `task.start` meets it \[m\];
+    /// `None` when the wall is not ahead of the tool.
+    pub fn surface_position(&self) -> Option<f64> {
+        self.surface_position
+    }
+
     /// The 1-D sampled loop that the pre-run stability check analyses.
     pub fn loop_model(&self) -> LoopModel {
         let s = &self.scenario;
