@@ -35,3 +35,22 @@ pub fn from_pose(p: &Pose) -> Isometry3<f64> {
         from_rot(p.rotation),
     )
 }
+
+#[cfg(test)]
+#[allow(clippy::float_cmp)] // exact: the conversions copy components
+mod tests {
+    use super::*;
+
+    #[test]
+    fn poses_round_trip_between_nalgebra_and_rapier() {
+        let p = Isometry3::from_parts(
+            Translation3::new(0.1, -0.2, 0.3),
+            UnitQuaternion::from_euler_angles(0.3, -0.2, 1.1),
+        );
+        let back = from_pose(&to_pose(&p));
+        assert!((back.translation.vector - p.translation.vector).norm() == 0.0);
+        assert!(back.rotation.angle_to(&p.rotation) < 1e-15);
+        let v = Vector3::new(1.5, -2.5, 3.5);
+        assert_eq!(from_vec(to_vec(&v)), v);
+    }
+}

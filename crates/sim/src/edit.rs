@@ -245,9 +245,10 @@ mod tests {
         set_dotted(&mut t, "faults.1.start", toml::Value::Float(5.0)).expect("set");
         assert_eq!(t["faults"][1]["start"].as_float(), Some(5.0));
         assert_eq!(t["faults"][0]["start"].as_float(), Some(1.0));
-        let e = set_dotted(&mut t, "faults.2.start", toml::Value::Float(5.0)).unwrap_err();
+        let e =
+            set_dotted(&mut t, "faults.2.start", toml::Value::Float(5.0)).expect_err("must fail");
         assert_eq!(e, "`faults` is a list of 2: `2` is not an index into it");
-        let e = set_dotted(&mut t, "faults.x", toml::Value::Float(5.0)).unwrap_err();
+        let e = set_dotted(&mut t, "faults.x", toml::Value::Float(5.0)).expect_err("must fail");
         assert_eq!(e, "`faults` is a list of 2: `x` is not an index into it");
     }
 
@@ -255,11 +256,11 @@ mod tests {
     fn refuses_keys_inside_values_and_empty_parts() {
         let mut t = table("a = 1\n");
         let before = t.clone();
-        let e = set_dotted(&mut t, "a.b", toml::Value::Integer(2)).unwrap_err();
+        let e = set_dotted(&mut t, "a.b", toml::Value::Integer(2)).expect_err("must fail");
         assert_eq!(e, "`a` is a integer, not a table");
-        let e = set_dotted(&mut t, "a.b.c", toml::Value::Integer(2)).unwrap_err();
+        let e = set_dotted(&mut t, "a.b.c", toml::Value::Integer(2)).expect_err("must fail");
         assert_eq!(e, "`a` is a integer, not a table: `a.b` cannot be set");
-        let e = set_dotted(&mut t, "a..b", toml::Value::Integer(2)).unwrap_err();
+        let e = set_dotted(&mut t, "a..b", toml::Value::Integer(2)).expect_err("must fail");
         assert_eq!(e, "an empty part in the dotted key");
         // A failed edit leaves the table as it was.
         assert_eq!(t, before);

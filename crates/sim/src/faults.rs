@@ -260,3 +260,97 @@ pub fn wall_retreat(faults: &[Fault], t: f64) -> f64 {
         })
         .sum()
 }
+
+#[cfg(test)]
+#[allow(clippy::float_cmp)] // exact: the retreats are sums of the same literals
+mod tests {
+    use super::*;
+
+    fn fault(kind: FaultKind, start: f64, duration: f64) -> Fault {
+        Fault {
+            kind,
+            start,
+            duration,
+        }
+    }
+
+    #[test]
+    fn a_fault_acts_on_its_half_open_window() {
+        let f = fault(FaultKind::SensorDropout, 1.0, 0.5);
+        assert!(!f.active(0.999));
+        assert!(f.active(1.0));
+        assert!(f.active(1.499));
+        assert!(!f.active(1.5));
+    }
+
+    #[test]
+    fn sensor_faults_apply_in_order_and_stuck_freezes_at_onset() {
+        let mut faults = SensorFaults::new(&[
+            fault(FaultKind::SensorStuck, 1.0, 1.0),
+            fault(
+                FaultKind::SensorBias {
+                    bias: [1.0, 0.0, 0.0],
+                },
+                0.0,
+                10.0,
+            ),
+            fault(FaultKind::SensorSaturation { limit: 3.0 }, 0.0, 10.0),
+            // Not sensor faults: ignored here.
+            fault(FaultKind::WallRetreat { distance: 0.1 }, 0.0, 10.0),
+        ]);
+        let f = |x: f64| Vector3::new(x, -5.0, 0.5);
+        // Bias, then saturation at ±3.
+        assert_eq!(
+            faults.apply(0.0, f(0.5)),
+            Reading::Value(Vector3::new(1.5, -3.0, 0.5))
+        );
+        // Stuck from t = 1 at the raw value then, before the bias and clamp.
+        assert_eq!(
+            faults.apply(1.0, f(1.0)),
+            Reading::Value(Vector3::new(2.0, -3.0, 0.5))
+        );
+        assert_eq!(
+            faults.apply(1.5, f(9.0)),
+            Reading::Value(Vector3::new(2.0, -3.0, 0.5))
+        );
+        // Released: live again.
+        assert_eq!(
+            faults.apply(2.0, f(0.0)),
+            Reading::Value(Vector3::new(1.0, -3.0, 0.5))
+        );
+    }
+
+    #[test]
+    fn dropout_and_non_finite_readings() {
+        let mut faults = SensorFaults::new(&[
+            fault(FaultKind::SensorDropout, 0.0, 1.0),
+            fault(FaultKind::SensorNan, 1.0, 1.0),
+        ]);
+        assert_eq!(faults.apply(0.5, Vector3::zeros()), Reading::Missing);
+        match faults.apply(1.5, Vector3::zeros()) {
+            Reading::Value(v) => assert!(v.iter().all(|c| c.is_nan())),
+            Reading::Missing => panic!("a NaN fault gives a reading"),
+        }
+    }
+
+    #[test]
+    fn wall_retreats_add_up_while_active() {
+        let faults = [
+            fault(FaultKind::WallRetreat { distance: 0.01 }, 1.0, 2.0),
+            fault(FaultKind::WallRetreat { distance: 0.02 }, 2.0, 2.0),
+            fault(FaultKind::SensorDropout, 0.0, 10.0),
+        ];
+        assert_eq!(wall_retreat(&faults, 0.5), 0.0);
+        assert_eq!(wall_retreat(&faults, 1.5), 0.01);
+        assert_eq!(wall_retreat(&faults, 2.5), 0.01 + 0.02);
+        assert_eq!(wall_retreat(&faults, 3.5), 0.02);
+    }
+
+    #[test]
+    fn validate_names_the_bad_key() {
+        let bad = fault(FaultKind::SensorSaturation { limit: -1.0 }, 0.0, 1.0);
+        assert_eq!(bad.validate().expect_err("must fail").0, "limit");
+        let bad = fault(FaultKind::SensorDropout, f64::NAN, 1.0);
+        assert_eq!(bad.validate().expect_err("must fail").0, "start");
+    }
+}

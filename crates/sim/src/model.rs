@@ -589,3 +589,94 @@ pub fn pose_error(target: &Isometry3<f64>, current: &Isometry3<f64>) -> nalgebra
     let dr = orientation_error(&target.rotation, &current.rotation);
     nalgebra::Vector6::new(dp.x, dp.y, dp.z, dr.x, dr.y, dr.z)
 }
+
+#[cfg(test)]
+#[allow(clippy::float_cmp)] // exact where the arithmetic is exact (a zero determinant, a translation by a product)
+mod tests {
+    use super::*;
+    use approx::assert_relative_eq;
+
+    fn z() -> Unit<Vector3<f64>> {
+        Vector3::z_axis()
+    }
+
+    #[test]
+    fn revolute_motion_is_a_rotation_about_the_axis() {
+        // Rotating e_x by θ about z gives (cos θ, sin θ, 0); the origin does not move.
+        let theta = 0.7;
+        let m = joint_motion(JointKind::Revolute, &z(), theta);
+        let p = m * Point3::new(1.0, 0.0, 0.0);
+        assert_relative_eq!(
+            p.coords,
+            Vector3::new(theta.cos(), theta.sin(), 0.0),
+            epsilon = 1e-15
+        );
+        assert_relative_eq!(m.translation.vector.norm(), 0.0);
+        // Continuous joints move the same way.
+        assert_eq!(m, joint_motion(JointKind::Continuous, &z(), theta));
+    }
+
+    #[test]
+    fn prismatic_motion_is_a_translation_along_the_axis() {
+        let m = joint_motion(JointKind::Prismatic, &z(), 0.25);
+        assert_eq!(m.translation.vector, Vector3::new(0.0, 0.0, 0.25));
+        assert_eq!(m.rotation, UnitQuaternion::identity());
+    }
+
+    #[test]
+    fn orientation_error_is_the_rotation_vector_the_short_way() {
+        // A rotation of 0.3 rad about x, from either sign of the quaternion.
+        let axis = Vector3::x_axis();
+        let target = UnitQuaternion::from_axis_angle(&axis, 0.3);
+        let current = UnitQuaternion::identity();
+        assert_relative_eq!(
+            orientation_error(&target, &current),
+            Vector3::new(0.3, 0.0, 0.0),
+            epsilon = 1e-15
+        );
+        let flipped = UnitQuaternion::new_unchecked(-target.into_inner());
+        assert_relative_eq!(
+            orientation_error(&flipped, &current),
+            Vector3::new(0.3, 0.0, 0.0),
+            epsilon = 1e-15
+        );
+        // 350° one way is 10° the other.
+        let far = UnitQuaternion::from_axis_angle(&axis, 350f64.to_radians());
+        assert_relative_eq!(
+            orientation_error(&far, &current).x,
+            -10f64.to_radians(),
+            epsilon = 1e-12
+        );
+        // Antisymmetric in its arguments.
+        assert_relative_eq!(
+            orientation_error(&current, &target),
+            -orientation_error(&target, &current),
+            epsilon = 1e-15
+        );
+    }
+
+    #[test]
+    fn pose_error_stacks_translation_and_rotation() {
+        let target = Isometry3::from_parts(
+            Translation3::new(1.0, 2.0, 3.0),
+            UnitQuaternion::from_axis_angle(&z(), 0.2),
+        );
+        let e = pose_error(&target, &Isometry3::identity());
+        assert_relative_eq!(
+            e,
+            nalgebra::Vector6::new(1.0, 2.0, 3.0, 0.0, 0.0, 0.2),
+            epsilon = 1e-15
+        );
+    }
+
+    #[test]
+    fn manipulability_is_sqrt_det_of_jjt() {
+        // J = [I₆ scaled by s] (six independent columns): √det(s²·I) = s⁶.
+        let s = 0.5;
+        let j = Matrix6xX::from_fn(6, |r, c| if r == c { s } else { 0.0 });
+        assert_relative_eq!(manipulability(&j), s.powi(6), epsilon = 1e-15);
+        // Five columns cannot span six directions: singular.
+        let j5 = Matrix6xX::from_fn(5, |r, c| if r == c { 1.0 } else { 0.0 });
+        assert_eq!(manipulability(&j5), 0.0);
+    }
+}

@@ -642,3 +642,52 @@ impl Wall {
         s
     }
 }
+
+#[cfg(test)]
+#[allow(clippy::float_cmp)] // exact: the OBJ export writes round-trip digits
+mod tests {
+    use super::*;
+
+    #[test]
+    fn obj_faces_are_fanned_with_relative_and_slashed_indices() {
+        let text = "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nf 1/1/1 2//1 3 4\nf -4 -3 -2\n";
+        let (vertices, triangles) = parse_obj(text).expect("valid OBJ");
+        assert_eq!(vertices.len(), 4);
+        assert_eq!(triangles, vec![[0, 1, 2], [0, 2, 3], [0, 1, 2]]);
+    }
+
+    #[test]
+    fn obj_errors_name_the_line() {
+        let e = parse_obj("v 0 0 0\nv 1 0 0\nf 1 2 3\n").expect_err("must fail");
+        assert_eq!(e, "line 3: face index 3 out of range (1..=2)");
+        let e = parse_obj("v 0 0 x\n").expect_err("must fail");
+        assert_eq!(e, "line 1: bad vertex coordinate `x`");
+        let e = parse_obj("v 0 0 0\nv 1 0 0\nf 1 2\n").expect_err("must fail");
+        assert_eq!(e, "line 3: a face needs at least 3 vertices");
+        assert_eq!(parse_obj("v 0 0 0\n").expect_err("must fail"), "no faces");
+    }
+
+    #[test]
+    fn creases_mark_boundaries_and_folds_not_flat_diagonals() {
+        // A unit square in two coplanar triangles: the diagonal (0-2) is internal.
+        let up = Vector3::z_axis();
+        let c = creases(&[[0, 1, 2], [0, 2, 3]], &[up, up]);
+        assert_eq!(c, vec![[true, true, false], [false, true, true]]);
+        // Folded along the diagonal: it becomes a crease.
+        let tilted = Unit::new_normalize(Vector3::new(0.0, 0.1, 1.0));
+        let c = creases(&[[0, 1, 2], [0, 2, 3]], &[up, tilted]);
+        assert_eq!(c, vec![[true, true, true], [true, true, true]]);
+    }
+
+    #[test]
+    fn a_parametric_wall_exports_an_obj_that_reads_back_exactly() {
+        let text = "kind = \"parametric\"\nname = \"burr\"\n[plane]\npoint = [0.4, 0.0, 0.5]\nnormal = [-1.0, 0.0, 0.0]\nalong = [0.0, 0.0, 1.0]\nlength = 0.8\nwidth = 0.3\n[feature]\nkind = \"burr\"\ndepth = 0.01\nbase_width = 0.1\ncenter = 0.0\n";
+        let wall = load_str(text, Path::new("burr.toml")).expect("valid wall");
+        let (vertices, triangles) = parse_obj(&wall.to_obj()).expect("its own OBJ");
+        assert_eq!(vertices, wall.vertices);
+        assert_eq!(triangles, wall.triangles);
+        // The burr's apex stands 1 cm toward the robot (−x) from the plane at x = 0.4.
+        let min_x = vertices.iter().map(|v| v.x).fold(f64::INFINITY, f64::min);
+        assert!((min_x - 0.39).abs() < 1e-12, "apex at x = {min_x}");
+    }
+}
