@@ -236,6 +236,54 @@ impl ArmSim {
     /// Builds the arm at generalized coordinates `q0`, at rest, motors targeting `q0`.
     pub fn new(model: Arc<RobotModel>, q0: &[f64], options: ArmOptions) -> Result<Self> {
         let n = model.ndofs();
+        let values = Self::checked_values(&model, q0, &options)?;
+        let mut world = Self::world(&options)?;
+        let body_handles = Self::insert_bodies(&mut world, &model);
+        let k = options.motor_stiffness;
+        let handle = Self::insert_joints(&mut world, &model, &body_handles, &options)?;
+        if options.link_colliders {
+            for (i, body) in model.bodies.iter().enumerate() {
+                for shape in &body.collisions {
+                    if let Some(c) = collider_for(shape) {
+                        world.insert_collider(c, Some(body_handles[i]));
+                    }
+                }
+            }
+        }
+
+        let mut sim = Self {
+            slots: Vec::new(),
+            stiffness: vec![k; n],
+            damping: vec![0.0; n],
+            model: model.clone(),
+            world,
+            body_handles,
+            handle,
+            options,
+            wrenches: Vec::new(),
+            wrenched: vec![false; model.bodies.len()],
+            wrenched_now: vec![false; model.bodies.len()],
+            time: 0.0,
+        };
+        sim.finish_setup(&values)?;
+        let damping = match sim.options.motor_damping {
+            Some(d) => vec![d; n],
+            None => {
+                let m = model.mass_matrix(q0);
+                (0..n).map(|i| 2.0 * (k * m[(i, i)]).sqrt()).collect()
+            }
+        };
+        sim.damping = damping;
+        sim.set_targets(q0, &vec![0.0; n])?;
+        for i in 1..model.bodies.len() {
+            sim.reset_body_forces(i);
+        }
+        Ok(sim)
+    }
+
+    /// The joint values of `q0` after checking `q0` and the options.
+    fn checked_values(model: &RobotModel, q0: &[f64], options: &ArmOptions) -> Result<Vec<f64>> {
+        let n = model.ndofs();
         if q0.len() != n {
             return Err(invalid(
                 "q0",
@@ -278,6 +326,11 @@ impl ArmSim {
             }
         }
 
+        Ok(values)
+    }
+
+    /// An empty Rapier world stepped as the options say.
+    fn world(options: &ArmOptions) -> Result<PhysicsWorld> {
         let mut world = PhysicsWorld::new();
         world.gravity = to_vec(&options.gravity);
         world.integration_parameters.dt = options.timestep;
@@ -293,6 +346,12 @@ impl ArmSim {
         // read by forcetrack; they cost ~2 % of a step.
         world.physics_pipeline.counters.disable();
 
+        Ok(world)
+    }
+
+    /// One Rapier body per model body (the root fixed), at the zero configuration.
+    fn insert_bodies(world: &mut PhysicsWorld, model: &RobotModel) -> Vec<RigidBodyHandle> {
+        let n = model.ndofs();
         let poses0 = model.body_poses(&vec![0.0; n]);
         let mut body_handles = Vec::with_capacity(model.bodies.len());
         for (i, body) in model.bodies.iter().enumerate() {
@@ -312,6 +371,17 @@ impl ArmSim {
                 .push(world.insert_body(builder.pose(to_pose(&poses0[i])).can_sleep(false)));
         }
 
+        body_handles
+    }
+
+    /// The multibody joints with their limits and position motors (stiffness
+    /// `motor_stiffness`, capped at the URDF effort); the multibody's first joint.
+    fn insert_joints(
+        world: &mut PhysicsWorld,
+        model: &RobotModel,
+        body_handles: &[RigidBodyHandle],
+        options: &ArmOptions,
+    ) -> Result<MultibodyJointHandle> {
         let k = options.motor_stiffness;
         let mut first = None;
         for joint in &model.joints {
@@ -363,44 +433,7 @@ impl ArmSim {
         let handle = first
             .ok_or_else(|| invalid("robot", format!("'{}' has no movable joint", model.name)))?;
 
-        if options.link_colliders {
-            for (i, body) in model.bodies.iter().enumerate() {
-                for shape in &body.collisions {
-                    if let Some(c) = collider_for(shape) {
-                        world.insert_collider(c, Some(body_handles[i]));
-                    }
-                }
-            }
-        }
-
-        let mut sim = Self {
-            slots: Vec::new(),
-            stiffness: vec![k; n],
-            damping: vec![0.0; n],
-            model: model.clone(),
-            world,
-            body_handles,
-            handle,
-            options,
-            wrenches: Vec::new(),
-            wrenched: vec![false; model.bodies.len()],
-            wrenched_now: vec![false; model.bodies.len()],
-            time: 0.0,
-        };
-        sim.finish_setup(&values)?;
-        let damping = match sim.options.motor_damping {
-            Some(d) => vec![d; n],
-            None => {
-                let m = model.mass_matrix(q0);
-                (0..n).map(|i| 2.0 * (k * m[(i, i)]).sqrt()).collect()
-            }
-        };
-        sim.damping = damping;
-        sim.set_targets(q0, &vec![0.0; n])?;
-        for i in 1..model.bodies.len() {
-            sim.reset_body_forces(i);
-        }
-        Ok(sim)
+        Ok(handle)
     }
 
     /// Resolves the multibody layout, zeroes the hidden damping, adds mimic couplings and

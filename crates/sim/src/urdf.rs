@@ -219,61 +219,83 @@ impl Scan {
                 "the root element must be <robot>",
             ));
         }
+        let links = scan.links(&doc)?;
+        let parent_of = scan.joints(&doc)?;
+        scan.tree(&links, &parent_of, line(robot))?;
+        Ok(scan)
+    }
+
+    /// Registers every `<link>` and checks its `<inertial>`; the link names in file order.
+    fn links(&mut self, doc: &roxmltree::Document) -> Result<Vec<String>> {
+        let line = |n: roxmltree::Node| doc.text_pos_at(n.range().start).row;
+        let robot = doc.root_element();
         let mut links = Vec::new();
         for link in robot.children().filter(|n| n.has_tag_name("link")) {
-            let name = scan.register(link, line(link), Element::Link)?;
+            let name = self.register(link, line(link), Element::Link)?;
             links.push(name.to_string());
             let inertial = link.children().find(|n| n.has_tag_name("inertial"));
-            scan.has_inertial
+            self.has_inertial
                 .insert(name.to_string(), inertial.is_some());
             if let Some(inertial) = inertial {
-                let mass = inertial
-                    .children()
-                    .find(|n| n.has_tag_name("mass"))
-                    .and_then(|m| m.attribute("value"));
-                match mass.map(str::trim).map(str::parse::<f64>) {
-                    None => return Err(scan.link_err(name, "<inertial> without <mass value>")),
-                    Some(Err(_)) => {
-                        return Err(scan.link_err(
-                            name,
-                            format!("<mass value=\"{}\"> is not a number", mass.unwrap_or("")),
-                        ));
-                    }
-                    // Zero is how robot packages mark frame links and fixed bases: such a link
-                    // adds no mass (a moving body still needs mass from its merged links).
-                    Some(Ok(m)) if !(m.is_finite() && m >= 0.0) => {
-                        return Err(scan.link_err(
-                            name,
-                            format!(
-                                "negative or non-finite mass {m} kg in <inertial> (must be >= 0)"
-                            ),
-                        ));
-                    }
-                    Some(Ok(_)) => {}
-                }
-                if !inertial.children().any(|n| n.has_tag_name("inertia")) {
-                    return Err(scan.link_err(name, "<inertial> without <inertia>"));
-                }
+                self.check_inertial(name, inertial)?;
             }
         }
+        Ok(links)
+    }
+
+    /// Checks a link's `<inertial>`: a finite, non-negative `<mass value>` and an `<inertia>`.
+    fn check_inertial(&self, name: &str, inertial: roxmltree::Node) -> Result<()> {
+        let mass = inertial
+            .children()
+            .find(|n| n.has_tag_name("mass"))
+            .and_then(|m| m.attribute("value"));
+        match mass.map(str::trim).map(str::parse::<f64>) {
+            None => return Err(self.link_err(name, "<inertial> without <mass value>")),
+            Some(Err(_)) => {
+                return Err(self.link_err(
+                    name,
+                    format!("<mass value=\"{}\"> is not a number", mass.unwrap_or("")),
+                ));
+            }
+            // Zero is how robot packages mark frame links and fixed bases: such a link
+            // adds no mass (a moving body still needs mass from its merged links).
+            Some(Ok(m)) if !(m.is_finite() && m >= 0.0) => {
+                return Err(self.link_err(
+                    name,
+                    format!("negative or non-finite mass {m} kg in <inertial> (must be >= 0)"),
+                ));
+            }
+            Some(Ok(_)) => {}
+        }
+        if !inertial.children().any(|n| n.has_tag_name("inertia")) {
+            return Err(self.link_err(name, "<inertial> without <inertia>"));
+        }
+        Ok(())
+    }
+
+    /// Registers every `<joint>` and checks its type, limits, links and mimic leader; each
+    /// child link's (joint, parent link).
+    fn joints(&mut self, doc: &roxmltree::Document) -> Result<HashMap<String, (String, String)>> {
+        let line = |n: roxmltree::Node| doc.text_pos_at(n.range().start).row;
+        let robot = doc.root_element();
         let mut parent_of: HashMap<String, (String, String)> = HashMap::new(); // child → (joint, parent)
         let mut joint_names = Vec::new();
         let mut mimics = Vec::new();
         for joint in robot.children().filter(|n| n.has_tag_name("joint")) {
-            let name = scan.register(joint, line(joint), Element::Joint)?;
+            let name = self.register(joint, line(joint), Element::Joint)?;
             joint_names.push(name.to_string());
             let kind = joint.attribute("type").unwrap_or("");
             match kind {
                 "revolute" | "continuous" | "prismatic" | "fixed" => {}
                 "floating" | "planar" | "spherical" => {
-                    return Err(scan.joint_err(
+                    return Err(self.joint_err(
                         name,
                         format!("type '{kind}' is not supported (supported: revolute, continuous, prismatic, fixed)"),
                     ));
                 }
-                "" => return Err(scan.joint_err(name, "missing attribute `type`")),
+                "" => return Err(self.joint_err(name, "missing attribute `type`")),
                 other => {
-                    return Err(scan.joint_err(
+                    return Err(self.joint_err(
                         name,
                         format!("unknown joint type '{other}' (expected revolute, continuous, prismatic or fixed)"),
                     ));
@@ -281,12 +303,12 @@ impl Scan {
             }
             let has_limit = joint.children().any(|n| n.has_tag_name("limit"));
             if (kind == "revolute" || kind == "prismatic") && !has_limit {
-                return Err(scan.joint_err(
+                return Err(self.joint_err(
                     name,
                     format!("a {kind} joint needs <limit lower upper effort velocity>"),
                 ));
             }
-            scan.has_limit.insert(name.to_string(), has_limit);
+            self.has_limit.insert(name.to_string(), has_limit);
             let link_attr = |tag: &str| {
                 joint
                     .children()
@@ -295,23 +317,23 @@ impl Scan {
                     .map(str::to_string)
             };
             let (Some(parent), Some(child)) = (link_attr("parent"), link_attr("child")) else {
-                return Err(scan.joint_err(name, "needs <parent link> and <child link>"));
+                return Err(self.joint_err(name, "needs <parent link> and <child link>"));
             };
             for l in [&parent, &child] {
-                if !scan.link_line.contains_key(l) {
+                if !self.link_line.contains_key(l) {
                     return Err(
-                        scan.joint_err(name, format!("refers to link '{l}', which is not defined"))
+                        self.joint_err(name, format!("refers to link '{l}', which is not defined"))
                     );
                 }
             }
             if parent == child {
-                return Err(scan.joint_err(
+                return Err(self.joint_err(
                     name,
                     format!("connects link '{parent}' to itself (a joint loop)"),
                 ));
             }
             if let Some((other, _)) = parent_of.get(&child) {
-                return Err(scan.joint_err(
+                return Err(self.joint_err(
                     name,
                     format!("link '{child}' is already the child of joint '{other}': a link has one parent (a joint loop)"),
                 ));
@@ -327,35 +349,45 @@ impl Scan {
         for (joint, leader) in &mimics {
             if !joint_names.contains(leader) {
                 return Err(
-                    scan.joint_err(joint, format!("<mimic joint=\"{leader}\">: no such joint"))
+                    self.joint_err(joint, format!("<mimic joint=\"{leader}\">: no such joint"))
                 );
             }
         }
+        Ok(parent_of)
+    }
+
+    /// Checks that the links form one tree (one root, no loop) and records its root.
+    fn tree(
+        &mut self,
+        links: &[String],
+        parent_of: &HashMap<String, (String, String)>,
+        robot_line: u32,
+    ) -> Result<()> {
         let roots: Vec<&String> = links
             .iter()
             .filter(|l| !parent_of.contains_key(*l))
             .collect();
         match roots.as_slice() {
             [] if links.is_empty() => {
-                return Err(scan.err(Some(line(robot)), "robot".into(), "no <link>"));
+                return Err(self.err(Some(robot_line), "robot".into(), "no <link>"));
             }
             [] => {
-                return Err(scan.err(
-                    Some(line(robot)),
+                return Err(self.err(
+                    Some(robot_line),
                     "robot".into(),
                     "every link has a parent: the joints form a loop",
                 ));
             }
-            [root] => scan.root = (*root).clone(),
+            [root] => self.root = (*root).clone(),
             [a, b, ..] => {
-                return Err(scan.link_err(
+                return Err(self.link_err(
                     b,
                     format!("has no parent joint, and neither has link '{a}': the robot must be one tree"),
                 ));
             }
         }
         // Every link must reach the root by following parents (else a loop off the tree).
-        for l in &links {
+        for l in links {
             let mut seen = 0;
             let mut cur = l.clone();
             while let Some((_, p)) = parent_of.get(&cur) {
@@ -363,12 +395,12 @@ impl Scan {
                 seen += 1;
                 if seen > links.len() {
                     return Err(
-                        scan.link_err(l, "is on a joint loop (its parents never reach the root)")
+                        self.link_err(l, "is on a joint loop (its parents never reach the root)")
                     );
                 }
             }
         }
-        Ok(scan)
+        Ok(())
     }
 }
 
@@ -615,16 +647,44 @@ impl Builder<'_> {
 
     fn build(mut self) -> Result<RobotModel> {
         let robot = self.robot;
-        let links: HashMap<&str, &urdf_rs::Link> =
-            robot.links.iter().map(|l| (l.name.as_str(), l)).collect();
         let joints: HashMap<&str, &urdf_rs::Joint> =
             robot.joints.iter().map(|j| (j.name.as_str(), j)).collect();
-        let materials: HashMap<&str, [f64; 4]> = robot
-            .materials
-            .iter()
-            .filter_map(|m| m.color.as_ref().map(|c| (m.name.as_str(), c.rgba.0)))
-            .collect();
+        let mut locked = self.locked_joints(&joints)?;
+        let mimic = self.mimics(&joints, &mut locked)?;
+        let Tree {
+            mut bodies,
+            body_mass,
+            joints: mut model_joints,
+            mut frames,
+        } = self.tree(&locked)?;
+        // Bodies were created parents-first (a child body is pushed when its parent link is
+        // expanded), so indices are topological.
+        let dof_joints = self.assign_dofs(&mut model_joints, &mimic)?;
+        self.mass_properties(&mut bodies, &body_mass)?;
+        frames.sort_by_key(|f| {
+            self.scan
+                .link_line
+                .get(&f.name)
+                .copied()
+                .unwrap_or(u32::MAX)
+        });
+        Ok(RobotModel {
+            name: robot.name.clone(),
+            source: self.source.to_path_buf(),
+            base_pose: self.options.base_pose,
+            bodies,
+            joints: model_joints,
+            frames,
+            dof_joints,
+            warnings: self.warnings,
+        })
+    }
 
+    /// The locked joints: each names a movable joint and gives a finite position.
+    fn locked_joints(
+        &self,
+        joints: &HashMap<&str, &urdf_rs::Joint>,
+    ) -> Result<HashMap<String, f64>> {
         // Locked joints: by name, movable, finite position.
         let mut locked: HashMap<String, f64> = HashMap::new();
         for (name, value) in &self.options.locked_joints {
@@ -648,6 +708,18 @@ impl Builder<'_> {
             }
             locked.insert(name.clone(), *value);
         }
+        Ok(locked)
+    }
+
+    /// Mimic joints, their chains resolved to an actuated leader: follower → (leader,
+    /// multiplier, offset). A follower whose leader does not move (or every follower, with
+    /// [`MimicPolicy::Lock`]) is locked instead, in `locked`.
+    fn mimics(
+        &mut self,
+        joints: &HashMap<&str, &urdf_rs::Joint>,
+        locked: &mut HashMap<String, f64>,
+    ) -> Result<HashMap<String, (String, f64, f64)>> {
+        let robot = self.robot;
         // Mimic joints: resolve chains to an actuated leader; lock where required.
         let mut mimic: HashMap<String, (String, f64, f64)> = HashMap::new(); // follower → (leader, mult, offset)
         for j in &robot.joints {
@@ -700,32 +772,43 @@ impl Builder<'_> {
             }
         }
 
+        Ok(mimic)
+    }
+
+    /// The bodies (links merged across fixed and locked joints), their summed mass
+    /// properties, the movable joints and every link's frame, depth-first in document order.
+    fn tree(&mut self, locked: &HashMap<String, f64>) -> Result<Tree> {
+        let robot = self.robot;
+        let links: HashMap<&str, &urdf_rs::Link> =
+            robot.links.iter().map(|l| (l.name.as_str(), l)).collect();
+        let materials: HashMap<&str, [f64; 4]> = robot
+            .materials
+            .iter()
+            .filter_map(|m| m.color.as_ref().map(|c| (m.name.as_str(), c.rgba.0)))
+            .collect();
         // Children of each link, in document order.
         let mut children: HashMap<&str, Vec<&urdf_rs::Joint>> = HashMap::new();
         for j in &robot.joints {
             children.entry(j.parent.link.as_str()).or_default().push(j);
         }
 
-        let mut bodies: Vec<Body> = Vec::new();
-        let mut body_mass: Vec<MassProps> = Vec::new();
-        let mut model_joints: Vec<Joint> = Vec::new();
-        let mut frames: Vec<Frame> = Vec::new();
+        let mut tree = Tree::default();
         let root = self.scan.root.clone();
         // Depth-first, document order: (link, body, pose of the link in the body frame).
         let mut stack: Vec<(String, usize, Isometry3<f64>)> =
             vec![(root.clone(), 0, Isometry3::identity())];
-        bodies.push(empty_body(root.clone(), None));
-        body_mass.push(MassProps::zero());
+        tree.bodies.push(empty_body(root.clone(), None));
+        tree.body_mass.push(MassProps::zero());
         while let Some((link_name, body, t)) = stack.pop() {
             let link = links[link_name.as_str()];
-            bodies[body].links.push(link_name.clone());
-            frames.push(Frame {
+            tree.bodies[body].links.push(link_name.clone());
+            tree.frames.push(Frame {
                 name: link_name.clone(),
                 body,
                 pose: t,
             });
             let mp = self.link_mass(link)?.transformed(&t);
-            body_mass[body] = body_mass[body].combined(&mp);
+            tree.body_mass[body] = tree.body_mass[body].combined(&mp);
             for v in &link.visual {
                 let rgba = v.material.as_ref().and_then(|m| {
                     m.color
@@ -734,7 +817,7 @@ impl Builder<'_> {
                         .or_else(|| materials.get(m.name.as_str()).copied())
                 });
                 let geometry = self.geometry(&link_name, &v.geometry)?;
-                bodies[body].visuals.push(Shape {
+                tree.bodies[body].visuals.push(Shape {
                     link: link_name.clone(),
                     pose: t * pose(&v.origin),
                     geometry,
@@ -743,7 +826,7 @@ impl Builder<'_> {
             }
             for c in &link.collision {
                 let geometry = self.geometry(&link_name, &c.geometry)?;
-                bodies[body].collisions.push(Shape {
+                tree.bodies[body].collisions.push(Shape {
                     link: link_name.clone(),
                     pose: t * pose(&c.origin),
                     geometry,
@@ -757,91 +840,117 @@ impl Builder<'_> {
                 .unwrap_or_default();
             let mut next: Vec<(String, usize, Isometry3<f64>)> = Vec::new();
             for j in &kids {
-                let origin = pose(&j.origin);
-                let axis_raw = Vector3::from(j.axis.xyz.0);
-                let movable = j.joint_type != urdf_rs::JointType::Fixed;
-                let axis = if movable {
-                    if !(axis_raw.iter().all(|v| v.is_finite()) && axis_raw.norm() > 1e-12) {
-                        return Err(self
-                            .scan
-                            .joint_err(&j.name, "<axis xyz> must be a non-zero, finite vector"));
-                    }
-                    Unit::new_normalize(axis_raw)
-                } else {
-                    Vector3::x_axis()
-                };
-                let kind = match j.joint_type {
-                    urdf_rs::JointType::Revolute => JointKind::Revolute,
-                    urdf_rs::JointType::Continuous => JointKind::Continuous,
-                    urdf_rs::JointType::Prismatic => JointKind::Prismatic,
-                    _ => JointKind::Revolute, // fixed: unused
-                };
-                let child = j.child.link.clone();
-                if !movable || locked.contains_key(&j.name) {
-                    let value = locked.get(&j.name).copied().unwrap_or(0.0);
-                    let motion = if movable {
-                        crate::model::joint_motion(kind, &axis, value)
-                    } else {
-                        Isometry3::identity()
-                    };
-                    next.push((child, body, t * origin * motion));
-                    continue;
-                }
-                let (lower, upper) = match kind {
-                    JointKind::Continuous => (f64::NEG_INFINITY, f64::INFINITY),
-                    _ => (j.limit.lower, j.limit.upper),
-                };
-                if lower.is_nan() || upper.is_nan() || lower > upper {
-                    return Err(self.scan.joint_err(&j.name, format!("<limit lower=\"{lower}\" upper=\"{upper}\">: lower must not exceed upper")));
-                }
-                let has_limit = self.scan.has_limit.get(&j.name).copied().unwrap_or(false);
-                let effort = j.limit.effort;
-                let effort_limit = if has_limit && effort.is_finite() && effort > 0.0 {
-                    effort
-                } else {
-                    self.warnings.push(format!(
-                        "joint '{}' has no positive effort limit: its motor is unlimited",
-                        j.name
-                    ));
-                    f64::INFINITY
-                };
-                let velocity = j.limit.velocity;
-                let velocity_limit = if has_limit && velocity.is_finite() && velocity > 0.0 {
-                    velocity
-                } else {
-                    f64::INFINITY
-                };
-                let new_body = bodies.len();
-                bodies.push(empty_body(child.clone(), Some(model_joints.len())));
-                body_mass.push(MassProps::zero());
-                model_joints.push(Joint {
-                    name: j.name.clone(),
-                    kind,
-                    parent: body,
-                    child: new_body,
-                    origin: t * origin,
-                    axis,
-                    lower,
-                    upper,
-                    velocity_limit,
-                    effort_limit,
-                    role: JointRole::Actuated { dof: usize::MAX },
-                });
-                next.push((child, new_body, Isometry3::identity()));
+                self.child_joint(j, body, &t, locked, &mut tree, &mut next)?;
             }
             stack.extend(next.into_iter().rev());
         }
-        // Bodies were created parents-first (a child body is pushed when its parent link is
-        // expanded), so indices are topological.
+        Ok(tree)
+    }
 
+    /// Expands joint `j` of the link at pose `t` in `body`: a fixed or locked joint merges
+    /// its child into `body`, a movable one starts a new body; the child goes onto `next`.
+    fn child_joint(
+        &mut self,
+        j: &urdf_rs::Joint,
+        body: usize,
+        t: &Isometry3<f64>,
+        locked: &HashMap<String, f64>,
+        tree: &mut Tree,
+        next: &mut Vec<(String, usize, Isometry3<f64>)>,
+    ) -> Result<()> {
+        let origin = pose(&j.origin);
+        let axis_raw = Vector3::from(j.axis.xyz.0);
+        let movable = j.joint_type != urdf_rs::JointType::Fixed;
+        let axis = if movable {
+            if !(axis_raw.iter().all(|v| v.is_finite()) && axis_raw.norm() > 1e-12) {
+                return Err(self
+                    .scan
+                    .joint_err(&j.name, "<axis xyz> must be a non-zero, finite vector"));
+            }
+            Unit::new_normalize(axis_raw)
+        } else {
+            Vector3::x_axis()
+        };
+        let kind = match j.joint_type {
+            urdf_rs::JointType::Revolute => JointKind::Revolute,
+            urdf_rs::JointType::Continuous => JointKind::Continuous,
+            urdf_rs::JointType::Prismatic => JointKind::Prismatic,
+            _ => JointKind::Revolute, // fixed: unused
+        };
+        let child = j.child.link.clone();
+        if !movable || locked.contains_key(&j.name) {
+            let value = locked.get(&j.name).copied().unwrap_or(0.0);
+            let motion = if movable {
+                crate::model::joint_motion(kind, &axis, value)
+            } else {
+                Isometry3::identity()
+            };
+            next.push((child, body, t * origin * motion));
+            return Ok(());
+        }
+        let (lower, upper) = match kind {
+            JointKind::Continuous => (f64::NEG_INFINITY, f64::INFINITY),
+            _ => (j.limit.lower, j.limit.upper),
+        };
+        if lower.is_nan() || upper.is_nan() || lower > upper {
+            return Err(self.scan.joint_err(
+                &j.name,
+                format!("<limit lower=\"{lower}\" upper=\"{upper}\">: lower must not exceed upper"),
+            ));
+        }
+        let has_limit = self.scan.has_limit.get(&j.name).copied().unwrap_or(false);
+        let effort = j.limit.effort;
+        let effort_limit = if has_limit && effort.is_finite() && effort > 0.0 {
+            effort
+        } else {
+            self.warnings.push(format!(
+                "joint '{}' has no positive effort limit: its motor is unlimited",
+                j.name
+            ));
+            f64::INFINITY
+        };
+        let velocity = j.limit.velocity;
+        let velocity_limit = if has_limit && velocity.is_finite() && velocity > 0.0 {
+            velocity
+        } else {
+            f64::INFINITY
+        };
+        let new_body = tree.bodies.len();
+        tree.bodies
+            .push(empty_body(child.clone(), Some(tree.joints.len())));
+        tree.body_mass.push(MassProps::zero());
+        tree.joints.push(Joint {
+            name: j.name.clone(),
+            kind,
+            parent: body,
+            child: new_body,
+            origin: t * origin,
+            axis,
+            lower,
+            upper,
+            velocity_limit,
+            effort_limit,
+            role: JointRole::Actuated { dof: usize::MAX },
+        });
+        next.push((child, new_body, Isometry3::identity()));
+        Ok(())
+    }
+
+    /// Numbers the generalized coordinates (actuated joints in order) and links each mimic
+    /// joint to its leader; the joint of each dof.
+    fn assign_dofs(
+        &self,
+        joints: &mut [Joint],
+        mimic: &HashMap<String, (String, f64, f64)>,
+    ) -> Result<Vec<usize>> {
         // Generalized coordinates and mimic roles.
         let mut dof_joints = Vec::new();
-        let index: HashMap<String, usize> = model_joints
+        let index: HashMap<String, usize> = joints
             .iter()
             .enumerate()
             .map(|(i, j)| (j.name.clone(), i))
             .collect();
-        for (i, joint) in model_joints.iter_mut().enumerate() {
+        for (i, joint) in joints.iter_mut().enumerate() {
             if !mimic.contains_key(&joint.name) {
                 joint.role = JointRole::Actuated {
                     dof: dof_joints.len(),
@@ -849,7 +958,7 @@ impl Builder<'_> {
                 dof_joints.push(i);
             }
         }
-        for j in &mut model_joints {
+        for j in joints.iter_mut() {
             if let Some((leader, multiplier, offset)) = mimic.get(&j.name) {
                 let Some(&l) = index.get(leader) else {
                     return Err(self.scan.joint_err(
@@ -865,6 +974,13 @@ impl Builder<'_> {
             }
         }
 
+        Ok(dof_joints)
+    }
+
+    /// Sets each body's mass properties and checks them: every moving body needs mass and a
+    /// non-singular inertia; the fixed root's are ignored (no simulator needs them). Bounds,
+    /// where set, raise what is short.
+    fn mass_properties(&mut self, bodies: &mut [Body], body_mass: &[MassProps]) -> Result<()> {
         // Mass properties: every moving body needs mass and a non-singular inertia; the fixed
         // root's are ignored (no simulator needs them). Bounds, where set, raise what is short.
         for bound in [self.options.min_link_mass, self.options.min_link_inertia]
@@ -878,7 +994,7 @@ impl Builder<'_> {
                 ));
             }
         }
-        for (i, (body, mp)) in bodies.iter_mut().zip(&body_mass).enumerate() {
+        for (i, (body, mp)) in bodies.iter_mut().zip(body_mass).enumerate() {
             body.mass = mp.mass;
             body.com = mp.com;
             body.inertia = mp.inertia;
@@ -929,22 +1045,15 @@ impl Builder<'_> {
                 ));
             }
         }
-        frames.sort_by_key(|f| {
-            self.scan
-                .link_line
-                .get(&f.name)
-                .copied()
-                .unwrap_or(u32::MAX)
-        });
-        Ok(RobotModel {
-            name: robot.name.clone(),
-            source: self.source.to_path_buf(),
-            base_pose: self.options.base_pose,
-            bodies,
-            joints: model_joints,
-            frames,
-            dof_joints,
-            warnings: self.warnings,
-        })
+        Ok(())
     }
+}
+
+/// What [`Builder::tree`] builds.
+#[derive(Default)]
+struct Tree {
+    bodies: Vec<Body>,
+    body_mass: Vec<MassProps>,
+    joints: Vec<Joint>,
+    frames: Vec<Frame>,
 }
