@@ -112,6 +112,32 @@ fn vertex_bytes(m: &Mesh) -> Vec<f32> {
         .collect()
 }
 
+/// The ground grid as line vertices (position, normal): 0.1 m squares over 3 m × 3 m around
+/// the origin, at z = 0.
+fn grid_vertices() -> Vec<f32> {
+    let mut grid = Vec::new();
+    for k in -15..=15 {
+        let v = f64::from(k) * 0.1;
+        for (a, b) in [([v, -1.5], [v, 1.5]), ([-1.5, v], [1.5, v])] {
+            grid.extend([
+                a[0] as f32,
+                a[1] as f32,
+                0.0,
+                0.0,
+                0.0,
+                1.0,
+                b[0] as f32,
+                b[1] as f32,
+                0.0,
+                0.0,
+                0.0,
+                1.0,
+            ]);
+        }
+    }
+    grid
+}
+
 fn mat4(m: &Matrix4<f64>) -> [f32; 16] {
     let mut a = [0f32; 16];
     for (i, v) in m.iter().enumerate() {
@@ -129,30 +155,7 @@ impl Renderer {
                 "image size {width}×{height} must be between 1 and 8192"
             )));
         }
-        // Vulkan first (lavapipe on headless machines), then GL (llvmpipe through EGL);
-        // FORCETRACK_BACKEND=vulkan|gl picks one.
-        let mut adapter = Err(RenderError::NoAdapter("no backend tried".into()));
-        let order = match std::env::var("FORCETRACK_BACKEND").as_deref() {
-            Ok("vulkan") => vec![wgpu::Backends::VULKAN],
-            Ok("gl") => vec![wgpu::Backends::GL],
-            _ => vec![wgpu::Backends::VULKAN, wgpu::Backends::GL],
-        };
-        for backends in order {
-            let mut desc = wgpu::InstanceDescriptor::new_without_display_handle();
-            desc.backends = backends;
-            let instance = wgpu::Instance::new(desc);
-            adapter = pollster::block_on(instance.request_adapter(&wgpu::RequestAdapterOptions {
-                power_preference: wgpu::PowerPreference::default(),
-                force_fallback_adapter: false,
-                compatible_surface: None,
-                ..Default::default()
-            }))
-            .map_err(|e| RenderError::NoAdapter(e.to_string()));
-            if adapter.is_ok() {
-                break;
-            }
-        }
-        let adapter = adapter?;
+        let adapter = Self::first_adapter()?;
         let info = adapter.get_info();
         let adapter_name = format!("{} ({:?}, {:?})", info.name, info.backend, info.device_type);
         let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
@@ -166,75 +169,7 @@ impl Renderer {
             label: Some("forcetrack shader"),
             source: wgpu::ShaderSource::Wgsl(SHADER.into()),
         });
-        let uniform_layout = |dynamic: bool| {
-            device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
-                label: None,
-                entries: &[wgpu::BindGroupLayoutEntry {
-                    binding: 0,
-                    visibility: wgpu::ShaderStages::VERTEX_FRAGMENT,
-                    ty: wgpu::BindingType::Buffer {
-                        ty: wgpu::BufferBindingType::Uniform,
-                        has_dynamic_offset: dynamic,
-                        min_binding_size: None,
-                    },
-                    count: None,
-                }],
-            })
-        };
-        let global_layout = uniform_layout(false);
-        let object_layout = uniform_layout(true);
-        let layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
-            label: None,
-            bind_group_layouts: &[Some(&global_layout), Some(&object_layout)],
-            immediate_size: 0,
-        });
-        let attributes = wgpu::vertex_attr_array![0 => Float32x3, 1 => Float32x3];
-        let buffers = [Some(wgpu::VertexBufferLayout {
-            array_stride: 24,
-            step_mode: wgpu::VertexStepMode::Vertex,
-            attributes: &attributes,
-        })];
-        let pipeline = |topology: wgpu::PrimitiveTopology, fs: &str| {
-            device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-                label: None,
-                layout: Some(&layout),
-                vertex: wgpu::VertexState {
-                    module: &shader,
-                    entry_point: Some("vs"),
-                    compilation_options: Default::default(),
-                    buffers: &buffers,
-                },
-                primitive: wgpu::PrimitiveState {
-                    topology,
-                    ..Default::default()
-                },
-                depth_stencil: Some(wgpu::DepthStencilState {
-                    format: DEPTH_FORMAT,
-                    depth_write_enabled: Some(true),
-                    depth_compare: Some(wgpu::CompareFunction::LessEqual),
-                    stencil: Default::default(),
-                    bias: Default::default(),
-                }),
-                multisample: wgpu::MultisampleState {
-                    count: SAMPLES,
-                    ..Default::default()
-                },
-                fragment: Some(wgpu::FragmentState {
-                    module: &shader,
-                    entry_point: Some(fs),
-                    compilation_options: Default::default(),
-                    targets: &[Some(wgpu::ColorTargetState {
-                        format: COLOR_FORMAT,
-                        blend: Some(wgpu::BlendState::ALPHA_BLENDING),
-                        write_mask: wgpu::ColorWrites::ALL,
-                    })],
-                }),
-                multiview_mask: None,
-                cache: None,
-            })
-        };
-        let lit = pipeline(wgpu::PrimitiveTopology::TriangleList, "fs_lit");
-        let lines = pipeline(wgpu::PrimitiveTopology::LineList, "fs_flat");
+        let (global_layout, object_layout, lit, lines) = Self::pipelines(&device, &shader);
         let globals = device.create_buffer(&wgpu::BufferDescriptor {
             label: None,
             size: 96,
@@ -251,68 +186,9 @@ impl Renderer {
         });
         let capacity = 256;
         let (objects, objects_group) = Self::object_buffer(&device, &object_layout, capacity);
-        let target = |samples: u32, format: wgpu::TextureFormat, usage: wgpu::TextureUsages| {
-            device.create_texture(&wgpu::TextureDescriptor {
-                label: None,
-                size: wgpu::Extent3d {
-                    width,
-                    height,
-                    depth_or_array_layers: 1,
-                },
-                mip_level_count: 1,
-                sample_count: samples,
-                dimension: wgpu::TextureDimension::D2,
-                format,
-                usage,
-                view_formats: &[],
-            })
-        };
-        let msaa = target(
-            SAMPLES,
-            COLOR_FORMAT,
-            wgpu::TextureUsages::RENDER_ATTACHMENT,
-        )
-        .create_view(&Default::default());
-        let resolve = target(
-            1,
-            COLOR_FORMAT,
-            wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC,
-        );
-        let resolve_view = resolve.create_view(&Default::default());
-        let depth = target(
-            SAMPLES,
-            DEPTH_FORMAT,
-            wgpu::TextureUsages::RENDER_ATTACHMENT,
-        )
-        .create_view(&Default::default());
-        let row = (width * 4).div_ceil(256) * 256;
-        let readback = device.create_buffer(&wgpu::BufferDescriptor {
-            label: None,
-            size: u64::from(row) * u64::from(height),
-            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
-            mapped_at_creation: false,
-        });
-        // The ground grid: 0.1 m squares over 3 m × 3 m around the origin, at z = 0.
-        let mut grid = Vec::new();
-        for k in -15..=15 {
-            let v = f64::from(k) * 0.1;
-            for (a, b) in [([v, -1.5], [v, 1.5]), ([-1.5, v], [1.5, v])] {
-                grid.extend([
-                    a[0] as f32,
-                    a[1] as f32,
-                    0.0,
-                    0.0,
-                    0.0,
-                    1.0,
-                    b[0] as f32,
-                    b[1] as f32,
-                    0.0,
-                    0.0,
-                    0.0,
-                    1.0,
-                ]);
-            }
-        }
+        let (msaa, resolve, resolve_view, depth, readback, row) =
+            Self::targets(&device, width, height);
+        let grid = grid_vertices();
         let grid_buffer = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
             label: None,
             contents: bytemuck::cast_slice(&grid),
@@ -356,6 +232,176 @@ impl Renderer {
             r.upload(&Mesh::cone(1.0, 1.0, 16)),
         ];
         Ok(r)
+    }
+
+    /// The first adapter found: Vulkan first (lavapipe on headless machines), then GL
+    /// (llvmpipe through EGL); `FORCETRACK_BACKEND=vulkan|gl` picks one.
+    fn first_adapter() -> Result<wgpu::Adapter, RenderError> {
+        // Vulkan first (lavapipe on headless machines), then GL (llvmpipe through EGL);
+        // FORCETRACK_BACKEND=vulkan|gl picks one.
+        let mut adapter = Err(RenderError::NoAdapter("no backend tried".into()));
+        let order = match std::env::var("FORCETRACK_BACKEND").as_deref() {
+            Ok("vulkan") => vec![wgpu::Backends::VULKAN],
+            Ok("gl") => vec![wgpu::Backends::GL],
+            _ => vec![wgpu::Backends::VULKAN, wgpu::Backends::GL],
+        };
+        for backends in order {
+            let mut desc = wgpu::InstanceDescriptor::new_without_display_handle();
+            desc.backends = backends;
+            let instance = wgpu::Instance::new(desc);
+            adapter = pollster::block_on(instance.request_adapter(&wgpu::RequestAdapterOptions {
+                power_preference: wgpu::PowerPreference::default(),
+                force_fallback_adapter: false,
+                compatible_surface: None,
+                ..Default::default()
+            }))
+            .map_err(|e| RenderError::NoAdapter(e.to_string()));
+            if adapter.is_ok() {
+                break;
+            }
+        }
+        adapter
+    }
+
+    /// The bind group layouts (globals, per-object with a dynamic offset) and the two
+    /// pipelines: lit triangles and flat lines.
+    fn pipelines(
+        device: &wgpu::Device,
+        shader: &wgpu::ShaderModule,
+    ) -> (
+        wgpu::BindGroupLayout,
+        wgpu::BindGroupLayout,
+        wgpu::RenderPipeline,
+        wgpu::RenderPipeline,
+    ) {
+        let uniform_layout = |dynamic: bool| {
+            device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+                label: None,
+                entries: &[wgpu::BindGroupLayoutEntry {
+                    binding: 0,
+                    visibility: wgpu::ShaderStages::VERTEX_FRAGMENT,
+                    ty: wgpu::BindingType::Buffer {
+                        ty: wgpu::BufferBindingType::Uniform,
+                        has_dynamic_offset: dynamic,
+                        min_binding_size: None,
+                    },
+                    count: None,
+                }],
+            })
+        };
+        let global_layout = uniform_layout(false);
+        let object_layout = uniform_layout(true);
+        let layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+            label: None,
+            bind_group_layouts: &[Some(&global_layout), Some(&object_layout)],
+            immediate_size: 0,
+        });
+        let attributes = wgpu::vertex_attr_array![0 => Float32x3, 1 => Float32x3];
+        let buffers = [Some(wgpu::VertexBufferLayout {
+            array_stride: 24,
+            step_mode: wgpu::VertexStepMode::Vertex,
+            attributes: &attributes,
+        })];
+        let pipeline = |topology: wgpu::PrimitiveTopology, fs: &str| {
+            device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+                label: None,
+                layout: Some(&layout),
+                vertex: wgpu::VertexState {
+                    module: shader,
+                    entry_point: Some("vs"),
+                    compilation_options: Default::default(),
+                    buffers: &buffers,
+                },
+                primitive: wgpu::PrimitiveState {
+                    topology,
+                    ..Default::default()
+                },
+                depth_stencil: Some(wgpu::DepthStencilState {
+                    format: DEPTH_FORMAT,
+                    depth_write_enabled: Some(true),
+                    depth_compare: Some(wgpu::CompareFunction::LessEqual),
+                    stencil: Default::default(),
+                    bias: Default::default(),
+                }),
+                multisample: wgpu::MultisampleState {
+                    count: SAMPLES,
+                    ..Default::default()
+                },
+                fragment: Some(wgpu::FragmentState {
+                    module: shader,
+                    entry_point: Some(fs),
+                    compilation_options: Default::default(),
+                    targets: &[Some(wgpu::ColorTargetState {
+                        format: COLOR_FORMAT,
+                        blend: Some(wgpu::BlendState::ALPHA_BLENDING),
+                        write_mask: wgpu::ColorWrites::ALL,
+                    })],
+                }),
+                multiview_mask: None,
+                cache: None,
+            })
+        };
+        let lit = pipeline(wgpu::PrimitiveTopology::TriangleList, "fs_lit");
+        let lines = pipeline(wgpu::PrimitiveTopology::LineList, "fs_flat");
+        (global_layout, object_layout, lit, lines)
+    }
+
+    /// The render targets of a `width`×`height` frame: the multisampled colour view, the
+    /// resolved texture and its view, the depth view, the readback buffer and its row pitch.
+    fn targets(
+        device: &wgpu::Device,
+        width: u32,
+        height: u32,
+    ) -> (
+        wgpu::TextureView,
+        wgpu::Texture,
+        wgpu::TextureView,
+        wgpu::TextureView,
+        wgpu::Buffer,
+        u32,
+    ) {
+        let target = |samples: u32, format: wgpu::TextureFormat, usage: wgpu::TextureUsages| {
+            device.create_texture(&wgpu::TextureDescriptor {
+                label: None,
+                size: wgpu::Extent3d {
+                    width,
+                    height,
+                    depth_or_array_layers: 1,
+                },
+                mip_level_count: 1,
+                sample_count: samples,
+                dimension: wgpu::TextureDimension::D2,
+                format,
+                usage,
+                view_formats: &[],
+            })
+        };
+        let msaa = target(
+            SAMPLES,
+            COLOR_FORMAT,
+            wgpu::TextureUsages::RENDER_ATTACHMENT,
+        )
+        .create_view(&Default::default());
+        let resolve = target(
+            1,
+            COLOR_FORMAT,
+            wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC,
+        );
+        let resolve_view = resolve.create_view(&Default::default());
+        let depth = target(
+            SAMPLES,
+            DEPTH_FORMAT,
+            wgpu::TextureUsages::RENDER_ATTACHMENT,
+        )
+        .create_view(&Default::default());
+        let row = (width * 4).div_ceil(256) * 256;
+        let readback = device.create_buffer(&wgpu::BufferDescriptor {
+            label: None,
+            size: u64::from(row) * u64::from(height),
+            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        (msaa, resolve, resolve_view, depth, readback, row)
     }
 
     fn object_buffer(
@@ -439,7 +485,31 @@ impl Renderer {
         force_scale: f64,
         error_scale: f64,
     ) -> Result<Vec<u8>, RenderError> {
-        // (mesh, model matrix, colour, lines?)
+        let draws = self.draw_list(
+            scene,
+            first_mesh,
+            snapshot,
+            camera,
+            force_scale,
+            error_scale,
+        );
+        self.write_uniforms(&draws, camera);
+        let mut encoder = self.device.create_command_encoder(&Default::default());
+        self.encode_pass(&mut encoder, &draws);
+        self.read_back(encoder)
+    }
+
+    /// What to draw: each scene object at its body's pose, the three position markers and
+    /// the force arrow, as (mesh, model matrix, colour).
+    fn draw_list(
+        &self,
+        scene: &Scene,
+        first_mesh: usize,
+        snapshot: &Snapshot,
+        camera: &Camera,
+        force_scale: f64,
+        error_scale: f64,
+    ) -> Vec<(usize, Matrix4<f64>, [f32; 4])> {
         let mut draws: Vec<(usize, Matrix4<f64>, [f32; 4])> = Vec::new();
         for o in &scene.objects {
             let pose = match o.body {
@@ -487,6 +557,12 @@ impl Renderer {
                 color,
             ));
         }
+        draws
+    }
+
+    /// The per-object uniforms (model and normal matrices, colour; the grid's last) and the
+    /// globals (view-projection, light, eye), written to their buffers.
+    fn write_uniforms(&mut self, draws: &[(usize, Matrix4<f64>, [f32; 4])], camera: &Camera) {
         let count = draws.len() as u64 + 1;
         if count > self.capacity {
             self.capacity = count.next_power_of_two();
@@ -525,55 +601,64 @@ impl Renderer {
         ]);
         self.queue
             .write_buffer(&self.globals, 0, bytemuck::cast_slice(&g));
+    }
 
-        let mut encoder = self.device.create_command_encoder(&Default::default());
-        {
-            let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
-                label: None,
-                color_attachments: &[Some(wgpu::RenderPassColorAttachment {
-                    view: &self.msaa,
-                    depth_slice: None,
-                    resolve_target: Some(&self.resolve_view),
-                    ops: wgpu::Operations {
-                        load: wgpu::LoadOp::Clear(wgpu::Color {
-                            r: 0.93,
-                            g: 0.94,
-                            b: 0.96,
-                            a: 1.0,
-                        }),
-                        store: wgpu::StoreOp::Discard,
-                    },
-                })],
-                depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
-                    view: &self.depth,
-                    depth_ops: Some(wgpu::Operations {
-                        load: wgpu::LoadOp::Clear(1.0),
-                        store: wgpu::StoreOp::Discard,
+    /// The render pass: the grid's lines, then every draw lit.
+    fn encode_pass(
+        &self,
+        encoder: &mut wgpu::CommandEncoder,
+        draws: &[(usize, Matrix4<f64>, [f32; 4])],
+    ) {
+        let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
+            label: None,
+            color_attachments: &[Some(wgpu::RenderPassColorAttachment {
+                view: &self.msaa,
+                depth_slice: None,
+                resolve_target: Some(&self.resolve_view),
+                ops: wgpu::Operations {
+                    load: wgpu::LoadOp::Clear(wgpu::Color {
+                        r: 0.93,
+                        g: 0.94,
+                        b: 0.96,
+                        a: 1.0,
                     }),
-                    stencil_ops: None,
+                    store: wgpu::StoreOp::Discard,
+                },
+            })],
+            depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
+                view: &self.depth,
+                depth_ops: Some(wgpu::Operations {
+                    load: wgpu::LoadOp::Clear(1.0),
+                    store: wgpu::StoreOp::Discard,
                 }),
-                timestamp_writes: None,
-                occlusion_query_set: None,
-                multiview_mask: None,
-            });
-            pass.set_bind_group(0, &self.globals_group, &[]);
-            pass.set_pipeline(&self.lines);
-            pass.set_bind_group(
-                1,
-                &self.objects_group,
-                &[(draws.len() as u64 * OBJECT_STRIDE) as u32],
-            );
-            pass.set_vertex_buffer(0, self.grid.0.slice(..));
-            pass.draw(0..self.grid.1, 0..1);
-            pass.set_pipeline(&self.lit);
-            for (i, (mesh, _, _)) in draws.iter().enumerate() {
-                let m = &self.meshes[*mesh];
-                pass.set_bind_group(1, &self.objects_group, &[(i as u64 * OBJECT_STRIDE) as u32]);
-                pass.set_vertex_buffer(0, m.vertices.slice(..));
-                pass.set_index_buffer(m.indices.slice(..), wgpu::IndexFormat::Uint32);
-                pass.draw_indexed(0..m.count, 0, 0..1);
-            }
+                stencil_ops: None,
+            }),
+            timestamp_writes: None,
+            occlusion_query_set: None,
+            multiview_mask: None,
+        });
+        pass.set_bind_group(0, &self.globals_group, &[]);
+        pass.set_pipeline(&self.lines);
+        pass.set_bind_group(
+            1,
+            &self.objects_group,
+            &[(draws.len() as u64 * OBJECT_STRIDE) as u32],
+        );
+        pass.set_vertex_buffer(0, self.grid.0.slice(..));
+        pass.draw(0..self.grid.1, 0..1);
+        pass.set_pipeline(&self.lit);
+        for (i, (mesh, _, _)) in draws.iter().enumerate() {
+            let m = &self.meshes[*mesh];
+            pass.set_bind_group(1, &self.objects_group, &[(i as u64 * OBJECT_STRIDE) as u32]);
+            pass.set_vertex_buffer(0, m.vertices.slice(..));
+            pass.set_index_buffer(m.indices.slice(..), wgpu::IndexFormat::Uint32);
+            pass.draw_indexed(0..m.count, 0, 0..1);
         }
+    }
+
+    /// Copies the resolved frame out (submitting `encoder` with the copy) and waits for it:
+    /// RGBA8, rows top to bottom.
+    fn read_back(&self, mut encoder: wgpu::CommandEncoder) -> Result<Vec<u8>, RenderError> {
         encoder.copy_texture_to_buffer(
             wgpu::TexelCopyTextureInfo {
                 texture: &self.resolve,
