@@ -12,6 +12,7 @@ mod contact;
 mod controller;
 mod faults;
 mod filter;
+mod layout;
 mod reference;
 #[cfg(feature = "render")]
 mod render;
