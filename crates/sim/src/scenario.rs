@@ -852,6 +852,68 @@ impl Scenario {
     /// Validates the values and loads the robot, tool, wall and initial configuration.
     pub fn resolve(&self, path: &Path) -> Result<LoadedScenario> {
         let e = |field: &str, m: String| sc_err(path, field, m);
+        self.check_settings(path)?;
+        let [into, along, third] = self.task_axes(path)?;
+        self.controller
+            .force_axis()
+            .validate()
+            .map_err(|c| e("controller", c.to_string()))?;
+        self.controller
+            .motion_axis()
+            .validate()
+            .map_err(|c| e("controller", c.to_string()))?;
+        self.sensor
+            .validate()
+            .map_err(|c| e("sensor", c.to_string()))?;
+
+        let base = path.parent().unwrap_or(Path::new("."));
+        let model = Arc::new(self.robot_model(base)?);
+        let faults = self.checked_faults(path, &model)?;
+        let (tool, sensor_frame) = self.tool_frames(path, &model)?;
+        let (wall, stiffness) = self.wall_and_stiffness(path, base)?;
+        let t = &self.task;
+        // Where the tool meets the wall: the surface along into_wall from the start.
+        let surface_position =
+            surface_along(&wall, &Vector3::from(t.start), &into, self.tool.radius);
+        let mut scenario = self.clone();
+        if let Some(depth) = t.desired_depth {
+            let x_e = surface_position.ok_or_else(|| {
+                e(
+                    "task.desired_depth",
+                    format!(
+                        "no surface of the wall '{}' along task.into_wall = {} from task.start = {:?}: the depth has nothing to be measured from (use task.desired_position, or check into_wall and start)",
+                        wall.name,
+                        direction_name(&into),
+                        t.start
+                    ),
+                )
+            })?;
+            scenario.task.desired_position = x_e + depth;
+        }
+
+        let (q0, start_seed, orientation) = self.start_configuration(path, &model, tool, &into)?;
+        Ok(LoadedScenario {
+            path: path.to_path_buf(),
+            hash: String::new(),
+            scenario,
+            model,
+            tool,
+            sensor_frame,
+            wall,
+            stiffness,
+            q0,
+            axes: [into, along, third],
+            orientation,
+            faults,
+            start_seed,
+            surface_position,
+        })
+    }
+
+    /// The numerical settings: times, the tool radius, the motors, the solver, the watchdog
+    /// and the log.
+    fn check_settings(&self, path: &Path) -> Result<()> {
+        let e = |field: &str, m: String| sc_err(path, field, m);
         let pos = |field: &str, v: f64| {
             if v.is_finite() && v > 0.0 {
                 Ok(v)
@@ -906,6 +968,19 @@ impl Scenario {
                 ),
             ));
         }
+        Ok(())
+    }
+
+    /// The task's checks; its axes: `into_wall`, the motion's `along`, and their cross product.
+    fn task_axes(&self, path: &Path) -> Result<[Unit<Vector3<f64>>; 3]> {
+        let e = |field: &str, m: String| sc_err(path, field, m);
+        let pos = |field: &str, v: f64| {
+            if v.is_finite() && v > 0.0 {
+                Ok(v)
+            } else {
+                Err(e(field, format!("must be finite and > 0, got {v}")))
+            }
+        };
         let t = &self.task;
         let unit = |field: &str, v: [f64; 3]| {
             let v = Vector3::from(v);
@@ -965,20 +1040,11 @@ impl Scenario {
         if t.motion.strokes == 0 {
             return Err(e("task.motion.strokes", "must be >= 1".into()));
         }
-        self.controller
-            .force_axis()
-            .validate()
-            .map_err(|c| e("controller", c.to_string()))?;
-        self.controller
-            .motion_axis()
-            .validate()
-            .map_err(|c| e("controller", c.to_string()))?;
-        self.sensor
-            .validate()
-            .map_err(|c| e("sensor", c.to_string()))?;
+        Ok([into, along, third])
+    }
 
-        // Robot.
-        let base = path.parent().unwrap_or(Path::new("."));
+    /// The robot: the URDF named (or the bundled srs7) with the scenario's loader options.
+    fn robot_model(&self, base: &Path) -> Result<RobotModel> {
         let [rx, ry, rz] = self.robot.base_rpy;
         let options = LoaderOptions {
             package_paths: self
@@ -1005,7 +1071,12 @@ impl Scenario {
             Some(u) => crate::urdf::load_file(&base.join(u), &options)?,
             None => crate::robots::srs7(&options)?,
         };
-        let model = Arc::new(model);
+        Ok(model)
+    }
+
+    /// The injected faults, resolved; a weak motor must name a joint of `model`.
+    fn checked_faults(&self, path: &Path, model: &RobotModel) -> Result<Vec<Fault>> {
+        let e = |field: &str, m: String| sc_err(path, field, m);
         let mut faults = Vec::with_capacity(self.faults.len());
         for (i, spec) in self.faults.iter().enumerate() {
             let f = spec
@@ -1021,6 +1092,12 @@ impl Scenario {
             }
             faults.push(f);
         }
+        Ok(faults)
+    }
+
+    /// The ball centre's frame and the F/T sensor's, on the same body of `model`.
+    fn tool_frames(&self, path: &Path, model: &RobotModel) -> Result<(BodyFrame, BodyFrame)> {
+        let e = |field: &str, m: String| sc_err(path, field, m);
         let tool = model
             .body_frame(
                 &self.tool.link,
@@ -1051,7 +1128,13 @@ impl Scenario {
             ));
         }
 
-        // Wall and stiffness.
+        Ok((tool, sensor_frame))
+    }
+
+    /// The wall file, loaded, and its stiffness in time (the scenario's profile, or the
+    /// wall's constant stiffness).
+    fn wall_and_stiffness(&self, path: &Path, base: &Path) -> Result<(Wall, StiffnessProfile)> {
+        let e = |field: &str, m: String| sc_err(path, field, m);
         let wall_path = base.join(&self.wall.file);
         if !wall_path.is_file() {
             return Err(e(
@@ -1067,34 +1150,29 @@ impl Scenario {
             .unwrap_or_else(|| StiffnessProfile::constant(wall.contact.stiffness));
         stiffness.validate().map_err(|m| e("wall.stiffness", m))?;
 
-        // Where the tool meets the wall: the surface along into_wall from the start.
-        let surface_position =
-            surface_along(&wall, &Vector3::from(t.start), &into, self.tool.radius);
-        let mut scenario = self.clone();
-        if let Some(depth) = t.desired_depth {
-            let x_e = surface_position.ok_or_else(|| {
-                e(
-                    "task.desired_depth",
-                    format!(
-                        "no surface of the wall '{}' along task.into_wall = {} from task.start = {:?}: the depth has nothing to be measured from (use task.desired_position, or check into_wall and start)",
-                        wall.name,
-                        direction_name(&into),
-                        t.start
-                    ),
-                )
-            })?;
-            scenario.task.desired_position = x_e + depth;
-        }
+        Ok((wall, stiffness))
+    }
 
-        // Initial configuration: the ball centre one radius behind the tip, tool z into the wall.
+    /// The initial configuration: the ball centre one radius behind the tip at `task.start`,
+    /// the tool's z axis into the wall, by IK from the seed (retried from 32 others); with
+    /// the seed used and the orientation held.
+    fn start_configuration(
+        &self,
+        path: &Path,
+        model: &RobotModel,
+        tool: BodyFrame,
+        into: &Unit<Vector3<f64>>,
+    ) -> Result<(Vec<f64>, SeedUsed, UnitQuaternion<f64>)> {
+        let e = |field: &str, m: String| sc_err(path, field, m);
+        let t = &self.task;
         let orientation =
-            UnitQuaternion::rotation_between(&Vector3::z(), &into).unwrap_or_else(|| {
+            UnitQuaternion::rotation_between(&Vector3::z(), into).unwrap_or_else(|| {
                 UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI)
             });
         let centre = Vector3::from(t.start) - into.into_inner() * self.tool.radius;
         let target = Isometry3::from_parts(Translation3::from(centre), orientation);
         let ik = IkOptions::default();
-        let chain = Chain::new(&model, tool, &ik).map_err(|m| e("tool.link", m.to_string()))?;
+        let chain = Chain::new(model, tool, &ik).map_err(|m| e("tool.link", m.to_string()))?;
         let seed = match &self.robot.ik_seed {
             Some(s) if s.len() == model.ndofs() => s.clone(),
             Some(s) => {
@@ -1120,24 +1198,9 @@ impl Scenario {
                 })
                 .collect(),
         };
-        let (q0, start_seed) = solve_with_retries(&model, &chain, &target, &seed, &ik, 32)
+        let (q0, start_seed) = solve_with_retries(model, &chain, &target, &seed, &ik, 32)
             .map_err(|m| e("task.start", m.to_string()))?;
-        Ok(LoadedScenario {
-            path: path.to_path_buf(),
-            hash: String::new(),
-            scenario,
-            model,
-            tool,
-            sensor_frame,
-            wall,
-            stiffness,
-            q0,
-            axes: [into, along, third],
-            orientation,
-            faults,
-            start_seed,
-            surface_position,
-        })
+        Ok((q0, start_seed, orientation))
     }
 }
 
