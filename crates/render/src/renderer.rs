@@ -485,30 +485,21 @@ impl Renderer {
         force_scale: f64,
         error_scale: f64,
     ) -> Result<Vec<u8>, RenderError> {
-        let draws = self.draw_list(
-            scene,
-            first_mesh,
-            snapshot,
-            camera,
-            force_scale,
-            error_scale,
-        );
+        let mut draws = self.draw_list(scene, first_mesh, snapshot);
+        self.push_arrow(&mut draws, snapshot, camera, force_scale, error_scale);
         self.write_uniforms(&draws, camera);
         let mut encoder = self.device.create_command_encoder(&Default::default());
         self.encode_pass(&mut encoder, &draws);
         self.read_back(encoder)
     }
 
-    /// What to draw: each scene object at its body's pose, the three position markers and
-    /// the force arrow, as (mesh, model matrix, colour).
+    /// What to draw: each scene object at its body's pose and the three position markers,
+    /// as (mesh, model matrix, colour).
     fn draw_list(
         &self,
         scene: &Scene,
         first_mesh: usize,
         snapshot: &Snapshot,
-        camera: &Camera,
-        force_scale: f64,
-        error_scale: f64,
     ) -> Vec<(usize, Matrix4<f64>, [f32; 4])> {
         let mut draws: Vec<(usize, Matrix4<f64>, [f32; 4])> = Vec::new();
         for o in &scene.objects {
@@ -528,8 +519,19 @@ impl Renderer {
         ] {
             draws.push((self.builtin[0], scaled(&p, Vector3::repeat(0.004)), c));
         }
-        // The force on the tool, drawn beside the tool (offset across the view) so that the
-        // tool does not hide it.
+        draws
+    }
+
+    /// The force on the tool as an arrow (shaft and head), drawn beside the tool (offset
+    /// across the view) so that the tool does not hide it.
+    fn push_arrow(
+        &self,
+        draws: &mut Vec<(usize, Matrix4<f64>, [f32; 4])>,
+        snapshot: &Snapshot,
+        camera: &Camera,
+        force_scale: f64,
+        error_scale: f64,
+    ) {
         let f = snapshot.force;
         let length = f.norm() * force_scale;
         if length > 1e-4 {
@@ -557,7 +559,6 @@ impl Renderer {
                 color,
             ));
         }
-        draws
     }
 
     /// The per-object uniforms (model and normal matrices, colour; the grid's last) and the
