@@ -37,6 +37,7 @@ pub enum ReportError {
 /// [`ReportError::Plot`] with the file.
 macro_rules! png_and_svg {
     ($dir:expr, $stem:expr, $size:expr, $draw:ident ( $($arg:expr),* )) => {{
+        forcetrack_fonts::register();
         // Drawn under `<stem>.partial.<ext>` (the backend picks the format from the
         // extension) and renamed, like every output.
         let (png, png_tmp) = (

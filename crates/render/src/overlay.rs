@@ -13,6 +13,7 @@ pub fn draw(
     snapshot: &Snapshot,
     title: &str,
 ) -> Result<(), String> {
+    forcetrack_fonts::register();
     let root = BitMapBackend::with_buffer(rgb, (width, height)).into_drawing_area();
     let err = |e: DrawingAreaErrorKind<_>| format!("{e:?}");
     let font = (height / 32).clamp(10, 28);
