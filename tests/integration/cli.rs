@@ -375,3 +375,39 @@ fn sigterm_leaves_a_valid_log_and_an_interrupted_summary() {
     ]);
     assert!(ok, "{err}");
 }
+
+/// The figure's text is drawn (from the font embedded in the binary, no system font): the
+/// title band above the plots, white but for the title, holds dark glyph pixels.
+#[test]
+fn run_figure_draws_its_text() {
+    let root = env!("CARGO_MANIFEST_DIR");
+    let out = crate::temp_dir("figure-text");
+    let fig10 = format!("{root}/assets/scenarios/fig10.toml");
+    let o = out.to_str().expect("utf-8");
+    let (ok, _, err) = forcetrack(&["run", &fig10, "--quiet", "--duration", "0.05", "--out", o]);
+    assert!(ok, "{err}");
+    let file = std::fs::File::open(out.join("figure.png")).expect("figure.png");
+    let mut reader = png::Decoder::new(std::io::BufReader::new(file))
+        .read_info()
+        .expect("a PNG");
+    let mut rgb = vec![0; reader.output_buffer_size().expect("size")];
+    let info = reader.next_frame(&mut rgb).expect("decoded");
+    assert_eq!(info.color_type, png::ColorType::Rgb, "RGB8");
+    let (w, h) = (info.width as usize, info.height as usize);
+    assert!(w >= 1000 && h >= 400, "{w}×{h}");
+    // The title (22 px) lies in the top 40 rows: a dark pixel there is a glyph's.
+    let dark = |y: usize, x: usize| rgb[(y * w + x) * 3..][..3].iter().all(|&c| c < 128);
+    let glyph_pixels = (0..40)
+        .flat_map(|y| (0..w).map(move |x| (y, x)))
+        .filter(|&(y, x)| dark(y, x))
+        .count();
+    assert!(
+        glyph_pixels > 300,
+        "{glyph_pixels} dark pixels in the title band"
+    );
+    let svg = std::fs::read_to_string(out.join("figure.svg")).expect("figure.svg");
+    assert!(
+        svg.contains("<text") && svg.contains("sans-serif"),
+        "the SVG's text"
+    );
+}

@@ -51,7 +51,7 @@ mod tests {
             for style in [FontStyle::Normal, FontStyle::Bold] {
                 let font = FontDesc::new(FontFamily::Name(family), 14.0, style);
                 let (w, h) = font.box_size("f_d = 50 N").expect("laid out");
-                assert!(w > 40 && h > 5, "{family} {style:?}: {w}×{h}");
+                assert!(w > 40 && h > 5, "{family} {}: {w}×{h}", style.as_str());
             }
         }
         // The backend draws from registered fonts only, never from the system's.
