@@ -12,13 +12,13 @@
 
 use forcetrack::control::sampled::SampledLoop;
 use forcetrack::control::stability::{
-    InnerLoop, LoopModel, OperatingPoint, StiffnessScan, analyze,
+    InnerLoopModel, LoopModel, OperatingPoint, StiffnessScan, analyze,
 };
 use forcetrack::control::{AxisConfig, AxisMode, ForceTrackingGains, Realization};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     // 1. Two realizations of the same gains.
-    let inner_loop = InnerLoop::SecondOrder {
+    let inner_loop = InnerLoopModel::SecondOrder {
         natural_frequency_hz: 20.0,
         damping_ratio: 1.0,
     };

@@ -183,8 +183,8 @@ fn invalid_configurations_are_typed_errors() {
 mod wall_estimate {
     //! The wall-velocity feed-forward's estimators against closed-form signals.
     use crate::assert_close;
-    use forcetrack::control::controller::WallEstimate;
     use forcetrack::control::law::WallFollowing;
+    use forcetrack::control::observer::SurfaceObserver;
     use forcetrack::control::{AxisMeasurement, ForceTrackingGains};
 
     const K0: f64 = 1e3;
@@ -212,7 +212,7 @@ mod wall_estimate {
         let root = (1.0 + s * s).sqrt();
         let f = n / root;
         let ft = n * s / root;
-        let e = WallEstimate::default().update(&p, &g, K0, &at(f, 0.4, ft * v, v, ft), 2e-3);
+        let e = SurfaceObserver::default().update(&p, &g, K0, &at(f, 0.4, ft * v, v, ft), 2e-3);
         assert_close(e.wall_rate, s * v, 1e-15, "wall rate");
         let sec = root;
         assert_close(
@@ -222,7 +222,7 @@ mod wall_estimate {
             "tilt depth at k̂_e = k̄_e",
         );
         // Out of contact nothing is fed forward.
-        let e = WallEstimate::default().update(&p, &g, K0, &at(0.5, 0.4, 1.0, v, 1.0), 2e-3);
+        let e = SurfaceObserver::default().update(&p, &g, K0, &at(0.5, 0.4, 1.0, v, 1.0), 2e-3);
         assert_eq!((e.wall_rate, e.tilt_depth), (0.0, 0.0));
     }
 
@@ -243,7 +243,7 @@ mod wall_estimate {
         let f = 50.0 - e_ss - bias_error;
         // First the error low-pass must catch up (|e − ē| < settle_band), then the error must
         // stay in the band for settle_hold: μ̂ is frozen until then.
-        let mut e = WallEstimate::default();
+        let mut e = SurfaceObserver::default();
         let mut ticks = 0;
         let e1 = loop {
             let next = e.update(&p, &g, K0, &at(f, 0.4, -mu * f * v, v, mu * f), dt);
@@ -296,7 +296,7 @@ mod wall_estimate {
         let a = -(-2.0 * std::f64::consts::PI * p.observer_cutoff_hz * dt).exp_m1();
         let root = (1.0 + s * s).sqrt();
         let (f, ft) = (50.0, 50.0 * s);
-        let mut e = WallEstimate::default();
+        let mut e = SurfaceObserver::default();
         for k in 0..50 {
             let x = 0.4 + s * v * dt * k as f64 + 50.0 * root * root / 1e4;
             e = e.update(&p, &g, K0, &at(f, x, ft * v, v, ft), dt);
@@ -304,7 +304,7 @@ mod wall_estimate {
             assert_close(e.wall_rate, s * v, 1e-12, "rate on the ramp");
         }
         let beta = -0.01;
-        let mut e = WallEstimate::default();
+        let mut e = SurfaceObserver::default();
         for k in 0..50 {
             e = e.update(
                 &p,
@@ -333,7 +333,7 @@ mod wall_estimate {
         let p = WallFollowing::default();
         let g = ForceTrackingGains::default();
         let (v, dt) = (0.05, 2e-3);
-        let mut e = WallEstimate::default();
+        let mut e = SurfaceObserver::default();
         for _ in 0..10 {
             e = e.update(&p, &g, K0, &at(50.0, 0.405, 0.0, v, 0.0), dt);
         }
@@ -366,7 +366,7 @@ mod wall_estimate {
         let g = ForceTrackingGains::default();
         let (v, dt, push) = (0.05, 2e-3, 0.02);
         let run = |p: &WallFollowing| {
-            let mut e = WallEstimate::default();
+            let mut e = SurfaceObserver::default();
             let mut x = 0.405;
             let mut rates = Vec::new();
             for _ in 0..50 {
@@ -412,7 +412,7 @@ mod wall_estimate {
     fn stiffness_estimate_follows_a_step() {
         let p = WallFollowing::default();
         let g = ForceTrackingGains::default();
-        let mut e = WallEstimate::default();
+        let mut e = SurfaceObserver::default();
         let (xe, dt) = (0.4, 2e-3);
         let mut x = 0.402;
         for _ in 0..20 {

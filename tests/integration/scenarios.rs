@@ -425,7 +425,7 @@ fn stability_check_agrees_with_the_runs_beyond_its_edge() {
     assert!(edge == 0.0 || edge < 3e5);
     let ideal = forcetrack::control::stability::analyze(
         &forcetrack::control::stability::LoopModel {
-            inner_loop: forcetrack::control::stability::InnerLoop::Ideal,
+            inner_loop: forcetrack::control::stability::InnerLoopModel::Ideal,
             ..loaded.loop_model()
         },
         3e5,

@@ -3,7 +3,7 @@
 use forcetrack::control::nalgebra::DVector;
 use forcetrack::control::sampled::SampledLoop;
 use forcetrack::control::stability::{
-    InnerLoop, LoopModel, OperatingPoint, StiffnessScan, analyze, closed_loop,
+    InnerLoopModel, LoopModel, OperatingPoint, StiffnessScan, analyze, closed_loop,
 };
 use forcetrack::control::{
     AxisConfig, AxisMode, ControlError, ForceTrackingGains, Realization, TargetImpedance,
@@ -25,8 +25,8 @@ fn literal(cutoff: Option<f64>) -> AxisConfig {
     }
 }
 
-fn inner_20hz() -> InnerLoop {
-    InnerLoop::SecondOrder {
+fn inner_20hz() -> InnerLoopModel {
+    InnerLoopModel::SecondOrder {
         natural_frequency_hz: 20.0,
         damping_ratio: 1.0,
     }
@@ -35,7 +35,7 @@ fn inner_20hz() -> InnerLoop {
 #[test]
 fn literal_realization_with_the_papers_gains_is_unstable_at_2ms() {
     let op = OperatingPoint::default();
-    for inner_loop in [InnerLoop::Ideal, inner_20hz()] {
+    for inner_loop in [InnerLoopModel::Ideal, inner_20hz()] {
         for cutoff in [None, Some(10.0)] {
             let model = LoopModel {
                 axis: literal(cutoff),

@@ -18,7 +18,9 @@ use crate::impedance::{SecondOrderFilter, TargetImpedance};
 use crate::law::{
     ForceTrackingGains, MIN_OFFSET_FOR_STIFFNESS, Realization, WallFollowing, low_pass_coefficient,
 };
+use crate::observer::SurfaceObserver;
 use crate::peers::{JungController, JungParams, SerajiController, SerajiParams};
+use crate::signal::{AxisCommand, AxisMeasurement};
 
 /// What an axis does.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -134,271 +136,337 @@ impl AxisConfig {
     }
 }
 
-/// What the controller reads at a tick.
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
-pub struct AxisMeasurement {
-    /// Measured contact force along the axis \[N\] (compressive positive).
-    pub force: f64,
-    /// Desired force `f_d` at this tick \[N\]; ignored by [`AxisMode::Impedance`].
-    pub desired_force: f64,
-    /// Desired position `x_d` along the axis at this tick \[m\]. Read only by laws that
-    /// set their own reference (the peers of [`crate::peers`]); 0 where unused.
-    pub desired_position: f64,
-    /// Measured tool position `x` along the axis \[m\]: joint encoders through forward
-    /// kinematics, a signal every robot has. Read by the wall-stiffness estimate of
-    /// [`Realization::WallVelocityFeedForward`] and by the Seraji-Colbaugh peer; 0 where unused.
-    pub position: f64,
-    /// `F_t·v_t` \[W\]: the contact force on the tool across the axis (the sensed wrench's
-    /// tangential part) dotted with the tool's (commanded) velocity across the axis. On a frictionless
-    /// wall the force is along the surface normal, so `F_t·v_t / f` is the rate at which the
-    /// surface moves along the axis under a sliding tool (see
-    /// [`Realization::WallVelocityFeedForward`]). 0 where unused.
-    pub tangential_power: f64,
-    /// `|v_t|` \[m/s\]: the tool's speed across the axis. 0 where unused.
-    pub tangential_speed: f64,
-    /// `|F_t|` \[N\]: the magnitude of the contact force on the tool across the axis. 0 where
-    /// unused.
-    pub tangential_force: f64,
-}
-
-/// What the controller outputs at a tick.
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize)]
-pub struct AxisCommand {
-    /// Trajectory modification `x_dc` at the end of the period \[m\]; the inner loop tracks
-    /// `x_c = x_d − x_dc`.
-    pub offset: f64,
-    /// `ẋ_dc` at the end of the period \[m/s\] (a feed-forward for the inner loop).
-    pub offset_rate: f64,
-    /// Force error `e_f = f_d − f` at this tick \[N\] (0 for impedance axes).
-    pub force_error: f64,
-    /// The stiffness term `k(t)·x_dc` of eq. (6) \[N\]: `k·x_dc` for impedance axes, `k0·α` for
-    /// force-tracking axes (with the realization's estimate of `ė_f`).
-    pub stiffness_term: f64,
-    /// The target stiffness `k(t)` \[N/m\]: `k0` for impedance axes; `k0·α/x_dc` for
-    /// force-tracking axes, `None` where `|x_dc| <` [`MIN_OFFSET_FOR_STIFFNESS`].
-    pub stiffness: Option<f64>,
-}
-
-/// One axis of the position-based impedance controller.
+/// One axis of the position-based impedance controller: the [`Law`] it runs, which holds that
+/// law's configuration and state.
 #[derive(Debug, Clone)]
 pub struct AxisController {
-    config: AxisConfig,
+    law: Law,
+}
+
+/// The law of one axis, each variant with its own configuration and state: what the law reads
+/// and remembers, and nothing of another law's, so that no impossible combination (a mode with
+/// a peer's state it does not use) can be built. Made from an [`AxisMode`] by
+/// [`AxisController::new`]; [`Law::config`] gives the configuration back.
+#[derive(Debug, Clone)]
+pub enum Law {
+    /// Classic impedance `m·ẍ_dc + b·ẋ_dc + k0·x_dc = f` (eq. 2): [`AxisMode::Impedance`].
+    Impedance(ImpedanceLaw),
+    /// Variable-target-stiffness force tracking (eqs. 6-9): [`AxisMode::ForceTracking`].
+    ForceTracking(ForceTrackingLaw),
+    /// Jung, Hsia & Bonitz 2004: [`AxisMode::JungHsiaBonitz`].
+    JungHsiaBonitz(JungController),
+    /// After Seraji & Colbaugh 1997: [`AxisMode::SerajiColbaugh`].
+    SerajiColbaugh(SerajiController),
+}
+
+impl Law {
+    /// The law of `config`, at rest. Fails on an invalid parameter.
+    pub fn new(config: &AxisConfig) -> Result<Self> {
+        config.validate()?;
+        let impedance = config.impedance;
+        Ok(match config.mode {
+            AxisMode::Impedance => Law::Impedance(ImpedanceLaw::new(config)?),
+            AxisMode::ForceTracking { gains, realization } => {
+                Law::ForceTracking(ForceTrackingLaw::new(config, gains, realization)?)
+            }
+            AxisMode::JungHsiaBonitz { params } => {
+                Law::JungHsiaBonitz(JungController::new(params, impedance)?)
+            }
+            AxisMode::SerajiColbaugh { params } => {
+                Law::SerajiColbaugh(SerajiController::new(params, impedance)?)
+            }
+        })
+    }
+
+    /// The configuration the law runs with (its impedance as last set).
+    pub fn config(&self) -> AxisConfig {
+        match self {
+            Law::Impedance(l) => AxisConfig {
+                impedance: l.impedance,
+                mode: AxisMode::Impedance,
+            },
+            Law::ForceTracking(l) => AxisConfig {
+                impedance: l.impedance,
+                mode: AxisMode::ForceTracking {
+                    gains: l.gains,
+                    realization: l.d_term.realization(),
+                },
+            },
+            Law::JungHsiaBonitz(c) => AxisConfig {
+                impedance: *c.impedance(),
+                mode: AxisMode::JungHsiaBonitz {
+                    params: *c.params(),
+                },
+            },
+            Law::SerajiColbaugh(c) => AxisConfig {
+                impedance: *c.impedance(),
+                mode: AxisMode::SerajiColbaugh {
+                    params: *c.params(),
+                },
+            },
+        }
+    }
+}
+
+/// Classic impedance, `m·ẍ_dc + b·ẋ_dc + k0·x_dc = f` (eq. 2): the target impedance and the
+/// filter's state `(x_dc, ẋ_dc)`.
+#[derive(Debug, Clone)]
+pub struct ImpedanceLaw {
+    impedance: TargetImpedance,
+    filter: SecondOrderFilter,
+}
+
+impl ImpedanceLaw {
+    fn new(config: &AxisConfig) -> Result<Self> {
+        let (m, b, k) = config.filter_coefficients();
+        Ok(Self {
+            impedance: config.impedance,
+            filter: SecondOrderFilter::new(m, b, k)?,
+        })
+    }
+
+    /// One tick with the (checked) measured force `force`.
+    fn update(&mut self, force: f64, dt: f64) -> Result<AxisCommand> {
+        let k0 = self.impedance.stiffness;
+        let (offset, offset_rate) = self.filter.step(force, dt)?;
+        Ok(AxisCommand {
+            offset,
+            offset_rate,
+            force_error: 0.0,
+            stiffness_term: k0 * offset,
+            stiffness: Some(k0),
+        })
+    }
+}
+
+/// Variable-target-stiffness force tracking in product form,
+/// `m·ẍ_dc + b·ẋ_dc = f − k0·(k_f·e_f + k_v·ė_f)` (eqs. 6-9, [`crate::law`]): the impedance,
+/// the gains, the realization of the D-term with its own state, the filter's state and the
+/// previous tick's `(e_f, f_d)`.
+#[derive(Debug, Clone)]
+pub struct ForceTrackingLaw {
+    impedance: TargetImpedance,
+    gains: ForceTrackingGains,
+    d_term: DTerm,
     filter: SecondOrderFilter,
     /// Previous tick's force error and desired force, for the differences.
     previous: Option<(f64, f64)>,
-    /// Low-pass state of the literal realization's `ė_f`.
-    derivative: f64,
-    /// The wall-velocity estimator of [`Realization::WallVelocityFeedForward`].
-    wall: WallEstimate,
-    /// The peer law's own state, for the peer modes.
-    peer: Option<Peer>,
 }
 
-/// State of a peer law.
-#[derive(Debug, Clone)]
-enum Peer {
-    Jung(JungController),
-    Seraji(SerajiController),
+/// A [`Realization`] of the D-term with the state it keeps.
+#[derive(Debug, Clone, Copy)]
+enum DTerm {
+    /// [`Realization::Literal`] and the low-pass state of its `ė_f`.
+    Literal {
+        derivative_cutoff_hz: Option<f64>,
+        rate: f64,
+    },
+    /// [`Realization::EquivalentDamping`]: no state.
+    EquivalentDamping { nominal_stiffness: f64 },
+    /// [`Realization::WallVelocityFeedForward`] and its surface observer.
+    WallVelocityFeedForward {
+        params: WallFollowing,
+        observer: SurfaceObserver,
+    },
 }
 
-/// State of the wall-velocity estimate (see [`WallFollowing`]).
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize)]
-pub struct WallEstimate {
-    /// Low-passed force error `ē` about the steady error, `e_f − f_d/(1 + k0·k_f)` \[N\]: the
-    /// reference of the "settled" gate.
-    pub error_lp: f64,
-    /// Time \[s\] since the force was last seen unsettled (or since contact began).
-    pub settled_for: f64,
-    /// Friction-ratio estimate `μ̂`.
-    pub friction: f64,
-    /// Wall-stiffness estimate `k̂_e` \[N/m\] (0 until the first contact: then `k̄_e`).
-    pub stiffness: f64,
-    /// Exponentially weighted `Σ Δx·Δf` \[N·m\] and `Σ Δx²` \[m²\] of the stiffness estimate.
-    pub moments: (f64, f64),
-    /// Position and force at the previous tick in contact, for the increments.
-    pub previous: Option<(f64, f64)>,
-    /// The wall velocity fed forward at the last tick, `ẋ̂_e` \[m/s\].
-    pub wall_rate: f64,
-    /// The extra depth commanded for a tilted surface at the last tick,
-    /// `x_t = (f_d/k̂_e)·(sec θ̂ − 1)·sec θ̂` \[m\].
-    pub tilt_depth: f64,
-    /// The surface observer's predicted target `ξ` \[m\] for the next tick and the
-    /// `(f_d, k̂_e)` it was computed with, while the tool slides in contact (`None` otherwise).
-    pub surface: Option<(f64, f64, f64)>,
-    /// The observer's innovation `ν = x̂* − ξ` at the last tick \[m\].
-    pub innovation: f64,
-}
-
-impl WallEstimate {
-    /// One tick of the estimator for an axis with target stiffness `k0` and force gains
-    /// `gains`: returns the updated state (the input is left untouched).
-    pub fn update(
-        &self,
-        p: &WallFollowing,
-        gains: &ForceTrackingGains,
-        k0: f64,
-        m: &AxisMeasurement,
-        dt: f64,
-    ) -> WallEstimate {
-        let f = m.force;
-        if f <= p.min_contact_force {
-            // Out of contact: nothing to observe; the friction estimate is kept.
-            return WallEstimate {
-                friction: self.friction,
-                stiffness: self.stiffness,
-                moments: self.moments,
-                ..WallEstimate::default()
-            };
-        }
-        let big_k = 1.0 + k0 * gains.kf;
-        let relative = m.desired_force - f - m.desired_force / big_k;
-        let error_lp = self.error_lp
-            + low_pass_coefficient(p.settle_cutoff_hz, dt) * (relative - self.error_lp);
-        let direction_rate = m.tangential_power / f;
-        let speed = m.tangential_speed.abs();
-        // A wall-rate bias β leaves the force error (c/(1 + k0·k_f))·β, c = k0·k_v·k̄_e: the
-        // quasi-static sample of μ̂ is μ̂ + e·(1 + k0·k_f)/(c·|v_t|), low-passed.
-        let c = k0 * gains.kv * p.nominal_stiffness;
-        let settled_for = if (relative - error_lp).abs() < p.settle_band {
-            self.settled_for + dt
-        } else {
-            0.0
-        };
-        let settled = settled_for > p.settle_hold;
-        let friction = if speed > p.min_sliding_speed && settled && c > 0.0 {
-            let a = low_pass_coefficient(p.friction_cutoff_hz, dt);
-            (self.friction + a * relative * big_k / (c * speed)).clamp(0.0, 1.0)
-        } else {
-            self.friction
-        };
-        // The surface's tilt θ from the axis: the tangential force less the estimated
-        // friction, F_n,t = F_t + μ̂·f·v̂_t, against f (|F_n,t|² expanded with F_t·v̂_t = P/|v_t|).
-        let along = if speed > 0.0 {
-            m.tangential_power / speed
-        } else {
-            0.0
-        };
-        let tilted =
-            (m.tangential_force.powi(2) + 2.0 * friction * f * along + (friction * f).powi(2))
-                .max(0.0);
-        // On a face tilted by θ, f_x = N·cos θ: tracking f_d takes N = f_d/cos θ, a normal
-        // penetration deeper by (f_d/k̂_e)·(1/cos θ − 1), i.e. (1/cos θ) times that along x
-        // (the ball's offset surface itself moves with the face, in the wall rate above).
-        let tan2 = tilted / (f * f);
-        let sec = (1.0 + tan2).sqrt();
-        // k̂_e: least squares of Δf = k_e·Δx with forgetting, on a flat patch (the wall does
-        // not move under the tool: tan θ̂ small, no sensed wall rate) and only on increments
-        // that excite it, so that it is kept, not forgotten, while the tool slides steadily.
-        let mut stiffness = if self.stiffness > 0.0 {
-            self.stiffness
-        } else {
-            p.nominal_stiffness
-        };
-        let mut moments = self.moments;
-        if let Some((x0, f0)) = self.previous {
-            let (dx, df) = (m.position - x0, f - f0);
-            let flat = tan2 < p.flat_tilt * p.flat_tilt
-                && direction_rate.abs() < p.min_sliding_speed * p.flat_tilt;
-            if flat && dx.abs() > p.min_increment {
-                let l = p.stiffness_forgetting;
-                moments = (l * moments.0 + dx * df, l * moments.1 + dx * dx);
-                if moments.1 > 0.0 {
-                    stiffness = (moments.0 / moments.1).clamp(
-                        p.nominal_stiffness / p.stiffness_range,
-                        p.nominal_stiffness * p.stiffness_range,
-                    );
-                }
+impl DTerm {
+    /// The realization at rest.
+    fn new(realization: Realization) -> Self {
+        match realization {
+            Realization::Literal {
+                derivative_cutoff_hz,
+            } => DTerm::Literal {
+                derivative_cutoff_hz,
+                rate: 0.0,
+            },
+            Realization::EquivalentDamping { nominal_stiffness } => {
+                DTerm::EquivalentDamping { nominal_stiffness }
             }
-        }
-        let tilt_depth = m.desired_force * (sec - 1.0) * sec / stiffness;
-        // The surface observer: where the tool should be along the axis for f_d, less the
-        // tilt depth (one Newton step on f = k̂_e·cos²θ̂·(x − x_0)), against its prediction ξ
-        // from the previous tick's rate; a fraction a_o of the innovation joins the rate.
-        let target =
-            |desired: f64, k: f64| m.position - tilt_depth + (desired - f) * (1.0 + tan2) / k;
-        let observed = target(m.desired_force, stiffness);
-        let mut corrected = direction_rate;
-        let mut innovation = 0.0;
-        let surface = if p.observer_cutoff_hz > 0.0 && speed > p.min_sliding_speed {
-            // A change of f_d (known) or of k̂_e moves the target, not the wall: ξ moves with it.
-            let predicted = match self.surface {
-                Some((xi, desired, k)) => xi + observed - target(desired, k),
-                None => observed,
-            };
-            innovation = observed - predicted;
-            // Beyond the gate it is not a moving surface (a stiffness change, an impact, a
-            // stuck or saturated reading): restart from the measurement, correct nothing.
-            let start = if innovation.abs() * stiffness > p.observer_gate {
-                observed
-            } else {
-                let limit = p.observer_slope_limit * speed;
-                let correction = low_pass_coefficient(p.observer_cutoff_hz, dt) * innovation / dt;
-                corrected += correction.clamp(-limit, limit);
-                predicted
-            };
-            Some((start + dt * corrected, m.desired_force, stiffness))
-        } else {
-            None
-        };
-        WallEstimate {
-            error_lp,
-            settled_for,
-            friction,
-            wall_rate: corrected + friction * speed,
-            tilt_depth,
-            stiffness,
-            moments,
-            previous: Some((m.position, f)),
-            surface,
-            innovation,
+            Realization::WallVelocityFeedForward(params) => DTerm::WallVelocityFeedForward {
+                params,
+                observer: SurfaceObserver::default(),
+            },
         }
     }
+
+    /// The configuration.
+    fn realization(&self) -> Realization {
+        match *self {
+            DTerm::Literal {
+                derivative_cutoff_hz,
+                ..
+            } => Realization::Literal {
+                derivative_cutoff_hz,
+            },
+            DTerm::EquivalentDamping { nominal_stiffness } => {
+                Realization::EquivalentDamping { nominal_stiffness }
+            }
+            DTerm::WallVelocityFeedForward { params, .. } => {
+                Realization::WallVelocityFeedForward(params)
+            }
+        }
+    }
+
+    /// The observer's `(tilt depth, wall rate)`, 0 for the realizations without one.
+    fn surface(&self) -> (f64, f64) {
+        match self {
+            DTerm::WallVelocityFeedForward { observer, .. } => {
+                (observer.tilt_depth, observer.wall_rate)
+            }
+            _ => (0.0, 0.0),
+        }
+    }
+}
+
+impl ForceTrackingLaw {
+    fn new(
+        config: &AxisConfig,
+        gains: ForceTrackingGains,
+        realization: Realization,
+    ) -> Result<Self> {
+        let (m, b, k) = config.filter_coefficients();
+        Ok(Self {
+            impedance: config.impedance,
+            gains,
+            d_term: DTerm::new(realization),
+            filter: SecondOrderFilter::new(m, b, k)?,
+            previous: None,
+        })
+    }
+
+    /// The surface observer, for [`Realization::WallVelocityFeedForward`].
+    pub fn surface_observer(&self) -> Option<&SurfaceObserver> {
+        match &self.d_term {
+            DTerm::WallVelocityFeedForward { observer, .. } => Some(observer),
+            _ => None,
+        }
+    }
+
+    /// One tick with the (checked) measured and desired forces `force`, `desired`.
+    fn update(
+        &mut self,
+        measurement: &AxisMeasurement,
+        force: f64,
+        desired: f64,
+        dt: f64,
+    ) -> Result<AxisCommand> {
+        let (k0, gains) = (self.impedance.stiffness, self.gains);
+        let error = desired - force;
+        let (prev_error, prev_desired) = self.previous.unwrap_or((error, desired));
+        let desired_rate = (desired - prev_desired) / dt;
+        let mut d_term = self.d_term;
+        let (input, error_rate_of) = match &mut d_term {
+            DTerm::Literal {
+                derivative_cutoff_hz,
+                rate: derivative,
+            } => {
+                let raw = (error - prev_error) / dt;
+                let rate = match *derivative_cutoff_hz {
+                    None => raw,
+                    Some(fc) => {
+                        let a = low_pass_coefficient(fc, dt);
+                        *derivative + a * (raw - *derivative)
+                    }
+                };
+                *derivative = rate;
+                let u = force - k0 * (gains.kf * error + gains.kv * rate);
+                (u, ErrorRate::Measured(rate))
+            }
+            DTerm::EquivalentDamping { nominal_stiffness } => {
+                let u = force - k0 * (gains.kf * error + gains.kv * desired_rate);
+                (u, ErrorRate::Modelled(*nominal_stiffness))
+            }
+            DTerm::WallVelocityFeedForward { params, observer } => {
+                *observer = observer.update(params, &gains, k0, measurement, dt);
+                let u = force
+                    - k0 * (gains.kf * error
+                        + gains.kv
+                            * (desired_rate + params.nominal_stiffness * observer.wall_rate));
+                (u, ErrorRate::Modelled(params.nominal_stiffness))
+            }
+        };
+        if !input.is_finite() {
+            return Err(ControlError::NonFinite {
+                name: "filter input",
+                value: input,
+            });
+        }
+        let (tilt_depth, wall_rate) = d_term.surface();
+        let (filtered, offset_rate) = self.filter.step(input, dt)?;
+        let offset = filtered - tilt_depth;
+        self.previous = Some((error, desired));
+        self.d_term = d_term;
+        let error_rate = match error_rate_of {
+            ErrorRate::Measured(r) => r,
+            ErrorRate::Modelled(kbar) => desired_rate + kbar * (offset_rate + wall_rate),
+        };
+        let stiffness_term = k0 * (gains.kf * error + gains.kv * error_rate);
+        let stiffness = (offset.abs() >= MIN_OFFSET_FOR_STIFFNESS).then(|| stiffness_term / offset);
+        Ok(AxisCommand {
+            offset,
+            offset_rate,
+            force_error: error,
+            stiffness_term,
+            stiffness,
+        })
+    }
+}
+
+/// Where the reported `ė_f` comes from.
+enum ErrorRate {
+    /// The literal realization's (filtered) difference.
+    Measured(f64),
+    /// The equivalent-damping model `ḟ_d + k̄_e·(ẋ_dc + ẋ̂_e)`.
+    Modelled(f64),
+}
+
+/// The filter of `config` in the state of `filter`.
+fn refiltered(filter: &SecondOrderFilter, config: &AxisConfig) -> Result<SecondOrderFilter> {
+    let (m, b, k) = config.filter_coefficients();
+    let mut next = SecondOrderFilter::new(m, b, k)?;
+    let (x, v) = filter.state();
+    next.set_state(x, v);
+    Ok(next)
 }
 
 impl AxisController {
     /// A controller at rest (`x_dc = ẋ_dc = 0`, no previous measurement).
     pub fn new(config: AxisConfig) -> Result<Self> {
-        config.validate()?;
-        let (m, b, k) = config.filter_coefficients();
         Ok(Self {
-            config,
-            filter: SecondOrderFilter::new(m, b, k)?,
-            previous: None,
-            derivative: 0.0,
-            wall: WallEstimate::default(),
-            peer: match config.mode {
-                AxisMode::JungHsiaBonitz { params } => {
-                    Some(Peer::Jung(JungController::new(params, config.impedance)?))
-                }
-                AxisMode::SerajiColbaugh { params } => Some(Peer::Seraji(SerajiController::new(
-                    params,
-                    config.impedance,
-                )?)),
-                _ => None,
-            },
+            law: Law::new(&config)?,
         })
     }
 
-    /// The wall-velocity estimate (all zero unless the realization is
-    /// [`Realization::WallVelocityFeedForward`]).
-    pub fn wall_estimate(&self) -> &WallEstimate {
-        &self.wall
+    /// The law, with its state.
+    pub fn law(&self) -> &Law {
+        &self.law
     }
 
-    /// The configuration.
-    pub fn config(&self) -> &AxisConfig {
-        &self.config
+    /// The surface observer of [`Realization::WallVelocityFeedForward`] (`None` for every
+    /// other law).
+    pub fn surface_observer(&self) -> Option<&SurfaceObserver> {
+        match &self.law {
+            Law::ForceTracking(l) => l.surface_observer(),
+            _ => None,
+        }
+    }
+
+    /// The configuration (its impedance as last set by [`set_impedance`](Self::set_impedance)).
+    pub fn config(&self) -> AxisConfig {
+        self.law.config()
     }
 
     /// Current `(x_dc, ẋ_dc)`.
     pub fn offset(&self) -> (f64, f64) {
-        match &self.peer {
-            Some(Peer::Jung(c)) => c.offset(),
-            Some(Peer::Seraji(c)) => c.offset(),
-            None => {
-                let (x, v) = self.filter.state();
-                (x - self.wall.tilt_depth, v)
+        match &self.law {
+            Law::Impedance(l) => l.filter.state(),
+            Law::ForceTracking(l) => {
+                let (x, v) = l.filter.state();
+                (x - l.d_term.surface().0, v)
             }
+            Law::JungHsiaBonitz(c) => c.offset(),
+            Law::SerajiColbaugh(c) => c.offset(),
         }
     }
 
@@ -412,42 +480,42 @@ impl AxisController {
     /// ([`AxisMode::JungHsiaBonitz`], [`AxisMode::SerajiColbaugh`]), which set their own
     /// reference from the impedance they were built with.
     pub fn set_impedance(&mut self, impedance: TargetImpedance) -> Result<()> {
-        if matches!(
-            self.config.mode,
-            AxisMode::JungHsiaBonitz { .. } | AxisMode::SerajiColbaugh { .. }
-        ) {
+        if matches!(self.law, Law::JungHsiaBonitz(_) | Law::SerajiColbaugh(_)) {
             return Err(ControlError::Inconsistent(format!(
                 "the {} law does not take an impedance schedule",
-                self.config.mode.name()
+                self.config().mode.name()
             )));
         }
         impedance.validate()?;
-        if impedance == self.config.impedance {
-            return Ok(());
-        }
         let config = AxisConfig {
             impedance,
-            ..self.config
+            ..self.config()
         };
-        let (m, b, k) = config.filter_coefficients();
-        let mut filter = SecondOrderFilter::new(m, b, k)?;
-        let (x, v) = self.filter.state();
-        filter.set_state(x, v);
-        self.filter = filter;
-        self.config = config;
+        match &mut self.law {
+            Law::Impedance(l) if impedance != l.impedance => {
+                l.filter = refiltered(&l.filter, &config)?;
+                l.impedance = impedance;
+            }
+            Law::ForceTracking(l) if impedance != l.impedance => {
+                l.filter = refiltered(&l.filter, &config)?;
+                l.impedance = impedance;
+            }
+            _ => {}
+        }
         Ok(())
     }
 
     /// Back to rest, forgetting the previous measurement.
     pub fn reset(&mut self) {
-        self.filter.set_state(0.0, 0.0);
-        self.previous = None;
-        self.derivative = 0.0;
-        self.wall = WallEstimate::default();
-        match &mut self.peer {
-            Some(Peer::Jung(c)) => c.reset(),
-            Some(Peer::Seraji(c)) => c.reset(),
-            None => {}
+        match &mut self.law {
+            Law::Impedance(l) => l.filter.set_state(0.0, 0.0),
+            Law::ForceTracking(l) => {
+                l.filter.set_state(0.0, 0.0);
+                l.previous = None;
+                l.d_term = DTerm::new(l.d_term.realization());
+            }
+            Law::JungHsiaBonitz(c) => c.reset(),
+            Law::SerajiColbaugh(c) => c.reset(),
         }
     }
 
@@ -468,99 +536,13 @@ impl AxisController {
         finite("tangential_power", measurement.tangential_power)?;
         finite("tangential_speed", measurement.tangential_speed)?;
         finite("tangential_force", measurement.tangential_force)?;
-        let k0 = self.config.impedance.stiffness;
-        match self.config.mode {
-            AxisMode::JungHsiaBonitz { .. } | AxisMode::SerajiColbaugh { .. } => {
-                match self.peer.as_mut() {
-                    Some(Peer::Jung(c)) => c.update(measurement, dt),
-                    Some(Peer::Seraji(c)) => c.update(measurement, dt),
-                    None => Err(ControlError::Inconsistent(
-                        "peer law without its state".into(),
-                    )),
-                }
-            }
-            AxisMode::Impedance => {
-                let (offset, offset_rate) = self.filter.step(force, dt)?;
-                Ok(AxisCommand {
-                    offset,
-                    offset_rate,
-                    force_error: 0.0,
-                    stiffness_term: k0 * offset,
-                    stiffness: Some(k0),
-                })
-            }
-            AxisMode::ForceTracking { gains, realization } => {
-                let error = desired - force;
-                let (prev_error, prev_desired) = self.previous.unwrap_or((error, desired));
-                let desired_rate = (desired - prev_desired) / dt;
-                let mut wall = self.wall;
-                let (input, error_rate_of) = match realization {
-                    Realization::Literal {
-                        derivative_cutoff_hz,
-                    } => {
-                        let raw = (error - prev_error) / dt;
-                        let rate = match derivative_cutoff_hz {
-                            None => raw,
-                            Some(fc) => {
-                                let a = low_pass_coefficient(fc, dt);
-                                self.derivative + a * (raw - self.derivative)
-                            }
-                        };
-                        let u = force - k0 * (gains.kf * error + gains.kv * rate);
-                        (u, ErrorRate::Measured(rate))
-                    }
-                    Realization::EquivalentDamping { nominal_stiffness } => {
-                        let u = force - k0 * (gains.kf * error + gains.kv * desired_rate);
-                        (u, ErrorRate::Modelled(nominal_stiffness))
-                    }
-                    Realization::WallVelocityFeedForward(p) => {
-                        wall = self.wall.update(&p, &gains, k0, measurement, dt);
-                        let u = force
-                            - k0 * (gains.kf * error
-                                + gains.kv * (desired_rate + p.nominal_stiffness * wall.wall_rate));
-                        (u, ErrorRate::Modelled(p.nominal_stiffness))
-                    }
-                };
-                if !input.is_finite() {
-                    return Err(ControlError::NonFinite {
-                        name: "filter input",
-                        value: input,
-                    });
-                }
-                let (filtered, offset_rate) = self.filter.step(input, dt)?;
-                let offset = filtered - wall.tilt_depth;
-                self.previous = Some((error, desired));
-                self.wall = wall;
-                let error_rate = match error_rate_of {
-                    ErrorRate::Measured(r) => {
-                        self.derivative = r;
-                        r
-                    }
-                    ErrorRate::Modelled(kbar) => {
-                        desired_rate + kbar * (offset_rate + wall.wall_rate)
-                    }
-                };
-                let stiffness_term = k0 * (gains.kf * error + gains.kv * error_rate);
-                let stiffness =
-                    (offset.abs() >= MIN_OFFSET_FOR_STIFFNESS).then(|| stiffness_term / offset);
-                Ok(AxisCommand {
-                    offset,
-                    offset_rate,
-                    force_error: error,
-                    stiffness_term,
-                    stiffness,
-                })
-            }
+        match &mut self.law {
+            Law::Impedance(l) => l.update(force, dt),
+            Law::ForceTracking(l) => l.update(measurement, force, desired, dt),
+            Law::JungHsiaBonitz(c) => c.update(measurement, dt),
+            Law::SerajiColbaugh(c) => c.update(measurement, dt),
         }
     }
-}
-
-/// Where the reported `ė_f` comes from.
-enum ErrorRate {
-    /// The literal realization's (filtered) difference.
-    Measured(f64),
-    /// The equivalent-damping model `ḟ_d + k̄_e·(ẋ_dc + ẋ̂_e)`.
-    Modelled(f64),
 }
 
 /// Three independent translational axes (x, y, z of the task frame), each with its own mode:
@@ -619,5 +601,100 @@ impl ImpedanceController {
         }
         self.axes = next;
         Ok(out)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The paper's control period \[s\].
+    const DT: f64 = 2e-3;
+    /// The paper's desired force \[N\].
+    const FD: f64 = 50.0;
+
+    #[test]
+    fn config_round_trips_through_the_law() {
+        let jung = AxisConfig {
+            mode: AxisMode::JungHsiaBonitz {
+                params: JungParams::default(),
+            },
+            ..AxisConfig::paper_motion()
+        };
+        let seraji = AxisConfig {
+            mode: AxisMode::SerajiColbaugh {
+                params: SerajiParams::default(),
+            },
+            ..AxisConfig::paper_motion()
+        };
+        let literal = AxisConfig {
+            mode: AxisMode::ForceTracking {
+                gains: ForceTrackingGains::default(),
+                realization: Realization::Literal {
+                    derivative_cutoff_hz: Some(50.0),
+                },
+            },
+            ..AxisConfig::paper_motion()
+        };
+        for config in [
+            AxisConfig::paper_motion(),
+            AxisConfig::paper_force_tracking(),
+            literal,
+            jung,
+            seraji,
+        ] {
+            let axis = AxisController::new(config).expect("valid");
+            assert_eq!(axis.config(), config);
+        }
+    }
+
+    #[test]
+    fn only_the_wall_following_realization_has_an_observer() {
+        let wff = AxisController::new(AxisConfig::paper_force_tracking()).expect("valid");
+        assert!(wff.surface_observer().is_some());
+        let plain = AxisController::new(AxisConfig::paper_motion()).expect("valid");
+        assert!(plain.surface_observer().is_none());
+    }
+
+    #[test]
+    fn peers_refuse_an_impedance_schedule() {
+        let mut axis = AxisController::new(AxisConfig {
+            mode: AxisMode::JungHsiaBonitz {
+                params: JungParams::default(),
+            },
+            ..AxisConfig::paper_motion()
+        })
+        .expect("valid");
+        let before = axis.config();
+        let stiff = TargetImpedance {
+            stiffness: 2e3,
+            ..TargetImpedance::default()
+        };
+        assert!(axis.set_impedance(stiff).is_err());
+        assert_eq!(axis.config(), before);
+    }
+
+    #[test]
+    fn seraji_is_plain_impedance_before_contact() {
+        // Below the contact threshold (f ≤ 1 N) r = x_d and the filter is the impedance's: the
+        // offsets are bit-identical to the plain impedance axis, even with x_d moving.
+        let mut s = SerajiController::new(SerajiParams::default(), TargetImpedance::default())
+            .expect("valid");
+        let mut p = AxisController::new(AxisConfig::paper_motion()).expect("valid");
+        for i in 0..200 {
+            let t = i as f64 * DT;
+            let m = AxisMeasurement {
+                force: 0.9 * (10.0 * t).sin().abs(),
+                desired_force: FD,
+                desired_position: 0.3 + 0.1 * t,
+                position: 0.3,
+                ..AxisMeasurement::default()
+            };
+            let a = s.update(&m, DT).expect("finite");
+            let b = p.update(&m, DT).expect("finite");
+            assert_eq!(a.offset.to_bits(), b.offset.to_bits());
+            assert_eq!(a.offset_rate.to_bits(), b.offset_rate.to_bits());
+        }
+        assert!(s.estimator().is_none());
     }
 }

@@ -17,6 +17,7 @@
 //! - [`impedance`]: the target impedance `(m, b, k)` and its exact discretization.
 //! - [`law`]: the variable-stiffness law, its realizations (literal; equivalent damping) and
 //!   closed-form predictions (`e_ss = f_d/(1 + k0·k_f)`, time constants, slope lag).
+//! - [`signal`]: what every law reads at a tick and what it outputs.
 //! - [`controller`]: the per-axis controller, a pure `update(&measurement, dt) → command`.
 //! - [`stability`]: the sampled-data closed-loop map and its spectral radius, scans over the
 //!   environment stiffness.
@@ -54,19 +55,20 @@ pub mod error;
 pub mod expm;
 pub mod impedance;
 pub mod law;
+pub mod observer;
 pub mod paper;
 pub mod peers;
 pub mod reference;
 pub mod sampled;
+pub mod signal;
 pub mod stability;
 
 /// The linear-algebra crate of the public API (`ClosedLoop::matrix`, `expm`).
 pub use nalgebra;
 
-pub use controller::{
-    AxisCommand, AxisConfig, AxisController, AxisMeasurement, AxisMode, ImpedanceController,
-};
+pub use controller::{AxisConfig, AxisController, AxisMode, ImpedanceController, Law};
 pub use error::{ControlError, Result};
 pub use impedance::{SecondOrderFilter, TargetImpedance};
 pub use law::{ForceTrackingGains, Realization};
-pub use stability::{InnerLoop, LoopModel, OperatingPoint, StabilityReport, StiffnessScan};
+pub use signal::{AxisCommand, AxisMeasurement};
+pub use stability::{InnerLoopModel, LoopModel, OperatingPoint, StabilityReport, StiffnessScan};

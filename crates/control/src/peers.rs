@@ -124,7 +124,7 @@
 //! `x0`), regressor `φ = [x − x0, 1]` with `x0` the measured position at first touch (the
 //! centred form of `f = θ1·x + θ2'`, `θ2' = −k_e·x_e`, equivalent and far better
 //! conditioned), fed with the measured `(x, f)` only while in contact (`f >
-//! contact_threshold`); see [`WallEstimator`]. At first touch `k̂_e = k_prior` and
+//! contact_threshold`); see [`WallLeastSquares`]. At first touch `k̂_e = k_prior` and
 //! `x̂_e = x0 − f/k_prior`; `k̂_e` is projected onto `[k_min, k_max]`; the covariance is
 //! capped at its initial value so that it does not wind up while `x` is constant.
 //!
@@ -156,9 +156,9 @@
 use nalgebra::{Matrix2, Matrix3, Vector2};
 use serde::{Deserialize, Serialize};
 
-use crate::controller::{AxisCommand, AxisMeasurement};
 use crate::error::{ControlError, Result, finite, non_negative, positive};
 use crate::impedance::{SecondOrderFilter, TargetImpedance};
+use crate::signal::{AxisCommand, AxisMeasurement};
 
 /// The sampled stability bound on `η` stated for Jung et al.'s law:
 /// `b·λ/(m + b·λ)` (dimensionless), with `m` \[kg\], `b` \[N·s/m\], `λ` \[s\] the control period.
@@ -364,7 +364,7 @@ impl JungController {
     }
 }
 
-/// Parameters of [`SerajiController`] and its [`WallEstimator`].
+/// Parameters of [`SerajiController`] and its [`WallLeastSquares`].
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct SerajiParams {
@@ -449,8 +449,11 @@ impl SerajiParams {
 /// exceeds its initial value, scaled down as a whole so that none does (a cap against
 /// wind-up when `x` is constant: without excitation `P` grows as `ρ⁻ⁿ` along the
 /// unexcited direction). Estimates: `k̂_e = θ1`, `x̂_e = x0 − θ2/θ1`.
+///
+/// The on-line wall estimator of [`SerajiController`]; not the variable-stiffness law's
+/// [`SurfaceObserver`](crate::observer::SurfaceObserver), which follows a moving surface.
 #[derive(Debug, Clone, PartialEq)]
-pub struct WallEstimator {
+pub struct WallLeastSquares {
     origin: f64,
     theta: Vector2<f64>,
     covariance: Matrix2<f64>,
@@ -459,7 +462,7 @@ pub struct WallEstimator {
     bounds: (f64, f64),
 }
 
-impl WallEstimator {
+impl WallLeastSquares {
     /// An estimator centred at `origin` `x0` \[m\] with the prior `(k_e, x_e)` = `(stiffness,
     /// location)` and the covariance of `params` (`diag(σ_k², σ_f²)`). Fails on invalid
     /// parameters or a non-finite prior.
@@ -535,7 +538,7 @@ pub struct SerajiController {
     /// `m·ẍ_rc + b·ẋ_rc + k·x_rc = f` on `x_rc = r − x_c` (`= x_dc` before contact).
     filter: SecondOrderFilter,
     /// The estimator, from first touch on.
-    estimator: Option<WallEstimator>,
+    estimator: Option<WallLeastSquares>,
     /// The reference `r` \[m\] of the last tick (`x_d` before contact).
     reference: f64,
     /// Last command's `(x_dc, ẋ_dc)`.
@@ -587,7 +590,7 @@ impl SerajiController {
     }
 
     /// The estimator, `None` before the first touch.
-    pub fn estimator(&self) -> Option<&WallEstimator> {
+    pub fn estimator(&self) -> Option<&WallLeastSquares> {
         self.estimator.as_ref()
     }
 
@@ -629,7 +632,7 @@ impl SerajiController {
             None if !in_contact => xd,
             None => {
                 let k0 = self.params.k_prior;
-                let mut est = WallEstimator::new(&self.params, x, k0, x - force / k0)?;
+                let mut est = WallLeastSquares::new(&self.params, x, k0, x - force / k0)?;
                 est.update(x, force)?;
                 let r = est.location() + desired * (1.0 / est.stiffness() + 1.0 / k);
                 // x_c = x_d − x_dc continuous: x_rc = r − x_c.
@@ -673,7 +676,6 @@ impl SerajiController {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::controller::{AxisConfig, AxisController};
 
     /// The paper's control period \[s\].
     const DT: f64 = 2e-3;
@@ -1024,30 +1026,6 @@ mod tests {
     }
 
     #[test]
-    fn seraji_is_plain_impedance_before_contact() {
-        // Below the contact threshold (f ≤ 1 N) r = x_d and the filter is the impedance's: the
-        // offsets are bit-identical to the plain impedance axis, even with x_d moving.
-        let mut s = SerajiController::new(SerajiParams::default(), TargetImpedance::default())
-            .expect("valid");
-        let mut p = AxisController::new(AxisConfig::paper_motion()).expect("valid");
-        for i in 0..200 {
-            let t = i as f64 * DT;
-            let m = AxisMeasurement {
-                force: 0.9 * (10.0 * t).sin().abs(),
-                desired_force: FD,
-                desired_position: 0.3 + 0.1 * t,
-                position: 0.3,
-                ..AxisMeasurement::default()
-            };
-            let a = s.update(&m, DT).expect("finite");
-            let b = p.update(&m, DT).expect("finite");
-            assert_eq!(a.offset.to_bits(), b.offset.to_bits());
-            assert_eq!(a.offset_rate.to_bits(), b.offset_rate.to_bits());
-        }
-        assert!(s.estimator().is_none());
-    }
-
-    #[test]
     fn seraji_target_is_continuous_at_first_touch() {
         // The reference jumps from x_d to r at first touch; the filter state is shifted so
         // that x_c = x_d − x_dc moves only by the impedance's response over one period.
@@ -1075,7 +1053,7 @@ mod tests {
         // ≈ 1e-13. Hence 1e-9 relative.
         let (ke, xe) = (3e4, 0.4);
         let mut est =
-            WallEstimator::new(&SerajiParams::default(), 0.41, 1e4, 0.405).expect("valid");
+            WallLeastSquares::new(&SerajiParams::default(), 0.41, 1e4, 0.405).expect("valid");
         for i in 0..5000 {
             let x = 0.41 + 5e-3 * (2.0 * std::f64::consts::PI * 2.0 * i as f64 * DT).sin();
             est.update(x, ke * (x - xe)).expect("finite");
@@ -1094,7 +1072,7 @@ mod tests {
         // the unexcited direction (e^150); with it no diagonal entry exceeds its initial value,
         // and with exact data the estimates stay where they are.
         let p = SerajiParams::default();
-        let mut est = WallEstimator::new(&p, 0.405, 1e4, 0.4).expect("valid");
+        let mut est = WallLeastSquares::new(&p, 0.405, 1e4, 0.4).expect("valid");
         for _ in 0..30_000 {
             est.update(0.405, 50.0).expect("finite");
         }
@@ -1105,7 +1083,7 @@ mod tests {
         assert!((est.stiffness() - 1e4).abs() < 1e-9);
         assert!((est.location() - 0.4).abs() < 1e-12);
         // Projection onto [k_min, k_max].
-        let mut est = WallEstimator::new(&p, 0.4, 1e4, 0.399).expect("valid");
+        let mut est = WallLeastSquares::new(&p, 0.4, 1e4, 0.399).expect("valid");
         est.update(0.41, 1e9).expect("finite");
         assert!(est.stiffness() <= p.k_max);
     }

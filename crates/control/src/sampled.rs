@@ -8,8 +8,9 @@
 
 use serde::Serialize;
 
-use crate::controller::{AxisController, AxisMeasurement};
+use crate::controller::AxisController;
 use crate::error::{Result, finite, positive};
+use crate::signal::AxisMeasurement;
 use crate::stability::{InnerLoopPlant, LoopModel};
 
 /// A 1-D sampled run: a linear unilateral wall, constant set points.

@@ -51,7 +51,7 @@ use crate::law::{Realization, low_pass_coefficient};
 /// Model of the inner position loop: how the tool follows the held compliant target `x_c`.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
 #[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
-pub enum InnerLoop {
+pub enum InnerLoopModel {
     /// Perfect tracking: the tool is at the held target at the next tick (`x = x_c`).
     #[default]
     Ideal,
@@ -64,10 +64,10 @@ pub enum InnerLoop {
     },
 }
 
-impl InnerLoop {
+impl InnerLoopModel {
     /// Validates the parameters.
     pub fn validate(&self) -> Result<()> {
-        if let InnerLoop::SecondOrder {
+        if let InnerLoopModel::SecondOrder {
             natural_frequency_hz,
             damping_ratio,
         } = *self
@@ -82,7 +82,7 @@ impl InnerLoop {
 /// Exact per-period discretization of the inner loop model with the target held.
 #[derive(Debug, Clone)]
 pub struct InnerLoopPlant {
-    model: InnerLoop,
+    model: InnerLoopModel,
     /// `(Φ, Γ)` of the state `[x, ẋ]` for the second-order model.
     matrices: Option<(DMatrix<f64>, DMatrix<f64>)>,
     /// `[x, ẋ]`.
@@ -91,13 +91,13 @@ pub struct InnerLoopPlant {
 
 impl InnerLoopPlant {
     /// A plant at rest at `position`, discretized for `period`.
-    pub fn new(model: InnerLoop, period: f64, position: f64) -> Result<Self> {
+    pub fn new(model: InnerLoopModel, period: f64, position: f64) -> Result<Self> {
         model.validate()?;
         positive("period", period)?;
         finite("initial position", position)?;
         let matrices = match model {
-            InnerLoop::Ideal => None,
-            InnerLoop::SecondOrder {
+            InnerLoopModel::Ideal => None,
+            InnerLoopModel::SecondOrder {
                 natural_frequency_hz,
                 damping_ratio,
             } => {
@@ -116,7 +116,7 @@ impl InnerLoopPlant {
     }
 
     /// The model.
-    pub fn model(&self) -> InnerLoop {
+    pub fn model(&self) -> InnerLoopModel {
         self.model
     }
 
@@ -152,7 +152,7 @@ pub struct LoopModel {
     /// Whether the force used at tick k is the one sampled at tick k−1.
     pub measurement_delay: bool,
     /// The inner position loop model.
-    pub inner_loop: InnerLoop,
+    pub inner_loop: InnerLoopModel,
 }
 
 impl Default for LoopModel {
@@ -163,7 +163,7 @@ impl Default for LoopModel {
             axis: AxisConfig::paper_force_tracking(),
             period: 2e-3,
             measurement_delay: false,
-            inner_loop: InnerLoop::Ideal,
+            inner_loop: InnerLoopModel::Ideal,
         }
     }
 }
@@ -304,7 +304,7 @@ pub fn closed_loop(
 
     // State layout.
     let mut labels: Vec<&'static str> = vec!["x_dc", "v_dc", "x"];
-    let second_order = matches!(model.inner_loop, InnerLoop::SecondOrder { .. });
+    let second_order = matches!(model.inner_loop, InnerLoopModel::SecondOrder { .. });
     let plant_v = second_order.then(|| {
         labels.push("v");
         labels.len() - 1
@@ -471,8 +471,8 @@ pub fn closed_loop(
     rows[ix_dc] = x_dc_next;
     rows[iv_dc] = v_dc_next;
     match model.inner_loop {
-        InnerLoop::Ideal => rows[ix] = command,
-        InnerLoop::SecondOrder { .. } => {
+        InnerLoopModel::Ideal => rows[ix] = command,
+        InnerLoopModel::SecondOrder { .. } => {
             let plant = InnerLoopPlant::new(model.inner_loop, t, 0.0)?;
             let (pphi, pgam) = plant.matrices.as_ref().ok_or_else(|| {
                 ControlError::Inconsistent("second-order inner loop without matrices".into())

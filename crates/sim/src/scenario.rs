@@ -103,7 +103,7 @@ use forcetrack_control::reference::{
     MotionProfile, ReferenceLaw, ReferenceModel, StiffnessSchedule, StiffnessStep, WallProfile,
 };
 use forcetrack_control::stability::{
-    InnerLoop, LoopModel, OperatingPoint, StabilityReport, StiffnessScan, analyze,
+    InnerLoopModel, LoopModel, OperatingPoint, StabilityReport, StiffnessScan, analyze,
 };
 use forcetrack_control::{AxisConfig, AxisMode, ForceTrackingGains, Realization, TargetImpedance};
 use nalgebra::{Isometry3, Translation3, Unit, UnitQuaternion, Vector3};
@@ -1270,7 +1270,7 @@ impl LoadedScenario {
             axis: s.controller.force_axis(),
             period: s.control_period,
             measurement_delay: s.stability.measurement_delay,
-            inner_loop: InnerLoop::SecondOrder {
+            inner_loop: InnerLoopModel::SecondOrder {
                 natural_frequency_hz: s.stability.inner_loop_hz,
                 damping_ratio: s.stability.inner_loop_damping,
             },

@@ -7,7 +7,7 @@ use clap::ValueEnum;
 use forcetrack::control::law::WallFollowing;
 use forcetrack::control::peers::{JungParams, SerajiParams, eta_bound};
 use forcetrack::control::stability::{
-    InnerLoop, LoopModel, OperatingPoint, StiffnessScan, analyze,
+    InnerLoopModel, LoopModel, OperatingPoint, StiffnessScan, analyze,
 };
 use forcetrack::control::{AxisConfig, AxisMode, ForceTrackingGains, Realization, TargetImpedance};
 use serde::{Deserialize, Serialize};
@@ -298,9 +298,9 @@ pub fn run(args: Args) -> Result<()> {
             if args.inner_loop_damping.is_some() {
                 bail!("inner_loop_damping needs inner_loop_hz (from {source})");
             }
-            InnerLoop::Ideal
+            InnerLoopModel::Ideal
         }
-        Some(hz) => InnerLoop::SecondOrder {
+        Some(hz) => InnerLoopModel::SecondOrder {
             natural_frequency_hz: hz,
             damping_ratio: args.inner_loop_damping.unwrap_or(1.0),
         },
@@ -392,8 +392,8 @@ pub fn run(args: Args) -> Result<()> {
         }
     };
     let inner = match model.inner_loop {
-        InnerLoop::Ideal => "ideal (x = x_c at the next tick)".to_string(),
-        InnerLoop::SecondOrder {
+        InnerLoopModel::Ideal => "ideal (x = x_c at the next tick)".to_string(),
+        InnerLoopModel::SecondOrder {
             natural_frequency_hz,
             damping_ratio,
         } => format!(
