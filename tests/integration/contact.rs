@@ -335,39 +335,6 @@ fn exported_obj_walls_give_the_same_forces() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
-#[test]
-fn stiffness_profiles_steps_and_ramps() {
-    let p = StiffnessProfile {
-        initial: 2e4,
-        changes: vec![
-            StiffnessChange {
-                time: 5.0,
-                value: 1e4,
-                ramp: 0.0,
-            },
-            StiffnessChange {
-                time: 6.0,
-                value: 3e4,
-                ramp: 2.0,
-            },
-        ],
-    };
-    p.validate().expect("valid");
-    assert_eq!(p.at(4.999), 2e4);
-    assert_eq!(p.at(5.0), 1e4, "a step takes effect at its own time");
-    assert_close(p.at(7.0), 2e4, 1e-9, "half-way up the ramp");
-    assert_eq!(p.at(9.0), 3e4);
-    let bad = StiffnessProfile {
-        initial: 1e4,
-        changes: vec![StiffnessChange {
-            time: 1.0,
-            value: -5.0,
-            ramp: 0.0,
-        }],
-    };
-    assert!(bad.validate().expect_err("negative").contains("change 1"));
-}
-
 /// The bundled arm with its ball tip pressed `depth` into the flat paper wall.
 fn pressed_arm(depth: f64) -> (ArmSim, ToolContact) {
     let model = Arc::new(

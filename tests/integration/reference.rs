@@ -2,9 +2,10 @@
 
 use forcetrack::control::paper::{PaperCase, RECOVERY_TOLERANCE, run_case};
 use forcetrack::control::reference::{
-    FeatureKind, MotionProfile, ReferenceLaw, ReferenceModel, ReferenceTrace, StiffnessSchedule,
-    TriangularFeature, WallProfile,
+    FeatureKind, MotionProfile, ReferenceLaw, ReferenceModel, ReferenceTrace, TriangularFeature,
+    WallProfile,
 };
+use forcetrack::control::stiffness::StiffnessProfile;
 use forcetrack::control::{ForceTrackingGains, TargetImpedance};
 
 use crate::assert_close;
@@ -20,7 +21,7 @@ fn flat_hold(law: ReferenceLaw, impedance: TargetImpedance, ke: f64, x_d: f64) -
         desired_position: x_d,
         desired_force: FD,
         wall: WallProfile::flat(0.4),
-        stiffness: StiffnessSchedule::constant(ke),
+        stiffness: StiffnessProfile::constant(ke),
         motion: MotionProfile {
             start: 5.0,
             duration: 1.0,
@@ -278,7 +279,7 @@ fn invalid_reference_models_are_rejected() {
     m.step = 0.0;
     assert!(m.simulate().is_err());
     let mut m = PaperCase::Fig06.reference_model();
-    m.stiffness = StiffnessSchedule::constant(f64::NAN);
+    m.stiffness = StiffnessProfile::constant(f64::NAN);
     assert!(m.simulate().is_err());
     let mut m = PaperCase::Fig10.reference_model();
     if let Some(f) = m.wall.feature.as_mut() {

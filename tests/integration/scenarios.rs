@@ -10,7 +10,8 @@ use std::sync::{Mutex, OnceLock};
 
 use crate::{assert_close, forcetrack};
 
-use forcetrack::report::{PAPER_STEADY_ERROR, verdict};
+use forcetrack::control::paper::STEADY_ERROR as PAPER_STEADY_ERROR;
+use forcetrack::report::verdict;
 use forcetrack::sim::metrics::{Metrics, compute};
 use forcetrack::sim::runner::run;
 use forcetrack::sim::scenario::Scenario;

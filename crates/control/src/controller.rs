@@ -10,6 +10,12 @@
 //! to the end of the period, and returns the state reached, which the inner loop tracks until
 //! the next tick. The controller is pure: no I/O, no clocks, no globals; the same sequence of
 //! measurements and periods gives bit-identical commands.
+//!
+//! An axis is described by an [`AxisConfig`] (the impedance and an [`AxisMode`], plain data
+//! as in scenario files) and runs a [`Law`], built from it: one variant per law, each holding
+//! its own parameters and state (filter, previous measurement, the surface observer, a peer's
+//! estimator), so that no law carries another's. The measurement and command types are in
+//! [`crate::signal`].
 
 use serde::{Deserialize, Serialize};
 
@@ -254,6 +260,9 @@ pub struct ForceTrackingLaw {
 }
 
 /// A [`Realization`] of the D-term with the state it keeps.
+// By value, not boxed: `ImpedanceController::update` clones the axes every tick, and a tick
+// must not allocate.
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug, Clone, Copy)]
 enum DTerm {
     /// [`Realization::Literal`] and the low-pass state of its `ė_f`.

@@ -29,6 +29,9 @@ pub enum ControlError {
     /// Two parameters are individually valid but inconsistent with each other.
     #[error("inconsistent parameters: {0}")]
     Inconsistent(String),
+    /// A stiffness profile `k_e(t)` is invalid; the message names the offending change.
+    #[error("{0}")]
+    Profile(String),
 }
 
 /// Result alias of the control crate.

@@ -36,17 +36,23 @@ pub struct TargetImpedance {
 }
 
 impl Default for TargetImpedance {
-    /// The paper's `(m, b, k0) = (1, 1e2, 1e3)`.
+    /// The paper's `(m, b, k0) = (1, 1e2, 1e3)`: [`TargetImpedance::PAPER`].
     fn default() -> Self {
-        Self {
-            mass: 1.0,
-            damping: 1e2,
-            stiffness: 1e3,
-        }
+        Self::PAPER
     }
 }
 
 impl TargetImpedance {
+    /// The paper's target impedance (§4), `(m, b, k0) = (1 kg, 1e2 N·s/m, 1e3 N/m)`: the one
+    /// definition of these numbers, with
+    /// [`ForceTrackingGains::PAPER`](crate::ForceTrackingGains::PAPER) and
+    /// [`crate::paper::DESIRED_FORCE`].
+    pub const PAPER: TargetImpedance = TargetImpedance {
+        mass: 1.0,
+        damping: 1e2,
+        stiffness: 1e3,
+    };
+
     /// Checks that the parameters are finite, `m > 0`, `b ≥ 0`, `k ≥ 0`.
     pub fn validate(&self) -> Result<()> {
         positive("mass", self.mass)?;

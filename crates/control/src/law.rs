@@ -80,13 +80,18 @@ pub struct ForceTrackingGains {
 }
 
 impl Default for ForceTrackingGains {
-    /// The paper's `(k_f, k_v) = (1e3, 26)`.
+    /// The paper's `(k_f, k_v) = (1e3, 26)`: [`ForceTrackingGains::PAPER`].
     fn default() -> Self {
-        Self { kf: 1e3, kv: 26.0 }
+        Self::PAPER
     }
 }
 
 impl ForceTrackingGains {
+    /// The paper's force gains (§4), `(k_f, k_v) = (1e3, 26)`: the one definition of these
+    /// numbers, with [`TargetImpedance::PAPER`](crate::TargetImpedance::PAPER) and
+    /// [`crate::paper::DESIRED_FORCE`].
+    pub const PAPER: ForceTrackingGains = ForceTrackingGains { kf: 1e3, kv: 26.0 };
+
     /// Checks that both gains are finite and non-negative.
     pub fn validate(&self) -> Result<()> {
         non_negative("kf", self.kf)?;

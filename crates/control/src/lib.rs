@@ -24,6 +24,7 @@
 //! - [`sampled`]: a 1-D sampled-data simulation with the real controller.
 //! - [`mod@reference`]: the paper's 1-D continuous-time model, integrated exactly.
 //! - [`paper`]: the paper's seven simulations on that model, with their claims.
+//! - [`stiffness`]: the environment stiffness in time `k_e(t)`, shared with the simulation.
 //! - [`expm`]: the matrix exponential behind every exact discretization.
 //!
 //! Nothing here knows about rigid bodies, contact detection or time: the caller owns the clock.
@@ -62,6 +63,7 @@ pub mod reference;
 pub mod sampled;
 pub mod signal;
 pub mod stability;
+pub mod stiffness;
 
 /// The linear-algebra crate of the public API (`ClosedLoop::matrix`, `expm`).
 pub use nalgebra;
@@ -72,3 +74,4 @@ pub use impedance::{SecondOrderFilter, TargetImpedance};
 pub use law::{ForceTrackingGains, Realization};
 pub use signal::{AxisCommand, AxisMeasurement};
 pub use stability::{InnerLoopModel, LoopModel, OperatingPoint, StabilityReport, StiffnessScan};
+pub use stiffness::{StiffnessChange, StiffnessProfile};

@@ -1,8 +1,9 @@
 //! The surface observer of
-//! [`Realization::WallVelocityFeedForward`](crate::law::Realization::WallVelocityFeedForward): from the contact force's
-//! direction, the tool's tangential motion and the measured position it estimates the wall's
-//! velocity along the axis `ẋ̂_e`, the friction ratio `μ̂`, the wall stiffness `k̂_e` and the
-//! surface's tilt, which the realization feeds forward (see [`WallFollowing`]).
+//! [`Realization::WallVelocityFeedForward`](crate::law::Realization::WallVelocityFeedForward):
+//! from the contact force's direction, the tool's tangential motion and the measured position
+//! it estimates the wall's velocity along the axis `ẋ̂_e`, the friction ratio `μ̂`, the wall
+//! stiffness `k̂_e` and the surface's tilt, which the realization feeds forward (see
+//! [`WallFollowing`]).
 //!
 //! Not to be confused with the Seraji–Colbaugh peer's
 //! [`WallLeastSquares`](crate::peers::WallLeastSquares), a least-squares fit of the wall's

@@ -1,8 +1,9 @@
 //! The paper's seven simulations (Figs. 5-11) on the 1-D reference model, with their claims.
 //!
-//! Common to all cases (paper §4): `(m, b, k0) = (1, 1e2, 1e3)`, `f_d = 50 N`, a flat wall at
-//! `x_e = 0.4 m`, `(k_f, k_v) = (1e3, 26)`. The paper moves the tool 0.4 m along the wall but
-//! gives no timing and no feature dimensions; chosen here (and used by the scenario files):
+//! Common to all cases (paper §4): `(m, b, k0) = (1, 1e2, 1e3)` ([`TargetImpedance::PAPER`]),
+//! `f_d = 50 N` ([`DESIRED_FORCE`]), a flat wall at `x_e = 0.4 m`, `(k_f, k_v) = (1e3, 26)`
+//! ([`ForceTrackingGains::PAPER`]): these constants are the one place of the paper's numbers.
+//! The paper moves the tool 0.4 m along the wall but gives no timing and no feature dimensions; chosen here (and used by the scenario files):
 //! hold 1 s, a minimum-jerk move of 0.4 m in 8 s, hold 1 s (10 s in all), so that the tool is
 //! over the feature at t = 5 s, where Fig. 11 has its stiffness step; features 1 cm deep with
 //! a 10 cm base, apex at y = 0.2 m.
@@ -13,9 +14,10 @@ use crate::error::Result;
 use crate::impedance::TargetImpedance;
 use crate::law::ForceTrackingGains;
 use crate::reference::{
-    FeatureKind, MotionProfile, ReferenceLaw, ReferenceModel, ReferenceTrace, StiffnessSchedule,
-    StiffnessStep, TriangularFeature, WallProfile,
+    FeatureKind, MotionProfile, ReferenceLaw, ReferenceModel, ReferenceTrace, TriangularFeature,
+    WallProfile,
 };
+use crate::stiffness::{StiffnessChange, StiffnessProfile};
 
 /// Flat wall position of every case \[m\].
 pub const WALL_POSITION: f64 = 0.4;
@@ -25,6 +27,151 @@ pub const DESIRED_FORCE: f64 = 50.0;
 pub const STEP_TIME: f64 = 5.0;
 /// Tolerance \[N\] within which the force counts as back to steady after a stiffness step.
 pub const RECOVERY_TOLERANCE: f64 = 1e-3;
+
+/// The steady error of eq. (13) with the paper's gains, `f_d/(1 + k0·k_f)` \[N\] (4.99995e-5 N).
+pub const STEADY_ERROR: f64 =
+    DESIRED_FORCE / (1.0 + TargetImpedance::PAPER.stiffness * ForceTrackingGains::PAPER.kf);
+
+/// Tolerance \[N\] of "the same `e_ss`" (eq. 13) on the exact 1-D reference model.
+pub const REFERENCE_STEADY_TOLERANCE: f64 = 1e-9;
+
+/// Tolerance \[N\] of "the same `e_ss`" (eq. 13) on a 7-DoF run, in a settled window.
+pub const SIMULATION_STEADY_TOLERANCE: f64 = 1e-6;
+
+/// How a claim of the paper is judged, with its thresholds: those of the 1-D reference model
+/// ([`verdict`]) and those of a 7-DoF run (the verdict of the `forcetrack` crate's report, on
+/// the simulation's metrics), where they differ.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub enum Criterion {
+    /// Pure impedance misses the force: steady error above `min_error_n` \[N\] (eq. 5 gives
+    /// 31.8182 N).
+    LargeError {
+        /// The smallest steady error that agrees \[N\].
+        min_error_n: f64,
+    },
+    /// The steady error of eq. (13) ([`REFERENCE_STEADY_TOLERANCE`],
+    /// [`SIMULATION_STEADY_TOLERANCE`]) without loss of contact; on a 7-DoF run also a small
+    /// force error while sliding and tracking of the motion.
+    SteadyError {
+        /// Largest RMS force error in motion on a 7-DoF run \[N\].
+        max_sliding_rms_n: f64,
+        /// Largest tracking error of the motion on a 7-DoF run \[m\].
+        max_tracking_m: f64,
+    },
+    /// A negative `k(t)`, the same steady error, a much smaller impact.
+    NegativeStiffness {
+        /// The 1-D peak force must stay below `f_d +` this \[N\].
+        reference_overshoot_n: f64,
+        /// The 7-DoF peak force must stay at or below this \[N\].
+        max_peak_n: f64,
+    },
+    /// The same steady error before and after a stiffness step, back to steady quickly.
+    SteadyAcrossStep {
+        /// Largest recovery time after the step \[s\].
+        recovery_s: f64,
+    },
+    /// A negligible force error during the motion over an uneven wall, no contact lost.
+    Negligible {
+        /// 1-D: the largest `|e_f|` in motion must stay below this \[N\] (a good load cell's
+        /// resolution).
+        reference_max_error_n: f64,
+        /// 7-DoF: the largest `|e_f|` in motion must stay at or below this fraction of `f_d`.
+        fraction: f64,
+    },
+    /// A large impact at the stiffness step, a quick recovery, no contact lost.
+    ImpactRecovery {
+        /// Largest recovery time after the step \[s\].
+        recovery_s: f64,
+    },
+    /// Not a claim of the paper: the run must be stopped by the watchdog.
+    Stopped,
+}
+
+/// One claim: the scenario it is about, what is claimed, and how it is judged.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Claim {
+    /// The scenario's name: `fig05` … `fig11` ([`PaperCase::id`]), `fig06_literal`.
+    pub name: &'static str,
+    /// The claim, as the tables print it.
+    pub text: &'static str,
+    /// The criterion and its thresholds.
+    pub criterion: Criterion,
+}
+
+/// "Settles very quickly" after a stiffness step (Figs. 8, 11) \[s\].
+const QUICK_RECOVERY_S: f64 = 0.3;
+
+/// The paper's claims, one per case in [`PaperCase::ALL`] order: the one table both verdicts
+/// (1-D reference, 7-DoF run) read.
+pub const CLAIMS: [Claim; 7] = [
+    Claim {
+        name: "fig05",
+        text: "pure impedance: force error > 30 N",
+        criterion: Criterion::LargeError { min_error_n: 30.0 },
+    },
+    Claim {
+        name: "fig06",
+        text: "e_ss = f_d/(1 + k0 k_f) < 5e-5 N",
+        criterion: Criterion::SteadyError {
+            max_sliding_rms_n: 3e-4,
+            max_tracking_m: 1e-4,
+        },
+    },
+    Claim {
+        name: "fig07",
+        text: "negative k(t); same e_ss; much smaller impact than Fig. 6",
+        criterion: Criterion::NegativeStiffness {
+            reference_overshoot_n: 1.0,
+            max_peak_n: 50.5,
+        },
+    },
+    Claim {
+        name: "fig08",
+        text: "same e_ss for both k_e; settles very quickly after the step",
+        criterion: Criterion::SteadyAcrossStep {
+            recovery_s: QUICK_RECOVERY_S,
+        },
+    },
+    Claim {
+        name: "fig09",
+        text: "indent: negligible force error throughout",
+        criterion: NEGLIGIBLE,
+    },
+    Claim {
+        name: "fig10",
+        text: "burr: negligible force error, flat or inclined",
+        criterion: NEGLIGIBLE,
+    },
+    Claim {
+        name: "fig11",
+        text: "burr + step: large impact at 5 s, settles quickly, negligible e_ss",
+        criterion: Criterion::ImpactRecovery {
+            recovery_s: QUICK_RECOVERY_S,
+        },
+    },
+];
+
+/// "Negligible" on the uneven walls (Figs. 9, 10): below 1e-3 N on the 1-D model, at most 1 %
+/// of `f_d` on a 7-DoF run.
+const NEGLIGIBLE: Criterion = Criterion::Negligible {
+    reference_max_error_n: 1e-3,
+    fraction: 0.01,
+};
+
+/// Not in the paper: the law as written (`fig06_literal`), which the watchdog must stop.
+pub const LITERAL_CLAIM: Claim = Claim {
+    name: "fig06_literal",
+    text: "(not in the paper) the law as written, sampled at 2 ms: must be stopped by the watchdog",
+    criterion: Criterion::Stopped,
+};
+
+/// The claim about the scenario `name` (exactly `fig05` … `fig11`, `fig06_literal`).
+pub fn claim_named(name: &str) -> Option<&'static Claim> {
+    CLAIMS
+        .iter()
+        .chain(std::iter::once(&LITERAL_CLAIM))
+        .find(|c| c.name == name)
+}
 
 /// One of the paper's simulations.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
@@ -78,19 +225,14 @@ impl PaperCase {
             .find(|c| c.id().trim_start_matches("fig").trim_start_matches('0') == digits)
     }
 
-    /// What the paper says about this case.
+    /// What the paper says about this case: [`PaperCase::paper_claim`]'s text.
     pub fn claim(&self) -> &'static str {
-        match self {
-            PaperCase::Fig05 => "pure impedance: force error > 30 N",
-            PaperCase::Fig06 => "e_ss = f_d/(1 + k0 k_f) < 5e-5 N",
-            PaperCase::Fig07 => "negative k(t); same e_ss; much smaller impact than Fig. 6",
-            PaperCase::Fig08 => "same e_ss for both k_e; settles very quickly after the step",
-            PaperCase::Fig09 => "indent: negligible force error throughout",
-            PaperCase::Fig10 => "burr: negligible force error, flat or inclined",
-            PaperCase::Fig11 => {
-                "burr + step: large impact at 5 s, settles quickly, negligible e_ss"
-            }
-        }
+        self.paper_claim().text
+    }
+
+    /// This case's row of [`CLAIMS`].
+    pub fn paper_claim(&self) -> &'static Claim {
+        &CLAIMS[*self as usize]
     }
 
     /// Desired position `x_d` \[m\].
@@ -119,16 +261,17 @@ impl PaperCase {
     }
 
     /// The environment stiffness schedule.
-    pub fn stiffness(&self) -> StiffnessSchedule {
+    pub fn stiffness(&self) -> StiffnessProfile {
         match self {
-            PaperCase::Fig08 | PaperCase::Fig11 => StiffnessSchedule {
+            PaperCase::Fig08 | PaperCase::Fig11 => StiffnessProfile {
                 initial: 2e4,
-                steps: vec![StiffnessStep {
+                changes: vec![StiffnessChange {
                     time: STEP_TIME,
-                    stiffness: 1e4,
+                    value: 1e4,
+                    ramp: 0.0,
                 }],
             },
-            _ => StiffnessSchedule::constant(1e4),
+            _ => StiffnessProfile::constant(1e4),
         }
     }
 
@@ -137,7 +280,7 @@ impl PaperCase {
         match self {
             PaperCase::Fig05 => ReferenceLaw::PureImpedance,
             _ => ReferenceLaw::VariableStiffness {
-                gains: ForceTrackingGains::default(),
+                gains: ForceTrackingGains::PAPER,
             },
         }
     }
@@ -145,7 +288,7 @@ impl PaperCase {
     /// The full 1-D reference model of this case.
     pub fn reference_model(&self) -> ReferenceModel {
         ReferenceModel {
-            impedance: TargetImpedance::default(),
+            impedance: TargetImpedance::PAPER,
             law: self.law(),
             desired_position: self.desired_position(),
             desired_force: DESIRED_FORCE,
@@ -225,7 +368,7 @@ pub fn metrics(
         Some(s.force)
     })
     .unwrap_or(f64::NAN);
-    let recovery_time_s = model.stiffness.steps.first().map(|step| {
+    let recovery_time_s = model.stiffness.changes.first().map(|step| {
         let last_out = trace
             .samples
             .iter()
@@ -267,29 +410,33 @@ pub fn run_case(case: PaperCase) -> Result<(ReferenceTrace, CaseMetrics)> {
 
 /// Whether the 1-D result agrees with the paper's claim, and a one-line reason.
 ///
-/// Criteria: Fig. 5 error > 30 N; Figs. 6-8 steady error equal to eq. (13) within 1e-9 N;
-/// Fig. 7 negative stiffness and peak below `f_d + 1 N`; Figs. 8 and 11 recovery within 0.3 s;
+/// The criteria and thresholds are the case's row of [`CLAIMS`]: Fig. 5 error > 30 N;
+/// Figs. 6-8 steady error equal to eq. (13) within [`REFERENCE_STEADY_TOLERANCE`]; Fig. 7
+/// negative stiffness and peak below `f_d + 1 N`; Figs. 8 and 11 recovery within 0.3 s;
 /// Figs. 9-10 `max |e_f|` during motion below 1e-3 N (the resolution of a good load cell);
 /// no loss of contact in Figs. 6-11.
 pub fn verdict(case: PaperCase, m: &CaseMetrics) -> (bool, String) {
-    let ess = ForceTrackingGains::default()
-        .steady_error(TargetImpedance::default().stiffness, DESIRED_FORCE);
-    let ess_ok = (m.steady_error_n - ess).abs() <= 1e-9;
-    let recovered = m.recovery_time_s.is_some_and(|r| r <= 0.3);
-    let negligible = m.max_error_motion_n < 1e-3;
-    match case {
-        PaperCase::Fig05 => (
-            m.steady_error_n > 30.0,
+    let ess =
+        ForceTrackingGains::PAPER.steady_error(TargetImpedance::PAPER.stiffness, DESIRED_FORCE);
+    let ess_ok = (m.steady_error_n - ess).abs() <= REFERENCE_STEADY_TOLERANCE;
+    let final_ok = (m.final_error_n - ess).abs() <= REFERENCE_STEADY_TOLERANCE;
+    let recovered = |limit: f64| m.recovery_time_s.is_some_and(|r| r <= limit);
+    match case.paper_claim().criterion {
+        Criterion::LargeError { min_error_n } => (
+            m.steady_error_n > min_error_n,
             format!("error {:.4} N", m.steady_error_n),
         ),
-        PaperCase::Fig06 => (
+        Criterion::SteadyError { .. } => (
             ess_ok && !m.contact_lost,
             format!("e_ss {:.6e} N", m.steady_error_n),
         ),
-        PaperCase::Fig07 => (
+        Criterion::NegativeStiffness {
+            reference_overshoot_n,
+            ..
+        } => (
             ess_ok
                 && m.steady_stiffness_n_per_m.is_some_and(|k| k < 0.0)
-                && m.peak_force_n < DESIRED_FORCE + 1.0,
+                && m.peak_force_n < DESIRED_FORCE + reference_overshoot_n,
             format!(
                 "k {:.4e} N/m, e_ss {:.6e} N, peak {:.2} N",
                 m.steady_stiffness_n_per_m.unwrap_or(f64::NAN),
@@ -297,8 +444,8 @@ pub fn verdict(case: PaperCase, m: &CaseMetrics) -> (bool, String) {
                 m.peak_force_n
             ),
         ),
-        PaperCase::Fig08 => (
-            ess_ok && recovered && (m.final_error_n - ess).abs() <= 1e-9,
+        Criterion::SteadyAcrossStep { recovery_s } => (
+            ess_ok && recovered(recovery_s) && final_ok,
             format!(
                 "recovery {:.3} s, e_ss {:.6e} / {:.6e} N",
                 m.recovery_time_s.unwrap_or(f64::NAN),
@@ -306,17 +453,44 @@ pub fn verdict(case: PaperCase, m: &CaseMetrics) -> (bool, String) {
                 m.final_error_n
             ),
         ),
-        PaperCase::Fig09 | PaperCase::Fig10 => (
-            negligible && !m.contact_lost,
+        Criterion::Negligible {
+            reference_max_error_n,
+            ..
+        } => (
+            m.max_error_motion_n < reference_max_error_n && !m.contact_lost,
             format!("max |e_f| in motion {:.3e} N", m.max_error_motion_n),
         ),
-        PaperCase::Fig11 => (
-            recovered && !m.contact_lost && (m.final_error_n - ess).abs() <= 1e-9,
+        Criterion::ImpactRecovery { recovery_s } => (
+            recovered(recovery_s) && !m.contact_lost && final_ok,
             format!(
                 "recovery {:.3} s, final e_ss {:.6e} N",
                 m.recovery_time_s.unwrap_or(f64::NAN),
                 m.final_error_n
             ),
         ),
+        Criterion::Stopped => (false, "not a case of the 1-D reference".into()),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn claims_are_in_case_order() {
+        for case in PaperCase::ALL {
+            assert_eq!(case.paper_claim().name, case.id());
+            assert_eq!(claim_named(case.id()), Some(case.paper_claim()));
+        }
+        assert_eq!(claim_named("fig06_literal"), Some(&LITERAL_CLAIM));
+        assert_eq!(claim_named("fig6"), None);
+    }
+
+    #[test]
+    fn steady_error_is_eq_13() {
+        let ess =
+            ForceTrackingGains::PAPER.steady_error(TargetImpedance::PAPER.stiffness, DESIRED_FORCE);
+        assert_eq!(STEADY_ERROR.to_bits(), ess.to_bits());
+        assert_eq!(STEADY_ERROR.to_bits(), (50.0 / (1.0 + 1e6_f64)).to_bits());
     }
 }

@@ -30,6 +30,7 @@ use crate::error::{ControlError, Result, finite, non_negative, positive};
 use crate::expm::expm;
 use crate::impedance::TargetImpedance;
 use crate::law::{ForceTrackingGains, MIN_OFFSET_FOR_STIFFNESS};
+use crate::stiffness::StiffnessProfile;
 
 /// Which way a triangular surface feature goes.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -123,63 +124,6 @@ impl WallProfile {
                 vec![f.center - half, f.center, f.center + half]
             }
         }
-    }
-}
-
-/// A step of the environment stiffness.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct StiffnessStep {
-    /// When \[s\].
-    pub time: f64,
-    /// The stiffness from then on \[N/m\].
-    pub stiffness: f64,
-}
-
-/// Piecewise-constant environment stiffness `k_e(t)`, right-continuous at its steps.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct StiffnessSchedule {
-    /// `k_e` before the first step \[N/m\].
-    pub initial: f64,
-    /// Steps, in increasing time.
-    #[serde(default)]
-    pub steps: Vec<StiffnessStep>,
-}
-
-impl StiffnessSchedule {
-    /// A constant stiffness.
-    pub fn constant(stiffness: f64) -> Self {
-        Self {
-            initial: stiffness,
-            steps: vec![],
-        }
-    }
-
-    /// Validates: positive stiffnesses, finite and strictly increasing times.
-    pub fn validate(&self) -> Result<()> {
-        positive("ke", self.initial)?;
-        let mut last = f64::NEG_INFINITY;
-        for s in &self.steps {
-            finite("step time", s.time)?;
-            positive("step stiffness", s.stiffness)?;
-            if s.time <= last {
-                return Err(ControlError::Inconsistent(
-                    "stiffness steps must be in strictly increasing time".into(),
-                ));
-            }
-            last = s.time;
-        }
-        Ok(())
-    }
-
-    /// `k_e(t)` (the new value at a step's own time).
-    pub fn at(&self, t: f64) -> f64 {
-        self.steps
-            .iter()
-            .take_while(|s| s.time <= t)
-            .last()
-            .map_or(self.initial, |s| s.stiffness)
     }
 }
 
@@ -318,8 +262,8 @@ pub struct ReferenceModel {
     pub desired_force: f64,
     /// Surface `x_e(y)`.
     pub wall: WallProfile,
-    /// `k_e(t)`.
-    pub stiffness: StiffnessSchedule,
+    /// `k_e(t)`, steps only (no ramps: the model is integrated exactly between events).
+    pub stiffness: StiffnessProfile,
     /// `y(t)`.
     pub motion: MotionProfile,
     /// Simulated time \[s\].
@@ -376,6 +320,11 @@ impl ReferenceModel {
         finite("desired_force", self.desired_force)?;
         self.wall.validate()?;
         self.stiffness.validate()?;
+        if self.stiffness.changes.iter().any(|c| c.ramp != 0.0) {
+            return Err(ControlError::Inconsistent(
+                "the reference model takes stiffness steps only (ramp = 0)".into(),
+            ));
+        }
         self.motion.validate()?;
         positive("duration", self.duration)?;
         positive("step", self.step)?;
@@ -478,7 +427,7 @@ impl ReferenceModel {
     /// Event times in `(0, duration)`, sorted and de-duplicated.
     fn events(&self) -> Vec<f64> {
         let mut ev: Vec<f64> = vec![self.motion.start, self.motion.end()];
-        ev.extend(self.stiffness.steps.iter().map(|s| s.time));
+        ev.extend(self.stiffness.changes.iter().map(|c| c.time));
         ev.extend(
             self.wall
                 .kinks()

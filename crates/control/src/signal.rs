@@ -13,20 +13,23 @@ use serde::{Deserialize, Serialize};
 pub struct AxisMeasurement {
     /// Measured contact force along the axis \[N\] (compressive positive).
     pub force: f64,
-    /// Desired force `f_d` at this tick \[N\]; ignored by [`AxisMode::Impedance`](crate::AxisMode::Impedance).
+    /// Desired force `f_d` at this tick \[N\]; ignored by
+    /// [`AxisMode::Impedance`](crate::AxisMode::Impedance).
     pub desired_force: f64,
     /// Desired position `x_d` along the axis at this tick \[m\]. Read only by laws that
     /// set their own reference (the peers of [`crate::peers`]); 0 where unused.
     pub desired_position: f64,
     /// Measured tool position `x` along the axis \[m\]: joint encoders through forward
     /// kinematics, a signal every robot has. Read by the wall-stiffness estimate of
-    /// [`Realization::WallVelocityFeedForward`](crate::Realization::WallVelocityFeedForward) and by the Seraji-Colbaugh peer; 0 where unused.
+    /// [`Realization::WallVelocityFeedForward`](crate::Realization::WallVelocityFeedForward)
+    /// and by the Seraji-Colbaugh peer; 0 where unused.
     pub position: f64,
     /// `F_t·v_t` \[W\]: the contact force on the tool across the axis (the sensed wrench's
-    /// tangential part) dotted with the tool's (commanded) velocity across the axis. On a frictionless
-    /// wall the force is along the surface normal, so `F_t·v_t / f` is the rate at which the
-    /// surface moves along the axis under a sliding tool (see
-    /// [`Realization::WallVelocityFeedForward`](crate::Realization::WallVelocityFeedForward)). 0 where unused.
+    /// tangential part) dotted with the tool's (commanded) velocity across the axis. On a
+    /// frictionless wall the force is along the surface normal, so `F_t·v_t / f` is the rate at
+    /// which the surface moves along the axis under a sliding tool (see
+    /// [`Realization::WallVelocityFeedForward`](crate::Realization::WallVelocityFeedForward)).
+    /// 0 where unused.
     pub tangential_power: f64,
     /// `|v_t|` \[m/s\]: the tool's speed across the axis. 0 where unused.
     pub tangential_speed: f64,
@@ -49,6 +52,7 @@ pub struct AxisCommand {
     /// force-tracking axes (with the realization's estimate of `ė_f`).
     pub stiffness_term: f64,
     /// The target stiffness `k(t)` \[N/m\]: `k0` for impedance axes; `k0·α/x_dc` for
-    /// force-tracking axes, `None` where `|x_dc| <` [`MIN_OFFSET_FOR_STIFFNESS`](crate::law::MIN_OFFSET_FOR_STIFFNESS).
+    /// force-tracking axes, `None` where `|x_dc| <`
+    /// [`MIN_OFFSET_FOR_STIFFNESS`](crate::law::MIN_OFFSET_FOR_STIFFNESS).
     pub stiffness: Option<f64>,
 }

@@ -22,6 +22,7 @@
 //! `(1 − (d_i − d)/blend_width)²`, so that the force turns continuously. The depth, and so the
 //! magnitude, is always the true one. With `blend_width = 0` the normal is the plain gradient.
 
+pub use forcetrack_control::stiffness::{StiffnessChange, StiffnessProfile};
 use nalgebra::{Point3, Unit, Vector3};
 use rapier3d_f64::parry::bounding_volume::Aabb;
 use serde::{Deserialize, Serialize};
@@ -315,97 +316,6 @@ pub fn contact_force(
         f -= v_t * (props.friction * f_n / scale);
     }
     f
-}
-
-/// A change of the environment stiffness: from `time`, ramping linearly over `ramp` seconds
-/// (0: a step) to `value`.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct StiffnessChange {
-    /// Start of the change \[s\].
-    pub time: f64,
-    /// The stiffness reached \[N/m\].
-    pub value: f64,
-    /// Duration of the linear ramp \[s\]; 0 (the default) for a step.
-    #[serde(default)]
-    pub ramp: f64,
-}
-
-/// The environment stiffness in time: constant, steps and ramps.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct StiffnessProfile {
-    /// Stiffness before the first change \[N/m\].
-    pub initial: f64,
-    /// Changes, in time order, not overlapping.
-    #[serde(default)]
-    pub changes: Vec<StiffnessChange>,
-}
-
-impl StiffnessProfile {
-    /// A constant stiffness.
-    pub fn constant(value: f64) -> Self {
-        Self {
-            initial: value,
-            changes: Vec::new(),
-        }
-    }
-
-    /// Checks values (finite, > 0), times (finite, increasing) and ramps (≥ 0, not overlapping
-    /// the next change); the error names the offending change.
-    pub fn validate(&self) -> std::result::Result<(), String> {
-        if !(self.initial.is_finite() && self.initial > 0.0) {
-            return Err(format!(
-                "initial stiffness {} must be finite and > 0",
-                self.initial
-            ));
-        }
-        let mut free_from = f64::NEG_INFINITY;
-        for (i, c) in self.changes.iter().enumerate() {
-            if !(c.value.is_finite() && c.value > 0.0) {
-                return Err(format!(
-                    "change {}: value {} must be finite and > 0",
-                    i + 1,
-                    c.value
-                ));
-            }
-            if !(c.ramp.is_finite() && c.ramp >= 0.0 && c.time.is_finite()) {
-                return Err(format!(
-                    "change {}: time and ramp must be finite, ramp >= 0",
-                    i + 1
-                ));
-            }
-            if c.time < free_from {
-                return Err(format!(
-                    "change {} starts at {} s, before the previous one ends",
-                    i + 1,
-                    c.time
-                ));
-            }
-            free_from = c.time + c.ramp;
-        }
-        Ok(())
-    }
-
-    /// `k_e(t)`; a step takes effect at its own time.
-    pub fn at(&self, t: f64) -> f64 {
-        let mut value = self.initial;
-        for c in &self.changes {
-            if t < c.time {
-                break;
-            }
-            if c.ramp > 0.0 && t < c.time + c.ramp {
-                return value + (c.value - value) * (t - c.time) / c.ramp;
-            }
-            value = c.value;
-        }
-        value
-    }
-
-    /// The times at which the stiffness starts changing.
-    pub fn change_times(&self) -> Vec<f64> {
-        self.changes.iter().map(|c| c.time).collect()
-    }
 }
 
 /// A wall's contact with the tool during one evaluation.

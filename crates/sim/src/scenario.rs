@@ -99,9 +99,7 @@ use std::sync::Arc;
 use crate::faults::{Fault, FaultKind, FaultSpec};
 use forcetrack_control::law::WallFollowing;
 use forcetrack_control::peers::{JungParams, SerajiParams};
-use forcetrack_control::reference::{
-    MotionProfile, ReferenceLaw, ReferenceModel, StiffnessSchedule, StiffnessStep, WallProfile,
-};
+use forcetrack_control::reference::{MotionProfile, ReferenceLaw, ReferenceModel, WallProfile};
 use forcetrack_control::stability::{
     InnerLoopModel, LoopModel, OperatingPoint, StabilityReport, StiffnessScan, analyze,
 };
@@ -331,19 +329,19 @@ pub enum RealizationSpec {
 }
 
 fn d_m() -> f64 {
-    1.0
+    TargetImpedance::PAPER.mass
 }
 fn d_b() -> f64 {
-    100.0
+    TargetImpedance::PAPER.damping
 }
 fn d_k() -> f64 {
-    1000.0
+    TargetImpedance::PAPER.stiffness
 }
 fn d_kf() -> f64 {
-    1000.0
+    ForceTrackingGains::PAPER.kf
 }
 fn d_kv() -> f64 {
-    26.0
+    ForceTrackingGains::PAPER.kv
 }
 fn d_kbar() -> f64 {
     1e4
@@ -476,13 +474,13 @@ impl Default for ControllerSpec {
     fn default() -> Self {
         Self {
             law: LawSpec::VariableStiffness,
-            mass: 1.0,
-            damping: 100.0,
-            stiffness: 1000.0,
-            kf: 1000.0,
-            kv: 26.0,
+            mass: d_m(),
+            damping: d_b(),
+            stiffness: d_k(),
+            kf: d_kf(),
+            kv: d_kv(),
             realization: RealizationSpec::WallVelocityFeedForward,
-            nominal_stiffness: 1e4,
+            nominal_stiffness: d_kbar(),
             derivative_cutoff_hz: None,
             min_contact_force: d_min_force(),
             settle_cutoff_hz: d_settle_hz(),
@@ -496,9 +494,9 @@ impl Default for ControllerSpec {
             eta: d_eta(),
             forgetting: d_forgetting(),
             stiffness_prior: d_prior(),
-            motion_mass: 1.0,
-            motion_damping: 100.0,
-            motion_stiffness: 1000.0,
+            motion_mass: d_m(),
+            motion_damping: d_b(),
+            motion_stiffness: d_k(),
         }
     }
 }
@@ -1060,7 +1058,9 @@ impl Scenario {
             .stiffness
             .clone()
             .unwrap_or_else(|| StiffnessProfile::constant(wall.contact.stiffness));
-        stiffness.validate().map_err(|m| e("wall.stiffness", m))?;
+        stiffness
+            .validate()
+            .map_err(|m| e("wall.stiffness", m.to_string()))?;
 
         // Where the tool meets the wall: the surface along into_wall from the start.
         let surface_position =
@@ -1526,18 +1526,7 @@ impl LoadedScenario {
                 position: self.wall_position(),
                 feature,
             },
-            stiffness: StiffnessSchedule {
-                initial: self.stiffness.initial,
-                steps: self
-                    .stiffness
-                    .changes
-                    .iter()
-                    .map(|c| StiffnessStep {
-                        time: c.time,
-                        stiffness: c.value,
-                    })
-                    .collect(),
-            },
+            stiffness: self.stiffness.clone(),
             motion: s.task.motion.profile(),
             duration: s.duration,
             // The integration is exact whatever the step; the step sets the trace's

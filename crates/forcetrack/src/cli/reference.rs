@@ -4,8 +4,9 @@ use std::io::Write;
 use std::path::PathBuf;
 
 use anyhow::{Context, Result, bail};
-use forcetrack::control::paper::{CaseMetrics, PaperCase, run_case, verdict};
+use forcetrack::control::paper::{CaseMetrics, DESIRED_FORCE, PaperCase, run_case, verdict};
 use forcetrack::control::reference::ReferenceTrace;
+use forcetrack::control::{ForceTrackingGains, TargetImpedance};
 
 use super::num;
 
@@ -54,8 +55,10 @@ pub fn run(args: Args) -> Result<()> {
     println!(
         "forcetrack reference: the paper's simulations on the exact 1-D continuous-time model"
     );
+    let (imp, gains) = (TargetImpedance::PAPER, ForceTrackingGains::PAPER);
     println!(
-        "(f_d = 50 N, (m, b, k0) = (1, 1e2, 1e3), k_f = 1e3, k_v = 26; hold 1 s, 0.4 m in 8 s, hold 1 s)\n"
+        "(f_d = {} N, (m, b, k0) = ({}, {:e}, {:e}), k_f = {:e}, k_v = {}; hold 1 s, 0.4 m in 8 s, hold 1 s)\n",
+        DESIRED_FORCE, imp.mass, imp.damping, imp.stiffness, gains.kf, gains.kv
     );
     let header = ["case", "the paper's claim", "this model", "verdict"];
     let rows: Vec<[String; 4]> = results

@@ -5,6 +5,7 @@ use std::path::PathBuf;
 use anyhow::{Context, Result, bail};
 use clap::ValueEnum;
 use forcetrack::control::law::WallFollowing;
+use forcetrack::control::paper;
 use forcetrack::control::peers::{JungParams, SerajiParams, eta_bound};
 use forcetrack::control::stability::{
     InnerLoopModel, LoopModel, OperatingPoint, StiffnessScan, analyze,
@@ -205,9 +206,9 @@ pub fn run(args: Args) -> Result<()> {
 
     let law = args.law.unwrap_or(Law::VariableStiffness);
     let impedance = TargetImpedance {
-        mass: args.mass.unwrap_or(1.0),
-        damping: args.damping.unwrap_or(1e2),
-        stiffness: args.stiffness.unwrap_or(1e3),
+        mass: args.mass.unwrap_or(TargetImpedance::PAPER.mass),
+        damping: args.damping.unwrap_or(TargetImpedance::PAPER.damping),
+        stiffness: args.stiffness.unwrap_or(TargetImpedance::PAPER.stiffness),
     };
     let realization = match args
         .realization
@@ -287,8 +288,8 @@ pub fn run(args: Args) -> Result<()> {
         },
         Law::VariableStiffness => AxisMode::ForceTracking {
             gains: ForceTrackingGains {
-                kf: args.kf.unwrap_or(1e3),
-                kv: args.kv.unwrap_or(26.0),
+                kf: args.kf.unwrap_or(ForceTrackingGains::PAPER.kf),
+                kv: args.kv.unwrap_or(ForceTrackingGains::PAPER.kv),
             },
             realization,
         },
@@ -318,7 +319,7 @@ pub fn run(args: Args) -> Result<()> {
         points: args.ke_points.unwrap_or(81),
     };
     let operating = OperatingPoint {
-        desired_force: args.desired_force.unwrap_or(50.0),
+        desired_force: args.desired_force.unwrap_or(paper::DESIRED_FORCE),
         desired_penetration: args.penetration.unwrap_or(0.02),
         sliding_speed: args.sliding_speed.unwrap_or(0.0),
         friction: args.friction.unwrap_or(0.0),
