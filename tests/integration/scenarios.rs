@@ -10,7 +10,8 @@ use std::sync::{Mutex, OnceLock};
 
 use crate::{assert_close, forcetrack};
 
-use forcetrack::report::{PAPER_STEADY_ERROR, verdict};
+use forcetrack::control::paper::STEADY_ERROR as PAPER_STEADY_ERROR;
+use forcetrack::report::verdict;
 use forcetrack::sim::metrics::{Metrics, compute};
 use forcetrack::sim::runner::run;
 use forcetrack::sim::scenario::Scenario;
@@ -425,7 +426,7 @@ fn stability_check_agrees_with_the_runs_beyond_its_edge() {
     assert!(edge == 0.0 || edge < 3e5);
     let ideal = forcetrack::control::stability::analyze(
         &forcetrack::control::stability::LoopModel {
-            inner_loop: forcetrack::control::stability::InnerLoop::Ideal,
+            inner_loop: forcetrack::control::stability::InnerLoopModel::Ideal,
             ..loaded.loop_model()
         },
         3e5,

@@ -17,12 +17,14 @@
 //! - [`impedance`]: the target impedance `(m, b, k)` and its exact discretization.
 //! - [`law`]: the variable-stiffness law, its realizations (literal; equivalent damping) and
 //!   closed-form predictions (`e_ss = f_d/(1 + k0·k_f)`, time constants, slope lag).
+//! - [`signal`]: what every law reads at a tick and what it outputs.
 //! - [`controller`]: the per-axis controller, a pure `update(&measurement, dt) → command`.
 //! - [`stability`]: the sampled-data closed-loop map and its spectral radius, scans over the
 //!   environment stiffness.
 //! - [`sampled`]: a 1-D sampled-data simulation with the real controller.
 //! - [`mod@reference`]: the paper's 1-D continuous-time model, integrated exactly.
 //! - [`paper`]: the paper's seven simulations on that model, with their claims.
+//! - [`stiffness`]: the environment stiffness in time `k_e(t)`, shared with the simulation.
 //! - [`expm`]: the matrix exponential behind every exact discretization.
 //!
 //! Nothing here knows about rigid bodies, contact detection or time: the caller owns the clock.
@@ -54,19 +56,22 @@ pub mod error;
 pub mod expm;
 pub mod impedance;
 pub mod law;
+pub mod observer;
 pub mod paper;
 pub mod peers;
 pub mod reference;
 pub mod sampled;
+pub mod signal;
 pub mod stability;
+pub mod stiffness;
 
 /// The linear-algebra crate of the public API (`ClosedLoop::matrix`, `expm`).
 pub use nalgebra;
 
-pub use controller::{
-    AxisCommand, AxisConfig, AxisController, AxisMeasurement, AxisMode, ImpedanceController,
-};
+pub use controller::{AxisConfig, AxisController, AxisMode, ImpedanceController, Law};
 pub use error::{ControlError, Result};
 pub use impedance::{SecondOrderFilter, TargetImpedance};
 pub use law::{ForceTrackingGains, Realization};
-pub use stability::{InnerLoop, LoopModel, OperatingPoint, StabilityReport, StiffnessScan};
+pub use signal::{AxisCommand, AxisMeasurement};
+pub use stability::{InnerLoopModel, LoopModel, OperatingPoint, StabilityReport, StiffnessScan};
+pub use stiffness::{StiffnessChange, StiffnessProfile};
