@@ -56,7 +56,7 @@ fn dropout_holds_the_last_reading_then_the_watchdog_stops() {
         "drop",
         "[[faults]]\nkind = \"sensor-dropout\"\nstart = 1.5\nduration = 0.03\n",
     );
-    assert!(log.complete);
+    assert!(log.stats.complete);
     let held = window(&log, 1.5, 1.53);
     let before = window(&log, 1.499, 1.5)[0].force;
     assert!(held.iter().all(|r| r.force == before), "not held");
@@ -65,8 +65,8 @@ fn dropout_holds_the_last_reading_then_the_watchdog_stops() {
         "drop-long",
         "[[faults]]\nkind = \"sensor-dropout\"\nstart = 1.5\nduration = 0.5\n",
     );
-    assert!(!log.complete);
-    let reason = log.stop_reason.clone().expect("a reason");
+    assert!(!log.stats.complete);
+    let reason = log.stats.stop_reason.clone().expect("a reason");
     assert!(
         reason.contains("missing") && reason.contains("0.05 s"),
         "{reason}"
@@ -82,7 +82,7 @@ fn nan_and_infinite_readings_never_reach_the_controller() {
             kind,
             &format!("[[faults]]\nkind = \"{kind}\"\nstart = 1.5\nduration = 0.02\n"),
         );
-        assert!(log.complete, "{kind}: {:?}", log.stop_reason);
+        assert!(log.stats.complete, "{kind}: {:?}", log.stats.stop_reason);
         assert!(
             log.rows
                 .iter()
@@ -97,8 +97,13 @@ fn nan_and_infinite_readings_never_reach_the_controller() {
                 "[watchdog]\nhold_bad_readings_for = 0.0\n[[faults]]\nkind = \"{kind}\"\nstart = 1.5\nduration = 0.02\n"
             ),
         );
-        assert!(!log.complete);
-        assert!(log.stop_reason.expect("reason").contains("non-finite"));
+        assert!(!log.stats.complete);
+        assert!(
+            log.stats
+                .stop_reason
+                .expect("reason")
+                .contains("non-finite")
+        );
     }
 }
 
@@ -119,7 +124,7 @@ fn a_stuck_reading_is_frozen() {
             .map(|r| true_force(r))
             .fold(f64::INFINITY, f64::min);
     assert!(spread > 1.0, "the true force did not move: {spread}");
-    assert!(log.complete);
+    assert!(log.stats.complete);
 }
 
 /// A bias b on the reading along the axis: the controller tracks the biased reading at f_d,
@@ -132,7 +137,7 @@ fn a_bias_step_passes_into_the_true_force() {
         "bias",
         "[[faults]]\nkind = \"sensor-bias\"\nstart = 1.5\nduration = 1.0\nbias = [2.0, 0.0, 0.0]\n",
     );
-    assert!(log.complete);
+    assert!(log.stats.complete);
     for r in window(&log, 2.0, 2.5) {
         assert!((r.force - F_D).abs() < 1e-3, "reading {}", r.force);
         assert!(
@@ -149,7 +154,7 @@ fn saturation_clamps_the_reading_and_the_loop_pushes() {
         "sat",
         "[[faults]]\nkind = \"sensor-saturation\"\nstart = 1.5\nduration = 0.1\nlimit = 45.0\n",
     );
-    assert!(log.complete);
+    assert!(log.stats.complete);
     let w = window(&log, 1.5, 1.6);
     assert!(w.iter().all(|r| r.force <= 45.0 + 1e-12));
     // The reading stays 5 N short, so the integrating loop drives the true force past f_d.
@@ -170,7 +175,7 @@ fn a_weak_motor_gives_way_and_recovers() {
         "weak",
         "[[faults]]\nkind = \"weak-motor\"\nstart = 1.5\nduration = 0.3\njoint = \"elbow\"\nmax_torque = 5.0\n",
     );
-    assert!(log.complete, "{:?}", log.stop_reason);
+    assert!(log.stats.complete, "{:?}", log.stats.stop_reason);
     let worst = window(&log, 1.5, 1.9)
         .iter()
         .map(|r| (r.force - F_D).abs())
@@ -213,7 +218,7 @@ fn a_retreating_wall_loses_contact_and_comes_back() {
         "retreat",
         "[[faults]]\nkind = \"wall-retreat\"\nstart = 1.5\nduration = 0.3\ndistance = 0.008\n",
     );
-    assert!(log.complete, "{:?}", log.stop_reason);
+    assert!(log.stats.complete, "{:?}", log.stats.stop_reason);
     let lost = window(&log, 1.5, 1.8)
         .iter()
         .filter(|r| r.depth <= 0.0)
@@ -228,8 +233,14 @@ fn bundled_faults_scenario_ends_with_its_log() {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/scenarios/fig10_faults.toml");
     let loaded = Scenario::load(&path).expect("loads");
     let log = run(&loaded, &mut |_| {}).expect("runs");
-    assert!(!log.complete);
-    assert!(log.stop_reason.clone().expect("reason").contains("missing"));
+    assert!(!log.stats.complete);
+    assert!(
+        log.stats
+            .stop_reason
+            .clone()
+            .expect("reason")
+            .contains("missing")
+    );
     assert!((log.rows.last().expect("rows").t - 9.55).abs() <= 2e-3);
     let m = compute(&loaded, &log);
     assert!(!m.complete && m.physics_steps == log.rows.len());

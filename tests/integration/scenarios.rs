@@ -451,7 +451,7 @@ fn streaming_outputs_equal_the_in_memory_run() {
     let log = run(&loaded, &mut |_| {}).expect("runs");
     let memory = compute(&loaded, &log);
     let dir = std::env::temp_dir().join(format!("forcetrack-stream-{}", std::process::id()));
-    let mut writer = RunWriter::create(&dir, &loaded, &log.joints).expect("writer");
+    let mut writer = RunWriter::create(&dir, &loaded, &log.stats.joints).expect("writer");
     let mut builder = MetricsBuilder::new(&loaded);
     let stats = run_streaming(&loaded, &mut |_| {}, &mut |o| {
         builder.push(o.row);

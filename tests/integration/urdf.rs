@@ -638,7 +638,7 @@ motion_stiffness = 1e5
     );
     loaded.preflight().expect("stable, no large impact");
     let log = run(&loaded, &mut |_| {}).expect("runs");
-    assert!(log.complete, "{:?}", log.stop_reason);
+    assert!(log.stats.complete, "{:?}", log.stats.stop_reason);
     let m = compute(&loaded, &log);
     let e_ss = 50.0 / (1.0 + 1000.0 * 1000.0);
     assert_close(

@@ -143,7 +143,7 @@ pub fn write_outputs(
     metrics: &Metrics,
     reference: Option<&Reference>,
 ) -> Result<(), ReportError> {
-    let mut w = RunWriter::create(dir, loaded, &log.joints)?;
+    let mut w = RunWriter::create(dir, loaded, &log.stats.joints)?;
     for r in &log.rows {
         w.push(r)?;
     }

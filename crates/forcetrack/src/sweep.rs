@@ -948,6 +948,7 @@ fn metric_keys(loaded: &LoadedScenario) -> Vec<String> {
         joints: Vec::new(),
         complete: false,
         stop_reason: None,
+        stop: None,
         physics_steps: 0,
         last_time: 0.0,
         wall_time_s: 0.0,

@@ -93,7 +93,7 @@ pub fn compute(loaded: &LoadedScenario, log: &RunLog) -> Metrics {
     for r in &log.rows {
         b.push(r);
     }
-    b.finish(&log.stats())
+    b.finish(&log.stats)
 }
 
 /// The metrics computed on line, one row at a time, in memory bounded by the scenario's

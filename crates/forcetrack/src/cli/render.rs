@@ -203,10 +203,10 @@ pub fn run(args: RenderArgs) -> Result<()> {
             p.display()
         ))
     );
-    if !log.complete {
+    if !log.stats.complete {
         println!(
             "  the run STOPPED: {}",
-            log.stop_reason.as_deref().unwrap_or("?")
+            log.stats.stop_reason.as_deref().unwrap_or("?")
         );
     }
     Ok(())

@@ -1,73 +1,85 @@
-//! The closed loop of one scenario: observe → control → inner loop → physics, with a
-//! divergence watchdog, a time-series log and the figures of merit.
+//! The closed loop of one scenario: observe → control → inner loop → physics, with a log row,
+//! a watchdog and the figures of merit. Each stage is a function of its own, in its file:
 //!
-//! Each physics step `k` (time `t = k·dt`):
-//! 1. **observe**: the compliant contact at the current state, the F/T sensor reading, the
-//!    force along each task axis `f_i = −F·e_i` (compressive positive on the constrained
-//!    axis);
-//! 2. **control**, at every control tick (`control_period`, a multiple of `dt`): one update of
-//!    each axis controller; its outputs `x_dc` are held until the next tick (zero-order hold);
-//! 3. **inner loop**: the compliant tip target `X_c(t+dt) = X_d(t+dt) − Σ x_dc,i(t+dt)·e_i`
-//!    (the desired trajectory runs continuously; the controller's command, its state at the
-//!    end of the period and its rate, is held as a first-order hold,
+//! ```text
+//!   arm, wall, sensor ──▶ observe (observe.rs) ──▶ Sensed ─────────────┐
+//!        ▲                 contact sample, F/T reading, sensor faults, │
+//!        │                 held reading (ReadingHold)                  ▼
+//!        │             control tick (control.rs) ◀── measurements(MeasurementInputs)
+//!        │                 controller.update → HeldCommand (first-order hold)
+//!        │                                                             │
+//!        │             state + log (state.rs, log.rs): LoopState ──▶ Row ──▶ sink
+//!        │                                                             │
+//!        │             watchdog (watchdog.rs): LoopState ──▶ Option<StopReason>
+//!        │                                                             │ running
+//!        │             inner loop (inner.rs): X_c(t+dt) ──▶ IK ──▶ motor targets
+//!        │                                                             │
+//!        └──────────── physics (physics.rs): contact force on the tool, Rapier step
+//! ```
+//!
+//! Each physics step `k` (time `t = k·dt`), [`Stepper::step_physics_observed`]:
+//! 1. **observe** ([`observe`]): the compliant contact at the current state, the F/T sensor
+//!    reading, its faults, the last valid reading held over bad ones; the force along each
+//!    task axis `f_i = −F·e_i` (compressive positive on the constrained axis). Out: a
+//!    [`Sensed`];
+//! 2. **control** ([`control`]), at every control tick (`control_period`, a multiple of
+//!    `dt`): the controller's measurements built from the observation
+//!    ([`control::measurements`]) and one update of each axis controller; its outputs `x_dc`
+//!    are held until the next tick ([`HeldCommand`]);
+//! 3. **log** ([`state`], [`log`]): the step's [`LoopState`] (what the accessors read), the
+//!    [`Row`] written from it and handed to the sink;
+//! 4. **watchdog** ([`watchdog`]): the state against the scenario's limits, a typed
+//!    [`StopReason`] (worded by [`Stepper::stop_reason`], outside the loop);
+//! 5. **inner loop** ([`inner`]): the compliant tip target `X_c(t+dt) = X_d(t+dt) −
+//!    Σ x_dc,i(t+dt)·e_i` (the desired trajectory runs continuously; the controller's command,
+//!    its state at the end of the period and its rate, is held as a first-order hold,
 //!    `x_dc(t) = x_dc,k+1 + ẋ_dc,k+1·(t − t_k+1)`, which is the filter's own trajectory over
 //!    the period for the force axis, whose filter rate settles within microseconds: a
 //!    staircase target instead makes the arm ripple at the control rate), the ball centre one
 //!    radius behind it, the orientation held; one IK step gives the motor targets;
-//! 4. **physics**: the contact force is applied to the tool body and Rapier steps.
+//! 6. **physics** (`physics.rs`): the contact force is applied to the tool body and Rapier
+//!    steps.
 //!
 //! The watchdog stops the run, keeping the log, on a non-finite state, a contact force above
 //! `watchdog.max_force`, a filter offset above `watchdog.max_offset` (a diverging
-//! controller), a joint outside its limits, or a penetration deeper than `watchdog.max_depth`
-//! (default: the ball's diameter, the whole ball inside the wall). The ball centre may cross
-//! the surface during an impact: the contact's signed distance handles that continuously.
+//! controller, or a limit reached while the force was tracked: see
+//! [`watchdog::OffsetTrend`]), a joint outside its limits, or a penetration deeper than
+//! `watchdog.max_depth` (default: the ball's diameter, the whole ball inside the wall). The
+//! ball centre may cross the surface during an impact: the contact's signed distance handles
+//! that continuously.
 
+use std::sync::OnceLock;
 use std::time::Instant;
 
 use forcetrack_control::reference::MotionProfile;
-use forcetrack_control::{AxisCommand, AxisMeasurement, ImpedanceController, TargetImpedance};
-use nalgebra::{Isometry3, Translation3, Vector3, Vector6};
+use forcetrack_control::{ImpedanceController, TargetImpedance};
+use nalgebra::Vector3;
 use serde::Serialize;
 
 use crate::arm::{ArmOptions, ArmSim, EffortMonitor, JointEffort};
 use crate::contact::{ContactSample, ToolContact};
 use crate::error::{Result, SimError};
-use crate::faults::{Fault, FaultKind, Reading, SensorFaults, wall_retreat};
+use crate::faults::{FaultKind, SensorFaults};
 use crate::ik::{Chain, IkOptions, InnerLoop};
 use crate::scenario::LoadedScenario;
-use crate::sensor::{FtSensor, wrench_about};
+use crate::sensor::FtSensor;
 
-/// One logged physics step. Positions are world coordinates along the task axes: `x` along
-/// `into_wall` (the paper's x), `y` along the motion (the paper's y), `z` across.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Row {
-    /// Time \[s\].
-    pub t: f64,
-    /// Desired tip position `X_d` on (x, y, z) \[m\].
-    pub desired: [f64; 3],
-    /// Compliant tip target `X_c` \[m\].
-    pub compliant: [f64; 3],
-    /// Actual tip position (ball surface point along x) \[m\].
-    pub actual: [f64; 3],
-    /// Desired force `f_d` \[N\].
-    pub desired_force: f64,
-    /// Measured force along x \[N\] (compressive positive).
-    pub force: f64,
-    /// `e_f = f_d − f` \[N\].
-    pub force_error: f64,
-    /// Adapted target stiffness `k(t)` \[N/m\], when defined.
-    pub stiffness: Option<f64>,
-    /// Filter offsets `x_dc` on (x, y, z) \[m\] (held values).
-    pub offset: [f64; 3],
-    /// Penetration depth \[m\].
-    pub depth: f64,
-    /// Environment stiffness `k_e(t)` \[N/m\].
-    pub wall_stiffness: f64,
-    /// Joint positions \[rad\].
-    pub q: Vec<f64>,
-    /// Joint motor targets \[rad\].
-    pub q_target: Vec<f64>,
-}
+pub mod control;
+pub mod inner;
+pub mod log;
+pub mod observe;
+mod physics;
+pub mod state;
+pub mod watchdog;
+
+pub use control::HeldCommand;
+pub use log::{Row, csv_header, push_number, write_csv_row};
+pub use observe::Sensed;
+pub use state::LoopState;
+pub use watchdog::{BadReading, StopReason};
+
+use observe::{Observer, ReadingHold, WeakMotor};
+use watchdog::{Checked, Watchdog};
 
 /// How a run ended, without its rows (what a streaming run returns).
 #[derive(Debug, Clone)]
@@ -76,8 +88,11 @@ pub struct RunStats {
     pub joints: Vec<String>,
     /// Whether the run reached its duration.
     pub complete: bool,
-    /// Why it stopped early.
+    /// Why it stopped early, worded (the stability check's prediction appended): see
+    /// [`Stepper::stop_reason`].
     pub stop_reason: Option<String>,
+    /// Why it stopped early, typed: see [`Stepper::stop`].
+    pub stop: Option<StopReason>,
     /// Physics steps taken (rows produced).
     pub physics_steps: usize,
     /// Time of the last row \[s\] (0 without rows).
@@ -90,25 +105,13 @@ pub struct RunStats {
     pub efforts: Vec<JointEffort>,
 }
 
-/// A finished (or stopped) run held in memory.
+/// A finished (or stopped) run held in memory: its rows and how it ended.
 #[derive(Debug, Clone)]
 pub struct RunLog {
     /// The rows, one per physics step.
     pub rows: Vec<Row>,
-    /// Joint names, for the CSV header.
-    pub joints: Vec<String>,
-    /// Whether the run reached its duration.
-    pub complete: bool,
-    /// Why it stopped early.
-    pub stop_reason: Option<String>,
-    /// Physics steps taken.
-    pub physics_steps: usize,
-    /// Wall-clock time \[s\].
-    pub wall_time_s: f64,
-    /// Wall-clock split per step \[µs\]: contact, control, inner loop, physics.
-    pub breakdown_us: Breakdown,
-    /// Each joint's motor torque against its effort limit ([`EffortMonitor`]).
-    pub efforts: Vec<JointEffort>,
+    /// How the run ended.
+    pub stats: RunStats,
 }
 
 /// Wall-clock time per physics step of each stage \[µs\], the mean over the steps timed
@@ -129,92 +132,12 @@ impl RunLog {
     /// The CSV text: [`csv_header`], then [`write_csv_row`] for every row. The same run gives
     /// the same bytes.
     pub fn to_csv(&self) -> String {
-        let mut s = csv_header(&self.joints);
+        let mut s = csv_header(&self.stats.joints);
         for r in &self.rows {
             write_csv_row(&mut s, r);
         }
         s
     }
-
-    /// The run's outcome without its rows.
-    pub fn stats(&self) -> RunStats {
-        RunStats {
-            joints: self.joints.clone(),
-            complete: self.complete,
-            stop_reason: self.stop_reason.clone(),
-            physics_steps: self.physics_steps,
-            last_time: self.rows.last().map_or(0.0, |r| r.t),
-            wall_time_s: self.wall_time_s,
-            breakdown_us: self.breakdown_us,
-            efforts: self.efforts.clone(),
-        }
-    }
-}
-
-/// The CSV header line (with its newline). Columns: `t_s, x_d_m, y_d_m, z_d_m, x_c_m, y_c_m,
-/// z_c_m, x_m, y_m, z_m, f_d_n, f_n, e_f_n, k_n_per_m, x_dc_m, y_dc_m, z_dc_m, depth_m,
-/// k_e_n_per_m`, then `q_<joint>_rad` and `q_target_<joint>_rad` for every joint.
-pub fn csv_header(joints: &[String]) -> String {
-    let mut s = String::from(
-        "t_s,x_d_m,y_d_m,z_d_m,x_c_m,y_c_m,z_c_m,x_m,y_m,z_m,f_d_n,f_n,e_f_n,k_n_per_m,x_dc_m,y_dc_m,z_dc_m,depth_m,k_e_n_per_m",
-    );
-    for j in joints {
-        s += &format!(",q_{j}_rad");
-    }
-    for j in joints {
-        s += &format!(",q_target_{j}_rad");
-    }
-    s.push('\n');
-    s
-}
-
-/// Appends one CSV line for `r` to `out`. `k_n_per_m` is empty where undefined. Numbers are
-/// written in shortest round-trip form (see [`push_number`]).
-pub fn write_csv_row(out: &mut String, r: &Row) {
-    let mut first = true;
-    let mut field = |out: &mut String, v: f64| {
-        if !first {
-            out.push(',');
-        }
-        first = false;
-        push_number(out, v);
-    };
-    field(out, r.t);
-    for &v in r.desired.iter().chain(&r.compliant).chain(&r.actual) {
-        field(out, v);
-    }
-    field(out, r.desired_force);
-    field(out, r.force);
-    field(out, r.force_error);
-    out.push(',');
-    if let Some(k) = r.stiffness {
-        push_number(out, k);
-    }
-    for &v in &r.offset {
-        out.push(',');
-        push_number(out, v);
-    }
-    for &v in [r.depth, r.wall_stiffness]
-        .iter()
-        .chain(&r.q)
-        .chain(&r.q_target)
-    {
-        out.push(',');
-        push_number(out, v);
-    }
-    out.push('\n');
-}
-
-/// Appends `v` in the shortest form that parses back to the same `f64`: plain decimals
-/// (`0.42`, `50`, `-0.0000086`), scientific notation for very small or large magnitudes
-/// (`8.852837377670027e-36`), `NaN`, `inf`, `-inf`. (std's `Display` writes the same digits
-/// but spells a tiny number out in full, 36 zeros for that one, and is several times slower:
-/// the CSV's formatting was a tenth of `reproduce`.)
-pub fn push_number(out: &mut String, v: f64) {
-    let mut buffer = zmij::Buffer::new();
-    let s = buffer.format(v);
-    // Whole numbers as `Display` writes them: `50`, not `50.0`.
-    out.push_str(s.strip_suffix(".0").unwrap_or(s));
 }
 
 /// What an observer sees after each logged step: the row just logged, the contact force on
@@ -246,16 +169,7 @@ pub fn run_observed(
         rows.push(o.row.clone());
         Ok(())
     })?;
-    Ok(RunLog {
-        rows,
-        joints: stats.joints,
-        complete: stats.complete,
-        stop_reason: stats.stop_reason,
-        physics_steps: stats.physics_steps,
-        wall_time_s: stats.wall_time_s,
-        breakdown_us: stats.breakdown_us,
-        efforts: stats.efforts,
-    })
+    Ok(RunLog { rows, stats })
 }
 
 /// The run, handing each step's row to `sink` as it is produced instead of keeping it: the
@@ -291,7 +205,8 @@ pub enum StepOutcome {
     /// The step ran whole and the run reached its duration.
     Complete,
     /// The step was logged and the run stopped there (the watchdog, a controller error, a
-    /// bad reading held too long, or an interrupting sink): see [`Stepper::stop_reason`].
+    /// bad reading held too long, or an interrupting sink): see [`Stepper::stop`] and
+    /// [`Stepper::stop_reason`].
     /// The physics did not advance.
     Stopped,
 }
@@ -322,36 +237,30 @@ fn ended(stepper: &Stepper) -> SimError {
 pub struct Stepper {
     loaded: LoadedScenario,
     arm: ArmSim,
-    contact: ToolContact,
-    sensor: FtSensor,
+    /// The observe stage's contact, sensor, faults and held reading.
+    observer: Observer,
     controller: ImpedanceController,
+    /// The controller's command in force (or a caller's override).
+    held: HeldCommand,
     inner: InnerLoop,
-    sensor_faults: SensorFaults,
-    /// The weak-motor faults: the fault, its dof, the cap, the URDF effort, whether it is on.
-    weak: Vec<(Fault, usize, f64, f64, bool)>,
+    watchdog: Watchdog,
     motion: MotionProfile,
     axes: [Vector3<f64>; 3],
     start: Vector3<f64>,
-    limits: Vec<(f64, f64)>,
     per_tick: usize,
     steps: usize,
     /// The next step's index (steps taken whole).
     k: usize,
-    last_good: Vector3<f64>,
-    stale: f64,
-    command: [AxisCommand; 3],
-    tick_end: f64,
+    /// The motor targets in force (the last inner-loop output) \[rad\].
     q_target: Vec<f64>,
-    /// This step's contact sample and joint positions (reused buffers).
-    sample: ContactSample,
-    q_now: Vec<f64>,
+    /// What the last step computed (what the accessors read).
+    state: LoopState,
+    /// The last logged row, written from `state` (what the sink reads).
     row: Row,
-    forces: [f64; 3],
-    contact_force: Vector3<f64>,
-    /// Why the run stopped, as found (the stability check's prediction not yet added).
-    stop: Option<String>,
-    /// The stop reason reported: `stop` with the prediction, or `interrupted`.
-    stop_reason: Option<String>,
+    /// Why the run stopped.
+    stop: Option<StopReason>,
+    /// `stop` worded, with the stability check's prediction: computed once, when first asked.
+    stop_text: OnceLock<String>,
     /// A step returned an error: no further step.
     failed: bool,
     produced: usize,
@@ -439,7 +348,13 @@ impl Stepper {
                         )
                     })?;
                 let effort = model.joints[model.dof_joints[dof]].effort_limit;
-                weak.push((f.clone(), dof, *max_torque, effort, false));
+                weak.push(WeakMotor {
+                    fault: f.clone(),
+                    dof,
+                    cap: *max_torque,
+                    effort,
+                    on: false,
+                });
             }
         }
         let axes = loaded.axes.map(|a| a.into_inner());
@@ -447,45 +362,42 @@ impl Stepper {
         let efforts = EffortMonitor::new(&arm);
         let mut stepper = Self {
             arm,
-            contact,
-            sensor,
+            observer: Observer {
+                contact,
+                sensor,
+                sensor_faults: SensorFaults::new(&loaded.faults),
+                hold: ReadingHold::default(),
+                weak,
+                sample: ContactSample::default(),
+            },
             controller,
+            held: HeldCommand::default(),
             inner,
-            sensor_faults: SensorFaults::new(&loaded.faults),
-            weak,
+            watchdog: Watchdog::new(s.watchdog, s.task.desired_force, model.dof_limits()),
             motion: s.task.motion.profile(),
             axes,
             start,
-            limits: model.dof_limits(),
             per_tick: (s.control_period / dt).round() as usize,
             steps: (s.duration / dt).round() as usize,
             k: 0,
-            last_good: Vector3::zeros(),
-            stale: 0.0,
-            command: [AxisCommand::default(); 3],
-            tick_end: 0.0,
             q_target: loaded.q0.clone(),
-            sample: ContactSample::default(),
-            q_now: loaded.q0.clone(),
-            row: Row {
+            state: LoopState {
                 t: 0.0,
                 desired: [0.0; 3],
                 compliant: [0.0; 3],
                 actual: [0.0; 3],
-                desired_force: s.task.desired_force,
-                force: 0.0,
+                forces: [0.0; 3],
                 force_error: 0.0,
                 stiffness: None,
                 offset: [0.0; 3],
                 depth: 0.0,
                 wall_stiffness: 0.0,
-                q: Vec::with_capacity(model.ndofs()),
-                q_target: Vec::with_capacity(model.ndofs()),
+                contact_force: Vector3::zeros(),
+                q: loaded.q0.clone(),
             },
-            forces: [0.0; 3],
-            contact_force: Vector3::zeros(),
+            row: Row::new(model.ndofs(), s.task.desired_force),
             stop: None,
-            stop_reason: None,
+            stop_text: OnceLock::new(),
             failed: false,
             produced: 0,
             last_time: 0.0,
@@ -495,16 +407,15 @@ impl Stepper {
             clock: Instant::now(),
             loaded: loaded.clone(),
         };
-        stepper.preview_row();
+        stepper.preview();
         stepper.clock = Instant::now();
         Ok(stepper)
     }
 
-    /// The row before the first step: the initial pose at `t = 0`, no force, the offsets at
-    /// rest (every field is overwritten by the first step).
-    fn preview_row(&mut self) {
-        let [ex, ey, ez] = self.axes;
-        let coords = |v: &Vector3<f64>| [v.dot(&ex), v.dot(&ey), v.dot(&ez)];
+    /// The state and row before the first step: the initial pose at `t = 0`, no force, the
+    /// offsets at rest (every field is overwritten by the first step).
+    fn preview(&mut self) {
+        let coords = self.coords();
         // The ball centre by forward kinematics of q0 (the arm's body poses are Rapier's
         // only after a step).
         let centre = self
@@ -515,35 +426,33 @@ impl Stepper {
             .map_or(self.start, |p| {
                 (p * self.loaded.tool.pose).translation.vector
             });
-        let tip = centre + ex * self.loaded.scenario.tool.radius;
-        let xd = self.desired(0.0);
-        self.row.desired = coords(&xd);
-        self.row.compliant = coords(&xd);
-        self.row.actual = coords(&tip);
-        self.row.force_error = self.loaded.scenario.task.desired_force;
-        self.row.wall_stiffness = self.loaded.stiffness.at(0.0);
-        self.row.q.clear();
-        self.row.q.extend_from_slice(&self.loaded.q0);
-        self.row.q_target.clear();
-        self.row.q_target.extend_from_slice(&self.loaded.q0);
+        let tip = centre + self.axes[0] * self.loaded.scenario.tool.radius;
+        let xd = self.loaded.desired_tip(0.0);
+        let state = &mut self.state;
+        state.desired = coords(&xd);
+        state.compliant = coords(&xd);
+        state.actual = coords(&tip);
+        state.force_error = self.loaded.scenario.task.desired_force;
+        state.wall_stiffness = self.loaded.stiffness.at(0.0);
+        state.q.clear();
+        state.q.extend_from_slice(&self.loaded.q0);
+        self.row.write_from(&self.state, &self.q_target);
     }
 
-    /// The desired tip position `X_d(t)` \[m, world\].
-    fn desired(&self, t: f64) -> Vector3<f64> {
-        self.loaded.desired_tip(t)
-    }
-
-    /// The offsets `x_dc` in force at time `tau`: the first-order hold of the command.
-    fn held(&self, tau: f64) -> [f64; 3] {
-        self.command
-            .map(|c| c.offset + c.offset_rate * (tau - self.tick_end))
-    }
-
-    /// The compliant tip target `X_c(τ) = X_d(τ) − Σ x_dc,i(τ)·e_i` \[m, world\].
-    fn compliant(&self, tau: f64) -> Vector3<f64> {
-        let o = self.held(tau);
+    /// World vectors → their coordinates on the task axes.
+    fn coords(&self) -> impl Fn(&Vector3<f64>) -> [f64; 3] + use<> {
         let [ex, ey, ez] = self.axes;
-        self.desired(tau) - ex * o[0] - ey * o[1] - ez * o[2]
+        move |v: &Vector3<f64>| [v.dot(&ex), v.dot(&ey), v.dot(&ez)]
+    }
+
+    /// The compliant tip target `X_c(τ) = X_d(τ) − Σ x_dc,i(τ)·e_i` \[m, world\], the
+    /// offsets held at `tau`.
+    fn compliant(&self, tau: f64) -> Vector3<f64> {
+        inner::compliant(
+            self.loaded.desired_tip(tau),
+            &self.axes,
+            self.held.held(tau),
+        )
     }
 
     /// One physics step (see [`step_physics_observed`](Self::step_physics_observed)),
@@ -580,148 +489,39 @@ impl Stepper {
         r
     }
 
+    /// The stages of one step in order; a stop found by observe, the control tick or the
+    /// watchdog ends the step after the log.
     fn step_inner(
         &mut self,
         offset_override: Option<[f64; 3]>,
         sink: &mut dyn FnMut(&Observation<'_>) -> Result<()>,
     ) -> Result<StepOutcome> {
-        let loaded = &self.loaded;
-        let s = &loaded.scenario;
-        let dt = s.physics_dt;
+        let dt = self.loaded.scenario.physics_dt;
         let k = self.k;
-        let [ex, ey, ez] = self.axes;
-        let r = s.tool.radius;
-        let coords = |v: &Vector3<f64>| [v.dot(&ex), v.dot(&ey), v.dot(&ez)];
         let t = k as f64 * dt;
-        // 1. Observe.
         // One step in each run of BREAKDOWN_EVERY, at an offset that cycles through them all,
         // so that stages running at a fraction of the rate (the controller) are timed fairly.
         let timed = k % BREAKDOWN_EVERY == (k / BREAKDOWN_EVERY) % BREAKDOWN_EVERY;
         let now = || timed.then(Instant::now);
         let t0 = now();
-        let k_e = loaded.stiffness.at(t);
-        let shift = ex * wall_retreat(&loaded.faults, t);
-        self.contact
-            .evaluate_shifted_into(&mut self.arm, &[k_e], &shift, &mut self.sample);
-        let sample = &self.sample;
-        for (fault, dof, cap, effort, on) in self.weak.iter_mut() {
-            let active = fault.active(t);
-            if active != *on {
-                self.arm
-                    .set_motor_max_force(*dof, if active { *cap } else { *effort })?;
-                *on = active;
-            }
-        }
-        let sensor_pose = self.arm.body_pose(loaded.sensor_frame.body) * loaded.sensor_frame.pose;
-        let origin = sensor_pose.translation.vector;
-        let wrench = sample.contacts.iter().fold(Vector6::zeros(), |w, c| {
-            w + wrench_about(&origin, &c.force, &c.contact.point.coords)
-        });
-        let reading = self.sensor.measure(t, dt, &wrench, &sensor_pose);
-        let measured = Vector3::new(reading.world[0], reading.world[1], reading.world[2]);
-        // The controller never sees a missing or non-finite reading: the last valid one is
-        // held for up to watchdog.hold_bad_readings_for, then the run stops.
-        let hold_bad = s.watchdog.hold_bad_readings_for;
-        let f_world = match self.sensor_faults.apply(t, measured) {
-            Reading::Value(f) if f.iter().all(|v| v.is_finite()) => {
-                self.last_good = f;
-                self.stale = 0.0;
-                f
-            }
-            bad => {
-                self.stale += dt;
-                if self.stale > hold_bad + 1e-12 && self.stop.is_none() {
-                    self.stop = Some(format!(
-                        "F/T reading {} for more than watchdog.hold_bad_readings_for = {hold_bad} s at t = {t:.4} s",
-                        if matches!(bad, Reading::Missing) {
-                            "missing"
-                        } else {
-                            "non-finite"
-                        }
-                    ));
-                }
-                self.last_good
-            }
-        };
-        let forces = [-f_world.dot(&ex), -f_world.dot(&ey), -f_world.dot(&ez)];
+        // 1. Observe.
+        let mut sensed = self
+            .observer
+            .observe(&mut self.arm, &self.loaded, &self.axes, t, dt)?;
         let t1 = now();
-        let xd = self.desired(t);
         // 2. Control at the ticks (or the caller's offsets).
-        if let Some(o) = offset_override {
-            self.command = o.map(|offset| AxisCommand {
-                offset,
-                ..AxisCommand::default()
-            });
-            self.command[0].force_error = s.task.desired_force - forces[0];
-            self.tick_end = t;
-        } else if k.is_multiple_of(self.per_tick) {
-            // What the wall estimators read: the tip position along the axis (the arm's
-            // state, i.e. joint encoders through forward kinematics), the sensed force across
-            // the axis, and the commanded tool velocity across it: the desired motion's less
-            // the motion axes' filter rates (the arm's instantaneous velocity carries the
-            // joints' vibration at the control rate, which a 2 ms sample aliases into a bias).
-            let command = &self.command;
-            let v = ey * (self.motion.velocity(t) - command[1].offset_rate)
-                - ez * command[2].offset_rate;
-            let v_t = v - ex * v.dot(&ex);
-            let f_t = f_world - ex * f_world.dot(&ex);
-            let m = [
-                AxisMeasurement {
-                    force: forces[0],
-                    desired_force: s.task.desired_force,
-                    desired_position: xd.dot(&ex),
-                    position: (sample.center.coords + ex * r).dot(&ex),
-                    tangential_power: f_t.dot(&v_t),
-                    tangential_speed: v_t.norm(),
-                    tangential_force: f_t.norm(),
-                },
-                AxisMeasurement {
-                    force: forces[1],
-                    ..AxisMeasurement::default()
-                },
-                AxisMeasurement {
-                    force: forces[2],
-                    ..AxisMeasurement::default()
-                },
-            ];
-            match self.controller.update(&m, s.control_period) {
-                Ok(c) => {
-                    self.command = c;
-                    self.tick_end = t + s.control_period;
-                }
-                Err(e) => {
-                    self.stop = Some(format!("controller stopped at t = {t:.4} s: {e}"));
-                }
-            }
+        let xd = self.loaded.desired_tip(t);
+        let mut stop = sensed.bad.take();
+        if let Some(e) = self.control(offset_override, &sensed, &xd, t) {
+            stop = Some(e);
         }
         let t2 = now();
-        // Log the observation at t with the command in force.
-        self.arm.positions_into(&mut self.q_now);
-        let q = &self.q_now;
-        let centre = sample.center.coords;
-        let tip = centre + ex * r;
-        let offset = self.held(t);
-        let xc = self.compliant(t);
-        let row = &mut self.row;
-        row.t = t;
-        row.desired = coords(&xd);
-        row.compliant = coords(&xc);
-        row.actual = coords(&tip);
-        row.force = forces[0];
-        row.force_error = s.task.desired_force - forces[0];
-        row.stiffness = self.command[0].stiffness;
-        row.offset = offset;
-        row.depth = sample.depth();
-        row.wall_stiffness = k_e;
-        row.q.clear();
-        row.q.extend(q.iter().copied());
-        row.q_target.clear();
-        row.q_target.extend_from_slice(&self.q_target);
-        self.forces = forces;
-        self.contact_force = sample.force;
+        // 3. The state at t with the command in force, and its log row.
+        self.record_state(t, &sensed, &xd);
+        self.row.write_from(&self.state, &self.q_target);
         let observed = sink(&Observation {
             row: &self.row,
-            force: sample.force,
+            force: sensed.contact_force,
             arm: &self.arm,
         });
         self.produced += 1;
@@ -729,76 +529,50 @@ impl Stepper {
         match observed {
             Ok(()) => {}
             Err(SimError::Interrupted) => {
-                self.stop_reason = Some("interrupted".to_string());
+                self.stop = Some(StopReason::Interrupted);
                 return Ok(StepOutcome::Stopped);
             }
             Err(e) => return Err(e),
         }
-        // Watchdog.
-        if self.stop.is_none() {
-            let force = sample.force.norm();
-            let max_depth = s.watchdog.max_depth;
-            let limits = &self.limits;
-            if !q.iter().all(|v| v.is_finite())
-                || !force.is_finite()
-                || !offset.iter().all(|v| v.is_finite())
-            {
-                self.stop = Some(format!("non-finite state at t = {t:.4} s"));
-            } else if force > s.watchdog.max_force {
-                self.stop = Some(format!(
-                    "contact force {force:.1} N above watchdog.max_force = {} N at t = {t:.4} s",
-                    s.watchdog.max_force
-                ));
-            } else if let Some(o) = offset.iter().find(|o| o.abs() > s.watchdog.max_offset) {
-                self.stop = Some(format!(
-                    "controller diverged: |x_dc| = {:.3e} m above watchdog.max_offset = {} m at t = {t:.4} s",
-                    o.abs(),
-                    s.watchdog.max_offset
-                ));
-            } else if sample.depth() > max_depth {
-                self.stop = Some(format!(
-                    "tool through the wall: penetration {:.4} m beyond watchdog.max_depth = {max_depth} m at t = {t:.4} s",
-                    sample.depth()
-                ));
-            } else if let Some(i) =
-                (0..q.len()).find(|&i| q[i] < limits[i].0 - 1e-3 || q[i] > limits[i].1 + 1e-3)
-            {
-                self.stop = Some(format!(
-                    "joint '{}' at {:.4} rad beyond its limits at t = {t:.4} s",
-                    loaded.model.dof_names()[i],
-                    q[i]
-                ));
-            }
+        // 4. Watchdog.
+        if k.is_multiple_of(self.per_tick) {
+            self.watchdog
+                .record_tick(self.state.offset, self.state.force_error);
         }
-        if let Some(m) = &self.stop {
-            // What the stability check predicted, for the stop's message (computed only
-            // now: the check costs a k_e scan).
-            let prediction = match loaded.stability() {
-                Ok(rep) => format!(
-                    "the stability check predicted {} (spectral radius {:.4} at k_e = {} N/m)",
-                    if loaded.predicted_stable(&rep) {
-                        "a stable loop"
-                    } else {
-                        "instability"
-                    },
-                    rep.spectral_radius,
-                    rep.wall_stiffness
-                ),
-                Err(e) => format!("the stability check failed: {e}"),
+        if stop.is_none() {
+            let checked = Checked {
+                t,
+                q: &self.state.q,
+                force: sensed.contact_force.norm(),
+                offset: self.state.offset,
+                depth: sensed.depth,
             };
-            self.stop_reason = Some(format!("{m}; {prediction}"));
+            let names = || self.loaded.model.dof_names();
+            stop = self.watchdog.check(&checked, |i| {
+                names().get(i).map_or_else(String::new, |n| n.to_string())
+            });
+        }
+        if stop.is_some() {
+            self.stop = stop;
             return Ok(StepOutcome::Stopped);
         }
-        // 3. Inner loop towards X_c(t + dt).
-        let xc_next = self.compliant(t + dt);
-        let target =
-            Isometry3::from_parts(Translation3::from(xc_next - ex * r), loaded.orientation);
-        let cmd = self.inner.update(&loaded.model, &target, dt);
-        self.arm.set_targets(&cmd.positions, &cmd.velocities)?;
+        // 5. Inner loop towards X_c(t + dt).
+        let target = inner::InnerTarget {
+            tip: self.compliant(t + dt),
+            into_wall: self.axes[0],
+            radius: self.loaded.scenario.tool.radius,
+            orientation: self.loaded.orientation,
+        };
+        let cmd = inner::inner_loop(
+            &mut self.inner,
+            &self.loaded.model,
+            &mut self.arm,
+            &target,
+            dt,
+        )?;
         let t3 = now();
-        // 4. Physics.
-        self.contact.apply(&mut self.arm, sample);
-        self.arm.step();
+        // 6. Physics; the motor targets become the ones in force.
+        physics::physics(&self.observer, &mut self.arm);
         let t4 = now();
         self.efforts
             .record(&self.arm, &cmd.positions, &cmd.velocities);
@@ -816,6 +590,69 @@ impl Stepper {
         } else {
             StepOutcome::Running
         })
+    }
+
+    /// The control stage of the step at `t` (desired tip `xd`): a caller's override held,
+    /// or at a tick the controller updated with the measurements built from `sensed`.
+    /// Returns the stop of a controller that refused its measurements.
+    fn control(
+        &mut self,
+        offset_override: Option<[f64; 3]>,
+        sensed: &Sensed,
+        xd: &Vector3<f64>,
+        t: f64,
+    ) -> Option<StopReason> {
+        let s = &self.loaded.scenario;
+        if let Some(o) = offset_override {
+            self.held
+                .set_override(o, s.task.desired_force - sensed.forces[0], t);
+            None
+        } else if self.k.is_multiple_of(self.per_tick) {
+            let m = control::measurements(&control::MeasurementInputs {
+                axes: self.axes,
+                force_world: sensed.force_world,
+                forces: sensed.forces,
+                desired_force: s.task.desired_force,
+                desired: *xd,
+                centre: sensed.centre,
+                radius: s.tool.radius,
+                motion_speed: self.motion.velocity(t),
+                offset_rates: self.held.command.map(|c| c.offset_rate),
+            });
+            control::tick(
+                &mut self.controller,
+                &mut self.held,
+                &m,
+                t,
+                s.control_period,
+            )
+            .err()
+            .map(|error| StopReason::ControllerError { t, error })
+        } else {
+            None
+        }
+    }
+
+    /// The state at `t`: the arm's joints, the tip, the desired and compliant targets
+    /// (`xd` = `X_d(t)`), the sensed forces and the offsets in force.
+    fn record_state(&mut self, t: f64, sensed: &Sensed, xd: &Vector3<f64>) {
+        let coords = self.coords();
+        let tip = sensed.centre + self.axes[0] * self.loaded.scenario.tool.radius;
+        let offset = self.held.held(t);
+        let xc = self.compliant(t);
+        self.arm.positions_into(&mut self.state.q);
+        let state = &mut self.state;
+        state.t = t;
+        state.desired = coords(xd);
+        state.compliant = coords(&xc);
+        state.actual = coords(&tip);
+        state.forces = sensed.forces;
+        state.force_error = self.loaded.scenario.task.desired_force - sensed.forces[0];
+        state.stiffness = self.held.command[0].stiffness;
+        state.offset = offset;
+        state.depth = sensed.depth;
+        state.wall_stiffness = sensed.wall_stiffness;
+        state.contact_force = sensed.contact_force;
     }
 
     /// One control period: physics steps up to the next control tick (`control_period /
@@ -896,54 +733,67 @@ impl Stepper {
 
     /// Whether the run has ended: complete, stopped, or failed.
     pub fn done(&self) -> bool {
-        self.failed || self.stop_reason.is_some() || self.k >= self.steps
+        self.failed || self.stop.is_some() || self.k >= self.steps
     }
 
     /// Whether the run reached its duration without a stop.
     pub fn complete(&self) -> bool {
-        self.stop_reason.is_none() && !self.failed && self.produced == self.steps
+        self.stop.is_none() && !self.failed && self.produced == self.steps
     }
 
-    /// Why the run stopped, as in a run's summary (the watchdog's message with the stability
-    /// check's prediction, or `interrupted`); `None` while running or when complete.
+    /// Why the run stopped, typed; `None` while running or when complete.
+    pub fn stop(&self) -> Option<&StopReason> {
+        self.stop.as_ref()
+    }
+
+    /// Why the run stopped, as in a run's summary: the stop's wording with the stability
+    /// check's prediction appended (see [`word_stop`]), or `interrupted`; `None` while
+    /// running or when complete. The prediction costs a `k_e` scan: computed at the first
+    /// call, then kept.
     pub fn stop_reason(&self) -> Option<&str> {
-        self.stop_reason.as_deref()
+        let stop = self.stop.as_ref()?;
+        Some(self.stop_text.get_or_init(|| word_stop(&self.loaded, stop)))
+    }
+
+    /// What the last step computed (before the first, the initial pose at `t = 0`).
+    pub fn state(&self) -> &LoopState {
+        &self.state
     }
 
     /// The sensed force along each task axis at the last row, `f_i = −F·e_i` \[N\]
     /// (compressive positive on the constrained axis; the held reading on a bad one).
     pub fn forces(&self) -> [f64; 3] {
-        self.forces
+        self.state.forces
     }
 
     /// The true contact force on the tool at the last row \[N, world\].
     pub fn contact_force(&self) -> Vector3<f64> {
-        self.contact_force
+        self.state.contact_force
     }
 
     /// The offsets `x_dc` on the task axes at the last row \[m\].
     pub fn offsets(&self) -> [f64; 3] {
-        self.row.offset
+        self.state.offset
     }
 
     /// The adapted target stiffness `k(t)` at the last row \[N/m\], where defined.
     pub fn stiffness(&self) -> Option<f64> {
-        self.row.stiffness
+        self.state.stiffness
     }
 
     /// The tool tip's position on the task axes at the last row \[m\].
     pub fn tool_position(&self) -> [f64; 3] {
-        self.row.actual
+        self.state.actual
     }
 
     /// The desired tip position on the task axes at the last row \[m\].
     pub fn desired_position(&self) -> [f64; 3] {
-        self.row.desired
+        self.state.desired
     }
 
     /// The joint positions at the last row \[rad\].
     pub fn joint_positions(&self) -> &[f64] {
-        &self.row.q
+        &self.state.q
     }
 
     /// The joint names, in the order of [`joint_positions`](Self::joint_positions).
@@ -962,7 +812,8 @@ impl Stepper {
         let bd = &self.bd;
         RunStats {
             complete: self.complete(),
-            stop_reason: self.stop_reason.clone(),
+            stop_reason: self.stop_reason().map(str::to_string),
+            stop: self.stop.clone(),
             physics_steps: self.produced,
             last_time: self.last_time,
             wall_time_s: self.clock.elapsed().as_secs_f64(),
@@ -976,4 +827,28 @@ impl Stepper {
             efforts: self.efforts.report(),
         }
     }
+}
+
+/// `stop` worded as a run's summary says it: its `Display`, then (for every stop but
+/// [`StopReason::Interrupted`]) `; ` and what `loaded`'s stability check predicted: `the
+/// stability check predicted a stable loop|instability (spectral radius ρ at k_e = … N/m)`,
+/// or that the check failed.
+pub fn word_stop(loaded: &LoadedScenario, stop: &StopReason) -> String {
+    if !stop.wants_prediction() {
+        return stop.to_string();
+    }
+    let prediction = match loaded.stability() {
+        Ok(rep) => format!(
+            "the stability check predicted {} (spectral radius {:.4} at k_e = {} N/m)",
+            if loaded.predicted_stable(&rep) {
+                "a stable loop"
+            } else {
+                "instability"
+            },
+            rep.spectral_radius,
+            rep.wall_stiffness
+        ),
+        Err(e) => format!("the stability check failed: {e}"),
+    };
+    format!("{stop}; {prediction}")
 }
