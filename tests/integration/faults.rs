@@ -245,3 +245,30 @@ fn bundled_faults_scenario_ends_with_its_log() {
     let m = compute(&loaded, &log);
     assert!(!m.complete && m.physics_steps == log.rows.len());
 }
+
+/// A wall that retreats beyond `watchdog.max_offset` is an offset limit reached, not a
+/// divergence: the contact is lost (`e_f = f_d`), the filter follows at a steady rate.
+#[test]
+fn a_wall_retreat_beyond_the_offset_limit_is_not_a_divergence() {
+    use forcetrack::sim::runner::StopReason;
+    let (_, log) = with_faults(
+        "retreat",
+        "[[faults]]\nkind = \"wall-retreat\"\nstart = 1.0\nduration = 5.0\ndistance = 0.2\n",
+    );
+    assert!(!log.stats.complete);
+    assert!(
+        matches!(
+            log.stats.stop,
+            Some(StopReason::OffsetLimit { axis: 0, limit, .. }) if limit == 0.1
+        ),
+        "{:?}",
+        log.stats.stop
+    );
+    let reason = log.stats.stop_reason.clone().expect("a reason");
+    assert!(
+        reason.starts_with("compliant offset |x_dc| = 1.000e-1 m on the x axis reached")
+            && reason.contains("not a divergence")
+            && reason.contains("the stability check predicted a stable loop"),
+        "{reason}"
+    );
+}

@@ -135,8 +135,8 @@ pub fn write_csv_row(out: &mut String, r: &Row) {
 }
 
 /// Appends `v` in the shortest form that parses back to the same `f64`: plain decimals
-/// (`0.42`, `50`, `-0.0000086`), scientific notation for very small or large magnitudes
-/// (`8.852837377670027e-36`), `NaN`, `inf`, `-inf`. (std's `Display` writes the same digits
+/// (`0.42`, `50`, `0.001`), scientific notation for small or large magnitudes (`-8.6e-6`,
+/// `8.852837377670027e-36`), `NaN`, `inf`, `-inf`. (std's `Display` writes the same digits
 /// but spells a tiny number out in full, 36 zeros for that one, and is several times slower:
 /// the CSV's formatting was a tenth of `reproduce`.)
 pub fn push_number(out: &mut String, v: f64) {
@@ -160,7 +160,8 @@ mod tests {
     fn numbers_in_shortest_round_trip_form() {
         assert_eq!(number(50.0), "50");
         assert_eq!(number(0.42), "0.42");
-        assert_eq!(number(-0.0000086), "-0.0000086");
+        assert_eq!(number(-0.0000086), "-8.6e-6");
+        assert_eq!(number(0.001), "0.001");
         assert_eq!(number(8.852837377670027e-36), "8.852837377670027e-36");
         assert_eq!(number(f64::NAN), "NaN");
         assert_eq!(number(f64::INFINITY), "inf");

@@ -42,7 +42,7 @@
 //!
 //! The watchdog stops the run, keeping the log, on a non-finite state, a contact force above
 //! `watchdog.max_force`, a filter offset above `watchdog.max_offset` (a diverging
-//! controller, or a limit reached while the force was tracked: see
+//! controller, or a limit reached by a steady drift with the force error bounded: see
 //! [`watchdog::OffsetTrend`]), a joint outside its limits, or a penetration deeper than
 //! `watchdog.max_depth` (default: the ball's diameter, the whole ball inside the wall). The
 //! ball centre may cross the surface during an impact: the contact's signed distance handles
@@ -230,7 +230,7 @@ fn ended(stepper: &Stepper) -> SimError {
 /// over, and what a caller drives itself (the Python bindings, a learning environment, an
 /// own controller through [`Stepper::step_physics`]'s offset override).
 ///
-/// Each physics step is the module's four stages; a control tick falls on every
+/// Each physics step is the module's stages in order; a control tick falls on every
 /// `control_period/physics_dt`-th step (the first at `t = 0`). The watchdog applies whatever
 /// drives the offsets. A step is allocation-free beyond what the contact, the arm and the
 /// inner loop allocate themselves (the same as [`run_streaming`]'s).

@@ -4,8 +4,8 @@
 //! appends the stability check's prediction once, outside the step loop).
 //!
 //! The checks, first match wins: a non-finite state, a contact force above `max_force`, an
-//! offset `|x_dc|` above `max_offset` (a divergence, or a limit reached while the force was
-//! tracked, see [`OffsetTrend`]), a penetration deeper than `max_depth`, a joint beyond its
+//! offset `|x_dc|` above `max_offset` (a divergence, or a limit reached by a steady drift
+//! with the force error bounded, see [`OffsetTrend`]), a penetration deeper than `max_depth`, a joint beyond its
 //! URDF limits by more than [`JOINT_LIMIT_SLACK`].
 
 use std::fmt;
@@ -18,7 +18,7 @@ use crate::scenario::WatchdogSpec;
 pub const JOINT_LIMIT_SLACK: f64 = 1e-3;
 
 /// The control ticks of evidence [`OffsetTrend`] keeps to tell a divergence from an offset
-/// limit reached while the force was tracked.
+/// limit reached while the force error stayed bounded.
 pub const TREND_TICKS: usize = 16;
 
 /// Why a run stopped before its duration. `Display` words it as a run's summary does,
@@ -40,8 +40,8 @@ pub enum StopReason {
         t: f64,
     },
     /// An offset `|x_dc|` above `watchdog.max_offset` that the run's own evidence shows
-    /// diverging (growing geometrically, oscillating, or with the force not tracked: see
-    /// [`OffsetTrend::is_tracked_drift`]).
+    /// diverging (growing geometrically, oscillating, or with the force error beyond bounds:
+    /// see [`OffsetTrend::is_tracked_drift`]).
     Diverged {
         /// The task axis (0: x, 1: y, 2: z).
         axis: usize,
@@ -52,9 +52,10 @@ pub enum StopReason {
         /// The time \[s\].
         t: f64,
     },
-    /// An offset `|x_dc|` that reached `watchdog.max_offset` drifting at a bounded rate while
-    /// the force was tracked: the surface or the target moved beyond the offset limit, the
-    /// controller did not diverge.
+    /// An offset `|x_dc|` that reached `watchdog.max_offset` drifting one way at a bounded
+    /// rate while the force error stayed bounded (e.g. the wall moved away and the contact
+    /// was lost: `e_f = f_d`, the filter following at a steady rate): the surface or the
+    /// target moved beyond the offset limit, the controller did not diverge.
     OffsetLimit {
         /// The task axis (0: x, 1: y, 2: z).
         axis: usize,
@@ -148,7 +149,7 @@ impl fmt::Display for StopReason {
                 force_error,
             } => write!(
                 f,
-                "compliant offset |x_dc| = {offset:.3e} m on the {} axis reached watchdog.max_offset = {limit} m at t = {t:.4} s while the force was tracked (|e_f| ≤ {force_error:.3} N over the last {TREND_TICKS} control ticks): the surface or the target moved beyond the offset limit, not a divergence",
+                "compliant offset |x_dc| = {offset:.3e} m on the {} axis reached watchdog.max_offset = {limit} m at t = {t:.4} s while the force error stayed bounded (|e_f| ≤ {force_error:.3} N over the last {TREND_TICKS} control ticks, the offset drifting at a steady rate): the surface or the target moved beyond the offset limit, not a divergence",
                 ["x", "y", "z"].get(*axis).copied().unwrap_or("?")
             ),
             Self::DepthLimit { depth, limit, t } => write!(
@@ -180,7 +181,7 @@ impl fmt::Display for StopReason {
 }
 
 /// The last [`TREND_TICKS`] control ticks' offsets and force errors, oldest overwritten: the
-/// evidence that tells an offset limit reached while tracking from a divergence. Fixed size,
+/// evidence that tells an offset limit reached by a steady drift from a divergence. Fixed size,
 /// allocation-free.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct OffsetTrend {
@@ -253,7 +254,9 @@ impl OffsetTrend {
     /// (oldest first) with increments `Δ_i = x_i − x_{i−1}`:
     /// 1. the window is full (a stop within the first [`TREND_TICKS`] ticks has no evidence
     ///    of tracking: a divergence);
-    /// 2. the force was tracked: every `|e_f| ≤ max(|f_d|/2, 1 N)` (`desired_force` = `f_d`);
+    /// 2. the force error stayed bounded: every `|e_f| ≤ |f_d| + max(|f_d|/2, 1 N)`
+    ///    (`desired_force` = `f_d`), i.e. the force within `[−m, 2·f_d + m]`, `m` that
+    ///    margin: a lost contact (`f = 0`) passes, the force spikes of a diverging loop do not;
     /// 3. a bounded rate, not geometric growth: the mean `|Δ|` over the newer half of the
     ///    increments is at most [`DRIFT_GROWTH`] times that over the older half (plus 1 nm);
     /// 4. one way, not an oscillation: `|x_{N−1} − x_0| ≥` [`DRIFT_STRAIGHTNESS`]` · Σ|Δ|`.
@@ -265,7 +268,7 @@ impl OffsetTrend {
         if self.len < TREND_TICKS || axis >= 3 {
             return false;
         }
-        let tolerance = (0.5 * desired_force.abs()).max(1.0);
+        let tolerance = desired_force.abs() + (0.5 * desired_force.abs()).max(1.0);
         if !(self.max_force_error() <= tolerance) {
             return false;
         }
@@ -498,7 +501,7 @@ mod tests {
     }
 
     #[test]
-    fn a_tracked_drift_to_the_limit_is_an_offset_limit() {
+    fn a_steady_drift_to_the_limit_is_an_offset_limit() {
         // The surface retreats at a steady 1 mm a tick, the force error stays ~0.2 N.
         let w = fed(
             |i| -0.085 - 0.001 * i as f64,
@@ -520,7 +523,7 @@ mod tests {
         };
         assert!((force_error - 0.2).abs() < 1e-12);
         assert!(stop.to_string().starts_with(
-            "compliant offset |x_dc| = 1.001e-1 m on the x axis reached watchdog.max_offset = 0.1 m at t = 1.2500 s while the force was tracked"
+            "compliant offset |x_dc| = 1.001e-1 m on the x axis reached watchdog.max_offset = 0.1 m at t = 1.2500 s while the force error stayed bounded (|e_f| ≤ 0.200 N"
         ));
         assert!(stop.to_string().contains("not a divergence"));
     }
@@ -539,13 +542,17 @@ mod tests {
     }
 
     #[test]
-    fn a_drift_with_the_force_lost_is_a_divergence() {
+    fn a_drift_after_a_lost_contact_is_an_offset_limit_a_force_spike_a_divergence() {
+        // Contact lost: f = 0, e_f = f_d throughout.
+        let lost = fed(|i| -0.085 - 0.001 * i as f64, |_| F_D);
+        assert!(lost.trend().is_tracked_drift(0, F_D));
+        // The bound is |f_d| + max(|f_d|/2, 1 N) = 15 N: a 20 N spike is beyond it.
         let w = fed(
             |i| -0.085 - 0.001 * i as f64,
-            |i| if i == 9 { 6.0 } else { 0.1 },
+            |i| if i == 9 { -20.0 } else { 0.1 },
         );
         assert!(!w.trend().is_tracked_drift(0, F_D));
-        // The tolerance is max(|f_d|/2, 1 N): 6 N passes with f_d = 20 N.
+        // ... and within it with f_d = 20 N (bound 30 N).
         assert!(w.trend().is_tracked_drift(0, 20.0));
         let nan = fed(
             |i| -0.085 - 0.001 * i as f64,
