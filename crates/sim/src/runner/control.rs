@@ -121,11 +121,15 @@ mod tests {
 
     #[test]
     fn the_hold_is_first_order_from_the_tick_end() {
-        let mut held = HeldCommand::default();
-        held.command[0].offset = 0.01;
-        held.command[0].offset_rate = -0.5;
-        held.command[1].offset = 0.002;
-        held.tick_end = 1.0;
+        let axis = |offset, offset_rate| AxisCommand {
+            offset,
+            offset_rate,
+            ..AxisCommand::default()
+        };
+        let held = HeldCommand {
+            command: [axis(0.01, -0.5), axis(0.002, 0.0), axis(0.0, 0.0)],
+            tick_end: 1.0,
+        };
         let at = held.held(1.004);
         assert!((at[0] - (0.01 - 0.5 * 0.004)).abs() < 1e-15);
         assert_eq!(at[1], 0.002);
@@ -135,9 +139,14 @@ mod tests {
 
     #[test]
     fn an_override_is_held_constant_without_stiffness() {
-        let mut held = HeldCommand::default();
-        held.command[0].offset_rate = 3.0;
-        held.command[0].stiffness = Some(100.0);
+        let mut held = HeldCommand {
+            command: [AxisCommand {
+                offset_rate: 3.0,
+                stiffness: Some(100.0),
+                ..AxisCommand::default()
+            }; 3],
+            tick_end: 0.0,
+        };
         held.set_override([0.1, 0.2, 0.3], 1.5, 2.0);
         assert_eq!(held.held(7.0), [0.1, 0.2, 0.3]);
         assert_eq!(held.command[0].force_error, 1.5);

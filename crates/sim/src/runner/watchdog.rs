@@ -269,7 +269,8 @@ impl OffsetTrend {
             return false;
         }
         let tolerance = desired_force.abs() + (0.5 * desired_force.abs()).max(1.0);
-        if !(self.max_force_error() <= tolerance) {
+        let force_error = self.max_force_error();
+        if force_error.is_nan() || force_error > tolerance {
             return false;
         }
         let mut xs = [0.0; TREND_TICKS];
