@@ -112,6 +112,8 @@ pub fn tick(
 }
 
 #[cfg(test)]
+// Exact comparisons: the values compared are copied through, not computed.
+#[allow(clippy::float_cmp)]
 mod tests {
     use super::*;
 

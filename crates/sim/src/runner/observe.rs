@@ -66,7 +66,7 @@ impl ReadingHold {
             }
             bad => {
                 self.stale += dt;
-                let stop = (self.stale > limit + 1e-12).then(|| StopReason::BadReading {
+                let stop = (self.stale > limit + 1e-12).then_some(StopReason::BadReading {
                     reading: if matches!(bad, Reading::Missing) {
                         BadReading::Missing
                     } else {

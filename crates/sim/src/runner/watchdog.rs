@@ -402,6 +402,8 @@ impl Watchdog {
 }
 
 #[cfg(test)]
+// Exact comparisons: the values compared are copied through, not computed.
+#[allow(clippy::float_cmp)]
 mod tests {
     use super::*;
 
