@@ -24,6 +24,7 @@ pub mod ik;
 pub mod mesh;
 pub mod metrics;
 pub mod model;
+pub mod rng;
 pub mod robots;
 pub mod runner;
 pub mod scenario;

@@ -17,6 +17,7 @@ use nalgebra::{Isometry3, Vector3, Vector6};
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Result, invalid};
+use crate::rng::SplitMix64;
 
 /// Options of the sensor; each default is stated on its field (all off: an ideal sensor).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -97,36 +98,17 @@ pub struct Reading {
     pub saturated: bool,
 }
 
-/// SplitMix64: a small, well-mixed, portable generator.
-#[derive(Debug, Clone)]
-struct SplitMix(u64);
-
-impl SplitMix {
-    fn next_u64(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    }
-
-    /// Uniform in (0, 1].
-    fn uniform(&mut self) -> f64 {
-        ((self.next_u64() >> 11) as f64 + 1.0) / (1u64 << 53) as f64
-    }
-
-    /// Standard normal (Box–Muller).
-    fn normal(&mut self) -> f64 {
-        let (u1, u2) = (self.uniform(), self.uniform());
-        (-2.0 * u1.ln()).sqrt() * (2.0 * std::f64::consts::PI * u2).cos()
-    }
+/// Standard normal (Box–Muller) from two draws of `rng` in (0, 1].
+fn normal(rng: &mut SplitMix64) -> f64 {
+    let (u1, u2) = (rng.unit_nonzero(), rng.unit_nonzero());
+    (-2.0 * u1.ln()).sqrt() * (2.0 * std::f64::consts::PI * u2).cos()
 }
 
 /// The sensor's state.
 #[derive(Debug, Clone)]
 pub struct FtSensor {
     options: SensorOptions,
-    rng: SplitMix,
+    rng: SplitMix64,
     filtered: Option<Vector6<f64>>,
     held: Option<Reading>,
     next_sample: f64,
@@ -147,7 +129,7 @@ impl FtSensor {
     pub fn new(options: SensorOptions) -> Result<Self> {
         options.validate()?;
         Ok(Self {
-            rng: SplitMix(options.seed),
+            rng: SplitMix64::new(options.seed),
             options,
             filtered: None,
             held: None,
@@ -195,7 +177,7 @@ impl FtSensor {
         for i in 0..6 {
             let s = if i < 3 { sf } else { st };
             if s > 0.0 {
-                v[i] += s * self.rng.normal();
+                v[i] += s * normal(&mut self.rng);
             }
         }
         let mut saturated = false;

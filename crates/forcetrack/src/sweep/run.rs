@@ -1,0 +1,277 @@
+//! Running points: each point's scenario streamed into the on-line metrics, one row each,
+//! in parallel on a rayon pool.
+
+use std::collections::BTreeMap;
+use std::path::Path;
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+use forcetrack_sim::metrics::MetricsBuilder;
+use forcetrack_sim::runner::{Breakdown, RunStats, run_streaming};
+use forcetrack_sim::scenario::{LoadedScenario, Refusal, Scenario};
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use super::{Point, Result, Sweep, SweepError};
+
+/// Summary keys that are row fields of their own (or wall-clock time, which would make
+/// reruns differ) and so are not among a row's [`SweepRow::metrics`].
+const NOT_METRICS: [&str; 5] = [
+    "scenario",
+    "complete",
+    "stop_reason",
+    "wall_time_s",
+    // Per-joint records: `saturated_joints` stays as the row's summary of them.
+    "joint_efforts",
+];
+
+/// The row metric names for a scenario: the summary's keys less [`NOT_METRICS`], sorted.
+pub(super) fn metric_keys(loaded: &LoadedScenario) -> Vec<String> {
+    let m = MetricsBuilder::new(loaded).finish(&RunStats {
+        joints: Vec::new(),
+        complete: false,
+        stop_reason: None,
+        physics_steps: 0,
+        last_time: 0.0,
+        wall_time_s: 0.0,
+        breakdown_us: Breakdown::default(),
+        efforts: Vec::new(),
+    });
+    metric_map(&m)
+        .map(|m| m.into_keys().collect())
+        .unwrap_or_default()
+}
+
+fn metric_map(
+    m: &forcetrack_sim::metrics::Metrics,
+) -> std::result::Result<BTreeMap<String, serde_json::Value>, String> {
+    match serde_json::to_value(m) {
+        Ok(serde_json::Value::Object(map)) => Ok(map
+            .into_iter()
+            .filter(|(k, _)| !NOT_METRICS.contains(&k.as_str()))
+            .collect()),
+        Ok(_) => Err("metrics are not an object".into()),
+        Err(e) => Err(e.to_string()),
+    }
+}
+
+/// How a point ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Outcome {
+    /// The run reached its duration.
+    Complete,
+    /// The watchdog (or a fault) stopped it; its metrics cover the run up to the stop.
+    Stopped,
+    /// The stability check rejected the gains; nothing ran.
+    Unstable,
+    /// The predicted first impact exceeds `watchdog.max_force` (and the scenario does not
+    /// set `expect_large_impact`); nothing ran.
+    Refused,
+    /// Loading or running failed; `stop_reason` has the message.
+    Error,
+}
+
+impl Outcome {
+    /// The name used in the outputs.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Complete => "complete",
+            Self::Stopped => "stopped",
+            Self::Unstable => "unstable",
+            Self::Refused => "refused",
+            Self::Error => "error",
+        }
+    }
+}
+
+/// One point's result: its values, how it ended and its summary metrics (no wall-clock time).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SweepRow {
+    /// The point's index in the sweep.
+    pub point: usize,
+    /// The point's values by key (JSON values).
+    pub values: BTreeMap<String, serde_json::Value>,
+    /// How it ended.
+    pub outcome: Outcome,
+    /// Whether the run reached its duration.
+    pub complete: bool,
+    /// Why not: the watchdog's reason, `unstable: …` or `error: …`.
+    pub stop_reason: Option<String>,
+    /// The summary metrics (`summary.json`'s keys less `scenario`, `complete`,
+    /// `stop_reason`, `wall_time_s`); `None` when nothing ran.
+    pub metrics: Option<BTreeMap<String, serde_json::Value>>,
+}
+
+impl SweepRow {
+    /// The row of `point` before it runs: its values, outcome `error` and no metrics (what
+    /// [`run_point_text`] fills in).
+    pub fn pending(point: &Point) -> Self {
+        SweepRow {
+            point: point.index,
+            values: point
+                .values
+                .iter()
+                .map(|(k, v)| (k.clone(), json_value(v)))
+                .collect(),
+            outcome: Outcome::Error,
+            complete: false,
+            stop_reason: None,
+            metrics: None,
+        }
+    }
+
+    /// A metric's value as a number, if there is one.
+    pub fn metric(&self, name: &str) -> Option<f64> {
+        self.metrics.as_ref()?.get(name)?.as_f64()
+    }
+}
+
+pub(super) fn json_value(v: &toml::Value) -> serde_json::Value {
+    serde_json::to_value(v).unwrap_or_else(|_| serde_json::Value::String(v.to_string()))
+}
+
+/// Runs one point (on the calling thread): loads its scenario, refuses it as `forcetrack run`
+/// would when the stability check rejects its gains, and streams the run into the metrics.
+/// Never fails: a refusal or an error is the row's outcome.
+pub fn run_point(sweep: &Sweep, point: &Point) -> SweepRow {
+    let pending = SweepRow::pending(point);
+    finished(
+        run_loaded(pending.clone(), sweep.load_point(point), &|| false),
+        pending,
+    )
+}
+
+/// The row of a run that no cancel can stop (`run_loaded` returns `None` only when its
+/// cancel returned true).
+fn finished(row: Option<SweepRow>, pending: SweepRow) -> SweepRow {
+    row.unwrap_or(pending)
+}
+
+/// [`run_point`] from the point's scenario text ([`Sweep::scenario_text`], loaded as if read
+/// from `scenario_path`, the sweep's base scenario) and its [`SweepRow::pending`] row: what a
+/// worker that has neither the sweep nor its files in memory (a Ray task) runs. A point that
+/// loads gives the same row either way (a load error's message may differ).
+pub fn run_point_text(text: &str, scenario_path: &Path, pending: SweepRow) -> SweepRow {
+    finished(
+        run_loaded(
+            pending.clone(),
+            Scenario::load_str(text, scenario_path),
+            &|| false,
+        ),
+        pending,
+    )
+}
+
+/// The row of one point: `None` when `cancel` stopped its run.
+fn run_loaded<E: std::fmt::Display>(
+    mut row: SweepRow,
+    loaded: std::result::Result<LoadedScenario, E>,
+    cancel: &(dyn Fn() -> bool + Sync),
+) -> Option<SweepRow> {
+    let error = |mut row: SweepRow, message: String| {
+        row.stop_reason = Some(format!("error: {message}"));
+        row
+    };
+    let loaded = match loaded {
+        Ok(l) => l,
+        Err(e) => return Some(error(row, e.to_string())),
+    };
+    // The refusals of `forcetrack run` (LoadedScenario::preflight), as rows.
+    let report = match loaded.stability() {
+        Ok(r) => r,
+        Err(e) => return Some(error(row, format!("stability check: {e}"))),
+    };
+    match loaded.refusal(&report) {
+        Some(Refusal::Unstable(m)) => {
+            row.outcome = Outcome::Unstable;
+            row.stop_reason = Some(format!("unstable: {m}"));
+            return Some(row);
+        }
+        Some(Refusal::LargeImpact(m)) => {
+            row.outcome = Outcome::Refused;
+            row.stop_reason = Some(format!("refused: {m}"));
+            return Some(row);
+        }
+        None => {}
+    }
+    let mut builder = MetricsBuilder::new(&loaded);
+    let stats = run_streaming(&loaded, &mut |_| {}, &mut |o| {
+        builder.push(o.row);
+        if cancel() {
+            return Err(forcetrack_sim::SimError::Interrupted);
+        }
+        Ok(())
+    });
+    if cancel() {
+        return None;
+    }
+    Some(match stats {
+        Err(e) => error(row, e.to_string()),
+        Ok(stats) => match metric_map(&builder.finish(&stats)) {
+            Err(e) => error(row, format!("metrics: {e}")),
+            Ok(m) => {
+                row.outcome = if stats.complete {
+                    Outcome::Complete
+                } else {
+                    Outcome::Stopped
+                };
+                row.complete = stats.complete;
+                row.stop_reason = stats.stop_reason;
+                row.metrics = Some(m);
+                row
+            }
+        },
+    })
+}
+
+/// The number of cores (the default of `jobs`).
+pub fn default_jobs() -> usize {
+    std::thread::available_parallelism().map_or(1, |n| n.get())
+}
+
+/// Loads every point's scenario ([`Sweep::validate`]), then runs the points on a pool of
+/// `jobs` threads (0: [`default_jobs`]), calling `progress` with the number done after each.
+/// The rows come back in the order of `points`.
+pub fn run(
+    sweep: &Sweep,
+    points: &[Point],
+    jobs: usize,
+    progress: &(dyn Fn(usize) + Sync),
+) -> Result<Vec<SweepRow>> {
+    run_until(sweep, points, jobs, progress, &|| false)
+}
+
+/// [`run`], stopping early when `cancel` returns true (e.g. after Ctrl-C): points not yet
+/// started are skipped and a point running then is abandoned, so the rows returned are the
+/// points that finished, in point order, fewer than `points` if cancelled. Written as a
+/// shard, such an output shows its missing points to [`merge`].
+pub fn run_until(
+    sweep: &Sweep,
+    points: &[Point],
+    jobs: usize,
+    progress: &(dyn Fn(usize) + Sync),
+    cancel: &(dyn Fn() -> bool + Sync),
+) -> Result<Vec<SweepRow>> {
+    let jobs = if jobs == 0 { default_jobs() } else { jobs };
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(jobs)
+        .build()
+        .map_err(|e| SweepError::ThreadPool(e.to_string()))?;
+    pool.install(|| {
+        sweep.validate(points)?;
+        let done = AtomicUsize::new(0);
+        let rows: Vec<Option<SweepRow>> = points
+            .par_iter()
+            .with_max_len(1)
+            .map(|p| {
+                if cancel() {
+                    return None;
+                }
+                let row = run_loaded(SweepRow::pending(p), sweep.load_point(p), cancel)?;
+                progress(done.fetch_add(1, Ordering::Relaxed) + 1);
+                Some(row)
+            })
+            .collect();
+        Ok(rows.into_iter().flatten().collect())
+    })
+}
