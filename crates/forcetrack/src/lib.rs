@@ -11,9 +11,11 @@
 //! - [`report`]: a run's CSV, summary and paper-style figures, and the paper targets.
 //! - [`sweep`]: parameter sweeps over a scenario (grid and seeded random points, shards for
 //!   a cluster, merging their outputs).
+//! - [`format`]: numbers as text for the tables and messages, and the markdown table.
 //! - [`prepare`]: the checks before a run of `forcetrack run`, shared with the Python
 //!   bindings.
 
+pub mod format;
 pub mod prepare;
 pub mod report;
 pub mod sweep;

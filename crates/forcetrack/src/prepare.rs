@@ -7,19 +7,8 @@ use std::path::Path;
 use anyhow::{Context, Result};
 use forcetrack_sim::scenario::LoadedScenario;
 
-/// A number for messages and tables: `0`, six decimals with trailing zeros dropped, or six
-/// significant digits in exponent form outside `[1e-3, 1e6)`.
-pub fn num(v: f64) -> String {
-    let a = v.abs();
-    if v == 0.0 {
-        "0".into()
-    } else if !(1e-3..1e6).contains(&a) {
-        format!("{v:.6e}")
-    } else {
-        let s = format!("{v:.6}");
-        s.trim_end_matches('0').trim_end_matches('.').to_string()
-    }
-}
+/// The CLI's number format, kept at this path for its callers.
+pub use crate::format::num;
 
 /// The checks of [`LoadedScenario::preflight`] as `forcetrack run` makes them, for the CLI
 /// and the Python bindings alike: refuses gains the stability check rejects (unless

@@ -1,0 +1,115 @@
+//! `forcetrack compare`'s outputs: one entry per law, the table, `compare.json`,
+//! `compare.md` and the overlay plot.
+
+use std::path::Path;
+
+use forcetrack_sim::metrics::Metrics;
+use plotters::prelude::*;
+use serde::Serialize;
+
+use super::figure::compare::draw_compare;
+use super::{ReportError, io, write_atomic};
+use crate::format::{format_number, markdown_table};
+
+/// One law's run in `forcetrack compare`.
+#[derive(Debug, Clone, Serialize)]
+pub struct CompareEntry {
+    /// The law's name (`pure-impedance`, `literal`, …).
+    pub law: String,
+    /// What it is, with its gains.
+    pub description: String,
+    /// Whether the pre-run stability check predicts a stable loop (`None` where it failed).
+    pub predicted_stable: Option<bool>,
+    /// Its spectral radius at the scenario's initial `k_e`.
+    pub spectral_radius: Option<f64>,
+    /// When the watchdog stopped the run \[s\], if it did.
+    pub stopped_at_s: Option<f64>,
+    /// The run's metrics.
+    #[serde(flatten)]
+    pub metrics: Metrics,
+}
+
+/// A number of the table, or `—` where there is none.
+fn opt(v: Option<f64>) -> String {
+    v.map_or("—".into(), format_number)
+}
+
+/// The comparison table's header and rows for `entries`.
+pub fn compare_table(entries: &[CompareEntry]) -> (Vec<&'static str>, Vec<Vec<String>>) {
+    let header = vec![
+        "law",
+        "check",
+        "outcome",
+        "max ∣e_f∣ motion [N]",
+        "RMS e_f motion [N]",
+        "e_ss [N]",
+        "peak [N]",
+        "settling [s]",
+        "recovery [s]",
+        "contact lost [s]",
+    ];
+    let rows = entries
+        .iter()
+        .map(|e| {
+            let m = &e.metrics;
+            vec![
+                e.law.clone(),
+                match e.predicted_stable {
+                    Some(true) => "stable".into(),
+                    Some(false) => "UNSTABLE".into(),
+                    None => "not covered".into(),
+                },
+                match e.stopped_at_s {
+                    None => "complete".into(),
+                    Some(t) => format!("stopped at {} s", format_number(t)),
+                },
+                opt(m.max_force_error_motion_n),
+                opt(m.rms_force_error_motion_n),
+                opt(m.steady_force_error_n),
+                format_number(m.peak_force_n),
+                opt(m.settling_time_s),
+                opt(m.recovery_time_after_stiffness_step_s),
+                format_number(m.contact_lost_s),
+            ]
+        })
+        .collect();
+    (header, rows)
+}
+
+/// Writes `compare.json`, `compare.md` and the overlay plot `compare.png`/`compare.svg` of
+/// the contact force of every law into `dir`; returns the table and the markdown.
+pub fn write_compare(
+    dir: &Path,
+    scenario: &forcetrack_sim::scenario::Scenario,
+    entries: &[(CompareEntry, Vec<forcetrack_sim::runner::Row>)],
+) -> Result<(String, String), ReportError> {
+    std::fs::create_dir_all(dir).map_err(io(dir))?;
+    let list: Vec<&CompareEntry> = entries.iter().map(|(e, _)| e).collect();
+    let json = dir.join("compare.json");
+    let text = serde_json::to_string_pretty(&list).map_err(|e| ReportError::Io {
+        path: json.clone(),
+        source: std::io::Error::other(e),
+    })?;
+    write_atomic(&json, (text + "\n").as_bytes())?;
+    let owned: Vec<CompareEntry> = list.iter().map(|e| (*e).clone()).collect();
+    let (header, rows) = compare_table(&owned);
+    let table = markdown_table(&header, &rows);
+    let mut md = format!(
+        "# forcetrack compare: {}\n\n{}\n\n{table}",
+        scenario.name, scenario.description
+    );
+    md += "\nLaws:\n\n";
+    for e in &list {
+        md += &format!("- `{}`: {}\n", e.law, e.description);
+    }
+    md += "\n![f(t) of every law](compare.png)\n";
+    write_atomic(&dir.join("compare.md"), md.as_bytes())?;
+    let title = format!("{}: contact force under each law", scenario.name);
+    png_and_svg!(
+        dir,
+        "compare",
+        (1400, 560),
+        draw_compare(&title, scenario, entries)
+    );
+    Ok((table, md))
+}

@@ -1,0 +1,159 @@
+//! The figures: a run's paper-style figure (here), the overlay of every law's force
+//! ([`compare`]) and a sweep's heatmap ([`heatmap`]).
+
+use plotters::prelude::*;
+
+use super::Reference;
+
+pub mod compare;
+pub mod heatmap;
+
+pub use heatmap::{Heatmap, MISSING_COLOUR, write_heatmap};
+
+/// The run figure: left the task-frame positions over time, right the contact force and its
+/// target (and the 1-D reference's, when there is one).
+pub(super) fn draw<DB: DrawingBackend>(
+    root: DrawingArea<DB, plotters::coord::Shift>,
+    title: &str,
+    x_axis: &str,
+    rows: &[forcetrack_sim::runner::Row],
+    reference: Option<&Reference>,
+) -> Result<(), String> {
+    let err = |e: DrawingAreaErrorKind<DB::ErrorType>| e.to_string();
+    root.fill(&WHITE).map_err(err)?;
+    let (top, body) = root.split_vertically(40);
+    top.titled(title, ("sans-serif", 22)).map_err(err)?;
+    let (left, right) = body.split_horizontally(700);
+    let t_end = rows.last().map_or(1.0, |r| r.t.max(1e-3));
+    let pts = |f: &dyn Fn(&forcetrack_sim::runner::Row) -> f64| -> Vec<(f64, f64)> {
+        rows.iter().map(|r| (r.t, f(r))).collect()
+    };
+    type Series<'a> = (&'a str, Vec<(f64, f64)>, RGBColor);
+    let series: [Series; 3] = [
+        (
+            "x_d (desired)",
+            pts(&|r| r.desired[0]),
+            RGBColor(120, 120, 120),
+        ),
+        (
+            "x_c (compliant)",
+            pts(&|r| r.compliant[0]),
+            RGBColor(30, 100, 200),
+        ),
+        ("x (tool tip)", pts(&|r| r.actual[0]), RGBColor(200, 40, 40)),
+    ];
+    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+    for (_, s, _) in &series {
+        for &(_, v) in s {
+            if v.is_finite() {
+                lo = lo.min(v);
+                hi = hi.max(v);
+            }
+        }
+    }
+    if !(lo.is_finite() && hi.is_finite()) || hi - lo < 1e-6 {
+        lo -= 1e-3;
+        hi += 1e-3;
+    }
+    let pad = 0.05 * (hi - lo);
+    let mut chart = ChartBuilder::on(&left)
+        .caption(
+            "position tracking along the wall normal",
+            ("sans-serif", 18),
+        )
+        .margin(12)
+        .x_label_area_size(40)
+        .y_label_area_size(70)
+        .build_cartesian_2d(0.0..t_end, (lo - pad)..(hi + pad))
+        .map_err(err)?;
+    chart
+        .configure_mesh()
+        .x_desc("t [s]")
+        .y_desc(x_axis)
+        .label_style(("sans-serif", 14))
+        .draw()
+        .map_err(err)?;
+    for (name, s, c) in series {
+        chart
+            .draw_series(LineSeries::new(s, c.stroke_width(2)))
+            .map_err(err)?
+            .label(name)
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2)));
+    }
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .label_font(("sans-serif", 14))
+        .draw()
+        .map_err(err)?;
+
+    let force = pts(&|r| r.force);
+    let f_d = pts(&|r| r.desired_force);
+    let f_max = force
+        .iter()
+        .chain(&f_d)
+        .map(|p| p.1)
+        .filter(|v| v.is_finite())
+        .fold(1.0f64, f64::max);
+    let f_min = force
+        .iter()
+        .map(|p| p.1)
+        .filter(|v| v.is_finite())
+        .fold(0.0f64, f64::min);
+    let mut chart = ChartBuilder::on(&right)
+        .caption("contact force", ("sans-serif", 18))
+        .margin(12)
+        .x_label_area_size(40)
+        .y_label_area_size(60)
+        .build_cartesian_2d(0.0..t_end, (f_min - 0.05 * f_max)..(1.08 * f_max))
+        .map_err(err)?;
+    chart
+        .configure_mesh()
+        .x_desc("t [s]")
+        .y_desc("f [N]")
+        .label_style(("sans-serif", 14))
+        .draw()
+        .map_err(err)?;
+    let grey = RGBColor(120, 120, 120);
+    chart
+        .draw_series(LineSeries::new(f_d, grey.stroke_width(2)))
+        .map_err(err)?
+        .label("f_d (desired)")
+        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], grey.stroke_width(2)));
+    if let Some(r) = reference {
+        let s = (r.trace.samples.len() / 4000).max(1);
+        let green = RGBColor(20, 150, 60);
+        let data: Vec<(f64, f64)> = r
+            .trace
+            .samples
+            .iter()
+            .step_by(s)
+            .filter(|p| p.t <= t_end)
+            .map(|p| (p.t, p.force))
+            .collect();
+        chart
+            .draw_series(DashedLineSeries::new(data, 6, 4, green.stroke_width(2)))
+            .map_err(err)?
+            .label("f, 1-D continuous reference")
+            .legend(move |(x, y)| {
+                PathElement::new(vec![(x, y), (x + 20, y)], green.stroke_width(2))
+            });
+    }
+    let red = RGBColor(200, 40, 40);
+    chart
+        .draw_series(LineSeries::new(force, red.stroke_width(2)))
+        .map_err(err)?
+        .label("f (7-DoF simulation)")
+        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], red.stroke_width(2)));
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::LowerRight)
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .label_font(("sans-serif", 14))
+        .draw()
+        .map_err(err)?;
+    root.present().map_err(err)?;
+    Ok(())
+}
