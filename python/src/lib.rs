@@ -17,9 +17,10 @@
 
 use std::path::{Path, PathBuf};
 
+use forcetrack::stream::run_with_metrics;
 use forcetrack::{report, sweep};
-use forcetrack_sim::metrics::MetricsBuilder;
-use forcetrack_sim::runner::{Row, Stepper, csv_header, run_streaming};
+use forcetrack_sim::columns::{column_names, row_values};
+use forcetrack_sim::runner::Stepper;
 use forcetrack_sim::scenario::{LoadedScenario, Scenario};
 use numpy::{IntoPyArray, PyArray1};
 use pyo3::create_exception;
@@ -205,37 +206,6 @@ fn load(
     Ok(loaded)
 }
 
-/// The CSV's columns of a row, in [`csv_header`]'s order (`k_n_per_m` NaN where undefined).
-fn push_columns(cols: &mut [Vec<f64>], r: &Row) {
-    let fixed = [
-        r.t,
-        r.desired[0],
-        r.desired[1],
-        r.desired[2],
-        r.compliant[0],
-        r.compliant[1],
-        r.compliant[2],
-        r.actual[0],
-        r.actual[1],
-        r.actual[2],
-        r.desired_force,
-        r.force,
-        r.force_error,
-        r.stiffness.unwrap_or(f64::NAN),
-        r.offset[0],
-        r.offset[1],
-        r.offset[2],
-        r.depth,
-        r.wall_stiffness,
-    ];
-    for (c, v) in cols
-        .iter_mut()
-        .zip(fixed.iter().chain(&r.q).chain(&r.q_target))
-    {
-        c.push(*v);
-    }
-}
-
 /// What a run gives back, computed without the GIL.
 struct Outcome {
     summary: String,
@@ -254,23 +224,21 @@ fn simulate(loaded: &LoadedScenario) -> anyhow::Result<Outcome> {
         .into_iter()
         .map(str::to_string)
         .collect();
-    let header = csv_header(&joints);
-    let names: Vec<String> = header.trim_end().split(',').map(str::to_string).collect();
+    let names = column_names(&joints);
     let s = &loaded.scenario;
     let every = s.log.every.max(1);
     let rows = ((s.duration / s.physics_dt).round() as usize).div_ceil(every);
     let mut columns: Vec<Vec<f64>> = names.iter().map(|_| Vec::with_capacity(rows)).collect();
-    let mut builder = MetricsBuilder::new(loaded);
     let mut seen = 0usize;
-    let stats = run_streaming(loaded, &mut |_| {}, &mut |o| {
-        builder.push(o.row);
+    let (stats, metrics) = run_with_metrics(loaded, &mut |_| {}, &mut |row| {
         if seen.is_multiple_of(every) {
-            push_columns(&mut columns, o.row);
+            for (c, v) in columns.iter_mut().zip(row_values(row)) {
+                c.push(v);
+            }
         }
         seen += 1;
         Ok(())
     })?;
-    let metrics = builder.finish(&stats);
     let reference = report::reference(loaded);
     let summary = report::summary_json(loaded, &metrics, reference.as_ref())?;
     Ok(Outcome {

@@ -12,12 +12,14 @@
 //! - [`sweep`]: parameter sweeps over a scenario (grid and seeded random points, shards for
 //!   a cluster, merging their outputs).
 //! - [`format`]: numbers as text for the tables and messages, and the markdown table.
+//! - [`stream`]: a run streamed into its on-line metrics (the CLI, the sweeps, Python).
 //! - [`prepare`]: the checks before a run of `forcetrack run`, shared with the Python
 //!   bindings.
 
 pub mod format;
 pub mod prepare;
 pub mod report;
+pub mod stream;
 pub mod sweep;
 
 pub use forcetrack_control as control;

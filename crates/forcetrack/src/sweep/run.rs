@@ -6,12 +6,13 @@ use std::path::Path;
 use std::sync::atomic::{AtomicUsize, Ordering};
 
 use forcetrack_sim::metrics::MetricsBuilder;
-use forcetrack_sim::runner::{Breakdown, RunStats, run_streaming};
+use forcetrack_sim::runner::{Breakdown, RunStats};
 use forcetrack_sim::scenario::{LoadedScenario, Refusal, Scenario};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use super::{Point, Result, Sweep, SweepError};
+use crate::stream::run_with_metrics;
 
 /// Summary keys that are row fields of their own (or wall-clock time, which would make
 /// reruns differ) and so are not among a row's [`SweepRow::metrics`].
@@ -194,9 +195,7 @@ fn run_loaded<E: std::fmt::Display>(
         }
         None => {}
     }
-    let mut builder = MetricsBuilder::new(&loaded);
-    let stats = run_streaming(&loaded, &mut |_| {}, &mut |o| {
-        builder.push(o.row);
+    let run = run_with_metrics(&loaded, &mut |_| {}, &mut |_| {
         if cancel() {
             return Err(forcetrack_sim::SimError::Interrupted);
         }
@@ -205,9 +204,9 @@ fn run_loaded<E: std::fmt::Display>(
     if cancel() {
         return None;
     }
-    Some(match stats {
+    Some(match run {
         Err(e) => error(row, e.to_string()),
-        Ok(stats) => match metric_map(&builder.finish(&stats)) {
+        Ok((stats, metrics)) => match metric_map(&metrics) {
             Err(e) => error(row, format!("metrics: {e}")),
             Ok(m) => {
                 row.outcome = if stats.complete {

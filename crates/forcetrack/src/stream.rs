@@ -1,0 +1,26 @@
+//! A run streamed into its on-line metrics: what `forcetrack run`, `reproduce`, `compare`,
+//! the sweeps and the Python bindings' `run` share, each adding its own use of the rows (a
+//! CSV writer, numpy columns, a cancel check). Nothing is kept per step, so memory stays
+//! bounded whatever the run's length.
+
+use forcetrack_sim::SimError;
+use forcetrack_sim::metrics::{Metrics, MetricsBuilder};
+use forcetrack_sim::runner::{Row, RunStats, run_streaming};
+use forcetrack_sim::scenario::LoadedScenario;
+
+/// Runs `loaded`, pushing every row into the metrics and then into `each_row` (an error from
+/// it ends the run with that error, e.g. [`SimError::Interrupted`]); `progress` is called with
+/// the fraction done now and then. Returns how the run ended and its summary metrics.
+pub fn run_with_metrics(
+    loaded: &LoadedScenario,
+    progress: &mut dyn FnMut(f64),
+    each_row: &mut dyn FnMut(&Row) -> Result<(), SimError>,
+) -> Result<(RunStats, Metrics), SimError> {
+    let mut builder = MetricsBuilder::new(loaded);
+    let stats = run_streaming(loaded, progress, &mut |o| {
+        builder.push(o.row);
+        each_row(o.row)
+    })?;
+    let metrics = builder.finish(&stats);
+    Ok((stats, metrics))
+}
