@@ -375,3 +375,51 @@ fn sigterm_leaves_a_valid_log_and_an_interrupted_summary() {
     ]);
     assert!(ok, "{err}");
 }
+
+/// Output into a closed pipe (`forcetrack reference | head -1` once `head` has exited) ends
+/// the process quietly: status 141 (128 + SIGPIPE, as a shell reports a program SIGPIPE
+/// killed) or 0, and no panic message on stderr.
+#[test]
+fn a_closed_pipe_ends_quietly() {
+    let root = env!("CARGO_MANIFEST_DIR");
+    let fig06 = format!("{root}/assets/scenarios/fig06.toml");
+    let out = std::env::temp_dir().join(format!("forcetrack-pipe-{}", std::process::id()));
+    let out = out.to_str().expect("utf-8").to_string();
+    let commands: [&[&str]; 6] = [
+        &["reference"],
+        &["reference", "--json"],
+        &["--help"],
+        &["robot"],
+        &["check", &fig06],
+        &[
+            "run",
+            &fig06,
+            "--duration",
+            "0.05",
+            "--quiet",
+            "--out",
+            &out,
+        ],
+    ];
+    for args in commands {
+        // The reading end is closed before the process starts: its first write fails.
+        let (reader, writer) = std::io::pipe().expect("pipe");
+        drop(reader);
+        let output = std::process::Command::new(env!("CARGO_BIN_EXE_forcetrack"))
+            .args(args)
+            .stdout(writer)
+            .stderr(std::process::Stdio::piped())
+            .output()
+            .expect("run forcetrack");
+        let err = String::from_utf8_lossy(&output.stderr);
+        assert!(
+            !err.contains("panicked") && !err.contains("Broken pipe"),
+            "forcetrack {args:?} into a closed pipe: {err}"
+        );
+        assert!(
+            matches!(output.status.code(), Some(0 | 141)),
+            "forcetrack {args:?}: {:?}, {err}",
+            output.status
+        );
+    }
+}

@@ -81,7 +81,7 @@ enum Command {
     /// with the 1-D reference for each, and prints: scenario | the paper's claim | 1-D
     /// reference | 7-DoF simulation | verdict. Writes each run (CSV, summary, figures) and a
     /// markdown report with the plots into the output folder. This is the main job.
-    Reproduce(cli::run::ReproduceArgs),
+    Reproduce(cli::reproduce::ReproduceArgs),
     /// Runs one scenario under each force law and compares them: a table (max and RMS |e_f|
     /// in motion, e_ss, peak force, settling, recovery after a stiffness step, contact lost,
     /// the stability check's prediction and the outcome), JSON, an overlay plot of f(t) and a
@@ -106,12 +106,12 @@ enum Command {
     Render(cli::render::RenderArgs),
     /// Validates a scenario file (and everything it names) and runs the stability check,
     /// without simulating.
-    Check(cli::run::CheckArgs),
+    Check(cli::check::CheckArgs),
     /// Times a scenario headless (or every bundled one): µs per physics step, split into
     /// physics, contact, control and inner loop, steps per second, the real-time factor, heap
     /// allocations per steady-state step and the peak resident memory. The run streams its
     /// rows into the on-line metrics only (no files), as `run` does.
-    Bench(cli::run::BenchArgs),
+    Bench(cli::bench::BenchArgs),
     /// Sampled-data stability check of a gain set, before any simulation.
     ///
     /// Builds the exact one-period map of the 1-D loop (impedance filter + realization of the
@@ -154,16 +154,48 @@ enum Command {
     Wall(cli::wall::Command),
 }
 
+/// The exit status of a process whose output pipe closed: 128 + SIGPIPE (13), what a shell
+/// reports for a program that SIGPIPE killed, as `seq 1e9 | head -1` does.
+const BROKEN_PIPE_STATUS: u8 = 141;
+
+/// Whether `message` is the panic of `print!`/`println!` on a closed stdout (std writes
+/// `failed printing to stdout: Broken pipe (os error 32)`).
+fn is_broken_pipe_panic(message: &str) -> bool {
+    message.starts_with("failed printing to stdout") && message.contains("Broken pipe")
+}
+
+/// A closed stdout (`forcetrack reference | head -1`) ends the process quietly with status
+/// [`BROKEN_PIPE_STATUS`]: Rust ignores SIGPIPE, so a `println!` into a closed pipe panics,
+/// and restoring the signal's default would take `unsafe` (denied in the workspace). This
+/// hook exits on that one panic, before the default hook prints it; every other panic is
+/// reported as before.
+fn end_quietly_on_broken_pipe() {
+    let default = std::panic::take_hook();
+    std::panic::set_hook(Box::new(move |info| {
+        let payload = info.payload();
+        let message = payload
+            .downcast_ref::<String>()
+            .map(String::as_str)
+            .or_else(|| payload.downcast_ref::<&str>().copied())
+            .unwrap_or("");
+        if is_broken_pipe_panic(message) {
+            std::process::exit(i32::from(BROKEN_PIPE_STATUS));
+        }
+        default(info);
+    }));
+}
+
 fn main() -> ExitCode {
+    end_quietly_on_broken_pipe();
     let cli = Cli::parse();
     let result = match cli.command {
-        Command::Reproduce(args) => cli::run::reproduce(args),
-        Command::Run(args) => cli::run::run_one(args),
+        Command::Reproduce(args) => cli::reproduce::run(args),
+        Command::Run(args) => cli::run::run(args),
         Command::Compare(args) => cli::compare::run(args),
-        Command::Check(args) => cli::run::check(args),
+        Command::Check(args) => cli::check::run(args),
         #[cfg(feature = "render")]
         Command::Render(args) => cli::render::run(args),
-        Command::Bench(args) => cli::run::bench(args),
+        Command::Bench(args) => cli::bench::run(args),
         Command::Stability(args) => cli::stability::run(args),
         Command::Reference(args) => cli::reference::run(args),
         Command::Robot(args) => cli::robot::run(args),
@@ -172,6 +204,15 @@ fn main() -> ExitCode {
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
+        // An explicit write into the closed pipe (not a `println!`): as above.
+        Err(e)
+            if e.chain().any(|c| {
+                c.downcast_ref::<std::io::Error>()
+                    .is_some_and(|io| io.kind() == std::io::ErrorKind::BrokenPipe)
+            }) =>
+        {
+            ExitCode::from(BROKEN_PIPE_STATUS)
+        }
         Err(e) => {
             eprintln!("error: {e:#}");
             ExitCode::FAILURE

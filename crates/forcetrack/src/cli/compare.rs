@@ -8,8 +8,7 @@ use forcetrack::report::{self, CompareEntry};
 use forcetrack::sim::scenario::{LawSpec, LoadedScenario, RealizationSpec};
 use rayon::prelude::*;
 
-use super::num;
-use super::run::{catch_interrupts, execute, load_with};
+use super::{catch_interrupts, execute, load_with, num};
 
 /// The laws `compare` knows, in its default order.
 pub const LAWS: [&str; 6] = [

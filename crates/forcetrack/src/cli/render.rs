@@ -8,7 +8,7 @@ use forcetrack::render::{Camera, Renderer, Scene, Snapshot, View, overlay};
 use forcetrack::sim::nalgebra::{Point3, Vector3};
 use forcetrack::sim::runner::run_observed;
 
-use super::run::{bar, prepare_with};
+use super::{bar, parse_size, prepare_with};
 
 /// The camera preset.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -48,25 +48,6 @@ pub struct RenderArgs {
     /// No progress bar even on a terminal.
     #[arg(long)]
     quiet: bool,
-}
-
-/// Parses `WxH`.
-pub fn parse_size(s: &str) -> Result<(u32, u32)> {
-    let (w, h) = s
-        .split_once(['x', 'X'])
-        .with_context(|| format!("--size {s}: expected WIDTHxHEIGHT, e.g. 1280x720"))?;
-    let w: u32 = w
-        .trim()
-        .parse()
-        .with_context(|| format!("--size {s}: bad width"))?;
-    let h: u32 = h
-        .trim()
-        .parse()
-        .with_context(|| format!("--size {s}: bad height"))?;
-    if w < 16 || h < 16 || w > 8192 || h > 8192 {
-        bail!("--size {s}: each side must be between 16 and 8192 pixels");
-    }
-    Ok((w, h))
 }
 
 /// Runs the command.
@@ -210,43 +191,4 @@ pub fn run(args: RenderArgs) -> Result<()> {
         );
     }
     Ok(())
-}
-
-/// Times `frames` frames of the scenario's initial state: ms per frame (draw, read back,
-/// overlay), and the adapter.
-pub fn bench(
-    loaded: &forcetrack::sim::scenario::LoadedScenario,
-    frames: u32,
-    size: &str,
-) -> Result<(f64, String)> {
-    let (w, h) = parse_size(size)?;
-    let mut renderer = Renderer::new(w, h)?;
-    let scene = Scene::from_model(&loaded.model, std::slice::from_ref(&loaded.wall));
-    let first = renderer.load_scene(&scene);
-    let poses = loaded.model.body_poses(&loaded.q0);
-    let (center, extent) = scene.bounds(&poses);
-    let camera = Camera::framing(View::ThreeQuarter, center, extent);
-    let snapshot = Snapshot {
-        body_poses: poses,
-        tool_tip: Point3::from(loaded.scenario.task.start),
-        desired: Point3::from(loaded.scenario.task.start),
-        compliant: Point3::from(loaded.scenario.task.start),
-        force: -loaded.axes[0].into_inner() * loaded.scenario.task.desired_force,
-        measured_force: loaded.scenario.task.desired_force,
-        desired_force: loaded.scenario.task.desired_force,
-        ..Snapshot::default()
-    };
-    // One warm-up frame (pipeline and shader compilation).
-    renderer.render(&scene, first, &snapshot, &camera, 0.002, 5.0)?;
-    let clock = std::time::Instant::now();
-    for _ in 0..frames {
-        let rgba = renderer.render(&scene, first, &snapshot, &camera, 0.002, 5.0)?;
-        let mut rgb = rgba_to_rgb(&rgba);
-        overlay::draw(&mut rgb, w, h, &snapshot, &loaded.scenario.name)
-            .map_err(|e| anyhow::anyhow!("overlay: {e}"))?;
-    }
-    Ok((
-        clock.elapsed().as_secs_f64() * 1e3 / f64::from(frames),
-        renderer.adapter().to_string(),
-    ))
 }

@@ -1,12 +1,11 @@
 //! `forcetrack sweep`: a parameter sweep over a scenario, and `sweep merge` of its shards.
 //! The logic is the library's (`forcetrack::sweep`); this is the command line around it.
 
-use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
 use forcetrack::sweep::{self, Sweep, SweepOutput};
-use indicatif::{ProgressBar, ProgressStyle};
+use indicatif::ProgressBar;
 
 use super::num;
 
@@ -65,17 +64,7 @@ struct MergeArgs {
 }
 
 fn progress_bar(points: usize, quiet: bool) -> Option<ProgressBar> {
-    if quiet || !std::io::stderr().is_terminal() || std::env::var_os("CI").is_some() {
-        return None;
-    }
-    let b = ProgressBar::new(points as u64);
-    if let Ok(style) = ProgressStyle::with_template(
-        "{prefix:>12} [{bar:40}] {pos}/{len} points {elapsed_precise} eta {eta}",
-    ) {
-        b.set_style(style.progress_chars("=> "));
-    }
-    b.set_prefix("sweep");
-    Some(b)
+    super::progress_bar("sweep", points as u64, "{pos}/{len} points", quiet)
 }
 
 /// Runs the command.
@@ -111,7 +100,7 @@ pub fn run(args: Args) -> Result<()> {
     }
     let bar = progress_bar(points.len(), args.quiet);
     // Ctrl-C (or SIGTERM): the points that finished are written, the rest skipped.
-    crate::cli::run::catch_interrupts();
+    super::catch_interrupts();
     let rows = sweep::run_until(
         &sweep,
         &points,
@@ -121,7 +110,7 @@ pub fn run(args: Args) -> Result<()> {
                 b.set_position(done as u64);
             }
         },
-        &crate::cli::run::interrupted,
+        &super::interrupted,
     )?;
     if let Some(b) = bar {
         b.finish_and_clear();
