@@ -340,11 +340,6 @@ fn bundled_example_sweep_is_valid() {
     )))
     .expect("the bundled 16-point sweep loads");
     assert_eq!(soak.points().len(), 16);
-    assert!(matches!(
-        sweep::parse_shard("3/2"),
-        Err(SweepError::Shard { .. })
-    ));
-    assert_eq!(sweep::parse_shard("2/8").expect("2/8"), (2, 8));
 }
 
 #[test]

@@ -7,7 +7,7 @@ use clap::ValueEnum;
 use forcetrack::control::law::WallFollowing;
 use forcetrack::control::peers::{JungParams, SerajiParams, eta_bound};
 use forcetrack::control::stability::{
-    InnerLoop, LoopModel, OperatingPoint, StiffnessScan, analyze,
+    InnerLoop, LoopModel, OperatingPoint, ScanReport, StabilityReport, StiffnessScan, analyze,
 };
 use forcetrack::control::{AxisConfig, AxisMode, ForceTrackingGains, Realization, TargetImpedance};
 use serde::{Deserialize, Serialize};
@@ -203,6 +203,57 @@ pub fn run(args: Args) -> Result<()> {
         |p| format!("{} or the command line", p.display()),
     );
 
+    let (law, model) = loop_model(&args, &source)?;
+    let ke = args.ke.unwrap_or(1e4);
+    let scan = StiffnessScan {
+        min: args.ke_min.unwrap_or(ke / 10.0),
+        max: args.ke_max.unwrap_or(ke * 10.0),
+        points: args.ke_points.unwrap_or(81),
+    };
+    let operating = OperatingPoint {
+        desired_force: args.desired_force.unwrap_or(50.0),
+        desired_penetration: args.penetration.unwrap_or(0.02),
+        sliding_speed: args.sliding_speed.unwrap_or(0.0),
+        friction: args.friction.unwrap_or(0.0),
+        stiffness_estimate: None,
+    };
+    let report = analyze(&model, ke, &operating, Some(&scan))
+        .with_context(|| format!("invalid stability input from {source}"))?;
+    let scan_report = report.scan.clone().context("scan missing from report")?;
+
+    if args.json {
+        let json = JsonReport {
+            stable: report.stable,
+            spectral_radius: report.spectral_radius,
+            stable_ke_range_n_per_m: scan_report.stable_range.map(|(a, b)| [a, b]),
+            predicted_steady_error_n: report.predicted_steady_error_n,
+            dominant_time_constant_s: report.dominant_time_constant_s,
+            fixed_point_steady_error_n: report.fixed_point_steady_error_n,
+            wall_stiffness_n_per_m: ke,
+            ke_scan: ScanJson {
+                min_n_per_m: scan.min,
+                max_n_per_m: scan.max,
+                points: scan.points,
+                all_stable: scan_report.all_stable,
+            },
+            eigenvalues: report.eigenvalues.iter().map(|&(r, i)| [r, i]).collect(),
+            model,
+            operating_point: operating,
+        };
+        println!("{}", serde_json::to_string_pretty(&json)?);
+        return Ok(());
+    }
+
+    if args.eta.is_some() && law != Law::JungHsiaBonitz {
+        bail!("eta applies to the jung-hsia-bonitz law only (from {source})");
+    }
+    print_report(&model, ke, &scan, &report, &scan_report);
+    Ok(())
+}
+
+/// The law and the 1-D loop model of the options (the paper's defaults where not given);
+/// `source` names where the options came from, for the messages.
+fn loop_model(args: &Args, source: &str) -> Result<(Law, LoopModel)> {
     let law = args.law.unwrap_or(Law::VariableStiffness);
     let impedance = TargetImpedance {
         mass: args.mass.unwrap_or(1.0),
@@ -311,49 +362,18 @@ pub fn run(args: Args) -> Result<()> {
         measurement_delay: args.measurement_delay,
         inner_loop,
     };
-    let ke = args.ke.unwrap_or(1e4);
-    let scan = StiffnessScan {
-        min: args.ke_min.unwrap_or(ke / 10.0),
-        max: args.ke_max.unwrap_or(ke * 10.0),
-        points: args.ke_points.unwrap_or(81),
-    };
-    let operating = OperatingPoint {
-        desired_force: args.desired_force.unwrap_or(50.0),
-        desired_penetration: args.penetration.unwrap_or(0.02),
-        sliding_speed: args.sliding_speed.unwrap_or(0.0),
-        friction: args.friction.unwrap_or(0.0),
-        stiffness_estimate: None,
-    };
-    let report = analyze(&model, ke, &operating, Some(&scan))
-        .with_context(|| format!("invalid stability input from {source}"))?;
-    let scan_report = report.scan.clone().context("scan missing from report")?;
+    Ok((law, model))
+}
 
-    if args.json {
-        let json = JsonReport {
-            stable: report.stable,
-            spectral_radius: report.spectral_radius,
-            stable_ke_range_n_per_m: scan_report.stable_range.map(|(a, b)| [a, b]),
-            predicted_steady_error_n: report.predicted_steady_error_n,
-            dominant_time_constant_s: report.dominant_time_constant_s,
-            fixed_point_steady_error_n: report.fixed_point_steady_error_n,
-            wall_stiffness_n_per_m: ke,
-            ke_scan: ScanJson {
-                min_n_per_m: scan.min,
-                max_n_per_m: scan.max,
-                points: scan.points,
-                all_stable: scan_report.all_stable,
-            },
-            eigenvalues: report.eigenvalues.iter().map(|&(r, i)| [r, i]).collect(),
-            model,
-            operating_point: operating,
-        };
-        println!("{}", serde_json::to_string_pretty(&json)?);
-        return Ok(());
-    }
-
-    if args.eta.is_some() && law != Law::JungHsiaBonitz {
-        bail!("eta applies to the jung-hsia-bonitz law only (from {source})");
-    }
+/// The text report: the model, then the verdict and the figures of the analysis.
+fn print_report(
+    model: &LoopModel,
+    ke: f64,
+    scan: &StiffnessScan,
+    report: &StabilityReport,
+    scan_report: &ScanReport,
+) {
+    let impedance = model.axis.impedance;
     let law_text = match model.axis.mode {
         AxisMode::JungHsiaBonitz { params } => format!(
             "Jung, Hsia & Bonitz 2004 (null stiffness, η = {}; stated bound b·λ/(m + b·λ) = {})",
@@ -487,5 +507,4 @@ pub fn run(args: Args) -> Result<()> {
     for (k, v) in rows {
         println!("  {k:<w$}  {v}");
     }
-    Ok(())
 }

@@ -77,3 +77,62 @@ pub fn summary_json(
 ) -> serde_json::Result<String> {
     serde_json::to_string_pretty(&Summary::new(loaded, metrics, reference)).map(|t| t + "\n")
 }
+
+#[cfg(test)]
+mod tests {
+    use forcetrack_sim::metrics::MetricsBuilder;
+    use forcetrack_sim::runner::{Breakdown, RunStats};
+    use forcetrack_sim::scenario::Scenario;
+
+    use super::summary_json;
+
+    /// `summary.json` is the metrics' keys, flattened, plus the run's identity, its 1-D
+    /// reference and its verdict (what the CLI writes and Python's `run` returns).
+    #[test]
+    fn the_summary_holds_the_metrics_and_the_runs_identity() {
+        let path = std::path::Path::new(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/assets/scenarios/fig06.toml"
+        ));
+        let loaded = Scenario::load(path).expect("fig06 loads");
+        let metrics = MetricsBuilder::new(&loaded).finish(&RunStats {
+            joints: Vec::new(),
+            complete: false,
+            stop_reason: Some("interrupted".into()),
+            physics_steps: 0,
+            last_time: 0.0,
+            wall_time_s: 0.0,
+            breakdown_us: Breakdown::default(),
+            efforts: Vec::new(),
+        });
+        let text = summary_json(&loaded, &metrics, None).expect("JSON");
+        assert!(text.ends_with("}\n"));
+        let v: serde_json::Value = serde_json::from_str(&text).expect("parses");
+        let object = v.as_object().expect("an object");
+        for key in [
+            "scenario",
+            "complete",
+            "stop_reason",
+            "physics_steps",
+            "wall_time_s",
+            "version",
+            "scenario_file",
+            "scenario_hash",
+            "reference_1d",
+            "verdict",
+            "task_axes",
+        ] {
+            assert!(object.contains_key(key), "no `{key}` in {text}");
+        }
+        assert!(!object.contains_key("metrics"), "the metrics are flattened");
+        assert_eq!(v["scenario"], "fig06");
+        assert_eq!(v["complete"], false);
+        assert_eq!(v["stop_reason"], "interrupted");
+        assert_eq!(v["version"], env!("CARGO_PKG_VERSION"));
+        assert_eq!(v["scenario_hash"], loaded.hash.as_str());
+        assert!(v["reference_1d"].is_null());
+        assert_eq!(v["task_axes"].as_array().map(Vec::len), Some(3));
+        // fig06 is a paper scenario: an unfinished run misses its targets.
+        assert_eq!(v["verdict"][0], false);
+    }
+}

@@ -83,3 +83,85 @@ pub fn merge_dirs(dirs: &[PathBuf]) -> Result<SweepOutput> {
         .collect::<Result<Vec<_>>>()?;
     merge(parts)
 }
+
+#[cfg(test)]
+mod tests {
+    use std::path::PathBuf;
+
+    use super::merge;
+    use crate::sweep::{Outcome, SweepError, SweepOutput, SweepRow};
+
+    fn row(point: usize) -> SweepRow {
+        SweepRow {
+            point,
+            values: Default::default(),
+            outcome: Outcome::Complete,
+            complete: true,
+            stop_reason: None,
+            metrics: None,
+        }
+    }
+
+    fn shard(i: usize, n: usize, total: usize, points: &[usize]) -> (PathBuf, SweepOutput) {
+        let out = SweepOutput {
+            sweep_hash: "abc".into(),
+            version: "0.1.0".into(),
+            sweep_file: None,
+            scenario_file: "s.toml".into(),
+            scenario_hash: "def".into(),
+            metric: "m".into(),
+            duration: None,
+            keys: Vec::new(),
+            grid: Vec::new(),
+            random_keys: Vec::new(),
+            metric_keys: Vec::new(),
+            shard: [i, n],
+            points_total: total,
+            rows: points.iter().copied().map(row).collect(),
+        };
+        (PathBuf::from(format!("shard_{i}")), out)
+    }
+
+    #[test]
+    fn shards_merge_into_the_whole_sweep_in_point_order() {
+        let whole = merge(vec![shard(2, 2, 4, &[1, 3]), shard(1, 2, 4, &[0, 2])]).expect("merge");
+        assert_eq!(whole.shard, [1, 1]);
+        assert!(whole.is_whole());
+        let order: Vec<usize> = whole.rows.iter().map(|r| r.point).collect();
+        assert_eq!(order, [0, 1, 2, 3]);
+    }
+
+    #[test]
+    fn a_point_in_two_shards_is_refused() {
+        let e = merge(vec![shard(1, 2, 3, &[0, 1]), shard(2, 2, 3, &[1, 2])]);
+        assert!(
+            matches!(e, Err(SweepError::DuplicatePoint { point: 1, .. })),
+            "{e:?}"
+        );
+    }
+
+    #[test]
+    fn missing_points_are_refused_and_listed() {
+        let e = merge(vec![shard(1, 3, 5, &[0, 3])]);
+        match e {
+            Err(SweepError::MissingPoints { count, total, list }) => {
+                assert_eq!((count, total, list.as_str()), (3, 5, "1, 2, 4"));
+            }
+            other => panic!("{other:?}"),
+        }
+    }
+
+    #[test]
+    fn other_sweeps_and_stray_points_are_refused() {
+        let (dir, mut other) = shard(2, 2, 2, &[1]);
+        other.sweep_hash = "xyz".into();
+        let e = merge(vec![shard(1, 2, 2, &[0]), (dir, other)]);
+        assert!(
+            matches!(e, Err(SweepError::DifferentSweeps { .. })),
+            "{e:?}"
+        );
+        let e = merge(vec![shard(1, 1, 2, &[0, 1, 2])]);
+        assert!(matches!(e, Err(SweepError::Output { .. })), "{e:?}");
+        assert!(matches!(merge(Vec::new()), Err(SweepError::NothingToMerge)));
+    }
+}

@@ -236,3 +236,20 @@ impl SweepOutput {
         })
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::csv_cell;
+
+    #[test]
+    fn csv_cells_quote_only_what_needs_it() {
+        let s = |t: &str| serde_json::Value::String(t.into());
+        assert_eq!(csv_cell(None), "");
+        assert_eq!(csv_cell(Some(&serde_json::Value::Null)), "");
+        assert_eq!(csv_cell(Some(&s("plain"))), "plain");
+        assert_eq!(csv_cell(Some(&s("a, b"))), "\"a, b\"");
+        assert_eq!(csv_cell(Some(&s("say \"hi\""))), "\"say \"\"hi\"\"\"");
+        assert_eq!(csv_cell(Some(&serde_json::json!(0.5))), "0.5");
+        assert_eq!(csv_cell(Some(&serde_json::json!(true))), "true");
+    }
+}

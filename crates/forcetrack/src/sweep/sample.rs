@@ -159,3 +159,143 @@ pub(super) fn points(
         .map(|(index, values)| Point { index, values })
         .collect()
 }
+
+#[cfg(test)]
+mod tests {
+    use super::{Distribution, RandomSample, points};
+
+    fn sample(seed: u64) -> RandomSample {
+        RandomSample {
+            samples: 4,
+            seed,
+            keys: vec![
+                (
+                    "u".into(),
+                    Distribution::Uniform {
+                        low: 2.0,
+                        high: 3.0,
+                    },
+                ),
+                (
+                    "l".into(),
+                    Distribution::LogUniform {
+                        low: 5e3,
+                        high: 5e4,
+                    },
+                ),
+                (
+                    "c".into(),
+                    Distribution::Choice(vec![toml::Value::Integer(1), toml::Value::Integer(2)]),
+                ),
+            ],
+        }
+    }
+
+    /// The same seed draws the same values, each key in its range, keys in file order.
+    #[test]
+    fn draws_are_deterministic_for_a_seed_and_in_range() {
+        let (a, b, c) = (sample(1).draw(), sample(1).draw(), sample(2).draw());
+        assert_eq!(a, b);
+        assert_ne!(a, c);
+        assert_eq!(a.len(), 4);
+        for d in &a {
+            let keys: Vec<&str> = d.iter().map(|(k, _)| k.as_str()).collect();
+            assert_eq!(keys, ["u", "l", "c"]);
+            let u = d[0].1.as_float().expect("float");
+            let l = d[1].1.as_float().expect("float");
+            assert!((2.0..3.0).contains(&u), "{u}");
+            assert!((5e3..=5e4).contains(&l), "{l}");
+            assert!(matches!(d[2].1.as_integer(), Some(1 | 2)));
+        }
+    }
+
+    /// The first uniform draw of seed 0 is the first SplitMix64 output's top 53 bits over
+    /// 2⁵³ (0xe220a8397b1dcdaf for seed 0) mapped onto [low, high).
+    #[test]
+    fn a_uniform_draw_is_the_splitmix64_unit() {
+        let s = RandomSample {
+            samples: 1,
+            seed: 0,
+            keys: vec![(
+                "u".into(),
+                Distribution::Uniform {
+                    low: 0.0,
+                    high: 1.0,
+                },
+            )],
+        };
+        let u = s.draw()[0][0].1.as_float().expect("float");
+        let expected = (0xe220_a839_7b1d_cdaf_u64 >> 11) as f64 / (1u64 << 53) as f64;
+        assert_eq!(u.to_bits(), expected.to_bits());
+    }
+
+    #[test]
+    fn bad_distributions_are_refused() {
+        assert!(
+            Distribution::Uniform {
+                low: 2.0,
+                high: 1.0
+            }
+            .check()
+            .is_err()
+        );
+        assert!(
+            Distribution::Uniform {
+                low: f64::NAN,
+                high: 1.0
+            }
+            .check()
+            .is_err()
+        );
+        assert!(
+            Distribution::LogUniform {
+                low: 0.0,
+                high: 1.0
+            }
+            .check()
+            .is_err()
+        );
+        assert!(Distribution::Choice(Vec::new()).check().is_err());
+        assert!(
+            Distribution::LogUniform {
+                low: 1.0,
+                high: 1.0
+            }
+            .check()
+            .is_ok()
+        );
+    }
+
+    /// Grid outer (its last key fastest), sample inner, indexed in that order.
+    #[test]
+    fn points_cross_the_grid_with_the_sample() {
+        let int = toml::Value::Integer;
+        let grid = vec![
+            ("a".to_string(), vec![int(1), int(2)]),
+            ("b".to_string(), vec![int(10), int(20), int(30)]),
+        ];
+        let random = RandomSample {
+            samples: 2,
+            ..sample(3)
+        };
+        let p = points(&grid, Some(&random));
+        assert_eq!(p.len(), 12);
+        assert!(p.iter().enumerate().all(|(i, p)| p.index == i));
+        let ab: Vec<(i64, i64)> = p
+            .iter()
+            .step_by(2)
+            .map(|p| {
+                let v = |k: usize| p.values[k].1.as_integer().expect("int");
+                (v(0), v(1))
+            })
+            .collect();
+        assert_eq!(ab, [(1, 10), (1, 20), (1, 30), (2, 10), (2, 20), (2, 30)]);
+        // Every grid cell sees the same two draws.
+        assert!(
+            p.iter()
+                .all(|q| q.values[2..] == p[q.index % 2].values[2..])
+        );
+        assert_eq!(points(&grid, None).len(), 6);
+        assert_eq!(p[1].describe().split(", ").next(), Some("a = 1"));
+    }
+}

@@ -590,3 +590,21 @@ pub fn parse_shard(spec: &str) -> Result<(usize, usize)> {
     }
     Ok((i, n))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::parse_shard;
+    use crate::sweep::SweepError;
+
+    #[test]
+    fn a_shard_is_one_based_i_of_n() {
+        assert_eq!(parse_shard("2/8").expect("2/8"), (2, 8));
+        assert_eq!(parse_shard(" 1 / 1 ").expect("1/1"), (1, 1));
+        for bad in ["3/2", "0/4", "1/0", "2", "a/4", "1/b", "-1/4"] {
+            assert!(
+                matches!(parse_shard(bad), Err(SweepError::Shard { .. })),
+                "{bad} accepted"
+            );
+        }
+    }
+}

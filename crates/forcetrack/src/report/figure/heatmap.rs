@@ -63,6 +63,52 @@ pub fn write_heatmap(dir: &Path, stem: &str, map: &Heatmap) -> Result<(), Report
     Ok(())
 }
 
+/// The colour scale of a heatmap: linear from the smallest to the largest finite value, or
+/// logarithmic when every value is positive and they span more than two decades.
+#[derive(Debug, Clone, Copy)]
+struct ColourScale {
+    lo: f64,
+    hi: f64,
+    log: bool,
+}
+
+impl ColourScale {
+    fn of(map: &Heatmap) -> Self {
+        let finite: Vec<f64> = map
+            .cells
+            .iter()
+            .filter_map(|(v, _)| *v)
+            .filter(|v| v.is_finite())
+            .collect();
+        let lo = finite.iter().copied().fold(f64::INFINITY, f64::min);
+        let hi = finite.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        let log = lo > 0.0 && hi / lo > 100.0;
+        Self { lo, hi, log }
+    }
+
+    /// Where `v` sits on the scale, in [0, 1] (0.5 when every value is the same).
+    fn position(&self, v: f64) -> f64 {
+        let (v, lo, hi) = if self.log {
+            (v.log10(), self.lo.log10(), self.hi.log10())
+        } else {
+            (v, self.lo, self.hi)
+        };
+        if hi > lo { (v - lo) / (hi - lo) } else { 0.5 }
+    }
+
+    /// The value at position `t` (NaN without any finite value).
+    fn value_at(&self, t: f64) -> f64 {
+        let (lo, hi) = (self.lo, self.hi);
+        if !lo.is_finite() {
+            f64::NAN
+        } else if self.log {
+            10f64.powf(lo.log10() + t * (hi.log10() - lo.log10()))
+        } else {
+            lo + t * (hi - lo)
+        }
+    }
+}
+
 fn draw_heatmap<DB: DrawingBackend>(
     root: DrawingArea<DB, plotters::coord::Shift>,
     map: &Heatmap,
@@ -73,25 +119,22 @@ fn draw_heatmap<DB: DrawingBackend>(
     top.titled(&map.title, ("sans-serif", 20)).map_err(err)?;
     let width = i32::try_from(body.dim_in_pixel().0).unwrap_or(i32::MAX);
     let (left, right) = body.split_horizontally((width - 170).max(100));
+    let scale = ColourScale::of(map);
+    draw_cells(&left, map, scale)?;
+    draw_colour_bar(&right, map, scale)?;
+    root.present().map_err(err)?;
+    Ok(())
+}
+
+/// The grid of cells, coloured by value and labelled with their text, and the axes.
+fn draw_cells<DB: DrawingBackend>(
+    left: &DrawingArea<DB, plotters::coord::Shift>,
+    map: &Heatmap,
+    scale: ColourScale,
+) -> Result<(), String> {
+    let err = |e: DrawingAreaErrorKind<DB::ErrorType>| e.to_string();
     let (nx, ny) = (map.x_labels.len(), map.y_labels.len());
-    let finite: Vec<f64> = map
-        .cells
-        .iter()
-        .filter_map(|(v, _)| *v)
-        .filter(|v| v.is_finite())
-        .collect();
-    let lo = finite.iter().copied().fold(f64::INFINITY, f64::min);
-    let hi = finite.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-    let log = lo > 0.0 && hi / lo > 100.0;
-    let scale = |v: f64| -> f64 {
-        let (v, lo, hi) = if log {
-            (v.log10(), lo.log10(), hi.log10())
-        } else {
-            (v, lo, hi)
-        };
-        if hi > lo { (v - lo) / (hi - lo) } else { 0.5 }
-    };
-    let mut chart = ChartBuilder::on(&left)
+    let mut chart = ChartBuilder::on(left)
         .margin(12)
         .x_label_area_size(50)
         .y_label_area_size(90)
@@ -127,7 +170,7 @@ fn draw_heatmap<DB: DrawingBackend>(
                 continue;
             };
             let colour = match value {
-                Some(v) if v.is_finite() => viridis(scale(*v)),
+                Some(v) if v.is_finite() => viridis(scale.position(*v)),
                 _ => MISSING_COLOUR,
             };
             let (x, y) = (i as i32, j as i32);
@@ -159,7 +202,17 @@ fn draw_heatmap<DB: DrawingBackend>(
                 .map_err(err)?;
         }
     }
-    // The colour bar, with the missing colour's meaning below it.
+    Ok(())
+}
+
+/// The colour bar, with the missing colour's meaning below it.
+fn draw_colour_bar<DB: DrawingBackend>(
+    right: &DrawingArea<DB, plotters::coord::Shift>,
+    map: &Heatmap,
+    scale: ColourScale,
+) -> Result<(), String> {
+    let err = |e: DrawingAreaErrorKind<DB::ErrorType>| e.to_string();
+    let log = scale.log;
     let h = i32::try_from(right.dim_in_pixel().1).unwrap_or(i32::MAX);
     let (bar, _) = right.split_vertically((h - 60).max(60));
     let mut cb = ChartBuilder::on(&bar)
@@ -175,21 +228,12 @@ fn draw_heatmap<DB: DrawingBackend>(
         .y_label_area_size(70)
         .build_cartesian_2d(0.0..1.0, 0.0..1.0)
         .map_err(err)?;
-    let value_at = |t: f64| {
-        if !lo.is_finite() {
-            f64::NAN
-        } else if log {
-            10f64.powf(lo.log10() + t * (hi.log10() - lo.log10()))
-        } else {
-            lo + t * (hi - lo)
-        }
-    };
     cb.configure_mesh()
         .disable_mesh()
         .disable_x_axis()
         .y_labels(5)
         .y_label_formatter(&|t| {
-            let v = value_at(*t);
+            let v = scale.value_at(*t);
             if v.is_finite() {
                 format_number(v)
             } else {
@@ -218,6 +262,5 @@ fn draw_heatmap<DB: DrawingBackend>(
             ("sans-serif", 13).into_font(),
         ))
         .map_err(err)?;
-    root.present().map_err(err)?;
     Ok(())
 }
