@@ -1,5 +1,5 @@
 //! Outputs of a run: the CSV ([`csv`]), `summary.json` ([`summary`]), the paper-style
-//! figure, the comparison of laws and the sweep heatmap ([`figure`], [`compare`]), and the
+//! figure and the sweep heatmap ([`figure`]), the comparison of laws ([`compare`]), and the
 //! verdict of a paper scenario against its targets ([`verdict`]).
 //!
 //! Every file is written under a temporary name and renamed when complete

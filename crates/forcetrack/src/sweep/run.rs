@@ -5,55 +5,13 @@ use std::collections::BTreeMap;
 use std::path::Path;
 use std::sync::atomic::{AtomicUsize, Ordering};
 
-use forcetrack_sim::metrics::MetricsBuilder;
-use forcetrack_sim::runner::{Breakdown, RunStats};
 use forcetrack_sim::scenario::{LoadedScenario, Refusal, Scenario};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
+use super::spec::metric_map;
 use super::{Point, Result, Sweep, SweepError};
 use crate::stream::run_with_metrics;
-
-/// Summary keys that are row fields of their own (or wall-clock time, which would make
-/// reruns differ) and so are not among a row's [`SweepRow::metrics`].
-const NOT_METRICS: [&str; 5] = [
-    "scenario",
-    "complete",
-    "stop_reason",
-    "wall_time_s",
-    // Per-joint records: `saturated_joints` stays as the row's summary of them.
-    "joint_efforts",
-];
-
-/// The row metric names for a scenario: the summary's keys less [`NOT_METRICS`], sorted.
-pub(super) fn metric_keys(loaded: &LoadedScenario) -> Vec<String> {
-    let m = MetricsBuilder::new(loaded).finish(&RunStats {
-        joints: Vec::new(),
-        complete: false,
-        stop_reason: None,
-        physics_steps: 0,
-        last_time: 0.0,
-        wall_time_s: 0.0,
-        breakdown_us: Breakdown::default(),
-        efforts: Vec::new(),
-    });
-    metric_map(&m)
-        .map(|m| m.into_keys().collect())
-        .unwrap_or_default()
-}
-
-fn metric_map(
-    m: &forcetrack_sim::metrics::Metrics,
-) -> std::result::Result<BTreeMap<String, serde_json::Value>, String> {
-    match serde_json::to_value(m) {
-        Ok(serde_json::Value::Object(map)) => Ok(map
-            .into_iter()
-            .filter(|(k, _)| !NOT_METRICS.contains(&k.as_str()))
-            .collect()),
-        Ok(_) => Err("metrics are not an object".into()),
-        Err(e) => Err(e.to_string()),
-    }
-}
 
 /// How a point ended.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]

@@ -1,15 +1,17 @@
 //! The sweep file: parsing, checking every key against the base scenario, the point's
 //! scenario text (overrides by dotted path) and shards.
 
-use std::collections::{BTreeSet, HashSet};
+use std::collections::{BTreeMap, BTreeSet, HashSet};
 use std::path::{Path, PathBuf};
 
 use forcetrack_sim::SimError;
+use forcetrack_sim::metrics::MetricsBuilder;
+use forcetrack_sim::runner::{Breakdown, RunStats};
 use forcetrack_sim::scenario::{LoadedScenario, Scenario, fnv1a};
 use rayon::prelude::*;
 
 use super::sample::{self, Distribution, Point, RandomSample, toml_inline};
-use super::{DEFAULT_METRIC, MAX_POINTS, Result, SweepError, parse_err, read, run};
+use super::{DEFAULT_METRIC, MAX_POINTS, Result, SweepError, parse_err, read};
 
 /// A sweep: the base scenario, the keys it varies and its point list.
 #[derive(Debug, Clone)]
@@ -233,7 +235,7 @@ impl Sweep {
                 message: e.to_string(),
             })
         })?;
-        let metric_keys = run::metric_keys(&base);
+        let metric_keys = metric_keys(&base);
         if !metric_keys.iter().any(|k| k == metric) {
             return Err(SweepError::Metric {
                 metric: metric.to_string(),
@@ -566,6 +568,47 @@ fn set_path(
         *table = t;
     }
     result
+}
+
+/// Summary keys that are row fields of their own (or wall-clock time, which would make
+/// reruns differ) and so are not among a row's [`SweepRow::metrics`].
+const NOT_METRICS: [&str; 5] = [
+    "scenario",
+    "complete",
+    "stop_reason",
+    "wall_time_s",
+    // Per-joint records: `saturated_joints` stays as the row's summary of them.
+    "joint_efforts",
+];
+
+/// The row metric names for a scenario: the summary's keys less [`NOT_METRICS`], sorted.
+fn metric_keys(loaded: &LoadedScenario) -> Vec<String> {
+    let m = MetricsBuilder::new(loaded).finish(&RunStats {
+        joints: Vec::new(),
+        complete: false,
+        stop_reason: None,
+        physics_steps: 0,
+        last_time: 0.0,
+        wall_time_s: 0.0,
+        breakdown_us: Breakdown::default(),
+        efforts: Vec::new(),
+    });
+    metric_map(&m)
+        .map(|m| m.into_keys().collect())
+        .unwrap_or_default()
+}
+
+pub(super) fn metric_map(
+    m: &forcetrack_sim::metrics::Metrics,
+) -> std::result::Result<BTreeMap<String, serde_json::Value>, String> {
+    match serde_json::to_value(m) {
+        Ok(serde_json::Value::Object(map)) => Ok(map
+            .into_iter()
+            .filter(|(k, _)| !NOT_METRICS.contains(&k.as_str()))
+            .collect()),
+        Ok(_) => Err("metrics are not an object".into()),
+        Err(e) => Err(e.to_string()),
+    }
 }
 
 /// Parses a shard `I/N` (1-based).

@@ -1,11 +1,11 @@
-//! The figures: a run's paper-style figure (here), the overlay of every law's force
-//! ([`compare`]) and a sweep's heatmap ([`heatmap`]).
+//! The figures: a run's paper-style figure (here) and a sweep's heatmap ([`heatmap`]); the
+//! overlay of every law's force is drawn with the rest of `compare`'s outputs
+//! ([`compare`](super::compare)).
 
 use plotters::prelude::*;
 
 use super::Reference;
 
-pub mod compare;
 pub mod heatmap;
 
 pub use heatmap::{Heatmap, MISSING_COLOUR, write_heatmap};
