@@ -93,7 +93,7 @@ mod tests {
         assert_eq!(format_number(0.01), "0.010");
         assert_eq!(format_number(0.00999), "9.990e-3");
         assert_eq!(format_number(12_346.0), "1.235e4");
-        assert_eq!(format_number(-3.14159), "-3.142");
+        assert_eq!(format_number(-1.23456), "-1.235");
         assert_eq!(format_number(f64::NAN), "NaN");
     }
 
