@@ -11,7 +11,7 @@
 //! - [`report`]: a run's CSV, summary and paper-style figures, and the paper targets.
 //! - [`sweep`]: parameter sweeps over a scenario (grid and seeded random points, shards for
 //!   a cluster, merging their outputs).
-//! - [`format`]: numbers as text for the tables and messages, and the markdown table.
+//! - [`mod@format`]: numbers as text for the tables and messages, and the markdown table.
 //! - [`stream`]: a run streamed into its on-line metrics (the CLI, the sweeps, Python).
 //! - [`prepare`]: the checks before a run of `forcetrack run`, shared with the Python
 //!   bindings.

@@ -1,5 +1,5 @@
 //! A log row as the CSV's columns: their names ([`column_names`], from
-//! [`csv_header`](crate::runner::csv_header)) and a row's values in that order
+//! [`csv_header`]) and a row's values in that order
 //! ([`row_values`]), for a reader that wants numbers rather than text (the Python bindings'
 //! arrays). The test below holds [`row_values`] to
 //! [`write_csv_row`](crate::runner::write_csv_row), so the two orders cannot drift apart.

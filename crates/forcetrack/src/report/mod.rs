@@ -1,6 +1,6 @@
 //! Outputs of a run: the CSV ([`csv`]), `summary.json` ([`summary`]), the paper-style
 //! figure and the sweep heatmap ([`figure`]), the comparison of laws ([`compare`]), and the
-//! verdict of a paper scenario against its targets ([`verdict`]).
+//! verdict of a paper scenario against its targets ([`mod@verdict`]).
 //!
 //! Every file is written under a temporary name and renamed when complete
 //! ([`write_atomic`]), so a half-written file is never presented as a finished one.

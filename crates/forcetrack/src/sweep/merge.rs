@@ -7,7 +7,8 @@ use super::{Result, SweepError, SweepOutput};
 
 /// Joins shard outputs (each with the folder it came from, for the messages) into the whole
 /// sweep's output, rows in point order. Refuses outputs of different sweeps (their
-/// [`Sweep::hash`] or version differ), a point in two outputs and points in none.
+/// [`Sweep::hash`](super::Sweep::hash) or version differ), a point in two outputs and
+/// points in none.
 pub fn merge(parts: Vec<(PathBuf, SweepOutput)>) -> Result<SweepOutput> {
     let mut parts = parts.into_iter();
     let (first_dir, first) = parts.next().ok_or(SweepError::NothingToMerge)?;

@@ -201,7 +201,7 @@ pub fn run(
 /// [`run`], stopping early when `cancel` returns true (e.g. after Ctrl-C): points not yet
 /// started are skipped and a point running then is abandoned, so the rows returned are the
 /// points that finished, in point order, fewer than `points` if cancelled. Written as a
-/// shard, such an output shows its missing points to [`merge`].
+/// shard, such an output shows its missing points to [`merge`](super::merge).
 pub fn run_until(
     sweep: &Sweep,
     points: &[Point],

@@ -105,7 +105,7 @@ impl RandomSample {
 /// One point of a sweep: its index in the sweep's point list and its values, one per key.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Point {
-    /// Index in [`Sweep::points`].
+    /// Index in [`Sweep::points`](super::Sweep::points).
     pub index: usize,
     /// (dotted key, value), grid keys then random keys, each in file order.
     pub values: Vec<(String, toml::Value)>,
