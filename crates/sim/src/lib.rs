@@ -16,6 +16,7 @@
 //! Units are SI, the world frame is z-up.
 
 pub mod arm;
+pub mod columns;
 pub mod contact;
 pub mod convert;
 pub mod edit;
@@ -25,6 +26,7 @@ pub mod ik;
 pub mod mesh;
 pub mod metrics;
 pub mod model;
+pub mod rng;
 pub mod robots;
 pub mod runner;
 pub mod scenario;

@@ -82,7 +82,7 @@ use observe::{Observer, ReadingHold, WeakMotor};
 use watchdog::{Checked, Watchdog};
 
 /// How a run ended, without its rows (what a streaming run returns).
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, Default)]
 pub struct RunStats {
     /// Joint names, for the CSV header.
     pub joints: Vec<String>,

@@ -1,0 +1,221 @@
+//! `forcetrack compare`'s outputs: one entry per law, the table, `compare.json`,
+//! `compare.md` and the overlay plot.
+
+use std::path::Path;
+
+use forcetrack_sim::metrics::Metrics;
+use plotters::prelude::*;
+use serde::Serialize;
+
+use super::{ReportError, io, write_atomic};
+use crate::format::{format_number, markdown_table};
+
+/// One law's run in `forcetrack compare`.
+#[derive(Debug, Clone, Serialize)]
+pub struct CompareEntry {
+    /// The law's name (`pure-impedance`, `literal`, …).
+    pub law: String,
+    /// What it is, with its gains.
+    pub description: String,
+    /// Whether the pre-run stability check predicts a stable loop (`None` where it failed).
+    pub predicted_stable: Option<bool>,
+    /// Its spectral radius at the scenario's initial `k_e`.
+    pub spectral_radius: Option<f64>,
+    /// When the watchdog stopped the run \[s\], if it did.
+    pub stopped_at_s: Option<f64>,
+    /// The run's metrics.
+    #[serde(flatten)]
+    pub metrics: Metrics,
+}
+
+/// A number of the table, or `—` where there is none.
+fn opt(v: Option<f64>) -> String {
+    v.map_or("—".into(), format_number)
+}
+
+/// The comparison table's header and rows for `entries`.
+pub fn compare_table(entries: &[CompareEntry]) -> (Vec<&'static str>, Vec<Vec<String>>) {
+    let header = vec![
+        "law",
+        "check",
+        "outcome",
+        "max ∣e_f∣ motion [N]",
+        "RMS e_f motion [N]",
+        "e_ss [N]",
+        "peak [N]",
+        "settling [s]",
+        "recovery [s]",
+        "contact lost [s]",
+    ];
+    let rows = entries
+        .iter()
+        .map(|e| {
+            let m = &e.metrics;
+            vec![
+                e.law.clone(),
+                match e.predicted_stable {
+                    Some(true) => "stable".into(),
+                    Some(false) => "UNSTABLE".into(),
+                    None => "not covered".into(),
+                },
+                match e.stopped_at_s {
+                    None => "complete".into(),
+                    Some(t) => format!("stopped at {} s", format_number(t)),
+                },
+                opt(m.max_force_error_motion_n),
+                opt(m.rms_force_error_motion_n),
+                opt(m.steady_force_error_n),
+                format_number(m.peak_force_n),
+                opt(m.settling_time_s),
+                opt(m.recovery_time_after_stiffness_step_s),
+                format_number(m.contact_lost_s),
+            ]
+        })
+        .collect();
+    (header, rows)
+}
+
+/// Writes `compare.json`, `compare.md` and the overlay plot `compare.png`/`compare.svg` of
+/// the contact force of every law into `dir`; returns the table and the markdown.
+pub fn write_compare(
+    dir: &Path,
+    scenario: &forcetrack_sim::scenario::Scenario,
+    entries: &[(CompareEntry, Vec<forcetrack_sim::runner::Row>)],
+) -> Result<(String, String), ReportError> {
+    std::fs::create_dir_all(dir).map_err(io(dir))?;
+    let list: Vec<&CompareEntry> = entries.iter().map(|(e, _)| e).collect();
+    let json = dir.join("compare.json");
+    let text = serde_json::to_string_pretty(&list).map_err(|e| ReportError::Io {
+        path: json.clone(),
+        source: std::io::Error::other(e),
+    })?;
+    write_atomic(&json, (text + "\n").as_bytes())?;
+    let owned: Vec<CompareEntry> = list.iter().map(|e| (*e).clone()).collect();
+    let (header, rows) = compare_table(&owned);
+    let table = markdown_table(&header, &rows);
+    let mut md = format!(
+        "# forcetrack compare: {}\n\n{}\n\n{table}",
+        scenario.name, scenario.description
+    );
+    md += "\nLaws:\n\n";
+    for e in &list {
+        md += &format!("- `{}`: {}\n", e.law, e.description);
+    }
+    md += "\n![f(t) of every law](compare.png)\n";
+    write_atomic(&dir.join("compare.md"), md.as_bytes())?;
+    let title = format!("{}: contact force under each law", scenario.name);
+    png_and_svg!(
+        dir,
+        "compare",
+        (1400, 560),
+        draw_compare(&title, scenario, entries)
+    );
+    Ok((table, md))
+}
+
+const PALETTE: [RGBColor; 8] = [
+    RGBColor(120, 120, 120),
+    RGBColor(200, 40, 40),
+    RGBColor(230, 140, 20),
+    RGBColor(30, 100, 200),
+    RGBColor(40, 160, 60),
+    RGBColor(150, 60, 180),
+    RGBColor(20, 170, 170),
+    RGBColor(90, 60, 30),
+];
+
+/// Left: `f(t)` of every law over the whole run; right: `e_f(t)` during the motion.
+fn draw_compare<DB: DrawingBackend>(
+    root: DrawingArea<DB, plotters::coord::Shift>,
+    title: &str,
+    scenario: &forcetrack_sim::scenario::Scenario,
+    entries: &[(CompareEntry, Vec<forcetrack_sim::runner::Row>)],
+) -> Result<(), String> {
+    let err = |e: DrawingAreaErrorKind<DB::ErrorType>| e.to_string();
+    root.fill(&WHITE).map_err(err)?;
+    let (top, body) = root.split_vertically(40);
+    top.titled(title, ("sans-serif", 22)).map_err(err)?;
+    let (left, right) = body.split_horizontally(700);
+    let f_d = scenario.task.desired_force;
+    let t_end = scenario.duration;
+    let (m0, m1) = (
+        scenario.task.motion.start,
+        scenario.task.motion.profile().end(),
+    );
+    let pts = |rows: &[forcetrack_sim::runner::Row],
+               from: f64,
+               to: f64,
+               f: &dyn Fn(&forcetrack_sim::runner::Row) -> f64| {
+        rows.iter()
+            .filter(|r| r.t >= from && r.t <= to)
+            .map(|r| (r.t, f(r)))
+            .filter(|p| p.1.is_finite())
+            .collect::<Vec<_>>()
+    };
+    let f_hi = 3.0 * f_d.abs().max(1.0);
+    let mut chart = ChartBuilder::on(&left)
+        .caption("contact force f (clipped at 3·f_d)", ("sans-serif", 18))
+        .margin(12)
+        .x_label_area_size(40)
+        .y_label_area_size(70)
+        .build_cartesian_2d(0.0..t_end, 0.0..f_hi)
+        .map_err(err)?;
+    chart
+        .configure_mesh()
+        .x_desc("t [s]")
+        .y_desc("f [N]")
+        .label_style(("sans-serif", 14))
+        .draw()
+        .map_err(err)?;
+    for (i, (e, log)) in entries.iter().enumerate() {
+        let c = PALETTE[i % PALETTE.len()];
+        let s = pts(log, 0.0, t_end, &|r| r.force.clamp(0.0, f_hi));
+        chart
+            .draw_series(LineSeries::new(s, c.stroke_width(2)))
+            .map_err(err)?
+            .label(e.law.clone())
+            .legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], c.stroke_width(3)));
+    }
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .label_font(("sans-serif", 14))
+        .draw()
+        .map_err(err)?;
+    // Scaled to the laws that track the force at all (max error below f_d/2): pure
+    // impedance's offset would flatten the rest.
+    let e_max = entries
+        .iter()
+        .filter_map(|(e, _)| e.metrics.max_force_error_motion_n)
+        .filter(|v| v.is_finite() && *v < 0.5 * f_d.abs().max(1.0))
+        .fold(0.1f64, f64::max);
+    let mut chart = ChartBuilder::on(&right)
+        .caption(
+            "force error e_f = f_d − f during the motion",
+            ("sans-serif", 18),
+        )
+        .margin(12)
+        .x_label_area_size(40)
+        .y_label_area_size(70)
+        .build_cartesian_2d(m0..m1.max(m0 + 1e-3), -1.1 * e_max..1.1 * e_max)
+        .map_err(err)?;
+    chart
+        .configure_mesh()
+        .x_desc("t [s]")
+        .y_desc("e_f [N]")
+        .label_style(("sans-serif", 14))
+        .draw()
+        .map_err(err)?;
+    for (i, (_, log)) in entries.iter().enumerate() {
+        let c = PALETTE[i % PALETTE.len()];
+        let s = pts(log, m0, m1, &|r| {
+            r.force_error.clamp(-1.1 * e_max, 1.1 * e_max)
+        });
+        chart
+            .draw_series(LineSeries::new(s, c.stroke_width(1)))
+            .map_err(err)?;
+    }
+    root.present().map_err(err)?;
+    Ok(())
+}
