@@ -20,8 +20,9 @@ use std::path::{Path, PathBuf};
 use forcetrack::stream::run_with_metrics;
 use forcetrack::{report, sweep};
 use forcetrack_sim::columns::{column_names, row_values};
+use forcetrack_sim::edit::{self, Edits};
 use forcetrack_sim::runner::Stepper;
-use forcetrack_sim::scenario::{LoadedScenario, Scenario};
+use forcetrack_sim::scenario::LoadedScenario;
 use numpy::{IntoPyArray, PyArray1};
 use pyo3::create_exception;
 use pyo3::exceptions::{PyException, PyTypeError};
@@ -122,86 +123,29 @@ fn overrides_of(overrides: Option<&Bound<'_, PyDict>>) -> PyResult<Vec<(String, 
         .collect()
 }
 
-/// Sets the dotted `key` (`controller.kf`, `faults.0.start`: a number indexes an array) of
-/// the document `doc` to `value`, creating missing tables.
-fn set_dotted(doc: &mut toml::Table, key: &str, value: toml::Value) -> anyhow::Result<()> {
-    let parts: Vec<&str> = key.split('.').collect();
-    if parts.iter().any(|p| p.is_empty()) {
-        anyhow::bail!("override '{key}': an empty part in the dotted key");
-    }
-    let (last, path) = parts
-        .split_last()
-        .ok_or_else(|| anyhow::anyhow!("override '{key}': an empty key"))?;
-    let mut here = doc
-        .entry(path.first().copied().unwrap_or(last).to_string())
-        .or_insert_with(|| toml::Value::Table(toml::Table::new()));
-    if path.is_empty() {
-        *here = value;
-        return Ok(());
-    }
-    for part in path.iter().skip(1).chain(std::iter::once(last)) {
-        here = match here {
-            toml::Value::Table(t) => t
-                .entry(part.to_string())
-                .or_insert_with(|| toml::Value::Table(toml::Table::new())),
-            toml::Value::Array(a) => {
-                let n = a.len();
-                let i: usize = part.parse().map_err(|_| {
-                    anyhow::anyhow!("override '{key}': '{part}' indexes an array: a number")
-                })?;
-                a.get_mut(i).ok_or_else(|| {
-                    anyhow::anyhow!("override '{key}': index {i} beyond the array's {n} items")
-                })?
-            }
-            _ => anyhow::bail!("override '{key}': '{part}' is inside a value, not a table"),
-        };
-    }
-    *here = value;
-    Ok(())
-}
-
-/// Loads a scenario as the CLI does (`Scenario::load` on a file: the same errors and hash),
-/// with the overrides applied to its text first (the hash is then the edited text's), cut to
-/// `duration` seconds, and checked for stability unless `check` is false.
+/// Loads a scenario as the CLI does, through the one scenario-edit function
+/// ([`Edits::load`]): the overrides set on its text first (the hash is then the edited
+/// text's), cut to `duration` seconds, and checked for stability unless `check` is false.
 fn load(
     source: Source,
     overrides: Vec<(String, toml::Value)>,
     duration: Option<f64>,
     check: bool,
 ) -> anyhow::Result<LoadedScenario> {
-    let mut loaded = match (source, overrides.is_empty()) {
-        (Source::File(path), true) => Scenario::load(&path)?,
-        (source, _) => {
-            let (text, path) = match source {
-                Source::File(path) => (
-                    std::fs::read_to_string(&path)
-                        .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?,
-                    path,
-                ),
-                Source::Text(text) => (text, PathBuf::from(TEXT_SOURCE)),
-            };
-            let text = if overrides.is_empty() {
-                text
-            } else {
-                let mut doc: toml::Table = text.parse().map_err(|e: toml::de::Error| {
-                    anyhow::anyhow!("{}: toml: {}", path.display(), e.to_string().trim_end())
-                })?;
-                for (k, v) in overrides {
-                    set_dotted(&mut doc, &k, v)?;
-                }
-                toml::to_string(&doc)?
-            };
-            Scenario::load_str(&text, &path)?
-        }
+    let edits = Edits {
+        overrides,
+        max_duration: duration,
+        ..Edits::default()
     };
-    if let Some(d) = duration {
-        if !(d.is_finite() && d > 0.0) {
-            anyhow::bail!("duration = {d}: must be a positive number of seconds");
-        }
-        loaded.scenario.duration = d.min(loaded.scenario.duration);
-    }
+    let loaded = match &source {
+        Source::File(path) => edits.load(edit::Source::File(path))?,
+        Source::Text(text) => edits.load(edit::Source::Text {
+            text,
+            path: Path::new(TEXT_SOURCE),
+        })?,
+    };
     if check {
-        forcetrack::prepare::refuse_unsafe(&loaded, &loaded.path)?;
+        forcetrack::prepare::refuse_unsafe(&loaded, loaded.path())?;
     }
     Ok(loaded)
 }
@@ -219,13 +163,13 @@ struct Outcome {
 /// columns, the metrics of every row, the summary's text.
 fn simulate(loaded: &LoadedScenario) -> anyhow::Result<Outcome> {
     let joints: Vec<String> = loaded
-        .model
+        .model()
         .dof_names()
         .into_iter()
         .map(str::to_string)
         .collect();
     let names = column_names(&joints);
-    let s = &loaded.scenario;
+    let s = &loaded.scenario();
     let every = s.log.every.max(1);
     let rows = ((s.duration / s.physics_dt).round() as usize).div_ceil(every);
     let mut columns: Vec<Vec<f64>> = names.iter().map(|_| Vec::with_capacity(rows)).collect();
@@ -501,31 +445,31 @@ impl Sim {
     /// The physics step \[s\].
     #[getter]
     fn physics_dt(&self) -> f64 {
-        self.loaded.scenario.physics_dt
+        self.loaded.scenario().physics_dt
     }
 
     /// The control period \[s\].
     #[getter]
     fn control_period(&self) -> f64 {
-        self.loaded.scenario.control_period
+        self.loaded.scenario().control_period
     }
 
     /// The scenario's duration \[s\] (after `duration=`).
     #[getter]
     fn duration(&self) -> f64 {
-        self.loaded.scenario.duration
+        self.loaded.scenario().duration
     }
 
     /// The desired force `f_d` \[N\].
     #[getter]
     fn desired_force(&self) -> f64 {
-        self.loaded.scenario.task.desired_force
+        self.loaded.scenario().task.desired_force
     }
 
     /// The scenario's name.
     #[getter]
     fn name(&self) -> String {
-        self.loaded.scenario.name.clone()
+        self.loaded.scenario().name.clone()
     }
 
     /// The joint names, in the order of `obs["q"]`.
@@ -543,7 +487,7 @@ impl Sim {
     fn __repr__(&self) -> String {
         format!(
             "Sim(scenario={:?}, time={}, done={})",
-            self.loaded.scenario.name,
+            self.loaded.scenario().name,
             self.stepper.time(),
             if self.stepper.done() { "True" } else { "False" }
         )

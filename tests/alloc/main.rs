@@ -98,7 +98,7 @@ fn steady_allocations(scenario: &str) -> (u64, usize, Vec<String>) {
         .ok()
         .and_then(|v| v.parse().ok())
         .unwrap_or(1.0);
-    let warm = (warm_s / loaded.scenario.physics_dt).round() as usize;
+    let warm = (warm_s / loaded.scenario().physics_dt).round() as usize;
     for _ in 0..warm {
         assert_eq!(
             stepper.step_physics(None).expect("step"),

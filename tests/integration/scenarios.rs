@@ -259,7 +259,7 @@ fn runs_are_bit_identical_and_the_wall_swaps_in_one_line() {
     let swapped = dir.join("fig10_obj.toml");
     std::fs::write(&swapped, text).expect("write");
     let l2 = Scenario::load(&swapped).expect("loads");
-    assert_eq!(l2.wall.name, "burr (OBJ)");
+    assert_eq!(l2.wall().name, "burr (OBJ)");
     let c = run(&l2, &mut |_| {}).expect("runs").to_csv();
     assert!(
         a == c,
@@ -625,9 +625,10 @@ fn resident_mb() -> f64 {
 fn soak(duration: f64, first: (f64, f64), last: (f64, f64)) {
     use forcetrack::sim::runner::run_streaming;
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/soak/burr_600s.toml");
-    let mut loaded = Scenario::load(&path).expect("soak loads");
-    loaded.scenario.duration = duration;
-    let limits = loaded.model.dof_limits();
+    let loaded = forcetrack::sim::edit::Edits::duration(Some(duration))
+        .load(forcetrack::sim::edit::Source::File(&path))
+        .expect("soak loads");
+    let limits = loaded.model().dof_limits();
     let (mut a, mut b) = (Window::default(), Window::default());
     let mut worst_limit = f64::INFINITY;
     let before = resident_mb();
@@ -709,21 +710,21 @@ fn a_failing_ik_seed_is_retried_from_quasi_random_seeds() {
     );
     let loaded = Scenario::load(&path).expect("the retry finds the start pose");
     assert!(
-        matches!(loaded.start_seed, SeedUsed::Retry(_)),
+        matches!(loaded.start_seed(), SeedUsed::Retry(_)),
         "{:?}",
-        loaded.start_seed
+        loaded.start_seed()
     );
-    let limits = loaded.model.dof_limits();
+    let limits = loaded.model().dof_limits();
     assert!(
         loaded
-            .q0
+            .q0()
             .iter()
             .zip(&limits)
             .all(|(q, (lo, hi))| q >= lo && q <= hi)
     );
     // The bundled default seed still works as given.
     let plain = Scenario::load(&scenario("fig06")).expect("loads");
-    assert_eq!(plain.start_seed, SeedUsed::Given);
+    assert_eq!(plain.start_seed(), SeedUsed::Given);
 }
 
 /// A start beyond the arm's reach: the error says so at once (regression: found by the
@@ -760,12 +761,12 @@ fn table_down_presses_down_and_crosses_the_burr() {
     // The surface found along into_wall = −z from the start: the table top at z = 0.2 m is
     // the coordinate −0.2 along −z, and the depth puts x_d 1 cm beyond it.
     assert_close(
-        loaded.surface_position.expect("surface"),
+        loaded.surface_position().expect("surface"),
         -0.2,
         1e-12,
         "x_e",
     );
-    assert_close(loaded.scenario.task.desired_position, -0.19, 1e-12, "x_d");
+    assert_close(loaded.scenario().task.desired_position, -0.19, 1e-12, "x_d");
     let impact = loaded.impact().expect("estimate");
     assert!(!impact.above_limit);
     assert_close(impact.force_n, 1e4 * 0.01, 1e-6, "k_e·depth");

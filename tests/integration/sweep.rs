@@ -53,9 +53,9 @@ fn grid_gives_one_row_per_point_in_the_documented_order() {
         let text = s.scenario_text(p).expect("text");
         let loaded = forcetrack::sim::scenario::Scenario::load_str(&text, s.scenario_path())
             .expect("the point's text loads");
-        assert_eq!(loaded.scenario.task.desired_force, fd);
-        assert_eq!(loaded.scenario.controller.kf, kf);
-        assert_eq!(loaded.scenario.duration, 0.3);
+        assert_eq!(loaded.scenario().task.desired_force, fd);
+        assert_eq!(loaded.scenario().controller.kf, kf);
+        assert_eq!(loaded.scenario().duration, 0.3);
     }
     let rows = run_all(&s, s.points());
     assert_eq!(rows.len(), 4);
@@ -209,7 +209,7 @@ fn unknown_keys_and_wrong_types_are_errors_naming_the_key() {
     );
     let s = Sweep::load(&ok).expect("valid keys absent from fig10");
     let l = s.load_point(&s.points()[0]).expect("loads");
-    assert_eq!(l.stiffness.initial, 5e3);
+    assert_eq!(l.stiffness().initial, 5e3);
     // Sweep file mistakes name the file and the key.
     for (body, key) in [
         (

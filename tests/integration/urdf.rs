@@ -632,7 +632,7 @@ motion_stiffness = 1e5
     std::fs::write(&path, text).expect("write");
     let loaded = Scenario::load(&path).expect("the fixture scenario loads");
     assert_eq!(
-        loaded.model.ndofs(),
+        loaded.model().ndofs(),
         8,
         "7 arm joints and the finger leader"
     );

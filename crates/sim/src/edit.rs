@@ -110,13 +110,44 @@ impl Edits {
     /// The scenario's text with the overrides set: the file's table, each override set by
     /// [`set_dotted`], written back as TOML.
     pub fn override_text(&self, text: &str, path: &Path) -> Result<String> {
+        let table = self.overridden_table(text, path)?;
+        toml::to_string(&table).map_err(|e| sc_err(path, "toml", e.to_string()))
+    }
+
+    /// The file's table with the overrides set.
+    fn overridden_table(&self, text: &str, path: &Path) -> Result<toml::Table> {
         let mut table: toml::Table = crate::error::parse_toml(text, path, sc_err)?;
         for (key, value) in &self.overrides {
-            set_dotted(&mut table, key, value.clone()).map_err(|message| SimError::Override {
-                file: path.to_path_buf(),
-                key: key.clone(),
-                message,
-            })?;
+            set_override(&mut table, key, value.clone(), path)?;
+        }
+        Ok(table)
+    }
+
+    /// A scenario text that, loaded as it is, gives what [`load`](Self::load) gives (the
+    /// same values; its hash is this text's): the overrides set, then the typed edits written
+    /// into the table. What a worker that has only text (a Ray task) is given.
+    pub fn to_text(&self, text: &str, path: &Path) -> Result<String> {
+        let mut table = self.overridden_table(text, path)?;
+        if let Some(d) = self.max_duration {
+            check_duration(d, path)?;
+            let current = table
+                .get("duration")
+                .and_then(|v| v.as_float().or_else(|| v.as_integer().map(|i| i as f64)));
+            if let Some(c) = current {
+                table.insert("duration".into(), toml::Value::Float(d.min(c)));
+            }
+        }
+        let typed = |e: toml::ser::Error| sc_err(path, "toml", e.to_string());
+        if let Some((law, realization)) = self.law {
+            let law = toml::Value::try_from(law).map_err(typed)?;
+            set_override(&mut table, "controller.law", law, path)?;
+            if let Some(r) = realization {
+                let r = toml::Value::try_from(r).map_err(typed)?;
+                set_override(&mut table, "controller.realization", r, path)?;
+            }
+        }
+        if self.expect_unstable {
+            table.insert("expect_unstable".into(), toml::Value::Boolean(true));
         }
         toml::to_string(&table).map_err(|e| sc_err(path, "toml", e.to_string()))
     }
@@ -124,13 +155,7 @@ impl Edits {
     /// The typed edits, on the parsed scenario.
     fn apply_typed(&self, scenario: &mut Scenario, path: &Path) -> Result<()> {
         if let Some(d) = self.max_duration {
-            if !(d.is_finite() && d > 0.0) {
-                return Err(sc_err(
-                    path,
-                    "duration",
-                    format!("cut to {d}: must be a positive number of seconds"),
-                ));
-            }
+            check_duration(d, path)?;
             scenario.duration = d.min(scenario.duration);
         }
         if let Some((law, realization)) = self.law {
@@ -143,6 +168,28 @@ impl Edits {
             scenario.expect_unstable = true;
         }
         Ok(())
+    }
+}
+
+/// [`set_dotted`], its error a [`SimError::Override`] naming `path` and `key`.
+fn set_override(table: &mut toml::Table, key: &str, value: toml::Value, path: &Path) -> Result<()> {
+    set_dotted(table, key, value).map_err(|message| SimError::Override {
+        file: path.to_path_buf(),
+        key: key.into(),
+        message,
+    })
+}
+
+/// A duration cut must be a positive number of seconds.
+fn check_duration(d: f64, path: &Path) -> Result<()> {
+    if d.is_finite() && d > 0.0 {
+        Ok(())
+    } else {
+        Err(sc_err(
+            path,
+            "duration",
+            format!("cut to {d}: must be a positive number of seconds"),
+        ))
     }
 }
 

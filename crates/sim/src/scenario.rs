@@ -772,38 +772,40 @@ pub struct Scenario {
     pub faults: Vec<FaultSpec>,
 }
 
-/// A scenario with everything it refers to loaded and checked.
+/// A scenario with everything it refers to loaded and checked: immutable after its checks
+/// (read it through its accessors; to change a scenario, edit it before it is resolved, with
+/// [`Edits`](crate::edit::Edits)).
 #[derive(Debug, Clone)]
 pub struct LoadedScenario {
     /// The file.
-    pub path: PathBuf,
+    pub(crate) path: PathBuf,
     /// Its text's FNV-1a 64-bit hash, hex (identifies the exact input of a run).
-    pub hash: String,
+    pub(crate) hash: String,
     /// The parsed file.
-    pub scenario: Scenario,
+    pub(crate) scenario: Scenario,
     /// The robot model.
-    pub model: Arc<RobotModel>,
+    pub(crate) model: Arc<RobotModel>,
     /// Ball centre frame.
-    pub tool: BodyFrame,
+    pub(crate) tool: BodyFrame,
     /// F/T sensor frame.
-    pub sensor_frame: BodyFrame,
+    pub(crate) sensor_frame: BodyFrame,
     /// The wall.
-    pub wall: Wall,
+    pub(crate) wall: Wall,
     /// Its stiffness in time.
-    pub stiffness: StiffnessProfile,
+    pub(crate) stiffness: StiffnessProfile,
     /// Initial configuration (tool at `task.start`, axis along `into_wall`).
-    pub q0: Vec<f64>,
+    pub(crate) q0: Vec<f64>,
     /// The constrained axis (into the wall), the motion axis, and their cross product.
-    pub axes: [Unit<Vector3<f64>>; 3],
+    pub(crate) axes: [Unit<Vector3<f64>>; 3],
     /// Tool orientation held throughout.
-    pub orientation: UnitQuaternion<f64>,
+    pub(crate) orientation: UnitQuaternion<f64>,
     /// The injected faults, checked (weak motors name a joint of the arm).
-    pub faults: Vec<Fault>,
+    pub(crate) faults: Vec<Fault>,
     /// The IK seed that found `q0`: `robot.ik_seed` (or the default), or a retry.
-    pub start_seed: SeedUsed,
+    pub(crate) start_seed: SeedUsed,
     /// The wall surface along `into_wall` where a ray from `task.start` meets it \[m\]
     /// ([`surface_along`]); `None` when the wall is not ahead of the tool.
-    pub surface_position: Option<f64>,
+    pub(crate) surface_position: Option<f64>,
 }
 
 pub(crate) fn sc_err(file: &Path, field: &str, message: impl Into<String>) -> SimError {
@@ -1394,8 +1396,8 @@ impl LoadedScenario {
     }
 
     /// The IK seed that found [`q0`](Self::q0).
-    pub fn start_seed(&self) -> &SeedUsed {
-        &self.start_seed
+    pub fn start_seed(&self) -> SeedUsed {
+        self.start_seed
     }
 
     /// The wall surface along `into_wall` where a ray from `task.start` meets it \[m\];

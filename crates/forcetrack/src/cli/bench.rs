@@ -56,7 +56,8 @@ pub fn run(args: BenchArgs) -> Result<()> {
     let mut all = Vec::new();
     for path in &paths {
         let loaded = prepare_with(path, args.duration)?;
-        let steps_total = (loaded.scenario.duration / loaded.scenario.physics_dt).round() as usize;
+        let steps_total =
+            (loaded.scenario().duration / loaded.scenario().physics_dt).round() as usize;
         let half = steps_total / 2;
         let mut builder = MetricsBuilder::new(&loaded);
         let mut n = 0usize;
@@ -80,12 +81,12 @@ pub fn run(args: BenchArgs) -> Result<()> {
             f64::NAN
         };
         all.push(json!({
-            "scenario": loaded.scenario.name,
+            "scenario": loaded.scenario().name,
             "complete": stats.complete,
             "physics_steps": stats.physics_steps,
             "us_per_step": us,
             "steps_per_second": 1e6 / us,
-            "real_time_factor": loaded.scenario.physics_dt * steps / stats.wall_time_s,
+            "real_time_factor": loaded.scenario().physics_dt * steps / stats.wall_time_s,
             "breakdown_us": stats.breakdown_us,
             "allocations_per_step": (after - before) as f64 / steps,
             "allocations_per_steady_step": steady,
@@ -180,19 +181,19 @@ fn render_bench(
 
     let (w, h) = super::parse_size(size)?;
     let mut renderer = Renderer::new(w, h)?;
-    let scene = Scene::from_model(&loaded.model, std::slice::from_ref(&loaded.wall));
+    let scene = Scene::from_model(loaded.model(), std::slice::from_ref(loaded.wall()));
     let first = renderer.load_scene(&scene);
-    let poses = loaded.model.body_poses(&loaded.q0);
+    let poses = loaded.model().body_poses(loaded.q0());
     let (center, extent) = scene.bounds(&poses);
     let camera = Camera::framing(View::ThreeQuarter, center, extent);
     let snapshot = Snapshot {
         body_poses: poses,
-        tool_tip: Point3::from(loaded.scenario.task.start),
-        desired: Point3::from(loaded.scenario.task.start),
-        compliant: Point3::from(loaded.scenario.task.start),
-        force: -loaded.axes[0].into_inner() * loaded.scenario.task.desired_force,
-        measured_force: loaded.scenario.task.desired_force,
-        desired_force: loaded.scenario.task.desired_force,
+        tool_tip: Point3::from(loaded.scenario().task.start),
+        desired: Point3::from(loaded.scenario().task.start),
+        compliant: Point3::from(loaded.scenario().task.start),
+        force: -loaded.axes()[0].into_inner() * loaded.scenario().task.desired_force,
+        measured_force: loaded.scenario().task.desired_force,
+        desired_force: loaded.scenario().task.desired_force,
         ..Snapshot::default()
     };
     // One warm-up frame (pipeline and shader compilation).
@@ -201,7 +202,7 @@ fn render_bench(
     for _ in 0..frames {
         let rgba = renderer.render(&scene, first, &snapshot, &camera, 0.002, 5.0)?;
         let mut rgb = rgba_to_rgb(&rgba);
-        overlay::draw(&mut rgb, w, h, &snapshot, &loaded.scenario.name)
+        overlay::draw(&mut rgb, w, h, &snapshot, &loaded.scenario().name)
             .map_err(|e| anyhow::anyhow!("overlay: {e}"))?;
     }
     Ok((

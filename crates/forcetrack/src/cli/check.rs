@@ -29,19 +29,19 @@ pub fn run(args: CheckArgs) -> Result<()> {
         println!(
             "{}",
             serde_json::to_string_pretty(&json!({
-                "scenario": loaded.scenario.name,
+                "scenario": loaded.scenario().name,
                 "valid": true,
                 "stable": stable,
-                "expect_unstable": loaded.scenario.expect_unstable,
-                "expect_large_impact": loaded.scenario.expect_large_impact,
+                "expect_unstable": loaded.scenario().expect_unstable,
+                "expect_large_impact": loaded.scenario().expect_large_impact,
                 "impact": impact,
                 "path": path,
                 "spectral_radius": rep.spectral_radius,
                 "stable_ke_range_n_per_m": rep.scan.as_ref().and_then(|s| s.stable_range).map(|(a, b)| [a, b]),
                 "predicted_steady_error_n": rep.predicted_steady_error_n,
                 "dominant_time_constant_s": rep.dominant_time_constant_s,
-                "initial_configuration_rad": loaded.q0,
-                "start_seed": match loaded.start_seed {
+                "initial_configuration_rad": loaded.q0(),
+                "start_seed": match loaded.start_seed() {
                     forcetrack::sim::ik::SeedUsed::Given => "given".to_string(),
                     forcetrack::sim::ik::SeedUsed::Retry(n) => format!("retry {n}"),
                 },
@@ -51,11 +51,11 @@ pub fn run(args: CheckArgs) -> Result<()> {
         println!(
             "{}: valid ({} joints, wall '{}', {} s)",
             args.scenario.display(),
-            loaded.q0.len(),
-            loaded.wall.name,
-            num(loaded.scenario.duration)
+            loaded.q0().len(),
+            loaded.wall().name,
+            num(loaded.scenario().duration)
         );
-        if let forcetrack::sim::ik::SeedUsed::Retry(n) = loaded.start_seed {
+        if let forcetrack::sim::ik::SeedUsed::Retry(n) = loaded.start_seed() {
             println!(
                 "  start pose: not reached from robot.ik_seed (or the default); found from quasi-random retry seed {n}"
             );
@@ -67,7 +67,7 @@ pub fn run(args: CheckArgs) -> Result<()> {
             num(rep.wall_stiffness),
             num(rep.predicted_steady_error_n)
         );
-        if !stable && !loaded.scenario.expect_unstable {
+        if !stable && !loaded.scenario().expect_unstable {
             println!(
                 "  `forcetrack run` will refuse it (set expect_unstable = true to run it anyway)"
             );
@@ -75,7 +75,7 @@ pub fn run(args: CheckArgs) -> Result<()> {
         match &impact {
             Some(i) if i.above_limit => {
                 println!("  WARNING: {}", i.message);
-                if !loaded.scenario.expect_large_impact {
+                if !loaded.scenario().expect_large_impact {
                     println!("  `forcetrack run` will refuse it");
                 }
             }

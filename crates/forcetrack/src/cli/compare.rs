@@ -5,6 +5,7 @@ use std::path::PathBuf;
 use anyhow::{Context, Result, bail};
 use forcetrack::control::AxisMode;
 use forcetrack::report::{self, CompareEntry};
+use forcetrack::sim::edit::{Edits, Source};
 use forcetrack::sim::scenario::{LawSpec, LoadedScenario, RealizationSpec};
 use rayon::prelude::*;
 
@@ -41,31 +42,32 @@ pub struct Args {
     duration: Option<f64>,
 }
 
-/// The scenario with `law` on its constrained axis. Every law runs, even where the
-/// stability check predicts instability (the literal law: that is what it shows); the
-/// prediction is reported beside the outcome.
-fn with_law(base: &LoadedScenario, law: &str) -> Result<LoadedScenario> {
-    let mut l = base.clone();
-    let c = &mut l.scenario.controller;
-    let (spec, realization) = match law {
-        "pure-impedance" => (LawSpec::PureImpedance, c.realization),
-        "literal" => (LawSpec::VariableStiffness, RealizationSpec::Literal),
+/// The edits that put `law` on the constrained axis (keeping the file's realization where
+/// the law has none of its own), cut to `duration`. Every law runs, even where the stability
+/// check predicts instability (the literal law: that is what it shows); the prediction is
+/// reported beside the outcome.
+fn law_edits(law: &str, duration: Option<f64>) -> Result<Edits> {
+    let choice = match law {
+        "pure-impedance" => (LawSpec::PureImpedance, None),
+        "literal" => (LawSpec::VariableStiffness, Some(RealizationSpec::Literal)),
         "equivalent-damping" => (
             LawSpec::VariableStiffness,
-            RealizationSpec::EquivalentDamping,
+            Some(RealizationSpec::EquivalentDamping),
         ),
         "wall-velocity-feedforward" => (
             LawSpec::VariableStiffness,
-            RealizationSpec::WallVelocityFeedForward,
+            Some(RealizationSpec::WallVelocityFeedForward),
         ),
-        "jung-hsia-bonitz" => (LawSpec::JungHsiaBonitz, c.realization),
-        "seraji-colbaugh" => (LawSpec::SerajiColbaugh, c.realization),
+        "jung-hsia-bonitz" => (LawSpec::JungHsiaBonitz, None),
+        "seraji-colbaugh" => (LawSpec::SerajiColbaugh, None),
         other => bail!("unknown law '{other}' (known: {})", LAWS.join(", ")),
     };
-    c.law = spec;
-    c.realization = realization;
-    l.scenario.expect_unstable = true;
-    Ok(l)
+    Ok(Edits {
+        max_duration: duration,
+        law: Some(choice),
+        expect_unstable: true,
+        ..Edits::default()
+    })
 }
 
 /// Runs the command.
@@ -79,13 +81,16 @@ pub fn run(args: Args) -> Result<()> {
     }
     let scenarios: Vec<(String, LoadedScenario)> = laws
         .iter()
-        .map(|law| with_law(&base, law).map(|l| (law.clone(), l)))
+        .map(|law| {
+            let edits = law_edits(law, args.duration)?;
+            Ok((law.clone(), edits.load(Source::File(&args.scenario))?))
+        })
         .collect::<Result<_>>()?;
     catch_interrupts();
     let out = args.out.unwrap_or_else(|| {
         PathBuf::from("out")
             .join("compare")
-            .join(&base.scenario.name)
+            .join(&base.scenario().name)
     });
     let entries: Vec<(CompareEntry, Vec<forcetrack::sim::runner::Row>)> = scenarios
         .par_iter()
@@ -96,7 +101,7 @@ pub fn run(args: Args) -> Result<()> {
                 Err(_) => (None, None),
             };
             let (stats, metrics, _, plot) = execute(l, None, &out.join(law))?;
-            let mode = l.scenario.controller.force_axis().mode;
+            let mode = l.scenario().controller.force_axis().mode;
             Ok((
                 CompareEntry {
                     law: law.clone(),
@@ -110,7 +115,7 @@ pub fn run(args: Args) -> Result<()> {
             ))
         })
         .collect::<Result<_>>()?;
-    let (table, _) = report::write_compare(&out, &base.scenario, &entries)
+    let (table, _) = report::write_compare(&out, base.scenario(), &entries)
         .with_context(|| format!("writing the comparison into {}", out.display()))?;
     if args.json {
         let list: Vec<&CompareEntry> = entries.iter().map(|(e, _)| e).collect();

@@ -8,9 +8,10 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
 use forcetrack::report::{self, Reference};
+use forcetrack::sim::edit::{Edits, Source};
 use forcetrack::sim::metrics::Metrics;
 use forcetrack::sim::runner::{Row, RunStats};
-use forcetrack::sim::scenario::{LoadedScenario, Scenario};
+use forcetrack::sim::scenario::LoadedScenario;
 use forcetrack::stream::run_with_metrics;
 use indicatif::{ProgressBar, ProgressStyle};
 
@@ -50,14 +51,7 @@ pub fn prepare(path: &Path) -> Result<LoadedScenario> {
 
 /// Loads a scenario, optionally cut to its first `duration` seconds (no stability check).
 pub fn load_with(path: &Path, duration: Option<f64>) -> Result<LoadedScenario> {
-    let mut loaded = Scenario::load(path)?;
-    if let Some(d) = duration {
-        if !(d.is_finite() && d > 0.0) {
-            bail!("--duration {d}: must be a positive number of seconds");
-        }
-        loaded.scenario.duration = d.min(loaded.scenario.duration);
-    }
-    Ok(loaded)
+    Ok(Edits::duration(duration).load(Source::File(path))?)
 }
 
 /// [`prepare`], optionally cutting the scenario to its first `duration` seconds: the checks
@@ -82,7 +76,7 @@ pub fn execute(
         }
     };
     let joints: Vec<String> = loaded
-        .model
+        .model()
         .dof_names()
         .into_iter()
         .map(str::to_string)

@@ -61,17 +61,17 @@ pub fn run(args: RenderArgs) -> Result<()> {
     let (w, h) = parse_size(&args.size)?;
     let loaded = prepare_with(&args.scenario, args.duration)?;
     let mut renderer = Renderer::new(w, h)?;
-    let scene = Scene::from_model(&loaded.model, std::slice::from_ref(&loaded.wall));
+    let scene = Scene::from_model(loaded.model(), std::slice::from_ref(loaded.wall()));
     let first = renderer.load_scene(&scene);
-    let (center, extent) = scene.bounds(&loaded.model.body_poses(&loaded.q0));
+    let (center, extent) = scene.bounds(&loaded.model().body_poses(loaded.q0()));
     let view = match args.camera {
         CameraArg::Side => View::Side,
         CameraArg::ThreeQuarter => View::ThreeQuarter,
     };
     // Frame the arm, the wall and the tool's path.
-    let start = Point3::from(loaded.scenario.task.start);
+    let start = Point3::from(loaded.scenario().task.start);
     let along =
-        Vector3::from(loaded.scenario.task.motion.along) * loaded.scenario.task.motion.distance;
+        Vector3::from(loaded.scenario().task.motion.along) * loaded.scenario().task.motion.distance;
     let focus = Point3::from((start.coords + along / 2.0) * 0.6 + center.coords * 0.4);
     let camera = Camera::framing(view, focus, extent.clamp(0.3, 1.5) * 0.8);
     let mut video = match &args.out {
@@ -86,18 +86,18 @@ pub fn run(args: RenderArgs) -> Result<()> {
     if let Some(d) = &args.frames {
         std::fs::create_dir_all(d).with_context(|| format!("creating {}", d.display()))?;
     }
-    let dt = loaded.scenario.physics_dt;
+    let dt = loaded.scenario().physics_dt;
     // Frame i shows the state at t = i/fps: exactly duration·fps frames.
-    let total_frames = (loaded.scenario.duration * f64::from(args.fps) + 1e-9).floor() as usize;
-    let title = loaded.scenario.name.clone();
+    let total_frames = (loaded.scenario().duration * f64::from(args.fps) + 1e-9).floor() as usize;
+    let title = loaded.scenario().name.clone();
     let b = bar(&title, args.quiet);
     let mut step = 0usize;
     let mut frame = 0usize;
     let mut history: Vec<(f64, f64, f64)> = Vec::new();
     let mut failure: Option<anyhow::Error> = None;
-    let ex = loaded.axes[0].into_inner();
-    let ey = loaded.axes[1].into_inner();
-    let ez = loaded.axes[2].into_inner();
+    let ex = loaded.axes()[0].into_inner();
+    let ey = loaded.axes()[1].into_inner();
+    let ez = loaded.axes()[2].into_inner();
     let world = |c: [f64; 3]| Point3::from(ex * c[0] + ey * c[1] + ez * c[2]);
     let log = run_observed(
         &loaded,
@@ -121,7 +121,7 @@ pub fn run(args: RenderArgs) -> Result<()> {
             {
                 let snapshot = Snapshot {
                     time: r.t,
-                    body_poses: (0..loaded.model.bodies.len())
+                    body_poses: (0..loaded.model().bodies.len())
                         .map(|i| obs.arm.body_pose(i))
                         .collect(),
                     tool_tip: world(r.actual),
@@ -170,7 +170,7 @@ pub fn run(args: RenderArgs) -> Result<()> {
     };
     println!(
         "{}: {} frames of {w}×{h} at {} fps on {}{}{}",
-        loaded.scenario.name,
+        loaded.scenario().name,
         frames,
         args.fps,
         renderer.adapter(),

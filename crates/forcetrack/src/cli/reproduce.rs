@@ -59,7 +59,7 @@ pub fn run(args: ReproduceArgs) -> Result<()> {
     let results: Vec<(Metrics, Option<Reference>)> = loaded
         .par_iter()
         .map(|l| {
-            let (_, metrics, reference, _) = execute(l, None, &out.join(&l.scenario.name))?;
+            let (_, metrics, reference, _) = execute(l, None, &out.join(&l.scenario().name))?;
             Ok((metrics, reference))
         })
         .collect::<Result<_>>()?;
@@ -71,8 +71,8 @@ pub fn run(args: ReproduceArgs) -> Result<()> {
                 let mut v = serde_json::to_value(m).unwrap_or_default();
                 v["reference_1d"] =
                     serde_json::to_value(r.as_ref().map(|r| &r.metrics)).unwrap_or_default();
-                v["verdict"] = json!(report::verdict(&l.scenario.name, m));
-                v["scenario_hash"] = json!(l.hash);
+                v["verdict"] = json!(report::verdict(&l.scenario().name, m));
+                v["scenario_hash"] = json!(l.hash());
                 v
             })
             .collect();
@@ -84,7 +84,7 @@ pub fn run(args: ReproduceArgs) -> Result<()> {
         "# forcetrack reproduce\n\nThe paper's seven simulations (and the literal law), on the exact 1-D continuous-time model and on the 7-DoF Rapier arm.\n\n",
     );
     for ((m, r), l) in results.iter().zip(&loaded) {
-        let name = &l.scenario.name;
+        let name = &l.scenario().name;
         let claim = report::claim(name).unwrap_or("");
         let ref_text = r.as_ref().map_or("—".into(), |r| {
             format!(
@@ -120,7 +120,10 @@ pub fn run(args: ReproduceArgs) -> Result<()> {
     for l in &loaded {
         md += &format!(
             "## {}\n\n{}\n\n![{}]({}/figure.png)\n\n",
-            l.scenario.name, l.scenario.description, l.scenario.name, l.scenario.name
+            l.scenario().name,
+            l.scenario().description,
+            l.scenario().name,
+            l.scenario().name
         );
     }
     std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;

@@ -37,8 +37,8 @@ fn refuse_foreign_outputs(out: &Path, loaded: &LoadedScenario) -> Result<()> {
         return Ok(());
     };
     let v: serde_json::Value = serde_json::from_str(&text).unwrap_or_default();
-    let same = v["scenario_hash"] == json!(loaded.hash)
-        && v["scenario_file"] == json!(loaded.path.display().to_string());
+    let same = v["scenario_hash"] == json!(loaded.hash())
+        && v["scenario_file"] == json!(loaded.path().display().to_string());
     if !same {
         bail!(
             "{} holds the outputs of another scenario ({}, hash {}); pass --force to overwrite, or choose another --out",
@@ -78,12 +78,12 @@ pub fn run(args: RunArgs) -> Result<()> {
     let loaded = prepare_with(&args.scenario, args.duration)?;
     let out = args
         .out
-        .unwrap_or_else(|| PathBuf::from("out").join(&loaded.scenario.name));
+        .unwrap_or_else(|| PathBuf::from("out").join(&loaded.scenario().name));
     if !args.force {
         refuse_foreign_outputs(&out, &loaded)?;
     }
     catch_interrupts();
-    let b = bar(&loaded.scenario.name, args.quiet);
+    let b = bar(&loaded.scenario().name, args.quiet);
     let (_, metrics, _, _) = execute(&loaded, b.as_ref(), &out)?;
     if let Some(b) = b {
         b.finish_and_clear();
@@ -91,7 +91,7 @@ pub fn run(args: RunArgs) -> Result<()> {
     if metrics.stop_reason.as_deref() == Some("interrupted") {
         bail!(
             "{}: interrupted after {} steps; the log up to there is in {} (summary.json: complete = false, stop_reason = \"interrupted\")",
-            loaded.scenario.name,
+            loaded.scenario().name,
             metrics.physics_steps,
             out.display()
         );
@@ -99,12 +99,14 @@ pub fn run(args: RunArgs) -> Result<()> {
     if metrics.complete {
         println!(
             "{}: complete, {} steps in {:.2} s",
-            loaded.scenario.name, metrics.physics_steps, metrics.wall_time_s
+            loaded.scenario().name,
+            metrics.physics_steps,
+            metrics.wall_time_s
         );
     } else {
         println!(
             "{}: STOPPED — {}; the log up to the stop is in {} (summary.json: complete = false)",
-            loaded.scenario.name,
+            loaded.scenario().name,
             metrics.stop_reason.as_deref().unwrap_or("?"),
             out.display()
         );
@@ -113,7 +115,7 @@ pub fn run(args: RunArgs) -> Result<()> {
     if let Some(s) = saturation_line(&metrics) {
         println!("  {s}");
     }
-    if let Some((ok, why)) = report::verdict(&loaded.scenario.name, &metrics) {
+    if let Some((ok, why)) = report::verdict(&loaded.scenario().name, &metrics) {
         println!(
             "  paper targets: {} ({why})",
             if ok { "met" } else { "NOT met" }

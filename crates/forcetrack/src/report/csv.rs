@@ -61,7 +61,7 @@ impl RunWriter {
         let mut csv = std::io::BufWriter::with_capacity(1 << 16, file);
         csv.write_all(forcetrack_sim::runner::csv_header(joints).as_bytes())
             .map_err(io(&csv_partial))?;
-        let s = &loaded.scenario;
+        let s = &loaded.scenario();
         let steps = (s.duration / s.physics_dt).round().max(1.0) as usize;
         Ok(Self {
             dir: dir.to_path_buf(),
@@ -126,11 +126,15 @@ impl RunWriter {
             source: std::io::Error::other(e),
         })?;
         write_atomic(&self.dir.join("summary.json"), text.as_bytes())?;
-        let title = format!("{}: {}", loaded.scenario.name, loaded.scenario.description);
+        let title = format!(
+            "{}: {}",
+            loaded.scenario().name,
+            loaded.scenario().description
+        );
         // The task axes, named as world directions: x along into_wall.
         let x_axis = format!(
             "x [m], along world {}",
-            forcetrack_sim::scenario::direction_name(&loaded.axes[0])
+            forcetrack_sim::scenario::direction_name(&loaded.axes()[0])
         );
         png_and_svg!(
             self.dir,

@@ -57,12 +57,12 @@ impl<'a> Summary<'a> {
         Summary {
             metrics,
             version: env!("CARGO_PKG_VERSION"),
-            scenario_file: loaded.path.display().to_string(),
-            scenario_hash: &loaded.hash,
+            scenario_file: loaded.path().display().to_string(),
+            scenario_hash: loaded.hash(),
             reference_1d: reference.map(|r| &r.metrics),
-            verdict: verdict(&loaded.scenario.name, metrics),
+            verdict: verdict(&loaded.scenario().name, metrics),
             task_axes: loaded
-                .axes
+                .axes()
                 .map(|a| forcetrack_sim::scenario::direction_name(&a)),
         }
     }
@@ -123,7 +123,7 @@ mod tests {
         assert_eq!(v["complete"], false);
         assert_eq!(v["stop_reason"], "interrupted");
         assert_eq!(v["version"], env!("CARGO_PKG_VERSION"));
-        assert_eq!(v["scenario_hash"], loaded.hash.as_str());
+        assert_eq!(v["scenario_hash"], loaded.hash());
         assert!(v["reference_1d"].is_null());
         assert_eq!(v["task_axes"].as_array().map(Vec::len), Some(3));
         // fig06 is a paper scenario: an unfinished run misses its targets.

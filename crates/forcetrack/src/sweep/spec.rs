@@ -5,6 +5,7 @@ use std::collections::{BTreeMap, BTreeSet, HashSet};
 use std::path::{Path, PathBuf};
 
 use forcetrack_sim::SimError;
+use forcetrack_sim::edit::{Edits, Source};
 use forcetrack_sim::metrics::MetricsBuilder;
 use forcetrack_sim::runner::RunStats;
 use forcetrack_sim::scenario::{LoadedScenario, Scenario, fnv1a};
@@ -21,7 +22,6 @@ pub struct Sweep {
     scenario_path: PathBuf,
     scenario_text: String,
     scenario_hash: String,
-    scenario: toml::Table,
     grid: Vec<(String, Vec<toml::Value>)>,
     random: Option<RandomSample>,
     metric: String,
@@ -228,13 +228,6 @@ impl Sweep {
         let scenario_text = read(scenario_path)?;
         let base =
             Scenario::load_str(&scenario_text, scenario_path).map_err(SweepError::Scenario)?;
-        let scenario: toml::Table = toml::from_str(&scenario_text).map_err(|e| {
-            SweepError::Scenario(SimError::Scenario {
-                file: scenario_path.to_path_buf(),
-                field: "toml".into(),
-                message: e.to_string(),
-            })
-        })?;
         let metric_keys = metric_keys(&base);
         if !metric_keys.iter().any(|k| k == metric) {
             return Err(SweepError::Metric {
@@ -274,8 +267,7 @@ impl Sweep {
             definition,
             scenario_path: scenario_path.to_path_buf(),
             scenario_text,
-            scenario_hash: base.hash.clone(),
-            scenario,
+            scenario_hash: base.hash().to_string(),
             grid,
             random,
             metric: metric.to_string(),
@@ -312,17 +304,30 @@ impl Sweep {
     }
 
     fn check_one(&self, key: &str, value: &toml::Value) -> Result<()> {
-        let bad = |reason: String| SweepError::BadValue {
-            key: key.to_string(),
-            value: toml_inline(value),
-            reason,
-        };
-        let mut table = self.scenario.clone();
-        set_path(&mut table, key, value.clone()).map_err(bad)?;
-        let text = self.render(table).map_err(bad)?;
-        Scenario::load_str(&text, &self.scenario_path)
+        let edits = self.edits(&[(key.to_string(), value.clone())]);
+        edits
+            .load(Source::Text {
+                text: &self.scenario_text,
+                path: &self.scenario_path,
+            })
             .map(|_| ())
-            .map_err(|e| bad(e.to_string()))
+            .map_err(|e| SweepError::BadValue {
+                key: key.to_string(),
+                value: toml_inline(value),
+                reason: match e {
+                    SimError::Override { message, .. } => message,
+                    other => other.to_string(),
+                },
+            })
+    }
+
+    /// The edits of a point with `values`: its overrides and the sweep's duration cut.
+    fn edits(&self, values: &[(String, toml::Value)]) -> Edits {
+        Edits {
+            overrides: values.to_vec(),
+            max_duration: self.duration,
+            ..Edits::default()
+        }
     }
 
     /// Cuts every point's scenario to its first `duration` seconds (as `forcetrack run
@@ -428,58 +433,39 @@ impl Sweep {
             .collect())
     }
 
-    fn render(&self, table: toml::Table) -> std::result::Result<String, String> {
-        let mut table = table;
-        if let Some(d) = self.duration {
-            let current = table
-                .get("duration")
-                .and_then(|v| v.as_float().or_else(|| v.as_integer().map(|i| i as f64)));
-            if let Some(c) = current {
-                table.insert("duration".into(), toml::Value::Float(d.min(c)));
-            }
-        }
-        toml::to_string(&table).map_err(|e| format!("cannot write the scenario: {e}"))
+    /// The point's scenario as TOML text: the base file with the point's values set and the
+    /// duration cut ([`Edits::to_text`]). Load it with `Scenario::load_str(text,
+    /// sweep.scenario_path())`.
+    pub fn scenario_text(&self, point: &Point) -> Result<String> {
+        self.edits(&point.values)
+            .to_text(&self.scenario_text, &self.scenario_path)
+            .map_err(|source| self.point_error(point, source))
     }
 
-    /// The point's scenario as TOML text: the base file with the point's values set (and
-    /// the duration cut). Load it with `Scenario::load_str(text, sweep.scenario_path())`.
-    pub fn scenario_text(&self, point: &Point) -> Result<String> {
-        let mut table = self.scenario.clone();
+    /// The point's scenario, loaded ([`Edits::load`]). A failure names the key whose value
+    /// alone fails ([`SweepError::BadValue`]), or the point ([`SweepError::Point`]) when only
+    /// the combination does.
+    pub fn load_point(&self, point: &Point) -> Result<LoadedScenario> {
+        self.edits(&point.values)
+            .load(Source::Text {
+                text: &self.scenario_text,
+                path: &self.scenario_path,
+            })
+            .map_err(|source| self.point_error(point, source))
+    }
+
+    /// A point that fails: the first of its values that fails alone, or the point.
+    fn point_error(&self, point: &Point, source: SimError) -> SweepError {
         for (k, v) in &point.values {
-            set_path(&mut table, k, v.clone()).map_err(|reason| SweepError::BadValue {
-                key: k.clone(),
-                value: toml_inline(v),
-                reason,
-            })?;
+            if let Err(e) = self.check_one(k, v) {
+                return e;
+            }
         }
-        self.render(table).map_err(|reason| SweepError::Point {
+        SweepError::Point {
             index: point.index,
             values: point.describe(),
-            source: Box::new(SimError::Scenario {
-                file: self.scenario_path.clone(),
-                field: "toml".into(),
-                message: reason,
-            }),
-        })
-    }
-
-    /// The point's scenario, loaded. A failure names the key whose value alone fails
-    /// ([`SweepError::BadValue`]), or the point ([`SweepError::Point`]) when only the
-    /// combination does.
-    pub fn load_point(&self, point: &Point) -> Result<LoadedScenario> {
-        let text = self.scenario_text(point)?;
-        Scenario::load_str(&text, &self.scenario_path).map_err(|source| {
-            for (k, v) in &point.values {
-                if let Err(e) = self.check_one(k, v) {
-                    return e;
-                }
-            }
-            SweepError::Point {
-                index: point.index,
-                values: point.describe(),
-                source: Box::new(source),
-            }
-        })
+            source: Box::new(source),
+        }
     }
 
     /// Loads every point's scenario (in parallel on the current rayon pool); the first
@@ -494,80 +480,6 @@ impl Sweep {
             None => Ok(()),
         }
     }
-}
-
-/// Sets `key` (dotted; numeric segments index arrays) in `table` to `value`, creating the
-/// tables on the way.
-fn set_path(
-    table: &mut toml::Table,
-    key: &str,
-    value: toml::Value,
-) -> std::result::Result<(), String> {
-    let parts: Vec<&str> = key.split('.').collect();
-    let Some((last, parents)) = parts.split_last() else {
-        return Err("empty key".into());
-    };
-    let mut root = toml::Value::Table(std::mem::take(table));
-    let result = (|| {
-        let mut cur = &mut root;
-        for (i, part) in parents.iter().enumerate() {
-            let here = parts[..=i].join(".");
-            cur = match cur {
-                toml::Value::Table(t) => t
-                    .entry((*part).to_string())
-                    .or_insert_with(|| toml::Value::Table(toml::Table::new())),
-                toml::Value::Array(a) => {
-                    let n = a.len();
-                    part.parse::<usize>()
-                        .ok()
-                        .and_then(|j| a.get_mut(j))
-                        .ok_or_else(|| {
-                            format!(
-                                "`{}` is a list of {n}: `{part}` is not an index into it",
-                                parts[..i].join(".")
-                            )
-                        })?
-                }
-                other => {
-                    return Err(format!(
-                        "`{}` is a {}, not a table: `{here}` cannot be set",
-                        parts[..i].join("."),
-                        other.type_str()
-                    ));
-                }
-            };
-        }
-        match cur {
-            toml::Value::Table(t) => {
-                t.insert((*last).to_string(), value);
-                Ok(())
-            }
-            toml::Value::Array(a) => {
-                let n = a.len();
-                let slot = last
-                    .parse::<usize>()
-                    .ok()
-                    .and_then(|j| a.get_mut(j))
-                    .ok_or_else(|| {
-                        format!(
-                            "`{}` is a list of {n}: `{last}` is not an index into it",
-                            parents.join(".")
-                        )
-                    })?;
-                *slot = value;
-                Ok(())
-            }
-            other => Err(format!(
-                "`{}` is a {}, not a table",
-                parents.join("."),
-                other.type_str()
-            )),
-        }
-    })();
-    if let toml::Value::Table(t) = root {
-        *table = t;
-    }
-    result
 }
 
 /// Summary keys that are row fields of their own (or wall-clock time, which would make
