@@ -1,5 +1,5 @@
 //! The log stage: the [`Row`] a step hands its sink, written from the loop's
-//! [`LoopState`](super::LoopState) and the motor targets in force, and the CSV text of rows.
+//! [`LoopState`] and the motor targets in force, and the CSV text of rows.
 //!
 //! The row is a view of the state, never read back by the loop: the accessors of
 //! [`Stepper`](super::Stepper) read the state, the sink and the CSV read the row.
