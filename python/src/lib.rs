@@ -19,9 +19,9 @@ use std::path::{Path, PathBuf};
 
 use forcetrack::stream::run_with_metrics;
 use forcetrack::{report, sweep};
-use forcetrack_sim::columns::{column_names, row_values};
 use forcetrack_sim::edit::{self, Edits};
 use forcetrack_sim::runner::Stepper;
+use forcetrack_sim::runner::{column_names, row_values};
 use forcetrack_sim::scenario::LoadedScenario;
 use numpy::{IntoPyArray, PyArray1};
 use pyo3::create_exception;

@@ -16,7 +16,6 @@
 //! Units are SI, the world frame is z-up.
 
 pub mod arm;
-pub mod columns;
 pub mod contact;
 pub mod convert;
 pub mod edit;

@@ -97,39 +97,49 @@ pub fn csv_header(joints: &[String]) -> String {
     s
 }
 
-/// Appends one CSV line for `r` to `out`. `k_n_per_m` is empty where undefined. Numbers are
-/// written in shortest round-trip form (see [`push_number`]).
+/// The CSV's column names for a run of `joints`, in order (`t_s`, …, `q_target_<joint>_rad`).
+pub fn column_names(joints: &[String]) -> Vec<String> {
+    csv_header(joints)
+        .trim_end()
+        .split(',')
+        .map(str::to_string)
+        .collect()
+}
+
+/// The values of `r` in the CSV's column order; `k_n_per_m` is NaN where the CSV leaves it
+/// empty (no adapted stiffness).
+pub fn row_values(r: &Row) -> impl Iterator<Item = f64> + '_ {
+    [r.t]
+        .into_iter()
+        .chain(r.desired)
+        .chain(r.compliant)
+        .chain(r.actual)
+        .chain([
+            r.desired_force,
+            r.force,
+            r.force_error,
+            r.stiffness.unwrap_or(f64::NAN),
+        ])
+        .chain(r.offset)
+        .chain([r.depth, r.wall_stiffness])
+        .chain(r.q.iter().copied())
+        .chain(r.q_target.iter().copied())
+}
+
+/// The index of `k_n_per_m` among [`row_values`]: the column the CSV leaves empty where the
+/// adapted stiffness is undefined.
+const STIFFNESS_COLUMN: usize = 13;
+
+/// Appends one CSV line for `r` to `out`: [`row_values`] in shortest round-trip form (see
+/// [`push_number`]), `k_n_per_m` empty where undefined.
 pub fn write_csv_row(out: &mut String, r: &Row) {
-    let mut first = true;
-    let mut field = |out: &mut String, v: f64| {
-        if !first {
+    for (i, v) in row_values(r).enumerate() {
+        if i > 0 {
             out.push(',');
         }
-        first = false;
-        push_number(out, v);
-    };
-    field(out, r.t);
-    for &v in r.desired.iter().chain(&r.compliant).chain(&r.actual) {
-        field(out, v);
-    }
-    field(out, r.desired_force);
-    field(out, r.force);
-    field(out, r.force_error);
-    out.push(',');
-    if let Some(k) = r.stiffness {
-        push_number(out, k);
-    }
-    for &v in &r.offset {
-        out.push(',');
-        push_number(out, v);
-    }
-    for &v in [r.depth, r.wall_stiffness]
-        .iter()
-        .chain(&r.q)
-        .chain(&r.q_target)
-    {
-        out.push(',');
-        push_number(out, v);
+        if i != STIFFNESS_COLUMN || r.stiffness.is_some() {
+            push_number(out, v);
+        }
     }
     out.push('\n');
 }
@@ -214,5 +224,63 @@ mod tests {
             },
         );
         assert!(line.contains(",0.5,2500,0.01,"), "{line}");
+    }
+}
+
+#[cfg(test)]
+mod column_tests {
+    use super::{Row, column_names, push_number, row_values, write_csv_row};
+
+    fn row(stiffness: Option<f64>) -> Row {
+        Row {
+            t: 0.5,
+            desired: [1.0, 2.0, 3.0],
+            compliant: [4.0, 5.0, 6.0],
+            actual: [7.0, 8.0, 9.0],
+            desired_force: 50.0,
+            force: 49.5,
+            force_error: 0.5,
+            stiffness,
+            offset: [10.0, 11.0, 12.0],
+            depth: 1e-3,
+            wall_stiffness: 1e4,
+            q: vec![0.1, 0.2],
+            q_target: vec![0.3, 0.4],
+        }
+    }
+
+    /// `row_values` printed as the CSV prints numbers is the CSV's line.
+    #[test]
+    fn values_follow_the_csv_order() {
+        let r = row(Some(1234.5));
+        let mut line = String::new();
+        write_csv_row(&mut line, &r);
+        let mut ours = String::new();
+        for (i, v) in row_values(&r).enumerate() {
+            if i > 0 {
+                ours.push(',');
+            }
+            push_number(&mut ours, v);
+        }
+        ours.push('\n');
+        assert_eq!(ours, line);
+        let names = column_names(&["a".into(), "b".into()]);
+        assert_eq!(names.len(), row_values(&r).count());
+        assert_eq!(names[13], "k_n_per_m");
+        assert_eq!(names.last().map(String::as_str), Some("q_target_b_rad"));
+    }
+
+    #[test]
+    fn undefined_stiffness_is_nan() {
+        let r = row(None);
+        assert!(row_values(&r).nth(13).is_some_and(f64::is_nan));
+        // The CSV leaves that cell empty; a defined NaN would print `NaN`.
+        let mut line = String::new();
+        write_csv_row(&mut line, &r);
+        assert_eq!(line.split(',').nth(13), Some(""));
+        assert_eq!(
+            line,
+            "0.5,1,2,3,4,5,6,7,8,9,50,49.5,0.5,,10,11,12,0.001,10000,0.1,0.2,0.3,0.4\n"
+        );
     }
 }

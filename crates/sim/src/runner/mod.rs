@@ -73,7 +73,7 @@ pub mod state;
 pub mod watchdog;
 
 pub use control::HeldCommand;
-pub use log::{Row, csv_header, push_number, write_csv_row};
+pub use log::{Row, column_names, csv_header, push_number, row_values, write_csv_row};
 pub use observe::Sensed;
 pub use state::LoopState;
 pub use watchdog::{BadReading, StopReason};
