@@ -5,11 +5,12 @@
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 
-const CRATES: [&str; 5] = [
+const CRATES: [&str; 6] = [
     "crates/control/src",
     "crates/sim/src",
     "crates/forcetrack/src",
     "crates/render/src",
+    "crates/fonts/src",
     "python/src",
 ];
 
@@ -169,7 +170,11 @@ fn no_import_circle_in_our_crates() {
     let mut all = Vec::new();
     for c in CRATES {
         let g = graph(&root().join(c));
-        assert!(g.len() > 1 || c == "python/src", "{c}: no modules found");
+        // The single-file crates have no module graph; the others must be found.
+        assert!(
+            g.len() > 1 || ["python/src", "crates/fonts/src"].contains(&c),
+            "{c}: no modules found"
+        );
         for cycle in cycles(&g) {
             all.push(format!("{c}: {}", cycle.join(" -> ")));
         }

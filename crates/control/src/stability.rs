@@ -46,7 +46,7 @@ use crate::controller::{AxisConfig, AxisMode};
 use crate::error::{ControlError, Result, finite, non_negative, positive};
 use crate::expm::zoh;
 use crate::impedance::SecondOrderFilter;
-use crate::law::{Realization, low_pass_coefficient};
+use crate::law::{ForceTrackingGains, Realization, WallFollowing, low_pass_coefficient};
 
 /// Model of the inner position loop: how the tool follows the held compliant target `x_c`.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
@@ -216,6 +216,17 @@ impl Default for OperatingPoint {
     }
 }
 
+impl OperatingPoint {
+    /// Checks the values: finite force and penetration, non-negative speed and friction.
+    pub fn validate(&self) -> Result<()> {
+        finite("desired_force", self.desired_force)?;
+        finite("desired_penetration", self.desired_penetration)?;
+        non_negative("sliding_speed", self.sliding_speed)?;
+        non_negative("friction", self.friction)?;
+        Ok(())
+    }
+}
+
 /// The one-period map `z_{k+1} = A·z_k + c` in homogeneous form.
 #[derive(Debug, Clone)]
 pub struct ClosedLoop {
@@ -285,6 +296,142 @@ impl ClosedLoop {
     }
 }
 
+/// The inner loop's rows: the tool position `x` (and its velocity at `iv`, for the
+/// second-order model) driven by the commanded position `command` over one period.
+fn inner_loop_rows(
+    model: &LoopModel,
+    rows: &mut [DVector<f64>],
+    (ix, iv): (usize, usize),
+    command: DVector<f64>,
+) -> Result<()> {
+    let unit = |i: usize| {
+        let mut r = DVector::zeros(rows.len());
+        r[i] = 1.0;
+        r
+    };
+    match model.inner_loop {
+        InnerLoopModel::Ideal => rows[ix] = command,
+        InnerLoopModel::SecondOrder { .. } => {
+            let plant = InnerLoopPlant::new(model.inner_loop, model.period, 0.0)?;
+            let (pphi, pgam) = plant.matrices.as_ref().ok_or_else(|| {
+                ControlError::Inconsistent("second-order inner loop without matrices".into())
+            })?;
+            let (ux, uv) = (unit(ix), unit(iv));
+            rows[ix] = &ux * pphi[(0, 0)] + &uv * pphi[(0, 1)] + &command * pgam[(0, 0)];
+            rows[iv] = ux * pphi[(1, 0)] + uv * pphi[(1, 1)] + &command * pgam[(1, 0)];
+        }
+    }
+    Ok(())
+}
+
+/// The matrix whose rows are `rows` (each a column vector over the state).
+fn matrix_of_rows(rows: &[DVector<f64>]) -> DMatrix<f64> {
+    let n = rows.len();
+    let mut matrix = DMatrix::zeros(n, n);
+    for (i, r) in rows.iter().enumerate() {
+        matrix.row_mut(i).copy_from(&r.transpose());
+    }
+    matrix
+}
+
+/// The state of the sampled closed loop: `x_dc`, `v_dc`, `x`, then the states the inner-loop
+/// model and the law add (each `Some(index)` where present), and the constant `1` last.
+struct StateLayout {
+    labels: Vec<&'static str>,
+    plant_v: Option<usize>,
+    prev_meas: Option<usize>,
+    lpf: Option<(usize, f64)>,
+    delayed: Option<usize>,
+    wall_ff: Option<(WallFollowing, ForceTrackingGains)>,
+    jung_phi: Option<usize>,
+    friction_state: Option<(usize, WallFollowing, ForceTrackingGains)>,
+    observer_state: Option<(usize, WallFollowing)>,
+    /// The state's size, the constant included.
+    n1: usize,
+    /// The constant's index.
+    one: usize,
+}
+
+impl StateLayout {
+    fn new(model: &LoopModel, operating: &OperatingPoint) -> Result<Self> {
+        let t = model.period;
+        let mut labels: Vec<&'static str> = vec!["x_dc", "v_dc", "x"];
+        let second_order = matches!(model.inner_loop, InnerLoopModel::SecondOrder { .. });
+        let plant_v = second_order.then(|| {
+            labels.push("v");
+            labels.len() - 1
+        });
+        let literal = match model.axis.mode {
+            AxisMode::ForceTracking {
+                realization:
+                    Realization::Literal {
+                        derivative_cutoff_hz,
+                    },
+                ..
+            } => Some(derivative_cutoff_hz),
+            _ => None,
+        };
+        let prev_meas = literal.map(|_| {
+            labels.push("f_prev");
+            labels.len() - 1
+        });
+        let lpf = literal.flatten().map(|fc| {
+            labels.push("de_f_lpf");
+            (labels.len() - 1, low_pass_coefficient(fc, t))
+        });
+        let delayed = model.measurement_delay.then(|| {
+            labels.push("f_delayed");
+            labels.len() - 1
+        });
+        // The wall-velocity feed-forward's friction ratio, while sliding faster than its gate
+        // (the settled gate is taken as open: the loop with the integral action it gates).
+        let wall_ff = match model.axis.mode {
+            AxisMode::ForceTracking {
+                realization: Realization::WallVelocityFeedForward(p),
+                gains,
+            } => Some((p, gains)),
+            _ => None,
+        };
+        let jung_phi = matches!(model.axis.mode, AxisMode::JungHsiaBonitz { .. }).then(|| {
+            labels.push("phi");
+            labels.len() - 1
+        });
+        let friction_state = wall_ff.and_then(|(p, gains)| {
+            (operating.sliding_speed.abs() > p.min_sliding_speed).then(|| {
+                labels.push("friction_ratio");
+                (labels.len() - 1, p, gains)
+            })
+        });
+        // The surface observer's predicted target ξ, while sliding with the observer on.
+        let observer_state = wall_ff.and_then(|(p, _)| {
+            (operating.sliding_speed.abs() > p.min_sliding_speed && p.observer_cutoff_hz > 0.0)
+                .then(|| {
+                    labels.push("surface_target");
+                    (labels.len() - 1, p)
+                })
+        });
+        if let Some(k) = operating.stiffness_estimate {
+            positive("stiffness_estimate", k)?;
+        }
+        labels.push("1");
+        let n1 = labels.len();
+        let one = n1 - 1;
+        Ok(Self {
+            labels,
+            plant_v,
+            prev_meas,
+            lpf,
+            delayed,
+            wall_ff,
+            jung_phi,
+            friction_state,
+            observer_state,
+            n1,
+            one,
+        })
+    }
+}
+
 /// Builds the one-period closed-loop map for a wall of stiffness `k_e` at `x_e = 0`, with
 /// `x_d = x_e + operating.desired_penetration` and `f_d = operating.desired_force`.
 pub fn closed_loop(
@@ -294,78 +441,22 @@ pub fn closed_loop(
 ) -> Result<ClosedLoop> {
     model.validate()?;
     positive("ke", wall_stiffness)?;
-    finite("desired_force", operating.desired_force)?;
-    finite("desired_penetration", operating.desired_penetration)?;
-    non_negative("sliding_speed", operating.sliding_speed)?;
-    non_negative("friction", operating.friction)?;
-    let t = model.period;
-    let impedance = model.axis.impedance;
-    let k0 = impedance.stiffness;
-
-    // State layout.
-    let mut labels: Vec<&'static str> = vec!["x_dc", "v_dc", "x"];
-    let second_order = matches!(model.inner_loop, InnerLoopModel::SecondOrder { .. });
-    let plant_v = second_order.then(|| {
-        labels.push("v");
-        labels.len() - 1
-    });
-    let literal = match model.axis.mode {
-        AxisMode::ForceTracking {
-            realization: Realization::Literal {
-                derivative_cutoff_hz,
-            },
-            ..
-        } => Some(derivative_cutoff_hz),
-        _ => None,
-    };
-    let prev_meas = literal.map(|_| {
-        labels.push("f_prev");
-        labels.len() - 1
-    });
-    let lpf = literal.flatten().map(|fc| {
-        labels.push("de_f_lpf");
-        (labels.len() - 1, low_pass_coefficient(fc, t))
-    });
-    let delayed = model.measurement_delay.then(|| {
-        labels.push("f_delayed");
-        labels.len() - 1
-    });
-    // The wall-velocity feed-forward's friction ratio, while sliding faster than its gate
-    // (the settled gate is taken as open: the loop with the integral action it gates).
-    let wall_ff = match model.axis.mode {
-        AxisMode::ForceTracking {
-            realization: Realization::WallVelocityFeedForward(p),
-            gains,
-        } => Some((p, gains)),
-        _ => None,
-    };
-    let jung_phi = matches!(model.axis.mode, AxisMode::JungHsiaBonitz { .. }).then(|| {
-        labels.push("phi");
-        labels.len() - 1
-    });
-    let friction_state = wall_ff.and_then(|(p, gains)| {
-        (operating.sliding_speed.abs() > p.min_sliding_speed).then(|| {
-            labels.push("friction_ratio");
-            (labels.len() - 1, p, gains)
-        })
-    });
-    // The surface observer's predicted target ξ, while sliding with the observer on.
-    let observer_state = wall_ff.and_then(|(p, _)| {
-        (operating.sliding_speed.abs() > p.min_sliding_speed && p.observer_cutoff_hz > 0.0).then(
-            || {
-                labels.push("surface_target");
-                (labels.len() - 1, p)
-            },
-        )
-    });
-    if let Some(k) = operating.stiffness_estimate {
-        positive("stiffness_estimate", k)?;
-    }
-    labels.push("1");
-    let n1 = labels.len();
-    let one = n1 - 1;
+    operating.validate()?;
+    let (t, k0) = (model.period, model.axis.impedance.stiffness);
+    let StateLayout {
+        labels,
+        plant_v,
+        prev_meas,
+        lpf,
+        delayed,
+        wall_ff,
+        jung_phi,
+        friction_state,
+        observer_state,
+        n1,
+        one,
+    } = StateLayout::new(model, operating)?;
     let (ix_dc, iv_dc, ix) = (0, 1, 2);
-
     let unit = |i: usize| {
         let mut r = DVector::zeros(n1);
         r[i] = 1.0;
@@ -470,44 +561,22 @@ pub fn closed_loop(
     let mut rows: Vec<DVector<f64>> = vec![DVector::zeros(n1); n1];
     rows[ix_dc] = x_dc_next;
     rows[iv_dc] = v_dc_next;
-    match model.inner_loop {
-        InnerLoopModel::Ideal => rows[ix] = command,
-        InnerLoopModel::SecondOrder { .. } => {
-            let plant = InnerLoopPlant::new(model.inner_loop, t, 0.0)?;
-            let (pphi, pgam) = plant.matrices.as_ref().ok_or_else(|| {
-                ControlError::Inconsistent("second-order inner loop without matrices".into())
-            })?;
-            let iv = plant_v.unwrap_or(ix);
-            rows[ix] = unit(ix) * pphi[(0, 0)] + unit(iv) * pphi[(0, 1)] + &command * pgam[(0, 0)];
-            rows[iv] = unit(ix) * pphi[(1, 0)] + unit(iv) * pphi[(1, 1)] + &command * pgam[(1, 0)];
-        }
-    }
-    if let Some(i) = prev_meas {
-        rows[i] = f_meas.clone();
-    }
-    if let (Some((i, _)), Some(rate)) = (lpf, rate_row) {
-        rows[i] = rate;
-    }
-    if let Some(i) = delayed {
-        rows[i] = f_true;
-    }
-    if let Some((i, r)) = friction_row {
-        rows[i] = r;
-    }
-    if let Some((i, r)) = observer_row {
-        rows[i] = r;
-    }
-    if let Some((i, r)) = peer_row {
+    inner_loop_rows(model, &mut rows, (ix, plant_v.unwrap_or(ix)), command)?;
+    // The states the law and the measurement add, each with its update row.
+    let extra = [
+        prev_meas.map(|i| (i, f_meas.clone())),
+        lpf.map(|(i, _)| i).zip(rate_row),
+        delayed.map(|i| (i, f_true)),
+        friction_row,
+        observer_row,
+        peer_row,
+    ];
+    for (i, r) in extra.into_iter().flatten() {
         rows[i] = r;
     }
     rows[one] = unit(one);
-
-    let mut matrix = DMatrix::zeros(n1, n1);
-    for (i, r) in rows.iter().enumerate() {
-        matrix.row_mut(i).copy_from(&r.transpose());
-    }
     Ok(ClosedLoop {
-        matrix,
+        matrix: matrix_of_rows(&rows),
         labels,
         position_index: ix,
         wall_stiffness,
