@@ -20,8 +20,7 @@ use std::path::{Path, PathBuf};
 use forcetrack::stream::run_with_metrics;
 use forcetrack::{report, sweep};
 use forcetrack_sim::edit::{self, Edits};
-use forcetrack_sim::runner::Stepper;
-use forcetrack_sim::runner::{column_names, row_values};
+use forcetrack_sim::runner::{StepOutcome, Stepper, column_names, row_values};
 use forcetrack_sim::scenario::LoadedScenario;
 use numpy::{IntoPyArray, PyArray1};
 use pyo3::create_exception;
@@ -162,12 +161,7 @@ struct Outcome {
 /// The run of `forcetrack run` without its files: the rows every `log.every`-th step into
 /// columns, the metrics of every row, the summary's text.
 fn simulate(loaded: &LoadedScenario) -> anyhow::Result<Outcome> {
-    let joints: Vec<String> = loaded
-        .model()
-        .dof_names()
-        .into_iter()
-        .map(str::to_string)
-        .collect();
+    let joints = loaded.joint_names();
     let names = column_names(&joints);
     let s = &loaded.scenario();
     let every = s.log.every.max(1);
@@ -307,6 +301,20 @@ impl Sim {
             })
             .transpose()
     }
+
+    /// `step` of the stepper (one period, or one physics step) with the checked `offset`,
+    /// without the GIL; the observation after it.
+    fn advance<'py>(
+        &mut self,
+        py: Python<'py>,
+        offset: Option<Vec<f64>>,
+        step: fn(&mut Stepper, Option<[f64; 3]>) -> forcetrack_sim::Result<StepOutcome>,
+    ) -> PyResult<Bound<'py, PyDict>> {
+        let offset = Self::check_offset(offset)?;
+        let stepper = &mut self.stepper;
+        py.detach(|| step(stepper, offset)).map_err(py_err)?;
+        self.obs(py)
+    }
 }
 
 #[pymethods]
@@ -359,10 +367,7 @@ impl Sim {
         py: Python<'py>,
         offset: Option<Vec<f64>>,
     ) -> PyResult<Bound<'py, PyDict>> {
-        let offset = Self::check_offset(offset)?;
-        let stepper = &mut self.stepper;
-        py.detach(|| stepper.step_period(offset)).map_err(py_err)?;
-        self.obs(py)
+        self.advance(py, offset, Stepper::step_period)
     }
 
     /// One physics step (`offset` as in `step`). Returns the observation.
@@ -372,10 +377,7 @@ impl Sim {
         py: Python<'py>,
         offset: Option<Vec<f64>>,
     ) -> PyResult<Bound<'py, PyDict>> {
-        let offset = Self::check_offset(offset)?;
-        let stepper = &mut self.stepper;
-        py.detach(|| stepper.step_physics(offset)).map_err(py_err)?;
-        self.obs(py)
+        self.advance(py, offset, Stepper::step_physics)
     }
 
     /// Sets the force axis's target stiffness `k0` \[N/m\] and damping `b` \[N·s/m\] from the

@@ -322,10 +322,7 @@ impl JungController {
     /// over `dt` and returns the command at the end of the period. Fails on a non-finite
     /// input or a period that is not finite and positive, leaving the state untouched.
     pub fn update(&mut self, m: &AxisMeasurement, dt: f64) -> Result<AxisCommand> {
-        positive("period", dt)?;
-        let force = finite("force", m.force)?;
-        let desired = finite("desired_force", m.desired_force)?;
-        let xd = finite("desired_position", m.desired_position)?;
+        let (force, desired, xd) = m.checked_reference_inputs(dt)?;
         let error = desired - force;
         let reference = match self.reference {
             Some(r) => r,
@@ -617,10 +614,7 @@ impl SerajiController {
     /// non-finite input or a period that is not finite and positive, leaving the state
     /// untouched.
     pub fn update(&mut self, m: &AxisMeasurement, dt: f64) -> Result<AxisCommand> {
-        positive("period", dt)?;
-        let force = finite("force", m.force)?;
-        let desired = finite("desired_force", m.desired_force)?;
-        let xd = finite("desired_position", m.desired_position)?;
+        let (force, desired, xd) = m.checked_reference_inputs(dt)?;
         let x = finite("position", m.position)?;
         let in_contact = force > self.params.contact_threshold;
         let k = self.impedance.stiffness;

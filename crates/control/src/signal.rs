@@ -8,6 +8,8 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::error::{Result, finite, positive};
+
 /// What the controller reads at a tick.
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 pub struct AxisMeasurement {
@@ -36,6 +38,19 @@ pub struct AxisMeasurement {
     /// `|F_t|` \[N\]: the magnitude of the contact force on the tool across the axis. 0 where
     /// unused.
     pub tangential_force: f64,
+}
+
+impl AxisMeasurement {
+    /// `(force, desired_force, desired_position)`, each checked finite, after checking that
+    /// the period `dt` is finite and positive: what a law that sets its own reference reads.
+    pub fn checked_reference_inputs(&self, dt: f64) -> Result<(f64, f64, f64)> {
+        positive("period", dt)?;
+        Ok((
+            finite("force", self.force)?,
+            finite("desired_force", self.desired_force)?,
+            finite("desired_position", self.desired_position)?,
+        ))
+    }
 }
 
 /// What the controller outputs at a tick.

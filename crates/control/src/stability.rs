@@ -443,19 +443,8 @@ pub fn closed_loop(
     positive("ke", wall_stiffness)?;
     operating.validate()?;
     let (t, k0) = (model.period, model.axis.impedance.stiffness);
-    let StateLayout {
-        labels,
-        plant_v,
-        prev_meas,
-        lpf,
-        delayed,
-        wall_ff,
-        jung_phi,
-        friction_state,
-        observer_state,
-        n1,
-        one,
-    } = StateLayout::new(model, operating)?;
+    let layout = StateLayout::new(model, operating)?;
+    let (n1, one) = (layout.n1, layout.one);
     let (ix_dc, iv_dc, ix) = (0, 1, 2);
     let unit = |i: usize| {
         let mut r = DVector::zeros(n1);
@@ -467,7 +456,7 @@ pub fn closed_loop(
     let f_d = operating.desired_force;
 
     let f_true = unit(ix) * wall_stiffness - unit(one) * (wall_stiffness * x_e);
-    let f_meas = match delayed {
+    let f_meas = match layout.delayed {
         Some(i) => unit(i),
         None => f_true.clone(),
     };
@@ -480,7 +469,7 @@ pub fn closed_loop(
     // The surface observer on a flat wall (θ̂ = 0 at the equilibrium, x_t constant):
     // x̂* = x + (f_d − f)/k̂_e, ν = x̂* − ξ, the rate gains a_o·ν/T and ξ ← ξ + T·d + a_o·ν.
     let mut observer_row = None;
-    let correction = observer_state.map(|(i, p)| {
+    let correction = layout.observer_state.map(|(i, p)| {
         let k_hat = operating.stiffness_estimate.unwrap_or_else(|| {
             wall_stiffness.clamp(
                 p.nominal_stiffness / p.stiffness_range,
@@ -497,7 +486,7 @@ pub fn closed_loop(
         innovation * (a / t)
     });
     let mut friction_row = None;
-    let wall_rate = wall_ff.map(|_| match friction_state {
+    let wall_rate = layout.wall_ff.map(|_| match layout.friction_state {
         Some((i, p, gains)) => {
             let big_k = 1.0 + k0 * gains.kf;
             let c = k0 * gains.kv * p.nominal_stiffness;
@@ -519,16 +508,19 @@ pub fn closed_loop(
         // x_dc = x_d − x_ref − e: the x_dc filter (m, b, 0) is driven by −(f_d − f + b·Φ̃);
         // Φ̃ ← Φ̃ + η·(f_d − f)/b, the new value used at the next tick.
         AxisMode::JungHsiaBonitz { params } => {
-            let i = jung_phi.unwrap_or(one);
+            let i = layout.jung_phi.unwrap_or(one);
             let b = model.axis.impedance.damping;
             peer_row = Some((i, unit(i) + &error * (params.eta / b)));
             -(&error + unit(i) * b)
         }
         AxisMode::ForceTracking { gains, realization } => match realization {
             Realization::Literal { .. } => {
-                let prev = prev_meas.map(unit).unwrap_or_else(|| DVector::zeros(n1));
+                let prev = layout
+                    .prev_meas
+                    .map(unit)
+                    .unwrap_or_else(|| DVector::zeros(n1));
                 let raw = (prev - &f_meas) / t;
-                let rate = match lpf {
+                let rate = match layout.lpf {
                     Some((i, a)) => unit(i) + (raw - unit(i)) * a,
                     None => raw,
                 };
@@ -561,12 +553,17 @@ pub fn closed_loop(
     let mut rows: Vec<DVector<f64>> = vec![DVector::zeros(n1); n1];
     rows[ix_dc] = x_dc_next;
     rows[iv_dc] = v_dc_next;
-    inner_loop_rows(model, &mut rows, (ix, plant_v.unwrap_or(ix)), command)?;
+    inner_loop_rows(
+        model,
+        &mut rows,
+        (ix, layout.plant_v.unwrap_or(ix)),
+        command,
+    )?;
     // The states the law and the measurement add, each with its update row.
     let extra = [
-        prev_meas.map(|i| (i, f_meas.clone())),
-        lpf.map(|(i, _)| i).zip(rate_row),
-        delayed.map(|i| (i, f_true)),
+        layout.prev_meas.map(|i| (i, f_meas.clone())),
+        layout.lpf.map(|(i, _)| i).zip(rate_row),
+        layout.delayed.map(|i| (i, f_true)),
         friction_row,
         observer_row,
         peer_row,
@@ -577,7 +574,7 @@ pub fn closed_loop(
     rows[one] = unit(one);
     Ok(ClosedLoop {
         matrix: matrix_of_rows(&rows),
-        labels,
+        labels: layout.labels,
         position_index: ix,
         wall_stiffness,
         wall_position: x_e,

@@ -1395,6 +1395,16 @@ impl LoadedScenario {
         &self.faults
     }
 
+    /// The robot's moving joints by name, in the order of [`q0`](Self::q0) (the CSV's `q_*`
+    /// columns).
+    pub fn joint_names(&self) -> Vec<String> {
+        self.model
+            .dof_names()
+            .into_iter()
+            .map(str::to_string)
+            .collect()
+    }
+
     /// The IK seed that found [`q0`](Self::q0).
     pub fn start_seed(&self) -> SeedUsed {
         self.start_seed

@@ -75,12 +75,7 @@ pub fn execute(
             b.set_position((f * 1000.0) as u64);
         }
     };
-    let joints: Vec<String> = loaded
-        .model()
-        .dof_names()
-        .into_iter()
-        .map(str::to_string)
-        .collect();
+    let joints = loaded.joint_names();
     let mut writer = report::RunWriter::create(out, loaded, &joints)?;
     let (stats, metrics) = run_with_metrics(loaded, &mut progress, &mut |row| {
         writer

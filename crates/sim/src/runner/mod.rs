@@ -798,12 +798,7 @@ impl Stepper {
 
     /// The joint names, in the order of [`joint_positions`](Self::joint_positions).
     pub fn joint_names(&self) -> Vec<String> {
-        self.loaded
-            .model
-            .dof_names()
-            .into_iter()
-            .map(str::to_string)
-            .collect()
+        self.loaded.joint_names()
     }
 
     /// How the run has gone so far, as [`run_streaming`] returns it at its end.
