@@ -153,20 +153,13 @@ fn draw_compare<DB: DrawingBackend>(
             .collect::<Vec<_>>()
     };
     let f_hi = 3.0 * f_d.abs().max(1.0);
-    let mut chart = ChartBuilder::on(&left)
-        .caption("contact force f (clipped at 3·f_d)", ("sans-serif", 18))
-        .margin(12)
-        .x_label_area_size(40)
-        .y_label_area_size(70)
-        .build_cartesian_2d(0.0..t_end, 0.0..f_hi)
-        .map_err(err)?;
-    chart
-        .configure_mesh()
-        .x_desc("t [s]")
-        .y_desc("f [N]")
-        .label_style(("sans-serif", 14))
-        .draw()
-        .map_err(err)?;
+    let mut chart = super::figure::time_panel(
+        &left,
+        "contact force f (clipped at 3·f_d)",
+        70,
+        (0.0..t_end, 0.0..f_hi),
+        "f [N]",
+    )?;
     for (i, (e, log)) in entries.iter().enumerate() {
         let c = PALETTE[i % PALETTE.len()];
         let s = pts(log, 0.0, t_end, &|r| r.force.clamp(0.0, f_hi));
@@ -190,23 +183,13 @@ fn draw_compare<DB: DrawingBackend>(
         .filter_map(|(e, _)| e.metrics.max_force_error_motion_n)
         .filter(|v| v.is_finite() && *v < 0.5 * f_d.abs().max(1.0))
         .fold(0.1f64, f64::max);
-    let mut chart = ChartBuilder::on(&right)
-        .caption(
-            "force error e_f = f_d − f during the motion",
-            ("sans-serif", 18),
-        )
-        .margin(12)
-        .x_label_area_size(40)
-        .y_label_area_size(70)
-        .build_cartesian_2d(m0..m1.max(m0 + 1e-3), -1.1 * e_max..1.1 * e_max)
-        .map_err(err)?;
-    chart
-        .configure_mesh()
-        .x_desc("t [s]")
-        .y_desc("e_f [N]")
-        .label_style(("sans-serif", 14))
-        .draw()
-        .map_err(err)?;
+    let mut chart = super::figure::time_panel(
+        &right,
+        "force error e_f = f_d − f during the motion",
+        70,
+        (m0..m1.max(m0 + 1e-3), -1.1 * e_max..1.1 * e_max),
+        "e_f [N]",
+    )?;
     for (i, (_, log)) in entries.iter().enumerate() {
         let c = PALETTE[i % PALETTE.len()];
         let s = pts(log, m0, m1, &|r| {

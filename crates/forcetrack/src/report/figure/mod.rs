@@ -10,6 +10,41 @@ pub mod heatmap;
 
 pub use heatmap::{Heatmap, MISSING_COLOUR, write_heatmap};
 
+/// One panel of a time series, as every f(t) and x(t) panel of the figures draws it: a
+/// caption, `t [s]` over `x` and `y_desc` over `y` with their tick labels, `y_area` pixels for
+/// the y labels.
+pub(super) fn time_panel<'a, DB: DrawingBackend>(
+    area: &'a DrawingArea<DB, plotters::coord::Shift>,
+    caption: &str,
+    y_area: u32,
+    (x, y): (std::ops::Range<f64>, std::ops::Range<f64>),
+    y_desc: &str,
+) -> Result<
+    ChartContext<
+        'a,
+        DB,
+        Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>,
+    >,
+    String,
+> {
+    let err = |e: DrawingAreaErrorKind<DB::ErrorType>| e.to_string();
+    let mut chart = ChartBuilder::on(area)
+        .caption(caption, ("sans-serif", 18))
+        .margin(12)
+        .x_label_area_size(40)
+        .y_label_area_size(y_area)
+        .build_cartesian_2d(x, y)
+        .map_err(err)?;
+    chart
+        .configure_mesh()
+        .x_desc("t [s]")
+        .y_desc(y_desc)
+        .label_style(("sans-serif", 14))
+        .draw()
+        .map_err(err)?;
+    Ok(chart)
+}
+
 /// The run figure: left the task-frame positions over time, right the contact force and its
 /// target (and the 1-D reference's, when there is one).
 pub(super) fn draw<DB: DrawingBackend>(
@@ -56,23 +91,13 @@ pub(super) fn draw<DB: DrawingBackend>(
         hi += 1e-3;
     }
     let pad = 0.05 * (hi - lo);
-    let mut chart = ChartBuilder::on(&left)
-        .caption(
-            "position tracking along the wall normal",
-            ("sans-serif", 18),
-        )
-        .margin(12)
-        .x_label_area_size(40)
-        .y_label_area_size(70)
-        .build_cartesian_2d(0.0..t_end, (lo - pad)..(hi + pad))
-        .map_err(err)?;
-    chart
-        .configure_mesh()
-        .x_desc("t [s]")
-        .y_desc(x_axis)
-        .label_style(("sans-serif", 14))
-        .draw()
-        .map_err(err)?;
+    let mut chart = time_panel(
+        &left,
+        "position tracking along the wall normal",
+        70,
+        (0.0..t_end, (lo - pad)..(hi + pad)),
+        x_axis,
+    )?;
     for (name, s, c) in series {
         chart
             .draw_series(LineSeries::new(s, c.stroke_width(2)))
@@ -101,20 +126,13 @@ pub(super) fn draw<DB: DrawingBackend>(
         .map(|p| p.1)
         .filter(|v| v.is_finite())
         .fold(0.0f64, f64::min);
-    let mut chart = ChartBuilder::on(&right)
-        .caption("contact force", ("sans-serif", 18))
-        .margin(12)
-        .x_label_area_size(40)
-        .y_label_area_size(60)
-        .build_cartesian_2d(0.0..t_end, (f_min - 0.05 * f_max)..(1.08 * f_max))
-        .map_err(err)?;
-    chart
-        .configure_mesh()
-        .x_desc("t [s]")
-        .y_desc("f [N]")
-        .label_style(("sans-serif", 14))
-        .draw()
-        .map_err(err)?;
+    let mut chart = time_panel(
+        &right,
+        "contact force",
+        60,
+        (0.0..t_end, (f_min - 0.05 * f_max)..(1.08 * f_max)),
+        "f [N]",
+    )?;
     let grey = RGBColor(120, 120, 120);
     chart
         .draw_series(LineSeries::new(f_d, grey.stroke_width(2)))
