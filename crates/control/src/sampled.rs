@@ -39,7 +39,7 @@ impl SampledLoop {
             wall_stiffness: 1e4,
             wall_position: 0.4,
             desired_position: 0.42,
-            desired_force: 50.0,
+            desired_force: crate::paper::DESIRED_FORCE,
             initial_position: 0.4,
         }
     }

@@ -207,7 +207,7 @@ impl Default for OperatingPoint {
     /// `f_d = 50 N`, `x_d − x_e = 0.02 m`, at rest, frictionless, `k̂_e` converged.
     fn default() -> Self {
         Self {
-            desired_force: 50.0,
+            desired_force: crate::paper::DESIRED_FORCE,
             desired_penetration: 0.02,
             sliding_speed: 0.0,
             friction: 0.0,

@@ -808,6 +808,19 @@ pub struct LoadedScenario {
     pub(crate) surface_position: Option<f64>,
 }
 
+/// `v` if finite and positive, else an error naming `field` of the scenario at `path`.
+fn positive_field(path: &Path, field: &str, v: f64) -> Result<f64> {
+    if v.is_finite() && v > 0.0 {
+        Ok(v)
+    } else {
+        Err(sc_err(
+            path,
+            field,
+            format!("must be finite and > 0, got {v}"),
+        ))
+    }
+}
+
 pub(crate) fn sc_err(file: &Path, field: &str, message: impl Into<String>) -> SimError {
     SimError::Scenario {
         file: file.to_path_buf(),
@@ -914,13 +927,7 @@ impl Scenario {
     /// and the log.
     fn check_settings(&self, path: &Path) -> Result<()> {
         let e = |field: &str, m: String| sc_err(path, field, m);
-        let pos = |field: &str, v: f64| {
-            if v.is_finite() && v > 0.0 {
-                Ok(v)
-            } else {
-                Err(e(field, format!("must be finite and > 0, got {v}")))
-            }
-        };
+        let pos = |field: &str, v: f64| positive_field(path, field, v);
         pos("duration", self.duration)?;
         pos("physics_dt", self.physics_dt)?;
         pos("control_period", self.control_period)?;
@@ -974,13 +981,7 @@ impl Scenario {
     /// The task's checks; its axes: `into_wall`, the motion's `along`, and their cross product.
     fn task_axes(&self, path: &Path) -> Result<[Unit<Vector3<f64>>; 3]> {
         let e = |field: &str, m: String| sc_err(path, field, m);
-        let pos = |field: &str, v: f64| {
-            if v.is_finite() && v > 0.0 {
-                Ok(v)
-            } else {
-                Err(e(field, format!("must be finite and > 0, got {v}")))
-            }
-        };
+        let pos = |field: &str, v: f64| positive_field(path, field, v);
         let t = &self.task;
         let unit = |field: &str, v: [f64; 3]| {
             let v = Vector3::from(v);

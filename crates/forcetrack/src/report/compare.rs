@@ -169,13 +169,7 @@ fn draw_compare<DB: DrawingBackend>(
             .label(e.law.clone())
             .legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], c.stroke_width(3)));
     }
-    chart
-        .configure_series_labels()
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .label_font(("sans-serif", 14))
-        .draw()
-        .map_err(err)?;
+    super::figure::legend(&mut chart, 0.85)?;
     // Scaled to the laws that track the force at all (max error below f_d/2): pure
     // impedance's offset would flatten the rest.
     let e_max = entries

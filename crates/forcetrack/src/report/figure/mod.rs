@@ -10,6 +10,10 @@ pub mod heatmap;
 
 pub use heatmap::{Heatmap, MISSING_COLOUR, write_heatmap};
 
+/// The coordinates of a time-series panel: `f64` over `f64`.
+pub(super) type Panel =
+    Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>;
+
 /// One panel of a time series, as every f(t) and x(t) panel of the figures draws it: a
 /// caption, `t [s]` over `x` and `y_desc` over `y` with their tick labels, `y_area` pixels for
 /// the y labels.
@@ -43,6 +47,20 @@ pub(super) fn time_panel<'a, DB: DrawingBackend>(
         .draw()
         .map_err(err)?;
     Ok(chart)
+}
+
+/// The legend box of a panel: its series' labels on white at `opacity`, framed.
+pub(super) fn legend<'a, DB: DrawingBackend + 'a>(
+    chart: &mut ChartContext<'a, DB, Panel>,
+    opacity: f64,
+) -> Result<(), String> {
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(opacity))
+        .border_style(BLACK)
+        .label_font(("sans-serif", 14))
+        .draw()
+        .map_err(|e| e.to_string())
 }
 
 /// The run figure: left the task-frame positions over time, right the contact force and its
@@ -105,13 +123,7 @@ pub(super) fn draw<DB: DrawingBackend>(
             .label(name)
             .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2)));
     }
-    chart
-        .configure_series_labels()
-        .background_style(WHITE.mix(0.8))
-        .border_style(BLACK)
-        .label_font(("sans-serif", 14))
-        .draw()
-        .map_err(err)?;
+    legend(&mut chart, 0.8)?;
 
     let force = pts(&|r| r.force);
     let f_d = pts(&|r| r.desired_force);
