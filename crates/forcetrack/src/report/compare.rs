@@ -132,10 +132,7 @@ fn draw_compare<DB: DrawingBackend>(
     entries: &[(CompareEntry, Vec<forcetrack_sim::runner::Row>)],
 ) -> Result<(), String> {
     let err = |e: DrawingAreaErrorKind<DB::ErrorType>| e.to_string();
-    root.fill(&WHITE).map_err(err)?;
-    let (top, body) = root.split_vertically(40);
-    top.titled(title, ("sans-serif", 22)).map_err(err)?;
-    let (left, right) = body.split_horizontally(700);
+    let (left, right) = super::figure::two_panels(&root, title)?;
     let f_d = scenario.task.desired_force;
     let t_end = scenario.duration;
     let (m0, m1) = (

@@ -63,6 +63,22 @@ pub(super) fn legend<'a, DB: DrawingBackend + 'a>(
         .map_err(|e| e.to_string())
 }
 
+/// A drawing area of a figure.
+pub(super) type Area<DB> = DrawingArea<DB, plotters::coord::Shift>;
+
+/// The page of a two-panel figure: white, `title` in a 40 px band on top, and the body split
+/// into a 700 px left panel and the right one.
+pub(super) fn two_panels<DB: DrawingBackend>(
+    root: &Area<DB>,
+    title: &str,
+) -> Result<(Area<DB>, Area<DB>), String> {
+    let err = |e: DrawingAreaErrorKind<DB::ErrorType>| e.to_string();
+    root.fill(&WHITE).map_err(err)?;
+    let (top, body) = root.split_vertically(40);
+    top.titled(title, ("sans-serif", 22)).map_err(err)?;
+    Ok(body.split_horizontally(700))
+}
+
 /// The run figure: left the task-frame positions over time, right the contact force and its
 /// target (and the 1-D reference's, when there is one).
 pub(super) fn draw<DB: DrawingBackend>(
@@ -73,10 +89,7 @@ pub(super) fn draw<DB: DrawingBackend>(
     reference: Option<&Reference>,
 ) -> Result<(), String> {
     let err = |e: DrawingAreaErrorKind<DB::ErrorType>| e.to_string();
-    root.fill(&WHITE).map_err(err)?;
-    let (top, body) = root.split_vertically(40);
-    top.titled(title, ("sans-serif", 22)).map_err(err)?;
-    let (left, right) = body.split_horizontally(700);
+    let (left, right) = two_panels(&root, title)?;
     let t_end = rows.last().map_or(1.0, |r| r.t.max(1e-3));
     let pts = |f: &dyn Fn(&forcetrack_sim::runner::Row) -> f64| -> Vec<(f64, f64)> {
         rows.iter().map(|r| (r.t, f(r))).collect()
