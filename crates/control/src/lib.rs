@@ -24,6 +24,7 @@
 //! - [`sampled`]: a 1-D sampled-data simulation with the real controller.
 //! - [`mod@reference`]: the paper's 1-D continuous-time model, integrated exactly.
 //! - [`paper`]: the paper's seven simulations on that model, with their claims.
+//! - [`surface`]: the surface frame: the normal estimated from the force and the tool's motion, paths on the surface.
 //! - [`stiffness`]: the environment stiffness in time `k_e(t)`, shared with the simulation.
 //! - [`expm`]: the matrix exponential behind every exact discretization.
 //!
@@ -64,6 +65,7 @@ pub mod sampled;
 pub mod signal;
 pub mod stability;
 pub mod stiffness;
+pub mod surface;
 
 /// The linear-algebra crate of the public API (`ClosedLoop::matrix`, `expm`).
 pub use nalgebra;
