@@ -1,7 +1,10 @@
 #!/usr/bin/env bash
 # Proves a change byte-identical in its outputs: every bundled scenario's run.csv (cmp),
 # its summary.json and `reproduce --json` (equal once the wall-clock fields are dropped),
-# and `compare --json` on fig10.
+# and `compare --json` on fig10. A change may add columns to run.csv and keys to the JSON
+# (a new capability adds its own): the baseline's columns are compared byte for byte (the
+# same number of leading columns cut from each line, then cmp), the baseline's keys value for
+# value; what was added is listed, not failed.
 #
 #   bench/identical.sh record DIR [BINARY]   # the outputs of BINARY (the baseline) into DIR
 #   bench/identical.sh check  DIR [BINARY]   # BINARY's outputs against DIR's; exit 1 on a difference
@@ -63,7 +66,38 @@ case "$mode" in
     status=0
     for f in "$dir"/*; do
       name=$(basename "$f")
-      if ! cmp -s "$f" "$work/now/$name"; then
+      now="$work/now/$name"
+      if [ -e "$now" ] && [[ "$name" == *.run.csv ]]; then
+        # The baseline's leading columns, byte for byte.
+        cols=$(head -1 "$f" | tr ',' '\n' | wc -l)
+        now_cols=$(head -1 "$now" | tr ',' '\n' | wc -l)
+        [ "$now_cols" -gt "$cols" ] && echo "added $((now_cols - cols)) columns: $name"
+        cut -d, -f"1-$cols" "$now" >"$work/cut.csv"
+        now="$work/cut.csv"
+      elif [ -e "$now" ] && [[ "$name" == *.json ]]; then
+        # The baseline's keys, value for value (added keys listed).
+        python3 - "$f" "$now" "$work/sub.json" <<'PY'
+import json, sys
+base, now = json.load(open(sys.argv[1])), json.load(open(sys.argv[2]))
+added = []
+def sub(b, n, path):
+    if isinstance(b, dict) and isinstance(n, dict):
+        for k in n:
+            if k not in b:
+                added.append(path + "." + k)
+        return {k: sub(b[k], n[k], path + "." + k) if k in n else None for k in b}
+    if isinstance(b, list) and isinstance(n, list) and len(b) == len(n):
+        return [sub(x, y, path + "[]") for x, y in zip(b, n)]
+    return n
+json.dump(sub(base, now, ""), open(sys.argv[3], "w"), indent=1, sort_keys=True)
+open(sys.argv[3], "a").write("\n")
+if added:
+    print("added keys in %s: %s" % (sys.argv[1].split("/")[-1], ", ".join(sorted(set(added))[:8])))
+PY
+        python3 -c "import json,sys; print(json.dumps(json.load(open(sys.argv[1])), indent=1, sort_keys=True))" "$work/sub.json" >"$work/sub2.json"
+        now="$work/sub2.json"
+      fi
+      if ! cmp -s "$f" "$now"; then
         echo "DIFFERENT: $name"
         status=1
       fi

@@ -6,16 +6,28 @@
 //! # The normal estimate ([`NormalEstimator`])
 //!
 //! The wall pushes on the tool with `F = N·n − μ·N·û` (normal force `N`, unit normal `n` out of
-//! the wall, Coulomb friction against the sliding direction `û`). The sliding direction is the
-//! tool's own velocity `u`, which is tangent to the surface while the tool slides in contact
-//! (`u·n = 0` up to the rate of change of the depth). Removing the force's component along `û`
-//! removes the friction exactly and none of the normal force:
+//! the wall, Coulomb friction against the sliding direction `û`). Left alone, friction tilts the
+//! force off the normal by `atan μ` (5.7° at μ = 0.1); and in one reading a tilt of the normal
+//! within the plane of the motion cannot be told from friction. The tool's own motion tells
+//! them apart: while it slides in contact its velocity `u` (joint encoders through forward
+//! kinematics: its displacement over the period) is tangent to the surface, `u·n = 0`, so
 //!
 //! ```text
-//!   F_n = F − (F·û)·û = N·n,        ñ = F_n/|F_n|,        μ̂ = −(F·û)/|F_n|
+//!   F_n = F − (F·û)·û = N·n,        μ = −(F·û)/|F_n|,        û = u/|u|
 //! ```
 //!
-//! (below `min_speed` the tool does not slide and `ñ = F/|F|`). The raw direction `ñ` is
+//! That velocity is noisy (the arm's vibration; a slow tool moves a few micrometres a period),
+//! so it only measures the friction ratio, low-passed at `friction_cutoff_hz` over the periods
+//! in which the tool slides fast (above `friction_speed`, and within [`SLIDING_CONE`] of the
+//! plane across the force: not an approach, not an impact). The friction is then removed along
+//! the *commanded* sliding direction `ĉ` (noise-free, in the estimate's tangent plane) with the
+//! onset `σ = |c|/√(|c|² + v₀²)` of a regularised Coulomb law (`v₀ = min_speed`):
+//!
+//! ```text
+//!   ñ = (F + μ̂·σ·(F·n̂)·ĉ)/|F + μ̂·σ·(F·n̂)·ĉ|
+//! ```
+//!
+//! The raw direction `ñ` is
 //! tracked by an alpha-beta (g-h) filter on the unit sphere, with the normal `n̂` and its
 //! angular velocity `ω̂` as state: per control period `T`,
 //!
@@ -87,10 +99,15 @@ pub struct NormalEstimation {
     /// Default: 2.
     #[serde(default = "d_min_force")]
     pub min_force: f64,
-    /// Tool speed above which friction is removed along the sliding direction \[m/s\].
-    /// Default: 2e-3 (twice the contact model's regularisation speed).
+    /// The speed `v₀` of the friction's onset \[m/s\]. Default: 1e-3.
     #[serde(default = "d_min_speed")]
     pub min_speed: f64,
+    /// Tool speed above which the friction ratio is read \[m/s\]. Default: 5e-3.
+    #[serde(default = "d_friction_speed")]
+    pub friction_speed: f64,
+    /// Cut-off of the friction ratio's low-pass \[Hz\]. Default: 5.
+    #[serde(default = "d_friction_cutoff")]
+    pub friction_cutoff_hz: f64,
     /// Largest angular velocity the estimate may carry \[rad/s\]. Default: 20.
     #[serde(default = "d_max_rate")]
     pub max_rate: f64,
@@ -103,7 +120,13 @@ fn d_min_force() -> f64 {
     2.0
 }
 fn d_min_speed() -> f64 {
-    2e-3
+    1e-3
+}
+fn d_friction_speed() -> f64 {
+    5e-3
+}
+fn d_friction_cutoff() -> f64 {
+    5.0
 }
 fn d_max_rate() -> f64 {
     20.0
@@ -115,6 +138,8 @@ impl Default for NormalEstimation {
             cutoff_hz: d_cutoff(),
             min_force: d_min_force(),
             min_speed: d_min_speed(),
+            friction_speed: d_friction_speed(),
+            friction_cutoff_hz: d_friction_cutoff(),
             max_rate: d_max_rate(),
         }
     }
@@ -126,10 +151,17 @@ impl NormalEstimation {
         positive("normal cutoff_hz", self.cutoff_hz)?;
         non_negative("normal min_force", self.min_force)?;
         non_negative("normal min_speed", self.min_speed)?;
+        positive("normal friction_speed", self.friction_speed)?;
+        positive("normal friction_cutoff_hz", self.friction_cutoff_hz)?;
         positive("normal max_rate", self.max_rate)?;
         Ok(())
     }
 }
+
+/// The tool slides (and its motion is read as the tangent) when its velocity lies within this
+/// angle \[rad\] of the plane across the sensed force: 20°, above the friction's tilt of the
+/// force off the normal (atan μ = 5.7° at μ = 0.1, 16.7° at μ = 0.3).
+pub const SLIDING_CONE: f64 = 20.0 * std::f64::consts::PI / 180.0;
 
 /// The on-line estimate of the surface normal (see the module's documentation).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -140,6 +172,28 @@ pub struct NormalEstimator {
     friction: f64,
     raw: Unit<Vector3<f64>>,
     locked: bool,
+}
+
+impl NormalEstimator {
+    /// The friction ratio read from the force and the tool's velocity where it slides fast
+    /// and across the force, low-passed.
+    fn read_friction(&mut self, force: &Vector3<f64>, velocity: &Vector3<f64>, dt: f64) {
+        let speed = velocity.norm();
+        if speed <= self.config.friction_speed {
+            return;
+        }
+        let across = force.cross(velocity).norm() / (force.norm() * speed);
+        if across < SLIDING_CONE.cos() {
+            return;
+        }
+        let u = velocity / speed;
+        let along = force.dot(&u);
+        let normal = (force - u * along).norm();
+        if normal > 0.0 {
+            let a = 1.0 - (-2.0 * std::f64::consts::PI * self.config.friction_cutoff_hz * dt).exp();
+            self.friction += a * (-along / normal - self.friction);
+        }
+    }
 }
 
 /// `v` rotated by the rotation vector `w` \[rad\].
@@ -172,7 +226,7 @@ impl NormalEstimator {
         self.rate
     }
 
-    /// The last friction ratio read, `μ̂ = −(F·û)/|F_n|` (0 while not sliding).
+    /// The friction ratio estimate `μ̂` (low-passed; 0 until the tool has slid).
     pub fn friction(&self) -> f64 {
         self.friction
     }
@@ -187,18 +241,23 @@ impl NormalEstimator {
         self.locked
     }
 
-    /// One control period `dt` \[s\]: the sensed force on the tool `force` \[N, world\] and
-    /// the tool's velocity `velocity` \[m/s, world\] (its displacement over the period).
-    /// Returns the updated normal. Out of contact the estimate keeps turning at its rate,
-    /// which decays with the filter's time constant.
+    /// One control period `dt` \[s\]: the sensed force on the tool `force` \[N, world\], the
+    /// tool's velocity `velocity` \[m/s, world\] (its displacement over the period) and the
+    /// commanded sliding velocity `commanded` \[m/s, world\]. Returns the updated normal. Out
+    /// of contact the estimate keeps turning at its rate, which decays with the filter's time
+    /// constant.
     pub fn update(
         &mut self,
         force: &Vector3<f64>,
         velocity: &Vector3<f64>,
+        commanded: &Vector3<f64>,
         dt: f64,
     ) -> Result<Unit<Vector3<f64>>> {
         positive("period", dt)?;
-        if !(force.iter().all(|v| v.is_finite()) && velocity.iter().all(|v| v.is_finite())) {
+        if ![force, velocity, commanded]
+            .iter()
+            .all(|v| v.iter().all(|c| c.is_finite()))
+        {
             return Err(ControlError::NonFinite {
                 name: "surface normal inputs",
                 value: f64::NAN,
@@ -210,22 +269,20 @@ impl NormalEstimator {
             self.normal = rotate(&(self.rate * dt), &self.normal);
             return Ok(self.normal);
         }
-        let speed = velocity.norm();
-        let along = if speed > self.config.min_speed {
-            force.dot(&(velocity / speed))
-        } else {
-            0.0
-        };
-        let f_n = if speed > self.config.min_speed {
-            force - velocity * (along / speed)
-        } else {
-            *force
-        };
+        self.read_friction(force, velocity, dt);
+        // The friction removed along the commanded sliding direction, in the tangent plane.
+        let n = self.normal.into_inner();
+        let c = commanded - n * commanded.dot(&n);
+        let speed = c.norm();
+        let mut f_n = *force;
+        if speed > 0.0 {
+            let onset = speed / speed.hypot(self.config.min_speed);
+            f_n += c * (self.friction.max(0.0) * onset * force.dot(&n) / speed);
+        }
         let Some(raw) = Unit::try_new(f_n, 1e-12) else {
             return Ok(self.normal);
         };
         self.raw = raw;
-        self.friction = -along / f_n.norm();
         if !self.locked {
             self.locked = true;
             self.normal = raw;
@@ -396,8 +453,7 @@ impl SurfacePath {
                 && s.direction.cross(&g).norm() < 1e-6
             {
                 return Err(ControlError::Inconsistent(
-                    "a path segment runs along the guide direction: it has no section plane"
-                        .into(),
+                    "a path segment runs along the guide direction: it has no section plane".into(),
                 ));
             }
         }

@@ -30,6 +30,7 @@ pub mod robots;
 pub mod runner;
 pub mod scenario;
 pub mod sensor;
+pub mod task;
 pub mod urdf;
 pub mod wall;
 

@@ -79,6 +79,99 @@ pub struct Metrics {
     pub joint_efforts: Vec<JointEffort>,
     /// The joints whose motor saturated (asked for more than the effort limit) at any time.
     pub saturated_joints: Vec<String>,
+    /// The contact in the surface's own frame during the motion, graded with the wall's
+    /// geometry (for every task frame: the fixed frame's too).
+    pub surface: SurfaceMetrics,
+}
+
+/// The figures of merit in the surface's frame, over the motion window, from the log's surface
+/// columns ([`crate::runner::SurfaceColumns`]): the true normal force `N = F·n` against `f_d`,
+/// the friction, the estimated normal against the true one, the tool's tilt, the path
+/// deviation. `None` where no row of the window defines the quantity.
+#[derive(Debug, Clone, PartialEq, Serialize, Default)]
+pub struct SurfaceMetrics {
+    /// The task frame: `fixed` or `surface`.
+    pub frame: String,
+    /// Largest `|f_d − N|` (a row out of contact counts `N = 0`).
+    pub max_normal_force_error_motion_n: Option<f64>,
+    /// RMS of `f_d − N`.
+    pub rms_normal_force_error_motion_n: Option<f64>,
+    /// Largest tangential (friction) force.
+    pub max_tangential_force_motion_n: Option<f64>,
+    /// RMS angle between the normal pressed along and the true one \[deg\].
+    pub rms_normal_angle_error_motion_deg: Option<f64>,
+    /// Largest such angle \[deg\].
+    pub max_normal_angle_error_motion_deg: Option<f64>,
+    /// RMS tilt of the tool axis from the true normal \[deg\].
+    pub rms_tilt_motion_deg: Option<f64>,
+    /// Largest tilt \[deg\].
+    pub max_tilt_motion_deg: Option<f64>,
+    /// RMS distance of the contact point from the path, in the tangent plane \[m\].
+    pub rms_path_deviation_motion_m: Option<f64>,
+    /// Largest such distance \[m\].
+    pub max_path_deviation_motion_m: Option<f64>,
+}
+
+/// Sums of squares, counts and maxima of the surface metrics.
+#[derive(Debug, Clone, Copy, Default)]
+struct SurfaceSums {
+    normal: Stat,
+    tangential: Stat,
+    angle: Stat,
+    tilt: Stat,
+    deviation: Stat,
+}
+
+/// The RMS and the largest magnitude of a quantity, kept on line (NaN values skipped).
+#[derive(Debug, Clone, Copy, Default)]
+struct Stat {
+    sq: f64,
+    n: usize,
+    max: f64,
+}
+
+impl Stat {
+    fn push(&mut self, v: f64) {
+        if v.is_finite() {
+            self.sq += v * v;
+            self.n += 1;
+            self.max = self.max.max(v.abs());
+        }
+    }
+
+    fn rms(&self) -> Option<f64> {
+        (self.n > 0).then(|| (self.sq / self.n as f64).sqrt())
+    }
+
+    fn max(&self) -> Option<f64> {
+        (self.n > 0).then_some(self.max)
+    }
+}
+
+impl SurfaceSums {
+    fn push(&mut self, r: &Row) {
+        let c = &r.surface;
+        self.normal.push(r.desired_force - c.normal_force);
+        self.tangential.push(c.tangential_force);
+        self.angle.push(c.normal_error_deg);
+        self.tilt.push(c.tilt_deg);
+        self.deviation.push(c.path_deviation);
+    }
+
+    fn metrics(&self, frame: &str) -> SurfaceMetrics {
+        SurfaceMetrics {
+            frame: frame.to_string(),
+            max_normal_force_error_motion_n: self.normal.max(),
+            rms_normal_force_error_motion_n: self.normal.rms(),
+            max_tangential_force_motion_n: self.tangential.max(),
+            rms_normal_angle_error_motion_deg: self.angle.rms(),
+            max_normal_angle_error_motion_deg: self.angle.max(),
+            rms_tilt_motion_deg: self.tilt.rms(),
+            max_tilt_motion_deg: self.tilt.max(),
+            rms_path_deviation_motion_m: self.deviation.rms(),
+            max_path_deviation_motion_m: self.deviation.max(),
+        }
+    }
 }
 
 fn mean(v: impl Iterator<Item = f64>) -> Option<f64> {
@@ -128,6 +221,8 @@ pub struct MetricsBuilder {
     recovery_since: Option<f64>,
     recovery: Option<f64>,
     last_t: Option<f64>,
+    surface_frame: bool,
+    surface: SurfaceSums,
 }
 
 impl MetricsBuilder {
@@ -135,7 +230,7 @@ impl MetricsBuilder {
     pub fn new(loaded: &LoadedScenario) -> Self {
         let s = &loaded.scenario;
         let m = &s.task.motion;
-        let (m0, m1) = (m.start, m.profile().end());
+        let (m0, m1) = loaded.motion_window();
         let axis = s.controller.force_axis();
         let x_e = loaded.wall_position();
         let predicted_steady_error_n = match axis.mode {
@@ -202,6 +297,8 @@ impl MetricsBuilder {
             recovery_since: None,
             recovery: None,
             last_t: None,
+            surface_frame: loaded.surface_path().is_some(),
+            surface: SurfaceSums::default(),
         }
     }
 
@@ -224,6 +321,7 @@ impl MetricsBuilder {
             self.motion_n += 1;
             self.motion_max = self.motion_max.max(r.force_error.abs());
             self.motion_track = self.motion_track.max((r.actual[1] - r.desired[1]).abs());
+            self.surface.push(r);
             if r.depth <= 0.0 {
                 self.motion_lost += 1;
             }
@@ -297,7 +395,9 @@ impl MetricsBuilder {
             (
                 Some((self.motion_sq / self.motion_n as f64).sqrt()),
                 Some(self.motion_max),
-                Some(self.motion_track),
+                // The surface frame's motion is not along the scenario's axis: its path
+                // deviation is in `surface`.
+                (!self.surface_frame).then_some(self.motion_track),
             )
         };
         let settling_time_s = match (self.first_contact, steady_force_error_n) {
@@ -353,6 +453,11 @@ impl MetricsBuilder {
                 .filter(|e| e.saturated())
                 .map(|e| e.joint.clone())
                 .collect(),
+            surface: self.surface.metrics(if self.surface_frame {
+                "surface"
+            } else {
+                "fixed"
+            }),
         }
     }
 }

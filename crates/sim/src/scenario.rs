@@ -112,8 +112,10 @@ use crate::error::{Result, SimError};
 use crate::ik::{Chain, IkOptions, SeedUsed, solve_with_retries};
 use crate::model::{BodyFrame, RobotModel};
 use crate::sensor::SensorOptions;
+use crate::task::{Frame, Orientation, PathSpec, TaskContext};
 use crate::urdf::LoaderOptions;
 use crate::wall::{Feature, Wall};
+use forcetrack_control::surface::{NormalEstimation, SurfacePath};
 
 fn d_physics() -> f64 {
     1e-3
@@ -272,7 +274,7 @@ impl MotionSpec {
 }
 
 /// The task.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct TaskSpec {
     /// Tool tip (the ball's surface point along `into_wall`) at t = 0 \[m\].
@@ -293,8 +295,41 @@ pub struct TaskSpec {
     pub desired_depth: Option<f64>,
     /// Desired force `f_d` \[N\].
     pub desired_force: f64,
-    /// The motion along the wall.
+    /// The motion along the wall (the fixed frame's; the surface frame's default path).
     pub motion: MotionSpec,
+    /// The task frame ([`crate::task`]). Default: fixed.
+    #[serde(default, skip_serializing_if = "is_default")]
+    pub frame: Frame,
+    /// The tool's orientation. Default: held.
+    #[serde(default, skip_serializing_if = "is_default")]
+    pub orientation: Orientation,
+    /// The rate limit of `orientation = "normal"` \[rad/s\]. Default: 1.
+    #[serde(
+        default = "crate::task::default_orientation_rate",
+        skip_serializing_if = "is_default_rate"
+    )]
+    pub orientation_rate: f64,
+    /// The surface frame's path. Default: a line along `motion.along`, the motion's timing.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub path: Option<PathSpec>,
+    /// The surface frame's normal estimate. Default: its defaults.
+    #[serde(
+        default = "crate::task::default_normal",
+        skip_serializing_if = "is_default_normal"
+    )]
+    pub normal: NormalEstimation,
+}
+
+fn is_default<T: Default + PartialEq>(v: &T) -> bool {
+    *v == T::default()
+}
+
+fn is_default_rate(v: &f64) -> bool {
+    *v == crate::task::default_orientation_rate()
+}
+
+fn is_default_normal(v: &NormalEstimation) -> bool {
+    *v == NormalEstimation::default()
 }
 
 /// Which law runs on the constrained axis.
@@ -806,6 +841,8 @@ pub struct LoadedScenario {
     /// The wall surface along `into_wall` where a ray from `task.start` meets it \[m\]
     /// ([`surface_along`]); `None` when the wall is not ahead of the tool.
     pub(crate) surface_position: Option<f64>,
+    /// The surface frame's path (`None` for the fixed frame).
+    pub(crate) surface_path: Option<SurfacePath>,
 }
 
 /// `v` if finite and positive, else an error naming `field` of the scenario at `path`.
@@ -905,6 +942,13 @@ impl Scenario {
         }
 
         let (q0, start_seed, orientation) = self.start_configuration(path, &model, tool, &into)?;
+        let surface_path = self
+            .task_context()
+            .surface_path(path, t.path.as_ref(), &into)?;
+        t.normal
+            .validate()
+            .map_err(|c| e("task.normal", c.to_string()))?;
+        positive_field(path, "task.orientation_rate", t.orientation_rate)?;
         Ok(LoadedScenario {
             path: path.to_path_buf(),
             hash: String::new(),
@@ -920,7 +964,23 @@ impl Scenario {
             faults,
             start_seed,
             surface_position,
+            surface_path,
         })
+    }
+
+    /// What the surface path takes from the task.
+    fn task_context(&self) -> TaskContext {
+        let t = &self.task;
+        TaskContext {
+            start: t.start,
+            frame: t.frame,
+            orientation: t.orientation,
+            along: t.motion.along,
+            distance: t.motion.distance,
+            motion_start: t.motion.start,
+            duration: t.motion.duration,
+            strokes: t.motion.strokes,
+        }
     }
 
     /// The numerical settings: times, the tool radius, the motors, the solver, the watchdog
@@ -1386,7 +1446,24 @@ impl LoadedScenario {
         &self.axes
     }
 
-    /// The tool orientation held throughout.
+    /// The surface frame's path; `None` for the paper's fixed frame.
+    pub fn surface_path(&self) -> Option<&SurfacePath> {
+        self.surface_path.as_ref()
+    }
+
+    /// The motion's window `[start, end]` \[s\]: the fixed frame's `task.motion`, or the
+    /// surface path's schedule.
+    pub fn motion_window(&self) -> (f64, f64) {
+        match &self.surface_path {
+            Some(p) => (p.start, p.end()),
+            None => {
+                let m = self.scenario.task.motion.profile();
+                (m.start, m.end())
+            }
+        }
+    }
+
+    /// The tool orientation at the start (held throughout unless `orientation = "normal"`).
     pub fn orientation(&self) -> &UnitQuaternion<f64> {
         &self.orientation
     }

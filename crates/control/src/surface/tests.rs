@@ -9,33 +9,72 @@ fn unit(x: f64, y: f64, z: f64) -> Unit<Vector3<f64>> {
 }
 
 #[test]
-fn friction_is_removed_along_the_sliding_direction() {
-    // N = 50 N along n, μ = 0.1 against the sliding direction u ⊥ n.
+fn friction_is_read_from_the_motion_and_removed_along_the_command() {
+    // N = 50 N along n, μ = 0.1 against the sliding direction u ⊥ n, 5 cm/s.
     let n = unit(0.3, -1.0, 0.2);
     let u = Unit::new_normalize(n.cross(&Vector3::z()));
     let force = n.into_inner() * 50.0 - u.into_inner() * 5.0;
-    let mut est = NormalEstimator::new(NormalEstimation::default(), unit(0.0, -1.0, 0.0))
-        .expect("valid");
-    let got = est.update(&force, &(u.into_inner() * 0.05), 2e-3).expect("finite");
-    // Exact to rounding: the friction lies along u, the normal force has none.
-    assert!(got.angle(&n) < 1e-12, "{}", got.angle(&n));
-    assert!((est.friction() - 0.1).abs() < 1e-12);
+    let v = u.into_inner() * 0.05;
+    let mut est = NormalEstimator::new(NormalEstimation::default(), n).expect("valid");
+    let mut got = n;
+    // 2 s: the friction low-pass (5 Hz) has converged to e^(−2π·5·2) ≈ 1e-27 of its start.
+    for _ in 0..1000 {
+        got = est.update(&force, &v, &v, 2e-3).expect("finite");
+    }
+    assert!((est.friction() - 0.1).abs() < 1e-12, "{}", est.friction());
+    // What is left is the onset factor σ = v/√(v² + v₀²) = 0.9998 of the friction removed:
+    // a residual tilt of μ·(1 − σ) ≈ 2e-5 rad.
+    let onset = 0.05 / 0.05f64.hypot(1e-3);
+    assert!(
+        (got.angle(&n) - (0.1 * (1.0 - onset))).abs() < 1e-6,
+        "{}",
+        got.angle(&n)
+    );
     // Uncorrected, the force direction is off by atan μ = 5.7°.
     assert!((Unit::new_normalize(force).angle(&n) - 0.1f64.atan()).abs() < 1e-12);
 }
 
 #[test]
+fn an_approach_along_the_normal_is_not_read_as_sliding() {
+    // Moving into the wall at 0.1 m/s: the velocity is along the force, no friction is read.
+    let n = unit(-1.0, 0.0, 0.0);
+    let mut est = NormalEstimator::new(NormalEstimation::default(), n).expect("valid");
+    for _ in 0..100 {
+        let got = est
+            .update(
+                &(n.into_inner() * 40.0),
+                &Vector3::new(0.1, 0.0, 0.01),
+                &Vector3::zeros(),
+                2e-3,
+            )
+            .expect("finite");
+        assert!(got.angle(&n) < 1e-12);
+    }
+    assert!(est.friction().abs() < f64::MIN_POSITIVE, "no friction read");
+}
+
+#[test]
 fn a_slow_tool_reads_the_force_direction_as_it_is() {
-    let mut est = NormalEstimator::new(NormalEstimation::default(), unit(0.0, 0.0, 1.0))
-        .expect("valid");
+    let mut est =
+        NormalEstimator::new(NormalEstimation::default(), unit(0.0, 0.0, 1.0)).expect("valid");
     let force = Vector3::new(1.0, 2.0, 30.0);
     let got = est
-        .update(&force, &Vector3::new(1e-3, 0.0, 0.0), 2e-3)
+        .update(
+            &force,
+            &Vector3::new(1e-3, 0.0, 0.0),
+            &Vector3::zeros(),
+            2e-3,
+        )
         .expect("finite");
     assert!(got.angle(&Unit::new_normalize(force)) < 1e-12);
     // Out of contact (below min_force) the estimate holds.
     let held = est
-        .update(&Vector3::new(0.5, 0.0, 0.0), &Vector3::zeros(), 2e-3)
+        .update(
+            &Vector3::new(0.5, 0.0, 0.0),
+            &Vector3::zeros(),
+            &Vector3::zeros(),
+            2e-3,
+        )
         .expect("finite");
     assert!(held.angle(&got) < 1e-12);
 }
@@ -49,13 +88,17 @@ fn a_normal_turning_at_a_constant_rate_is_tracked_without_lag() {
     let dt = 2e-3;
     let omega = 1.0;
     let normal_at = |t: f64| unit((omega * t).cos(), (omega * t).sin(), 0.0);
-    let mut est =
-        NormalEstimator::new(NormalEstimation::default(), normal_at(0.0)).expect("valid");
+    let mut est = NormalEstimator::new(NormalEstimation::default(), normal_at(0.0)).expect("valid");
     let mut worst_late = 0.0f64;
     for k in 0..1500 {
         let t = k as f64 * dt;
         let got = est
-            .update(&(normal_at(t).into_inner() * 50.0), &Vector3::zeros(), dt)
+            .update(
+                &(normal_at(t).into_inner() * 50.0),
+                &Vector3::zeros(),
+                &Vector3::zeros(),
+                dt,
+            )
             .expect("finite");
         if k > 1000 {
             worst_late = worst_late.max(got.angle(&normal_at(t)));
@@ -73,12 +116,23 @@ fn a_step_in_the_normal_settles_without_overshoot_past_a_few_percent() {
     let n0 = unit(0.0, 0.0, 1.0);
     let n1 = unit(10f64.to_radians().sin(), 0.0, 10f64.to_radians().cos());
     let mut est = NormalEstimator::new(NormalEstimation::default(), n0).expect("valid");
-    est.update(&(n0.into_inner() * 50.0), &Vector3::zeros(), dt).expect("finite");
+    est.update(
+        &(n0.into_inner() * 50.0),
+        &Vector3::zeros(),
+        &Vector3::zeros(),
+        dt,
+    )
+    .expect("finite");
     let mut worst_beyond = 0.0f64;
     let mut after = 0.0;
     for k in 0..100 {
         let got = est
-            .update(&(n1.into_inner() * 50.0), &Vector3::zeros(), dt)
+            .update(
+                &(n1.into_inner() * 50.0),
+                &Vector3::zeros(),
+                &Vector3::zeros(),
+                dt,
+            )
             .expect("finite");
         // Signed position along the step: beyond n1 is overshoot.
         let beyond = got.x.atan2(got.z) - 10f64.to_radians();
@@ -176,7 +230,11 @@ fn on_a_plane_the_tool_moves_along_the_direction_and_back_to_the_line() {
     assert!((cruise.velocity.x - (v_d + 10.0 * s_d)).abs() < 1e-12);
     // 1 mm beside the line (+y): pulled back at k_p·1 mm.
     let beside = tracker.update(&inputs(1.002, Vector3::new(0.0, 1e-3, 0.0)));
-    assert!((beside.velocity.y + 10.0 * 1e-3).abs() < 1e-12, "{:?}", beside.velocity);
+    assert!(
+        (beside.velocity.y + 10.0 * 1e-3).abs() < 1e-12,
+        "{:?}",
+        beside.velocity
+    );
     // After the end: at rest.
     let done = tracker.update(&inputs(10.0, Vector3::new(0.1, 0.0, 0.0)));
     assert_eq!(done.velocity, Vector3::zeros());

@@ -36,6 +36,89 @@ pub struct Row {
     pub q: Vec<f64>,
     /// Joint motor targets \[rad\].
     pub q_target: Vec<f64>,
+    /// The surface columns, after the joints'.
+    pub surface: SurfaceColumns,
+}
+
+/// The columns of the contact in the surface's own frame, logged for every task frame after
+/// the joints' (world frame; NaN where undefined, e.g. out of contact).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct SurfaceColumns {
+    /// The sensor's wrench reading `(f_x, f_y, f_z, τ_x, τ_y, τ_z)` in world axes \[N, N·m\]
+    /// (about the sensor's origin; before the injected sensor faults).
+    pub wrench_world: [f64; 6],
+    /// The same reading in the sensor's own axes.
+    pub wrench_sensor: [f64; 6],
+    /// The true normal force `N = F·n` \[N\]: the contact force on the tool along the true
+    /// surface normal (compressive positive; 0 out of contact).
+    pub normal_force: f64,
+    /// The true tangential (friction) force `|F − N·n|` \[N\].
+    pub tangential_force: f64,
+    /// The contact point, the nearest surface point \[m, world\].
+    pub contact_point: [f64; 3],
+    /// The true surface normal at it (unit, out of the wall), from the wall's geometry.
+    pub true_normal: [f64; 3],
+    /// The normal the controller presses along (unit, out of the wall): the surface frame's
+    /// estimate, or `−into_wall` for the fixed frame.
+    pub estimated_normal: [f64; 3],
+    /// The angle between the two \[deg\].
+    pub normal_error_deg: f64,
+    /// The tool axis's tilt from the true normal \[deg\] (the axis that starts along
+    /// `into_wall`, against `−n`).
+    pub tilt_deg: f64,
+    /// The contact point's distance from the path in the tangent plane \[m\] (surface frame,
+    /// on a path segment; NaN otherwise).
+    pub path_deviation: f64,
+}
+
+impl SurfaceColumns {
+    /// Column names, in [`values`](Self::values)' order.
+    pub const NAMES: [&'static str; 27] = [
+        "fx_world_n",
+        "fy_world_n",
+        "fz_world_n",
+        "tx_world_nm",
+        "ty_world_nm",
+        "tz_world_nm",
+        "fx_sensor_n",
+        "fy_sensor_n",
+        "fz_sensor_n",
+        "tx_sensor_nm",
+        "ty_sensor_nm",
+        "tz_sensor_nm",
+        "f_normal_n",
+        "f_tangential_n",
+        "contact_x_m",
+        "contact_y_m",
+        "contact_z_m",
+        "n_true_x",
+        "n_true_y",
+        "n_true_z",
+        "n_est_x",
+        "n_est_y",
+        "n_est_z",
+        "normal_error_deg",
+        "tilt_deg",
+        "path_deviation_m",
+        "in_contact",
+    ];
+
+    /// The values, in [`NAMES`](Self::NAMES)' order (`in_contact` 1 or 0).
+    pub fn values(&self) -> impl Iterator<Item = f64> + '_ {
+        self.wrench_world
+            .into_iter()
+            .chain(self.wrench_sensor)
+            .chain([self.normal_force, self.tangential_force])
+            .chain(self.contact_point)
+            .chain(self.true_normal)
+            .chain(self.estimated_normal)
+            .chain([
+                self.normal_error_deg,
+                self.tilt_deg,
+                self.path_deviation,
+                f64::from(u8::from(self.true_normal != [0.0; 3])),
+            ])
+    }
 }
 
 impl Row {
@@ -56,6 +139,7 @@ impl Row {
             wall_stiffness: 0.0,
             q: Vec::with_capacity(ndofs),
             q_target: Vec::with_capacity(ndofs),
+            surface: SurfaceColumns::default(),
         }
     }
 
@@ -77,12 +161,14 @@ impl Row {
         self.q.extend(state.q.iter().copied());
         self.q_target.clear();
         self.q_target.extend_from_slice(q_target);
+        self.surface = state.surface;
     }
 }
 
 /// The CSV header line (with its newline). Columns: `t_s, x_d_m, y_d_m, z_d_m, x_c_m, y_c_m,
 /// z_c_m, x_m, y_m, z_m, f_d_n, f_n, e_f_n, k_n_per_m, x_dc_m, y_dc_m, z_dc_m, depth_m,
-/// k_e_n_per_m`, then `q_<joint>_rad` and `q_target_<joint>_rad` for every joint.
+/// k_e_n_per_m`, then `q_<joint>_rad` and `q_target_<joint>_rad` for every joint, then the
+/// surface columns ([`SurfaceColumns::NAMES`]).
 pub fn csv_header(joints: &[String]) -> String {
     let mut s = String::from(
         "t_s,x_d_m,y_d_m,z_d_m,x_c_m,y_c_m,z_c_m,x_m,y_m,z_m,f_d_n,f_n,e_f_n,k_n_per_m,x_dc_m,y_dc_m,z_dc_m,depth_m,k_e_n_per_m",
@@ -92,6 +178,10 @@ pub fn csv_header(joints: &[String]) -> String {
     }
     for j in joints {
         s += &format!(",q_target_{j}_rad");
+    }
+    for name in SurfaceColumns::NAMES {
+        s.push(',');
+        s.push_str(name);
     }
     s.push('\n');
     s
@@ -124,6 +214,7 @@ pub fn row_values(r: &Row) -> impl Iterator<Item = f64> + '_ {
         .chain([r.depth, r.wall_stiffness])
         .chain(r.q.iter().copied())
         .chain(r.q_target.iter().copied())
+        .chain(r.surface.values())
 }
 
 /// The index of `k_n_per_m` among [`row_values`]: the column the CSV leaves empty where the
@@ -196,6 +287,7 @@ mod tests {
             wall_stiffness: 10000.0,
             q: vec![0.1, -0.2],
             q_target: vec![0.15, -0.25],
+            surface: SurfaceColumns::default(),
         }
     }
 
@@ -203,13 +295,14 @@ mod tests {
     fn a_row_is_one_line_with_the_header_s_columns() {
         let joints = ["a".to_string(), "b".to_string()];
         let header = csv_header(&joints);
-        assert!(header.ends_with(",q_a_rad,q_b_rad,q_target_a_rad,q_target_b_rad\n"));
+        assert!(header.contains(",q_a_rad,q_b_rad,q_target_a_rad,q_target_b_rad,fx_world_n,"));
+        assert!(header.ends_with(",tilt_deg,path_deviation_m,in_contact\n"));
         let mut line = String::new();
         write_csv_row(&mut line, &row());
-        assert_eq!(
-            line,
-            "0.5,0.42,1,-2,0.41,1,-2,0.4,1,-2,10,9.5,0.5,,0.01,0,0,0.001,10000,0.1,-0.2,0.15,-0.25\n"
-        );
+        // Today's columns first, unchanged; the surface columns after them.
+        assert!(line.starts_with(
+            "0.5,0.42,1,-2,0.41,1,-2,0.4,1,-2,10,9.5,0.5,,0.01,0,0,0.001,10000,0.1,-0.2,0.15,-0.25,"
+        ));
         assert_eq!(line.split(',').count(), header.split(',').count());
     }
 
@@ -229,7 +322,7 @@ mod tests {
 
 #[cfg(test)]
 mod column_tests {
-    use super::{Row, column_names, push_number, row_values, write_csv_row};
+    use super::{Row, SurfaceColumns, column_names, push_number, row_values, write_csv_row};
 
     fn row(stiffness: Option<f64>) -> Row {
         Row {
@@ -246,6 +339,7 @@ mod column_tests {
             wall_stiffness: 1e4,
             q: vec![0.1, 0.2],
             q_target: vec![0.3, 0.4],
+            surface: SurfaceColumns::default(),
         }
     }
 
@@ -267,7 +361,8 @@ mod column_tests {
         let names = column_names(&["a".into(), "b".into()]);
         assert_eq!(names.len(), row_values(&r).count());
         assert_eq!(names[13], "k_n_per_m");
-        assert_eq!(names.last().map(String::as_str), Some("q_target_b_rad"));
+        assert_eq!(names[22], "q_target_b_rad");
+        assert_eq!(names.last().map(String::as_str), Some("in_contact"));
     }
 
     #[test]
@@ -278,9 +373,8 @@ mod column_tests {
         let mut line = String::new();
         write_csv_row(&mut line, &r);
         assert_eq!(line.split(',').nth(13), Some(""));
-        assert_eq!(
-            line,
-            "0.5,1,2,3,4,5,6,7,8,9,50,49.5,0.5,,10,11,12,0.001,10000,0.1,0.2,0.3,0.4\n"
-        );
+        assert!(line.starts_with(
+            "0.5,1,2,3,4,5,6,7,8,9,50,49.5,0.5,,10,11,12,0.001,10000,0.1,0.2,0.3,0.4,"
+        ));
     }
 }

@@ -70,12 +70,14 @@ pub mod log;
 pub mod observe;
 mod physics;
 pub mod state;
+pub mod surface;
 pub mod watchdog;
 
 pub use control::HeldCommand;
 pub use log::{Row, column_names, csv_header, push_number, row_values, write_csv_row};
 pub use observe::Sensed;
-pub use state::LoopState;
+pub use state::{LoopState, SurfaceColumns};
+pub use surface::SurfaceLoop;
 pub use watchdog::{BadReading, StopReason};
 
 use observe::{Observer, ReadingHold, WeakMotor};
@@ -245,7 +247,12 @@ pub struct Stepper {
     inner: InnerLoop,
     watchdog: Watchdog,
     motion: MotionProfile,
+    /// The scenario's axes (the fixed frame's; the log's coordinates in every frame).
     axes: [Vector3<f64>; 3],
+    /// The surface frame's part of the loop (`None` for the fixed frame).
+    surface: Option<SurfaceLoop>,
+    /// The tool's axis in its own frame (the one along `into_wall` at the start).
+    tool_axis: Vector3<f64>,
     start: Vector3<f64>,
     per_tick: usize,
     steps: usize,
@@ -376,6 +383,8 @@ impl Stepper {
             watchdog: Watchdog::new(s.watchdog, s.task.desired_force, model.dof_limits()),
             motion: s.task.motion.profile(),
             axes,
+            surface: SurfaceLoop::new(loaded)?,
+            tool_axis: loaded.orientation.inverse() * axes[0],
             start,
             per_tick: (s.control_period / dt).round() as usize,
             steps: (s.duration / dt).round() as usize,
@@ -394,6 +403,7 @@ impl Stepper {
                 wall_stiffness: 0.0,
                 contact_force: Vector3::zeros(),
                 q: loaded.q0.clone(),
+                surface: SurfaceColumns::default(),
             },
             row: Row::new(model.ndofs(), s.task.desired_force),
             stop: None,
@@ -448,6 +458,11 @@ impl Stepper {
     /// The compliant tip target `X_c(τ) = X_d(τ) − Σ x_dc,i(τ)·e_i` \[m, world\], the
     /// offsets held at `tau`.
     fn compliant(&self, tau: f64) -> Vector3<f64> {
+        if let Some(surface) = &self.surface {
+            // The surface frame's target is integrated step by step: the ball centre's, at
+            // the step's time, one radius behind the tip along the normal.
+            return surface.target() + surface.axes()[0] * self.loaded.scenario.tool.radius;
+        }
         inner::compliant(
             self.loaded.desired_tip(tau),
             &self.axes,
@@ -505,9 +520,20 @@ impl Stepper {
         let now = || timed.then(Instant::now);
         let t0 = now();
         // 1. Observe.
+        let axes = self.task_axes();
         let mut sensed = self
             .observer
-            .observe(&mut self.arm, &self.loaded, &self.axes, t, dt)?;
+            .observe(&mut self.arm, &self.loaded, &axes, t, dt)?;
+        if let Some(surface) = self.surface.as_mut()
+            && self.k.is_multiple_of(self.per_tick)
+        {
+            // The frame turns at the tick, before the controller reads the forces along it.
+            let period = self.loaded.scenario.control_period;
+            surface.tick(&sensed.force_world, &sensed.centre, t, period)?;
+            let [ex, ey, ez] = *surface.axes();
+            let f = sensed.force_world;
+            sensed.forces = [-f.dot(&ex), -f.dot(&ey), -f.dot(&ez)];
+        }
         let t1 = now();
         // 2. Control at the ticks (or the caller's offsets).
         let xd = self.loaded.desired_tip(t);
@@ -557,11 +583,17 @@ impl Stepper {
             return Ok(StepOutcome::Stopped);
         }
         // 5. Inner loop towards X_c(t + dt).
+        if let Some(surface) = self.surface.as_mut() {
+            surface.advance(self.held.held(t + dt), dt);
+        }
         let target = inner::InnerTarget {
             tip: self.compliant(t + dt),
-            into_wall: self.axes[0],
+            into_wall: self.task_axes()[0],
             radius: self.loaded.scenario.tool.radius,
-            orientation: self.loaded.orientation,
+            orientation: self
+                .surface
+                .as_ref()
+                .map_or(self.loaded.orientation, SurfaceLoop::orientation),
         };
         let cmd = inner::inner_loop(
             &mut self.inner,
@@ -608,17 +640,26 @@ impl Stepper {
                 .set_override(o, s.task.desired_force - sensed.forces[0], t);
             None
         } else if self.k.is_multiple_of(self.per_tick) {
-            let m = control::measurements(&control::MeasurementInputs {
-                axes: self.axes,
+            let mut m = control::measurements(&control::MeasurementInputs {
+                axes: self.task_axes(),
                 force_world: sensed.force_world,
                 forces: sensed.forces,
                 desired_force: s.task.desired_force,
                 desired: *xd,
                 centre: sensed.centre,
                 radius: s.tool.radius,
-                motion_speed: self.motion.velocity(t),
+                motion_speed: self
+                    .surface
+                    .as_ref()
+                    .map_or_else(|| self.motion.velocity(t), SurfaceLoop::tangential_speed),
                 offset_rates: self.held.command.map(|c| c.offset_rate),
             });
+            if let Some(surface) = &self.surface {
+                // The normal coordinate of the frame that slides with the surface.
+                let x_d = s.task.desired_position;
+                m[0].desired_position = x_d;
+                m[0].position = surface.position(x_d, &sensed.centre);
+            }
             control::tick(
                 &mut self.controller,
                 &mut self.held,
@@ -637,9 +678,18 @@ impl Stepper {
     /// (`xd` = `X_d(t)`), the sensed forces and the offsets in force.
     fn record_state(&mut self, t: f64, sensed: &Sensed, xd: &Vector3<f64>) {
         let coords = self.coords();
-        let tip = sensed.centre + self.axes[0] * self.loaded.scenario.tool.radius;
+        let radius = self.loaded.scenario.tool.radius;
+        let e0 = self.task_axes()[0];
+        let tip = sensed.centre + e0 * radius;
         let offset = self.held.held(t);
         let xc = self.compliant(t);
+        // The surface frame's desired tip: the compliant one plus the offset along the normal.
+        let xd = match &self.surface {
+            Some(surface) => xc + e0 * surface.embodied()[0],
+            None => *xd,
+        };
+        let xd = &xd;
+        self.state.surface = self.surface_columns(sensed);
         self.arm.positions_into(&mut self.state.q);
         let state = &mut self.state;
         state.t = t;
@@ -653,6 +703,49 @@ impl Stepper {
         state.depth = sensed.depth;
         state.wall_stiffness = sensed.wall_stiffness;
         state.contact_force = sensed.contact_force;
+    }
+
+    /// The task axes in force: the scenario's, or the surface frame's (turning with the
+    /// estimated normal).
+    fn task_axes(&self) -> [Vector3<f64>; 3] {
+        self.surface.as_ref().map_or(self.axes, |s| *s.axes())
+    }
+
+    /// The surface columns of the step: the sensed wrench, the true normal and tangential
+    /// force, the geometry against the estimate, the tool's tilt, the path deviation.
+    fn surface_columns(&self, sensed: &Sensed) -> SurfaceColumns {
+        let estimated = -self.task_axes()[0];
+        let mut c = SurfaceColumns {
+            wrench_world: sensed.wrench[0],
+            wrench_sensor: sensed.wrench[1],
+            estimated_normal: estimated.into(),
+            normal_error_deg: f64::NAN,
+            tilt_deg: f64::NAN,
+            path_deviation: f64::NAN,
+            ..SurfaceColumns::default()
+        };
+        let Some((point, n)) = sensed.geometry else {
+            c.contact_point = [f64::NAN; 3];
+            return c;
+        };
+        let f = sensed.contact_force;
+        c.normal_force = f.dot(&n);
+        c.tangential_force = (f - n * c.normal_force).norm();
+        c.contact_point = point.into();
+        c.true_normal = n.into();
+        c.normal_error_deg = angle_deg(&estimated, &n);
+        let tool = self.arm.body_pose(self.loaded.tool.body) * self.loaded.tool.pose;
+        c.tilt_deg = angle_deg(&(tool.rotation * self.tool_axis), &-n);
+        if let Some(surface) = &self.surface
+            && let Some(cmd) = surface.command()
+            && cmd.segment < surface.path_segments()
+            && let Some((w, b)) = cmd.plane
+        {
+            // Distance from the section plane, measured in the tangent plane.
+            let across = (1.0 - b.dot(&n).powi(2)).max(1e-12).sqrt();
+            c.path_deviation = (point - w).dot(&b).abs() / across;
+        }
+        c
     }
 
     /// One control period: physics steps up to the next control tick (`control_period /
@@ -822,6 +915,12 @@ impl Stepper {
             efforts: self.efforts.report(),
         }
     }
+}
+
+/// The angle between two vectors \[deg\] (`atan2` of the cross and dot products: accurate at
+/// small angles, where `acos` of the dot product loses half the digits).
+fn angle_deg(a: &Vector3<f64>, b: &Vector3<f64>) -> f64 {
+    a.cross(b).norm().atan2(a.dot(b)).to_degrees()
 }
 
 /// `stop` worded as a run's summary says it: its `Display`, then (for every stop but

@@ -32,6 +32,11 @@ pub struct Sensed {
     pub centre: Vector3<f64>,
     /// The deepest penetration \[m\].
     pub depth: f64,
+    /// The sensor's reading before its faults: world axes, then sensor axes \[N, N·m\].
+    pub wrench: [[f64; 6]; 2],
+    /// The deepest contact's surface point \[m, world\] and the true normal there (unit, out
+    /// of the wall); `None` out of contact.
+    pub geometry: Option<(Vector3<f64>, Vector3<f64>)>,
     /// A bad reading held for longer than `watchdog.hold_bad_readings_for`: the run stops
     /// after this step's log.
     pub bad: Option<StopReason>,
@@ -117,7 +122,8 @@ impl Observer {
     ) -> Result<Sensed> {
         let [ex, ey, ez] = *axes;
         let k_e = loaded.stiffness.at(t);
-        let shift = ex * wall_retreat(&loaded.faults, t);
+        // The wall retreats along the scenario's into_wall, whatever the task frame.
+        let shift = loaded.axes[0].into_inner() * wall_retreat(&loaded.faults, t);
         self.contact
             .evaluate_shifted_into(arm, &[k_e], &shift, &mut self.sample);
         for w in self.weak.iter_mut() {
@@ -148,6 +154,17 @@ impl Observer {
             contact_force: sample.force,
             centre: sample.center.coords,
             depth: sample.depth(),
+            wrench: [reading.world.into(), reading.sensor.into()],
+            geometry: sample
+                .contacts
+                .iter()
+                .max_by(|a, b| a.contact.depth.total_cmp(&b.contact.depth))
+                .map(|c| {
+                    (
+                        c.contact.surface_point.coords,
+                        c.contact.normal.into_inner(),
+                    )
+                }),
             bad,
         })
     }

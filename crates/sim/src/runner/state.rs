@@ -4,6 +4,8 @@
 
 use nalgebra::Vector3;
 
+pub use super::log::SurfaceColumns;
+
 /// What the last step observed and commanded at its time `t`, on the task axes (x along
 /// `into_wall`, y along the motion, z across). Before the first step: the initial pose at
 /// `t = 0`, no force, the offsets at rest.
@@ -34,4 +36,7 @@ pub struct LoopState {
     pub contact_force: Vector3<f64>,
     /// Joint positions \[rad\].
     pub q: Vec<f64>,
+    /// The surface-frame columns: the sensed wrench, the normal and tangential force, the
+    /// contact geometry and the estimate (logged for every frame).
+    pub surface: SurfaceColumns,
 }
