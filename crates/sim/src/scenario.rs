@@ -325,7 +325,7 @@ fn is_default<T: Default + PartialEq>(v: &T) -> bool {
 }
 
 fn is_default_rate(v: &f64) -> bool {
-    *v == crate::task::default_orientation_rate()
+    v.to_bits() == crate::task::default_orientation_rate().to_bits()
 }
 
 fn is_default_normal(v: &NormalEstimation) -> bool {

@@ -69,6 +69,8 @@ pub struct SurfaceColumns {
     /// The contact point's distance from the path in the tangent plane \[m\] (surface frame,
     /// on a path segment; NaN otherwise).
     pub path_deviation: f64,
+    /// Whether the tool touches the wall.
+    pub in_contact: bool,
 }
 
 impl SurfaceColumns {
@@ -116,7 +118,7 @@ impl SurfaceColumns {
                 self.normal_error_deg,
                 self.tilt_deg,
                 self.path_deviation,
-                f64::from(u8::from(self.true_normal != [0.0; 3])),
+                f64::from(u8::from(self.in_contact)),
             ])
     }
 }

@@ -733,6 +733,7 @@ impl Stepper {
         c.tangential_force = (f - n * c.normal_force).norm();
         c.contact_point = point.into();
         c.true_normal = n.into();
+        c.in_contact = true;
         c.normal_error_deg = angle_deg(&estimated, &n);
         let tool = self.arm.body_pose(self.loaded.tool.body) * self.loaded.tool.pose;
         c.tilt_deg = angle_deg(&(tool.rotation * self.tool_axis), &-n);
