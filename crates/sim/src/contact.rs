@@ -23,12 +23,14 @@
 //! magnitude, is always the true one. With `blend_width = 0` the normal is the plain gradient.
 
 pub use forcetrack_control::stiffness::{StiffnessChange, StiffnessProfile};
+use std::sync::Arc;
+
 use nalgebra::{Point3, Unit, Vector3};
 use rapier3d_f64::parry::bounding_volume::Aabb;
 use serde::{Deserialize, Serialize};
 
 use crate::convert::to_vec;
-use crate::wall::{ContactProperties, Wall};
+use crate::wall::{ContactProperties, NormalMode, Wall};
 
 /// Options of the contact model; each default is stated on its field.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -176,6 +178,7 @@ pub fn ball_contact_within(
         blend_width,
         search_depth,
         &mut Vec::new(),
+        None,
     )
 }
 
@@ -188,18 +191,37 @@ struct Candidate {
     inside: bool,
 }
 
-/// [`ball_contact_within`] with the candidate triangles in `cands` (cleared first; no
-/// allocation once it has the capacity).
-fn ball_contact_using(
-    wall: &Wall,
+/// The contact with a curved wall's exact surface at its nearest point `near` (on the patch):
+/// depth `r − d` in front, `r + d` behind (through), the exact normal.
+fn analytic_contact(
+    near: &crate::surface::Nearest,
     center: &Point3<f64>,
     radius: f64,
-    blend_width: f64,
-    search_depth: f64,
-    cands: &mut Vec<Candidate>,
+    reach: f64,
 ) -> Option<BallContact> {
-    let reach = radius + blend_width.max(0.0) + search_depth.max(0.0);
-    let r = Vector3::repeat(reach);
+    let d = near.signed_distance.abs();
+    let through = near.signed_distance < 0.0;
+    if d >= reach || (!through && d >= radius) {
+        return None;
+    }
+    Some(BallContact {
+        depth: if through { radius + d } else { radius - d },
+        normal: near.normal,
+        surface_point: near.point,
+        point: center - near.normal.into_inner() * radius,
+        triangle: NO_TRIANGLE,
+        blended: 1,
+        through,
+    })
+}
+
+/// [`BallContact::triangle`] of a contact with a curved wall's exact surface.
+pub const NO_TRIANGLE: u32 = u32::MAX;
+
+/// Pushes the triangles whose bounding boxes meet the box of half-width `half` around
+/// `center` into `cands`, in the BVH's depth-first order.
+fn push_candidates(wall: &Wall, center: &Point3<f64>, half: f64, cands: &mut Vec<Candidate>) {
+    let r = Vector3::repeat(half);
     let aabb = Aabb::new(to_vec(&(center.coords - r)), to_vec(&(center.coords + r)));
     cands.clear();
     for tri in wall.mesh.bvh().intersect_aabb(&aabb) {
@@ -212,6 +234,61 @@ fn ball_contact_using(
             inside,
         });
     }
+}
+
+/// The candidate triangles of a query: every triangle within `d + 2·blend_width` of the
+/// centre (`d` its distance to the mesh), the set the contact's result depends on (the
+/// nearest, the triangles sharing its point, the faces blended and the creases within
+/// `blend_width` of their nearest points). A box of half-width `near + 2·blend_width` holds
+/// them when its nearest triangle is within `near` (the distance to `hint`, the triangle of
+/// the last contact, or the ball radius): a few triangles, where the full search box (radius
+/// + blend + search depth) meets tens of thousands on a fine mesh. Otherwise the full box.
+/// The BVH's depth-first order of a smaller box is a subsequence of the larger's: the result
+/// is the full search's, bit for bit.
+fn gather(
+    wall: &Wall,
+    center: &Point3<f64>,
+    radius: f64,
+    blend_width: f64,
+    reach: f64,
+    hint: Option<u32>,
+    cands: &mut Vec<Candidate>,
+) {
+    let mut near = radius;
+    if let Some(t) = hint.filter(|&t| (t as usize) < wall.triangles.len()) {
+        let [a, b, c] = wall.triangles[t as usize].map(|i| wall.vertices[i as usize]);
+        near = near.min((center - closest_on_triangle(center, &a, &b, &c).0).norm());
+    }
+    let half = (near + 2.0 * blend_width.max(0.0)) * (1.0 + 1e-9) + 1e-12;
+    if half < reach {
+        push_candidates(wall, center, half, cands);
+        if cands.iter().any(|c| c.dist <= near) {
+            return;
+        }
+    }
+    push_candidates(wall, center, reach, cands);
+}
+
+/// [`ball_contact_within`] with the candidate triangles in `cands` (cleared first; no
+/// allocation once it has the capacity), starting from the triangle `hint` (that of the last
+/// contact, if any).
+fn ball_contact_using(
+    wall: &Wall,
+    center: &Point3<f64>,
+    radius: f64,
+    blend_width: f64,
+    search_depth: f64,
+    cands: &mut Vec<Candidate>,
+    hint: Option<u32>,
+) -> Option<BallContact> {
+    let reach = radius + blend_width.max(0.0) + search_depth.max(0.0);
+    if let Some(surface) = &wall.surface {
+        let near = surface.nearest(center);
+        if near.on_patch {
+            return analytic_contact(&near, center, radius, reach);
+        }
+    }
+    gather(wall, center, radius, blend_width, reach, hint, cands);
     let nearest = cands
         .iter()
         .min_by(|x, y| x.dist.total_cmp(&y.dist).then(x.tri.cmp(&y.tri)))?;
@@ -236,54 +313,11 @@ fn ball_contact_using(
         // On or behind the surface: push out along the local normal.
         let n = Unit::try_new(shared, 1e-12).unwrap_or(wall.normals[nearest.tri as usize]);
         (if through { radius + d } else { radius }, n, 1)
+    } else if wall.normal_mode == NormalMode::Smooth {
+        (radius - d, smooth_normal(wall, nearest, center), 1)
     } else {
-        let u0 = (center - nearest.point) / d;
-        let mut sum = Vector3::zeros();
-        let mut used = 0;
-        if blend_width > 0.0 {
-            // Faces the centre lies over, within the band of the nearest distance. Each weight
-            // also fades in over `blend_width` from the face's creases (its boundary edges
-            // and the edges it shares with other planes), so that a face entering the set
-            // (the centre crossing over its edge) starts from zero weight.
-            for c in cands
-                .iter()
-                .filter(|c| c.inside && c.dist < d + blend_width)
-            {
-                let n = wall.normals[c.tri as usize];
-                let mut sigma = f64::INFINITY;
-                for o in cands.iter() {
-                    let on = wall.normals[o.tri as usize];
-                    let t = wall.triangles[o.tri as usize];
-                    // Coplanar with c's face: same normal, same plane.
-                    if on.dot(&n) < 1.0 - 1e-12
-                        || (wall.vertices[t[0] as usize] - c.point).dot(&n).abs() > 1e-12
-                    {
-                        continue;
-                    }
-                    for e in 0..3 {
-                        if wall.creases[o.tri as usize][e] {
-                            let (a, b) = (
-                                wall.vertices[t[e] as usize],
-                                wall.vertices[t[(e + 1) % 3] as usize],
-                            );
-                            sigma = sigma.min(segment_distance(&c.point, &a, &b));
-                        }
-                    }
-                }
-                let w = (1.0 - (c.dist - d) / blend_width).powi(2) * (sigma / blend_width).min(1.0);
-                if w > 0.0 {
-                    sum += n.into_inner() * w;
-                    used += 1;
-                }
-            }
-        }
-        // Nothing to blend (or one face beside a nearest edge): the plain gradient.
-        let normal = if used == 0 || (used == 1 && !nearest.inside) {
-            Unit::new_normalize(u0)
-        } else {
-            Unit::try_new(sum, 1e-300).unwrap_or(Unit::new_normalize(u0))
-        };
-        (radius - d, normal, used.max(1))
+        let (normal, used) = faceted_normal(wall, cands, nearest, center, blend_width);
+        (radius - d, normal, used)
     };
     Some(BallContact {
         depth,
@@ -294,6 +328,80 @@ fn ball_contact_using(
         blended,
         through,
     })
+}
+
+/// The smooth mode's normal: the corner normals of the nearest triangle interpolated at the
+/// nearest point's barycentric coordinates (Phong); the gradient if that points away.
+fn smooth_normal(wall: &Wall, nearest: &Candidate, center: &Point3<f64>) -> Unit<Vector3<f64>> {
+    let t = nearest.tri as usize;
+    let [a, b, c] = wall.triangles[t].map(|i| wall.vertices[i as usize]);
+    let l = crate::facets::barycentric(&nearest.point, &a, &b, &c).map(|x| x.max(0.0));
+    let n = crate::facets::phong_normal(&l, &wall.corner_normals[t]);
+    let u0 = (center - nearest.point) / nearest.dist;
+    match Unit::try_new(n, 1e-300) {
+        Some(n) if n.dot(&u0) > 0.0 => n,
+        _ => Unit::new_normalize(u0),
+    }
+}
+
+/// The faceted normal of a centre at distance `d = nearest.dist > 0` in front of the mesh: the
+/// gradient, blended near concave corners (see the module doc); and how many faces were
+/// blended.
+fn faceted_normal(
+    wall: &Wall,
+    cands: &[Candidate],
+    nearest: &Candidate,
+    center: &Point3<f64>,
+    blend_width: f64,
+) -> (Unit<Vector3<f64>>, usize) {
+    let d = nearest.dist;
+    let u0 = (center - nearest.point) / d;
+    let mut sum = Vector3::zeros();
+    let mut used = 0;
+    if blend_width > 0.0 {
+        // Faces the centre lies over, within the band of the nearest distance. Each weight
+        // also fades in over `blend_width` from the face's creases (its boundary edges
+        // and the edges it shares with other planes), so that a face entering the set
+        // (the centre crossing over its edge) starts from zero weight.
+        for c in cands
+            .iter()
+            .filter(|c| c.inside && c.dist < d + blend_width)
+        {
+            let n = wall.normals[c.tri as usize];
+            let mut sigma = f64::INFINITY;
+            for o in cands.iter() {
+                let on = wall.normals[o.tri as usize];
+                let t = wall.triangles[o.tri as usize];
+                // Coplanar with c's face: same normal, same plane.
+                if on.dot(&n) < 1.0 - 1e-12
+                    || (wall.vertices[t[0] as usize] - c.point).dot(&n).abs() > 1e-12
+                {
+                    continue;
+                }
+                for e in 0..3 {
+                    if wall.creases[o.tri as usize][e] {
+                        let (a, b) = (
+                            wall.vertices[t[e] as usize],
+                            wall.vertices[t[(e + 1) % 3] as usize],
+                        );
+                        sigma = sigma.min(segment_distance(&c.point, &a, &b));
+                    }
+                }
+            }
+            let w = (1.0 - (c.dist - d) / blend_width).powi(2) * (sigma / blend_width).min(1.0);
+            if w > 0.0 {
+                sum += n.into_inner() * w;
+                used += 1;
+            }
+        }
+    }
+    // Nothing to blend (or one face beside a nearest edge): the plain gradient.
+    let normal = if used == 0 || (used == 1 && !nearest.inside) {
+        Unit::new_normalize(u0)
+    } else {
+        Unit::try_new(sum, 1e-300).unwrap_or(Unit::new_normalize(u0))
+    };
+    (normal, used.max(1))
 }
 
 /// The contact force on the ball \[N, world frame\] for contact geometry `contact`, surface
@@ -376,8 +484,9 @@ pub struct ToolContact {
     pub tool: crate::model::BodyFrame,
     /// Ball radius \[m\].
     pub radius: f64,
-    /// The walls.
-    pub walls: Vec<Wall>,
+    /// The walls (shared: a million-triangle wall is held once, by the scenario and every
+    /// stepper that runs it).
+    pub walls: Vec<Arc<Wall>>,
     /// Contact model options.
     pub model: ContactModel,
     /// The Rapier colliders of the tool and the walls, with [`ContactModel::narrow_phase_check`].
@@ -387,17 +496,21 @@ pub struct ToolContact {
     )>,
     /// The candidate triangles of the last query (reused: a step allocates nothing).
     candidates: Vec<Candidate>,
+    /// Per wall, the triangle of the last contact: where the next query starts.
+    hints: Vec<Option<u32>>,
 }
 
 impl ToolContact {
-    /// Adds the tool ball and the walls to `arm`'s world.
+    /// Adds the tool ball and the walls (owned [`Wall`]s or shared `Arc<Wall>`s) to `arm`'s
+    /// world.
     pub fn new(
         arm: &mut crate::ArmSim,
         tool: crate::model::BodyFrame,
         radius: f64,
-        walls: Vec<Wall>,
+        walls: Vec<impl Into<Arc<Wall>>>,
         model: ContactModel,
     ) -> crate::Result<Self> {
+        let walls: Vec<Arc<Wall>> = walls.into_iter().map(Into::into).collect();
         use rapier3d_f64::dynamics::RigidBodyBuilder;
         use rapier3d_f64::geometry::{ColliderBuilder, InteractionGroups};
         if !(radius.is_finite() && radius > 0.0) {
@@ -421,6 +534,7 @@ impl ToolContact {
                 "blend_width and search_depth must be >= 0, friction_velocity > 0",
             ));
         }
+        let walls_len = walls.len();
         let colliders = model.narrow_phase_check.then(|| {
             arm.world.integration_parameters.contact_recycling = false;
             let ball = ColliderBuilder::ball(radius)
@@ -451,6 +565,7 @@ impl ToolContact {
             // Room for the triangles near the ball on the bundled walls (a query meets up to
             // ~20 on the burr's and the indent's creases): the steady step never grows it.
             candidates: Vec::with_capacity(64),
+            hints: vec![None; walls_len],
         })
     }
 
@@ -470,7 +585,8 @@ impl ToolContact {
         shift: &Vector3<f64>,
     ) -> ContactSample {
         let mut sample = ContactSample::default();
-        self.evaluate_using(arm, stiffness, shift, &mut sample, &mut Vec::new());
+        let mut hints = vec![None; self.walls.len()];
+        self.evaluate_using(arm, stiffness, shift, &mut sample, &mut Vec::new(), &mut hints);
         sample
     }
 
@@ -484,8 +600,10 @@ impl ToolContact {
         sample: &mut ContactSample,
     ) {
         let mut cands = std::mem::take(&mut self.candidates);
-        self.evaluate_using(arm, stiffness, shift, sample, &mut cands);
+        let mut hints = std::mem::take(&mut self.hints);
+        self.evaluate_using(arm, stiffness, shift, sample, &mut cands, &mut hints);
         self.candidates = cands;
+        self.hints = hints;
     }
 
     fn evaluate_using(
@@ -495,6 +613,7 @@ impl ToolContact {
         shift: &Vector3<f64>,
         sample: &mut ContactSample,
         cands: &mut Vec<Candidate>,
+        hints: &mut [Option<u32>],
     ) {
         if self.colliders.is_some() {
             arm.world.detect_collisions(&(), &());
@@ -529,9 +648,12 @@ impl ToolContact {
                 self.model.blend_width,
                 self.model.search_depth,
                 cands,
+                hints[i],
             ) else {
+                hints[i] = None;
                 continue;
             };
+            hints[i] = (contact.triangle != NO_TRIANGLE).then_some(contact.triangle);
             contact.point += shift;
             contact.surface_point += shift;
             let k = stiffness.get(i).copied().unwrap_or(wall.contact.stiffness);

@@ -20,6 +20,7 @@ pub mod contact;
 pub mod convert;
 pub mod edit;
 pub mod error;
+pub mod facets;
 pub mod faults;
 pub mod ik;
 pub mod mesh;
@@ -30,6 +31,7 @@ pub mod robots;
 pub mod runner;
 pub mod scenario;
 pub mod sensor;
+pub mod surface;
 pub mod urdf;
 pub mod wall;
 

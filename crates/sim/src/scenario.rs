@@ -789,8 +789,8 @@ pub struct LoadedScenario {
     pub(crate) tool: BodyFrame,
     /// F/T sensor frame.
     pub(crate) sensor_frame: BodyFrame,
-    /// The wall.
-    pub(crate) wall: Wall,
+    /// The wall (shared with the steppers' contacts).
+    pub(crate) wall: Arc<Wall>,
     /// Its stiffness in time.
     pub(crate) stiffness: StiffnessProfile,
     /// Initial configuration (tool at `task.start`, axis along `into_wall`).
@@ -912,7 +912,7 @@ impl Scenario {
             model,
             tool,
             sensor_frame,
-            wall,
+            wall: Arc::new(wall),
             stiffness,
             q0,
             axes: [into, along, third],
@@ -1216,14 +1216,9 @@ pub fn surface_along(
     into: &Unit<Vector3<f64>>,
     radius: f64,
 ) -> Option<f64> {
-    use rapier3d_f64::parry::query::{Ray, RayCast};
     let back = 2.0 * radius;
     let origin = start - into.into_inner() * back;
-    let ray = Ray::new(
-        crate::convert::to_vec(&origin),
-        crate::convert::to_vec(&into.into_inner()),
-    );
-    let toi = wall.mesh.cast_local_ray(&ray, back + 10.0, false)?;
+    let toi = wall.cast_ray(&nalgebra::Point3::from(origin), into, back + 10.0)?;
     Some((origin + into.into_inner() * toi).dot(into))
 }
 

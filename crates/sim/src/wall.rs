@@ -1,6 +1,6 @@
 //! Walls: parametric descriptions and mesh files → triangle meshes (parry), and their files.
 //!
-//! A wall file is TOML, `kind = "parametric"` or `kind = "mesh"`:
+//! A wall file is TOML, `kind = "parametric"`, `"cylinder"`, `"sphere"`, `"wave"` or `"mesh"`:
 //!
 //! ```toml
 //! kind = "parametric"
@@ -30,8 +30,73 @@
 //! scale = [1.0, 1.0, 1.0]      # optional
 //! translation = [0.0, 0.0, 0.0]  # optional pose of the mesh in the world [m]
 //! rpy = [0.0, 0.0, 0.0]          # optional [rad]
+//! normals = "auto"               # optional: "auto", "smooth" or "faceted"
+//! crease_angle = 30.0            # optional [°]: sharper edges are creases
 //! [contact]
 //! stiffness = 1e4
+//! ```
+//!
+//! `normals` picks the contact normal of a mesh wall: `"faceted"`, the gradient of the
+//! distance to the flat triangles with the concave-corner blending of [`crate::contact`];
+//! `"smooth"`, for a mesh that samples a smooth surface, the normal interpolated from per-corner
+//! vertex normals at the nearest point (Phong; never across an edge sharper than
+//! `crease_angle`), with the depth measured to the Phong-tessellated surface; `"auto"` (the
+//! default) takes `"smooth"` when no interior edge is sharper than `crease_angle` and the mesh
+//! has at least [`crate::facets::AUTO_MIN_FACES`] planar faces (a flat wall has one, the burr
+//! and the indent four: they stay faceted), else `"faceted"`.
+//!
+//! The curved kinds are exact smooth surfaces: the contact measures the distance to the
+//! analytic surface ([`crate::surface`]), in closed form for cylinders and spheres and by a
+//! bounded Newton iteration for the wave; they are also tessellated (`chord_error`, the largest
+//! distance of a triangle from the surface, default 1e-4 m) for the view, `wall export` and
+//! the contact at the patch's rim. They have no 1-D reference model (only the flat
+//! parametric wall has).
+//!
+//! ```toml
+//! kind = "cylinder"
+//! name = "pipe"
+//! [cylinder]
+//! axis_point = [0.45, 0.0, 0.5]  # a point of the axis, the middle of the patch along it [m]
+//! axis = [0.0, 0.0, 1.0]         # unit axis direction
+//! radius = 0.05                  # [m]
+//! length = 0.8                   # extent along the axis, centred on axis_point [m]
+//! start = [-0.7071067811865476, 0.7071067811865476, 0.0]  # where the arc begins: a unit
+//!                                # direction perpendicular to the axis
+//! sweep = 90.0                   # the arc's extent [°], counter-clockwise about axis, (0, 360]
+//! side = "outside"               # "outside": convex, normals outward; "inside": the inner
+//!                                # wall of a pipe, concave, normals toward the axis
+//! chord_error = 1e-4             # optional [m]
+//! ```
+//!
+//! ```toml
+//! kind = "sphere"
+//! name = "dome"
+//! [sphere]
+//! center = [0.45, 0.0, 0.5]      # [m]
+//! radius = 0.05                  # [m]
+//! axis = [-1.0, 0.0, 0.0]        # unit, from the centre to the middle of the cap (toward the
+//!                                # robot for a dome)
+//! half_angle = 60.0              # the cap's half-angle [°], (0, 180]
+//! side = "outside"               # optional: "outside" (a dome, convex) or "inside" (a bowl)
+//! chord_error = 1e-4             # optional [m]
+//! ```
+//!
+//! ```toml
+//! kind = "wave"
+//! name = "wave"
+//! [plane]                        # the mean plane, as for kind = "parametric"
+//! point = [0.4, 0.0, 0.5]
+//! normal = [-1.0, 0.0, 0.0]
+//! along = [0.0, 0.0, 1.0]
+//! length = 0.8
+//! width = 0.3
+//! [wave]                         # height along normal: amplitude·sin(2π·u/wavelength + phase)
+//! amplitude = 0.002              # [m], >= 0
+//! wavelength = 0.1               # [m]
+//! phase = 0.0                    # optional [rad]
+//! direction = [0.0, 0.0, 1.0]    # optional: u's direction, in the plane (default plane.along);
+//!                                # u is measured from plane.point
+//! chord_error = 1e-4             # optional [m]
 //! ```
 //!
 //! Triangles are wound counter-clockwise seen from the free side (their normals point out of
@@ -48,7 +113,9 @@ use rapier3d_f64::parry::shape::{TriMesh, TriMeshFlags};
 use serde::{Deserialize, Serialize};
 
 use crate::convert::to_vec;
+use crate::facets::FacetStats;
 use crate::mesh::TriangleMesh;
+use crate::surface::{Cylinder, SphereCap, Surface, Wave};
 
 /// A vertex position as exact bits, to find shared edges whatever the vertex numbering.
 type VertexKey = (u64, u64, u64);
@@ -120,10 +187,123 @@ pub struct MeshSource {
     /// Roll, pitch, yaw of the mesh frame \[rad\]. Default: 0.
     #[serde(default)]
     pub rpy: [f64; 3],
+    /// The contact normal. Default: auto.
+    #[serde(default)]
+    pub normals: NormalsOption,
+    /// Edges sharper than this are creases \[°\] (smooth normals never cross them; auto
+    /// stays faceted with one). Default: 30.
+    #[serde(default = "default_crease_angle")]
+    pub crease_angle: f64,
 }
 
 fn unit_scale() -> [f64; 3] {
     [1.0; 3]
+}
+
+fn default_crease_angle() -> f64 {
+    30.0
+}
+
+fn default_chord_error() -> f64 {
+    1e-4
+}
+
+/// The contact normal a mesh wall asks for (`[mesh] normals`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum NormalsOption {
+    /// Smooth for a mesh that samples a smooth surface, faceted otherwise (see the module
+    /// doc). The default.
+    #[default]
+    Auto,
+    /// Interpolated vertex normals (Phong), not across creases.
+    Smooth,
+    /// The gradient of the distance to the flat triangles, blended at concave corners.
+    Faceted,
+}
+
+/// The contact normal a wall uses.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum NormalMode {
+    /// Flat triangles: the gradient of the distance, blended at concave corners.
+    Faceted,
+    /// Vertex normals interpolated at the nearest point (Phong), depth to the
+    /// Phong-tessellated surface.
+    Smooth,
+}
+
+/// Which side of a cylinder or sphere is free (faces the robot).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Side {
+    /// Outside: convex. The default.
+    #[default]
+    Outside,
+    /// Inside: concave (a pipe's inner wall, a bowl).
+    Inside,
+}
+
+/// `[cylinder]` of a `kind = "cylinder"` wall file (see the module doc).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CylinderSpec {
+    /// A point of the axis, the middle of the patch along it \[m\].
+    pub axis_point: [f64; 3],
+    /// Unit axis direction.
+    pub axis: [f64; 3],
+    /// Radius \[m\].
+    pub radius: f64,
+    /// Extent along the axis \[m\].
+    pub length: f64,
+    /// Unit direction perpendicular to the axis where the arc begins.
+    pub start: [f64; 3],
+    /// The arc's extent \[°\], counter-clockwise about `axis`, in (0, 360].
+    pub sweep: f64,
+    /// The free side. Default: outside.
+    #[serde(default)]
+    pub side: Side,
+    /// Largest distance of the tessellation from the surface \[m\]. Default: 1e-4.
+    #[serde(default = "default_chord_error")]
+    pub chord_error: f64,
+}
+
+/// `[sphere]` of a `kind = "sphere"` wall file (see the module doc).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SphereSpec {
+    /// Centre \[m\].
+    pub center: [f64; 3],
+    /// Radius \[m\].
+    pub radius: f64,
+    /// Unit direction from the centre to the middle of the cap.
+    pub axis: [f64; 3],
+    /// The cap's half-angle \[°\], in (0, 180].
+    pub half_angle: f64,
+    /// The free side. Default: outside.
+    #[serde(default)]
+    pub side: Side,
+    /// Largest distance of the tessellation from the surface \[m\]. Default: 1e-4.
+    #[serde(default = "default_chord_error")]
+    pub chord_error: f64,
+}
+
+/// `[wave]` of a `kind = "wave"` wall file (see the module doc).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct WaveSpec {
+    /// Amplitude \[m\], >= 0.
+    pub amplitude: f64,
+    /// Wavelength \[m\].
+    pub wavelength: f64,
+    /// Phase \[rad\]. Default: 0.
+    #[serde(default)]
+    pub phase: f64,
+    /// Unit direction in the plane along which the height varies. Default: `plane.along`.
+    #[serde(default)]
+    pub direction: Option<[f64; 3]>,
+    /// Largest distance of the tessellation from the surface \[m\]. Default: 1e-4.
+    #[serde(default = "default_chord_error")]
+    pub chord_error: f64,
 }
 
 /// A wall file.
@@ -140,6 +320,41 @@ pub enum WallDescription {
         /// An optional burr or indent.
         #[serde(default)]
         feature: Option<Feature>,
+        /// Surface contact properties.
+        #[serde(default)]
+        contact: ContactProperties,
+    },
+    /// A cylinder patch, convex or concave.
+    Cylinder {
+        /// Display name.
+        #[serde(default)]
+        name: String,
+        /// The cylinder.
+        cylinder: CylinderSpec,
+        /// Surface contact properties.
+        #[serde(default)]
+        contact: ContactProperties,
+    },
+    /// A spherical cap (a dome, or a bowl).
+    Sphere {
+        /// Display name.
+        #[serde(default)]
+        name: String,
+        /// The sphere.
+        sphere: SphereSpec,
+        /// Surface contact properties.
+        #[serde(default)]
+        contact: ContactProperties,
+    },
+    /// A sinusoidal wave over a rectangle of a plane.
+    Wave {
+        /// Display name.
+        #[serde(default)]
+        name: String,
+        /// The mean plane and the rectangle.
+        plane: Plane,
+        /// The wave.
+        wave: WaveSpec,
         /// Surface contact properties.
         #[serde(default)]
         contact: ContactProperties,
@@ -182,6 +397,20 @@ pub struct Wall {
     pub parametric: Option<(Plane, Option<Feature>)>,
     /// Non-fatal findings (repaired triangles, …).
     pub warnings: Vec<String>,
+    /// The exact smooth surface of a curved wall (`cylinder`, `sphere`, `wave`): the contact
+    /// measures the distance to it; `None` for the flat parametric and the mesh walls.
+    pub surface: Option<Surface>,
+    /// The contact normal used on the triangles.
+    pub normal_mode: NormalMode,
+    /// Why that normal mode (the `auto` criterion's finding, or the option).
+    pub normal_reason: String,
+    /// The smooth mode's per-corner vertex normals (`[facets::corner_normals]`); empty when
+    /// faceted.
+    pub corner_normals: Vec<[Unit<Vector3<f64>>; 3]>,
+    /// Facet statistics (dihedral angles, planar faces, curvature estimate).
+    pub stats: FacetStats,
+    /// The crease angle \[rad\] of the statistics and the smooth normals.
+    pub crease_angle: f64,
 }
 
 fn wall_err(file: &Path, field: &str, message: impl Into<String>) -> SimError {
@@ -264,15 +493,39 @@ pub fn build(description: &WallDescription, source: &Path) -> Result<Wall> {
         } => {
             contact.validate(source)?;
             let (vertices, triangles) = generate(plane, feature.as_ref(), source)?;
-            finish(
-                name,
-                source,
-                vertices,
-                triangles,
-                *contact,
-                Some((*plane, *feature)),
-                Vec::new(),
-            )
+            let shape = Shape {
+                parametric: Some((*plane, *feature)),
+                ..Shape::faceted("parametric: flat triangles")
+            };
+            finish(name, source, vertices, triangles, *contact, shape)
+        }
+        WallDescription::Cylinder {
+            name,
+            cylinder,
+            contact,
+        } => {
+            contact.validate(source)?;
+            let surface = cylinder_surface(cylinder, source)?;
+            build_surface(name, source, surface, cylinder.chord_error, "cylinder", *contact)
+        }
+        WallDescription::Sphere {
+            name,
+            sphere,
+            contact,
+        } => {
+            contact.validate(source)?;
+            let surface = sphere_surface(sphere, source)?;
+            build_surface(name, source, surface, sphere.chord_error, "sphere", *contact)
+        }
+        WallDescription::Wave {
+            name,
+            plane,
+            wave,
+            contact,
+        } => {
+            contact.validate(source)?;
+            let surface = wave_surface(plane, wave, source)?;
+            build_surface(name, source, surface, wave.chord_error, "wave", *contact)
         }
         WallDescription::Mesh {
             name,
@@ -280,55 +533,221 @@ pub fn build(description: &WallDescription, source: &Path) -> Result<Wall> {
             contact,
         } => {
             contact.validate(source)?;
-            let base = source.parent().unwrap_or(Path::new("."));
-            let file = base.join(&mesh.file);
-            if !file.is_file() {
-                return Err(wall_err(
-                    source,
-                    "mesh.file",
-                    format!("{} does not exist", file.display()),
-                ));
-            }
-            for (i, s) in mesh.scale.iter().enumerate() {
-                if !(s.is_finite() && *s != 0.0) {
-                    return Err(wall_err(
-                        source,
-                        "mesh.scale",
-                        format!("component {i} must be finite and non-zero"),
-                    ));
-                }
-            }
-            if !mesh
-                .translation
-                .iter()
-                .chain(&mesh.rpy)
-                .all(|v| v.is_finite())
-            {
-                return Err(wall_err(source, "mesh.translation/rpy", "must be finite"));
-            }
-            let (local, tris) = read_mesh(&file)
-                .map_err(|m| wall_err(source, "mesh.file", format!("{}: {m}", file.display())))?;
-            let pose = Isometry3::from_parts(
-                Translation3::from(Vector3::from(mesh.translation)),
-                UnitQuaternion::from_euler_angles(mesh.rpy[0], mesh.rpy[1], mesh.rpy[2]),
-            );
-            let s = Vector3::from(mesh.scale);
-            let mut vertices: Vec<Point3<f64>> = local
-                .iter()
-                .map(|p| pose * Point3::from(p.coords.component_mul(&s)))
-                .collect();
-            // A mirroring scale flips the winding: undo it so normals keep pointing out.
-            let mut triangles = tris;
-            if s.x * s.y * s.z < 0.0 {
-                for t in &mut triangles {
-                    t.swap(1, 2);
-                }
-            }
-            let (tris, warnings) = validate_mesh(&mut vertices, triangles)
-                .map_err(|m| wall_err(source, "mesh.file", format!("{}: {m}", file.display())))?;
-            finish(name, source, vertices, tris, *contact, None, warnings)
+            build_mesh(name, mesh, *contact, source)
         }
     }
+}
+
+/// What [`finish`] needs beyond the triangles: the exact surface, the normal option.
+struct Shape {
+    parametric: Option<(Plane, Option<Feature>)>,
+    surface: Option<Surface>,
+    normals: NormalsOption,
+    /// Why faceted, when `normals` is `Faceted` by construction (not by the user's option).
+    reason: &'static str,
+    crease_angle: f64,
+    warnings: Vec<String>,
+}
+
+impl Shape {
+    fn faceted(reason: &'static str) -> Self {
+        Self {
+            parametric: None,
+            surface: None,
+            normals: NormalsOption::Faceted,
+            reason,
+            crease_angle: default_crease_angle().to_radians(),
+            warnings: Vec::new(),
+        }
+    }
+}
+
+/// Most triangles a curved wall's tessellation may have (a finer `chord_error` is refused).
+const MAX_TESSELLATION: usize = 4_000_000;
+
+/// A curved wall: the exact surface, tessellated within `chord_error`.
+fn build_surface(
+    name: &str,
+    source: &Path,
+    surface: Surface,
+    chord_error: f64,
+    table: &str,
+    contact: ContactProperties,
+) -> Result<Wall> {
+    let field = format!("{table}.chord_error");
+    positive(source, &field, chord_error)?;
+    if let Surface::Cylinder(Cylinder { radius, .. }) | Surface::Sphere(SphereCap { radius, .. }) =
+        surface
+        && chord_error >= radius
+    {
+        return Err(wall_err(source, &field, "must be smaller than the radius"));
+    }
+    let (vertices, triangles) = surface.tessellate(chord_error);
+    if triangles.len() > MAX_TESSELLATION {
+        return Err(wall_err(
+            source,
+            &field,
+            format!(
+                "{} triangles: more than {MAX_TESSELLATION}, choose a larger chord_error",
+                triangles.len()
+            ),
+        ));
+    }
+    let shape = Shape {
+        surface: Some(surface),
+        ..Shape::faceted("analytic surface: exact normals (the tessellation, faceted, only at the rim)")
+    };
+    finish(name, source, vertices, triangles, contact, shape)
+}
+
+/// A mesh wall: the file read, posed, validated.
+fn build_mesh(
+    name: &str,
+    mesh: &MeshSource,
+    contact: ContactProperties,
+    source: &Path,
+) -> Result<Wall> {
+    let base = source.parent().unwrap_or(Path::new("."));
+    let file = base.join(&mesh.file);
+    if !file.is_file() {
+        return Err(wall_err(
+            source,
+            "mesh.file",
+            format!("{} does not exist", file.display()),
+        ));
+    }
+    for (i, s) in mesh.scale.iter().enumerate() {
+        if !(s.is_finite() && *s != 0.0) {
+            return Err(wall_err(
+                source,
+                "mesh.scale",
+                format!("component {i} must be finite and non-zero"),
+            ));
+        }
+    }
+    if !mesh
+        .translation
+        .iter()
+        .chain(&mesh.rpy)
+        .all(|v| v.is_finite())
+    {
+        return Err(wall_err(source, "mesh.translation/rpy", "must be finite"));
+    }
+    if !(mesh.crease_angle.is_finite() && mesh.crease_angle > 0.0 && mesh.crease_angle < 180.0) {
+        return Err(wall_err(
+            source,
+            "mesh.crease_angle",
+            format!("must be in (0, 180) degrees, got {}", mesh.crease_angle),
+        ));
+    }
+    let (local, tris) = read_mesh(&file)
+        .map_err(|m| wall_err(source, "mesh.file", format!("{}: {m}", file.display())))?;
+    let pose = Isometry3::from_parts(
+        Translation3::from(Vector3::from(mesh.translation)),
+        UnitQuaternion::from_euler_angles(mesh.rpy[0], mesh.rpy[1], mesh.rpy[2]),
+    );
+    let s = Vector3::from(mesh.scale);
+    let mut vertices: Vec<Point3<f64>> = local
+        .iter()
+        .map(|p| pose * Point3::from(p.coords.component_mul(&s)))
+        .collect();
+    // A mirroring scale flips the winding: undo it so normals keep pointing out.
+    let mut triangles = tris;
+    if s.x * s.y * s.z < 0.0 {
+        for t in &mut triangles {
+            t.swap(1, 2);
+        }
+    }
+    let (tris, warnings) = validate_mesh(&mut vertices, triangles)
+        .map_err(|m| wall_err(source, "mesh.file", format!("{}: {m}", file.display())))?;
+    let shape = Shape {
+        normals: mesh.normals,
+        reason: "",
+        crease_angle: mesh.crease_angle.to_radians(),
+        warnings,
+        ..Shape::faceted("")
+    };
+    finish(name, source, vertices, tris, contact, shape)
+}
+
+fn finite_point(file: &Path, field: &str, p: [f64; 3]) -> Result<Point3<f64>> {
+    if p.iter().all(|v| v.is_finite()) {
+        Ok(Point3::from(p))
+    } else {
+        Err(wall_err(file, field, "must be finite"))
+    }
+}
+
+fn perpendicular_unit(
+    file: &Path,
+    field: &str,
+    v: [f64; 3],
+    to: &Unit<Vector3<f64>>,
+    to_name: &str,
+) -> Result<Unit<Vector3<f64>>> {
+    let u = unit(file, field, v)?;
+    if u.dot(to).abs() > 1e-9 {
+        return Err(wall_err(
+            file,
+            field,
+            format!("must be perpendicular to {to_name}"),
+        ));
+    }
+    Ok(u)
+}
+
+fn cylinder_surface(c: &CylinderSpec, file: &Path) -> Result<Surface> {
+    let axis = unit(file, "cylinder.axis", c.axis)?;
+    let sweep = positive(file, "cylinder.sweep", c.sweep)?;
+    if sweep > 360.0 {
+        return Err(wall_err(file, "cylinder.sweep", format!("must be <= 360 degrees, got {sweep}")));
+    }
+    Ok(Surface::Cylinder(Cylinder {
+        axis_point: finite_point(file, "cylinder.axis_point", c.axis_point)?,
+        axis,
+        radius: positive(file, "cylinder.radius", c.radius)?,
+        length: positive(file, "cylinder.length", c.length)?,
+        start: perpendicular_unit(file, "cylinder.start", c.start, &axis, "cylinder.axis")?,
+        sweep: sweep.to_radians(),
+        inside: c.side == Side::Inside,
+    }))
+}
+
+fn sphere_surface(c: &SphereSpec, file: &Path) -> Result<Surface> {
+    let half = positive(file, "sphere.half_angle", c.half_angle)?;
+    if half > 180.0 {
+        return Err(wall_err(file, "sphere.half_angle", format!("must be <= 180 degrees, got {half}")));
+    }
+    Ok(Surface::Sphere(SphereCap {
+        center: finite_point(file, "sphere.center", c.center)?,
+        radius: positive(file, "sphere.radius", c.radius)?,
+        axis: unit(file, "sphere.axis", c.axis)?,
+        half_angle: half.to_radians(),
+        inside: c.side == Side::Inside,
+    }))
+}
+
+fn wave_surface(plane: &Plane, w: &WaveSpec, file: &Path) -> Result<Surface> {
+    let normal = unit(file, "plane.normal", plane.normal)?;
+    let along = perpendicular_unit(file, "plane.along", plane.along, &normal, "plane.normal")?;
+    let direction = match w.direction {
+        Some(d) => perpendicular_unit(file, "wave.direction", d, &normal, "plane.normal")?,
+        None => along,
+    };
+    if !w.phase.is_finite() {
+        return Err(wall_err(file, "wave.phase", "must be finite"));
+    }
+    Ok(Surface::Wave(Wave {
+        point: finite_point(file, "plane.point", plane.point)?,
+        normal,
+        along,
+        length: positive(file, "plane.length", plane.length)?,
+        width: positive(file, "plane.width", plane.width)?,
+        amplitude: non_negative(file, "wave.amplitude", w.amplitude)?,
+        wavelength: positive(file, "wave.wavelength", w.wavelength)?,
+        phase: w.phase,
+        direction,
+    }))
 }
 
 /// Generates the parametric wall's vertices and triangles (outward normals).
@@ -488,10 +907,10 @@ fn finish(
     vertices: Vec<Point3<f64>>,
     triangles: Vec<[u32; 3]>,
     contact: ContactProperties,
-    parametric: Option<(Plane, Option<Feature>)>,
-    warnings: Vec<String>,
+    shape: Shape,
 ) -> Result<Wall> {
     let verts: Vec<_> = vertices.iter().map(|p| to_vec(&p.coords)).collect();
+    drop(vertices);
     let mesh = TriMesh::with_flags(verts, triangles, TriMeshFlags::FIX_INTERNAL_EDGES)
         .map_err(|e| wall_err(source, "mesh", format!("parry rejected the mesh: {e:?}")))?;
     let vertices: Vec<Point3<f64>> = mesh
@@ -507,7 +926,26 @@ fn finish(
             Unit::new_normalize((b - a).cross(&(c - a)))
         })
         .collect();
-    let creases = creases(&triangles, &normals);
+    let neighbours = crate::facets::neighbours(&triangles);
+    let creases = crate::facets::creases(&neighbours, &normals);
+    let stats = crate::facets::stats(&vertices, &triangles, &normals, &neighbours, shape.crease_angle);
+    drop(neighbours);
+    let (smooth, normal_reason) = match shape.normals {
+        NormalsOption::Auto => {
+            let (smooth, why) = crate::facets::auto_smooth(&stats, shape.crease_angle);
+            (smooth, format!("auto: {why}"))
+        }
+        NormalsOption::Smooth => (true, "smooth (the wall file's option)".to_string()),
+        NormalsOption::Faceted if shape.reason.is_empty() => {
+            (false, "faceted (the wall file's option)".to_string())
+        }
+        NormalsOption::Faceted => (false, shape.reason.to_string()),
+    };
+    let corner_normals = if smooth {
+        crate::facets::corner_normals(&vertices, &triangles, &normals, shape.crease_angle)
+    } else {
+        Vec::new()
+    };
     Ok(Wall {
         creases,
         name: if name.is_empty() {
@@ -523,36 +961,19 @@ fn finish(
         triangles,
         normals,
         contact,
-        parametric,
-        warnings,
+        parametric: shape.parametric,
+        warnings: shape.warnings,
+        surface: shape.surface,
+        normal_mode: if smooth {
+            NormalMode::Smooth
+        } else {
+            NormalMode::Faceted
+        },
+        normal_reason,
+        corner_normals,
+        stats,
+        crease_angle: shape.crease_angle,
     })
-}
-
-/// Marks the crease edges: boundary edges and edges between non-coplanar triangles.
-fn creases(triangles: &[[u32; 3]], normals: &[Unit<Vector3<f64>>]) -> Vec<[bool; 3]> {
-    let mut by_edge: HashMap<(u32, u32), Vec<usize>> = HashMap::new();
-    for (k, t) in triangles.iter().enumerate() {
-        for e in 0..3 {
-            let (a, b) = (t[e], t[(e + 1) % 3]);
-            by_edge.entry((a.min(b), a.max(b))).or_default().push(k);
-        }
-    }
-    triangles
-        .iter()
-        .enumerate()
-        .map(|(k, t)| {
-            let mut c = [true; 3];
-            for (e, ce) in c.iter_mut().enumerate() {
-                let (a, b) = (t[e], t[(e + 1) % 3]);
-                let shared = &by_edge[&(a.min(b), a.max(b))];
-                *ce = shared.len() != 2
-                    || shared
-                        .iter()
-                        .any(|&o| o != k && normals[o].dot(&normals[k]) < 1.0 - 1e-12);
-            }
-            c
-        })
-        .collect()
 }
 
 /// Reads an OBJ (in f64) or STL file into vertices and triangles (polygons fanned).
@@ -627,6 +1048,23 @@ pub fn parse_obj(text: &str) -> std::result::Result<TriangleMesh, String> {
 }
 
 impl Wall {
+    /// Where the ray `origin + s·dir` (`dir` unit) first meets the wall, `s ∈ [0, max]` \[m\],
+    /// from either side: exact on a curved wall's analytic surface, the mesh's (parry's ray
+    /// cast) otherwise.
+    pub fn cast_ray(
+        &self,
+        origin: &Point3<f64>,
+        dir: &Unit<Vector3<f64>>,
+        max: f64,
+    ) -> Option<f64> {
+        use rapier3d_f64::parry::query::{Ray, RayCast};
+        if let Some(surface) = &self.surface {
+            return surface.cast_ray(origin, dir, max);
+        }
+        let ray = Ray::new(to_vec(&origin.coords), to_vec(&dir.into_inner()));
+        self.mesh.cast_local_ray(&ray, max, false)
+    }
+
     /// The mesh as an OBJ file (17 significant digits: reading it back is exact).
     pub fn to_obj(&self) -> String {
         let mut s = format!(
@@ -669,13 +1107,15 @@ mod tests {
 
     #[test]
     fn creases_mark_boundaries_and_folds_not_flat_diagonals() {
+        use crate::facets::{creases, neighbours};
         // A unit square in two coplanar triangles: the diagonal (0-2) is internal.
         let up = Vector3::z_axis();
-        let c = creases(&[[0, 1, 2], [0, 2, 3]], &[up, up]);
+        let nb = neighbours(&[[0, 1, 2], [0, 2, 3]]);
+        let c = creases(&nb, &[up, up]);
         assert_eq!(c, vec![[true, true, false], [false, true, true]]);
         // Folded along the diagonal: it becomes a crease.
         let tilted = Unit::new_normalize(Vector3::new(0.0, 0.1, 1.0));
-        let c = creases(&[[0, 1, 2], [0, 2, 3]], &[up, tilted]);
+        let c = creases(&nb, &[up, tilted]);
         assert_eq!(c, vec![[true, true, true], [true, true, true]]);
     }
 

@@ -313,7 +313,7 @@ impl Stepper {
             &mut arm,
             loaded.tool,
             s.tool.radius,
-            vec![loaded.wall.clone()],
+            vec![std::sync::Arc::clone(&loaded.wall)],
             s.contact,
         )?;
         // The scenario's seed drives the sensor noise unless the sensor section sets its own.
