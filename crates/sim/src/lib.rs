@@ -42,5 +42,8 @@ pub use urdf::LoaderOptions;
 
 /// The linear-algebra crate of the public API.
 pub use nalgebra;
+
+#[cfg(test)]
+mod curved_tests;
 /// The physics engine (f64 build), for users who add their own bodies to the world.
 pub use rapier3d_f64;

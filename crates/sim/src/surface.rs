@@ -275,8 +275,10 @@ impl SphereCap {
         )
     }
 
+    /// Rings and meridians `step/1.5` apart: a triangle spans both directions, and its
+    /// centroid sits up to 2.2× a single chord's sagitta below the sphere at `step`.
     fn tessellate(&self, chord_error: f64) -> TriangleMesh {
-        let step = angular_step(self.radius, chord_error);
+        let step = angular_step(self.radius, chord_error) / 1.5;
         let rings = ((self.half_angle / step).ceil() as usize).max(1);
         let around = ((TAU / step).ceil() as usize).max(3);
         let closed = self.half_angle >= PI - RIM;

@@ -20,7 +20,8 @@ pub enum Command {
         #[arg(long)]
         out: Option<PathBuf>,
     },
-    /// Loads a wall file and prints its mesh, contact properties and warnings.
+    /// Loads a wall file and prints its mesh (triangles, facet angles, curvature), the contact
+    /// normal it uses and why, its contact properties and warnings.
     Info {
         /// The wall file (TOML).
         wall: PathBuf,
@@ -54,6 +55,7 @@ pub fn run(command: Command) -> Result<()> {
                 num(w.contact.damping),
                 num(w.contact.friction)
             );
+            print_shape(&w);
             if let Some((plane, feature)) = w.parametric {
                 println!(
                     "  plane through {:?}, normal {:?}, motion along {:?}",
@@ -75,4 +77,46 @@ pub fn run(command: Command) -> Result<()> {
         }
     }
     Ok(())
+}
+
+/// The wall's shape: facet angles, curvature (exact for a curved wall, estimated for a mesh)
+/// and the contact normal mode with its reason.
+fn print_shape(w: &forcetrack::sim::wall::Wall) {
+    let s = &w.stats;
+    println!(
+        "  facets: {} triangles, {} planar faces; dihedral between neighbours max {:.3}°, median {:.3}° (over the {} bent of {} interior edges; {} sharper than the crease angle {:.1}°)",
+        w.triangles.len(),
+        s.faces,
+        s.max_dihedral.to_degrees(),
+        s.median_dihedral.to_degrees(),
+        s.bent_edges,
+        s.interior_edges,
+        s.sharp_edges,
+        w.crease_angle.to_degrees()
+    );
+    if let Some(surface) = &w.surface {
+        let (lo, hi) = surface.curvature_range();
+        println!("  surface: {}", surface.describe());
+        println!(
+            "  curvature (exact): {} to {} 1/m{}",
+            num(lo),
+            num(hi),
+            if surface.concave() { ", concave parts" } else { ", convex" }
+        );
+    } else if s.bent_edges > 0 {
+        let (lo, med, hi) = s.curvature;
+        println!(
+            "  curvature (estimate, dihedral / distance between facet centroids over the bent edges): min {}, median {}, max {} 1/m",
+            num(lo),
+            num(med),
+            num(hi)
+        );
+    } else {
+        println!("  curvature: 0 (flat faces only)");
+    }
+    let mode = match w.normal_mode {
+        forcetrack::sim::wall::NormalMode::Faceted => "faceted",
+        forcetrack::sim::wall::NormalMode::Smooth => "smooth",
+    };
+    println!("  contact normals: {mode} — {}", w.normal_reason);
 }
