@@ -20,6 +20,7 @@ pub mod contact;
 pub mod convert;
 pub mod edit;
 pub mod error;
+pub mod facets;
 pub mod faults;
 pub mod ik;
 pub mod mesh;
@@ -30,6 +31,7 @@ pub mod robots;
 pub mod runner;
 pub mod scenario;
 pub mod sensor;
+pub mod surface;
 pub mod task;
 pub mod urdf;
 pub mod wall;
@@ -41,5 +43,8 @@ pub use urdf::LoaderOptions;
 
 /// The linear-algebra crate of the public API.
 pub use nalgebra;
+
+#[cfg(test)]
+mod curved_tests;
 /// The physics engine (f64 build), for users who add their own bodies to the world.
 pub use rapier3d_f64;
