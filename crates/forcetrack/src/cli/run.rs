@@ -121,6 +121,17 @@ pub fn run(args: RunArgs) -> Result<()> {
             if ok { "met" } else { "NOT met" }
         );
     }
+    if loaded.surface_path().is_some() || loaded.wall().parametric.is_none() {
+        println!("  {}", report::surface_line(&metrics));
+    }
+    let targets = report::surface_targets(&loaded);
+    let tilt = loaded.scenario().task.orientation == forcetrack::sim::task::Orientation::Normal;
+    if let Some((ok, why)) = report::surface_verdict(&metrics, &targets, tilt) {
+        println!(
+            "  surface targets: {} ({why})",
+            if ok { "met" } else { "NOT met" }
+        );
+    }
     println!(
         "  outputs: {}/{{run.csv, summary.json, figure.png, figure.svg}}",
         out.display()

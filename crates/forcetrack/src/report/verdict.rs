@@ -118,3 +118,116 @@ pub fn verdict(name: &str, m: &Metrics) -> Option<(bool, String)> {
     };
     Some(r)
 }
+
+/// The targets of a constant-normal-force task on a curved part (2 ms control, f_d = 50 N,
+/// k_e = 1e4 N/m, 5 cm/s): what a surface-frame run is graded against.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SurfaceTargets {
+    /// Largest `|f_d − N|` in motion \[N\]: 0.5 (1 % of f_d); 1.0 on a freeform mesh.
+    pub max_normal_error_n: f64,
+    /// RMS `f_d − N` in motion \[N\]: 0.05 (not graded on a freeform mesh).
+    pub rms_normal_error_n: Option<f64>,
+    /// RMS angle between the estimated and the true normal in motion \[deg\]: 1.
+    pub rms_normal_angle_deg: f64,
+    /// Largest tool tilt from the true normal with `orientation = "normal"` \[deg\]: 2.
+    pub max_tilt_deg: f64,
+    /// RMS path deviation in the tangent plane \[m\]: 1 mm.
+    pub rms_path_deviation_m: f64,
+}
+
+impl SurfaceTargets {
+    /// On an analytic surface (cylinder, sphere, wave) or a flat wall with a feature.
+    pub const SMOOTH: SurfaceTargets = SurfaceTargets {
+        max_normal_error_n: 0.5,
+        rms_normal_error_n: Some(0.05),
+        rms_normal_angle_deg: 1.0,
+        max_tilt_deg: 2.0,
+        rms_path_deviation_m: 1e-3,
+    };
+    /// On a freeform mesh that forcetrack did not generate.
+    pub const FREEFORM: SurfaceTargets = SurfaceTargets {
+        max_normal_error_n: 1.0,
+        rms_normal_error_n: None,
+        ..Self::SMOOTH
+    };
+}
+
+/// A surface-frame run against `targets`: whether every target is met, and the figures
+/// (`None` for a fixed-frame run, which has no estimate or path to grade). `tilt_graded`: the
+/// tool axis follows the normal (`orientation = "normal"`).
+pub fn surface_verdict(
+    m: &Metrics,
+    targets: &SurfaceTargets,
+    tilt_graded: bool,
+) -> Option<(bool, String)> {
+    let s = &m.surface;
+    if s.frame != "surface" {
+        return None;
+    }
+    let nan = |v: Option<f64>| v.unwrap_or(f64::NAN);
+    let max = nan(s.max_normal_force_error_motion_n);
+    let rms = nan(s.rms_normal_force_error_motion_n);
+    let angle = nan(s.rms_normal_angle_error_motion_deg);
+    let tilt = nan(s.max_tilt_motion_deg);
+    let deviation = nan(s.rms_path_deviation_motion_m);
+    let mut ok = m.complete
+        && m.contact_lost_motion_s == 0.0
+        && max <= targets.max_normal_error_n
+        && angle <= targets.rms_normal_angle_deg
+        && deviation <= targets.rms_path_deviation_m;
+    let mut text = format!(
+        "normal force max |e| {max:.3} N (≤ {}), ",
+        targets.max_normal_error_n
+    );
+    if let Some(limit) = targets.rms_normal_error_n {
+        ok &= rms <= limit;
+        text += &format!("RMS {rms:.4} N (≤ {limit}); ");
+    } else {
+        text += &format!("RMS {rms:.4} N; ");
+    }
+    text += &format!(
+        "normal off by {angle:.3}° RMS (≤ {}); path deviation {:.3} mm RMS (≤ {}); contact lost {} s",
+        targets.rms_normal_angle_deg,
+        deviation * 1e3,
+        targets.rms_path_deviation_m * 1e3,
+        m.contact_lost_motion_s
+    );
+    if tilt_graded {
+        ok &= tilt <= targets.max_tilt_deg;
+        text += &format!("; tilt max {tilt:.3}° (≤ {})", targets.max_tilt_deg);
+    }
+    Some((ok, text))
+}
+
+/// The surface metrics in one line, for every frame: the true normal force's error, the
+/// friction, the normal pressed along against the true one, the tilt and the path deviation.
+pub fn surface_line(m: &Metrics) -> String {
+    let s = &m.surface;
+    let f = |v: Option<f64>, scale: f64, digits: usize| {
+        v.map_or_else(|| "–".to_string(), |v| format!("{:.*}", digits, v * scale))
+    };
+    format!(
+        "surface frame ({}): normal force |e| max {} N, RMS {} N; friction max {} N; normal off by {}° RMS (max {}°); tilt max {}°; path deviation {} mm RMS (max {} mm)",
+        s.frame,
+        f(s.max_normal_force_error_motion_n, 1.0, 3),
+        f(s.rms_normal_force_error_motion_n, 1.0, 4),
+        f(s.max_tangential_force_motion_n, 1.0, 2),
+        f(s.rms_normal_angle_error_motion_deg, 1.0, 3),
+        f(s.max_normal_angle_error_motion_deg, 1.0, 3),
+        f(s.max_tilt_motion_deg, 1.0, 3),
+        f(s.rms_path_deviation_motion_m, 1e3, 3),
+        f(s.max_path_deviation_motion_m, 1e3, 3),
+    )
+}
+
+/// The targets a scenario's surface-frame run is graded against: [`SurfaceTargets::FREEFORM`]
+/// on a mesh wall read from a file (neither the flat parametric plane nor an analytic curved
+/// kind), else [`SurfaceTargets::SMOOTH`].
+pub fn surface_targets(loaded: &forcetrack_sim::scenario::LoadedScenario) -> SurfaceTargets {
+    let wall = loaded.wall();
+    if wall.parametric.is_none() && wall.surface.is_none() {
+        SurfaceTargets::FREEFORM
+    } else {
+        SurfaceTargets::SMOOTH
+    }
+}
