@@ -19,7 +19,9 @@
 //! That velocity is noisy (the arm's vibration; a slow tool moves a few micrometres a period),
 //! so it only measures the friction ratio, low-passed at `friction_cutoff_hz` over the periods
 //! in which the tool slides fast (above `friction_speed`, and within [`SLIDING_CONE`] of the
-//! plane across the force: not an approach, not an impact). The friction is then removed along
+//! plane across the force: not an approach, not an impact) with a steady force (its magnitude
+//! changing by less than `friction_gate`: a changing force is a changing depth, a motion along
+//! the normal). The friction is then removed along
 //! the *commanded* sliding direction `ĉ` (noise-free, in the estimate's tangent plane) with the
 //! onset `σ = |c|/√(|c|² + v₀²)` of a regularised Coulomb law (`v₀ = min_speed`):
 //!
@@ -105,6 +107,12 @@ pub struct NormalEstimation {
     /// Tool speed above which the friction ratio is read \[m/s\]. Default: 5e-3.
     #[serde(default = "d_friction_speed")]
     pub friction_speed: f64,
+    /// Largest rate of change of the force magnitude at which the friction ratio is read
+    /// \[N/s\]. Default: 5. A changing force means a changing depth: the tool moves along the
+    /// normal at `ḟ/k_e`, which the reading would take for friction (a bias of `ḟ/(k_e·v)`:
+    /// 0.01 at 5 N/s on 1e4 N/m at 5 cm/s).
+    #[serde(default = "d_friction_gate")]
+    pub friction_gate: f64,
     /// Cut-off of the friction ratio's low-pass \[Hz\]. Default: 5.
     #[serde(default = "d_friction_cutoff")]
     pub friction_cutoff_hz: f64,
@@ -125,6 +133,9 @@ fn d_min_speed() -> f64 {
 fn d_friction_speed() -> f64 {
     5e-3
 }
+fn d_friction_gate() -> f64 {
+    5.0
+}
 fn d_friction_cutoff() -> f64 {
     5.0
 }
@@ -139,6 +150,7 @@ impl Default for NormalEstimation {
             min_force: d_min_force(),
             min_speed: d_min_speed(),
             friction_speed: d_friction_speed(),
+            friction_gate: d_friction_gate(),
             friction_cutoff_hz: d_friction_cutoff(),
             max_rate: d_max_rate(),
         }
@@ -153,6 +165,7 @@ impl NormalEstimation {
         non_negative("normal min_speed", self.min_speed)?;
         positive("normal friction_speed", self.friction_speed)?;
         positive("normal friction_cutoff_hz", self.friction_cutoff_hz)?;
+        positive("normal friction_gate", self.friction_gate)?;
         positive("normal max_rate", self.max_rate)?;
         Ok(())
     }
@@ -172,14 +185,21 @@ pub struct NormalEstimator {
     friction: f64,
     raw: Unit<Vector3<f64>>,
     locked: bool,
+    /// The force magnitude at the previous reading in contact \[N\].
+    last_force: Option<f64>,
 }
 
 impl NormalEstimator {
     /// The friction ratio read from the force and the tool's velocity where it slides fast
     /// and across the force, low-passed.
     fn read_friction(&mut self, force: &Vector3<f64>, velocity: &Vector3<f64>, dt: f64) {
+        let magnitude = force.norm();
+        let steady = self
+            .last_force
+            .is_some_and(|f| (magnitude - f).abs() <= self.config.friction_gate * dt);
+        self.last_force = Some(magnitude);
         let speed = velocity.norm();
-        if speed <= self.config.friction_speed {
+        if speed <= self.config.friction_speed || !steady {
             return;
         }
         let across = force.cross(velocity).norm() / (force.norm() * speed);
@@ -213,6 +233,7 @@ impl NormalEstimator {
             friction: 0.0,
             raw: initial,
             locked: false,
+            last_force: None,
         })
     }
 
@@ -265,6 +286,7 @@ impl NormalEstimator {
         }
         let theta = (-2.0 * std::f64::consts::PI * self.config.cutoff_hz * dt).exp();
         if force.norm() < self.config.min_force {
+            self.last_force = None;
             self.rate *= theta;
             self.normal = rotate(&(self.rate * dt), &self.normal);
             return Ok(self.normal);

@@ -54,6 +54,32 @@ pub fn load_with(path: &Path, duration: Option<f64>) -> Result<LoadedScenario> {
     Ok(Edits::duration(duration).load(Source::File(path))?)
 }
 
+/// [`prepare`] with `edits` applied first (overrides, a duration cut), then the checks of
+/// [`LoadedScenario::preflight`] (stability, first impact).
+pub fn prepare_edited(path: &Path, edits: &Edits) -> Result<LoadedScenario> {
+    let loaded = edits.load(Source::File(path))?;
+    forcetrack::prepare::refuse_unsafe(&loaded, path)?;
+    Ok(loaded)
+}
+
+/// `KEY=VALUE` → the dotted key and its TOML value (`0.1`, `"surface"`, `[1, 0, 0]`, `true`;
+/// a bare word that is no TOML value is taken as a string).
+pub fn parse_setting(text: &str) -> std::result::Result<(String, toml::Value), String> {
+    let (key, value) = text
+        .split_once('=')
+        .ok_or_else(|| format!("'{text}': expected KEY=VALUE, e.g. task.frame=\"surface\""))?;
+    let key = key.trim();
+    if key.is_empty() {
+        return Err(format!("'{text}': the key is empty"));
+    }
+    let value = value.trim();
+    let parsed = toml::from_str::<toml::Table>(&format!("v = {value}"))
+        .ok()
+        .and_then(|mut t| t.remove("v"))
+        .unwrap_or_else(|| toml::Value::String(value.to_string()));
+    Ok((key.to_string(), parsed))
+}
+
 /// [`prepare`], optionally cutting the scenario to its first `duration` seconds: the checks
 /// of [`LoadedScenario::preflight`] (stability, first impact).
 pub fn prepare_with(path: &Path, duration: Option<f64>) -> Result<LoadedScenario> {

@@ -8,7 +8,7 @@ use forcetrack::sim::metrics::Metrics;
 use forcetrack::sim::scenario::LoadedScenario;
 use serde_json::json;
 
-use super::{bar, catch_interrupts, execute, line, num, prepare_with};
+use super::{bar, catch_interrupts, execute, line, num, prepare_edited};
 
 /// Options of `forcetrack run`.
 #[derive(Debug, clap::Args)]
@@ -27,6 +27,11 @@ pub struct RunArgs {
     /// Write into the output folder even if it holds the outputs of another scenario.
     #[arg(long)]
     force: bool,
+    /// Override a key of the scenario file before it is loaded, as a dotted path and a TOML
+    /// value, e.g. `--set task.frame='"surface"' --set wall.friction=0.1` (repeatable; a bare
+    /// word is a string). The run's hash is the edited text's.
+    #[arg(long = "set", value_name = "KEY=VALUE", value_parser = super::parse_setting)]
+    settings: Vec<(String, toml::Value)>,
 }
 
 /// Refuses to write into `out` when it holds outputs (a summary.json) of another scenario
@@ -75,7 +80,12 @@ pub fn saturation_line(m: &Metrics) -> Option<String> {
 
 /// `forcetrack run`.
 pub fn run(args: RunArgs) -> Result<()> {
-    let loaded = prepare_with(&args.scenario, args.duration)?;
+    let edits = forcetrack::sim::edit::Edits {
+        overrides: args.settings.clone(),
+        max_duration: args.duration,
+        ..Default::default()
+    };
+    let loaded = prepare_edited(&args.scenario, &edits)?;
     let out = args
         .out
         .unwrap_or_else(|| PathBuf::from("out").join(&loaded.scenario().name));
