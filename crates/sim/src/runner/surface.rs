@@ -39,6 +39,8 @@ pub struct SurfaceLoop {
     last_centre: Option<Vector3<f64>>,
     /// The tracker's last command (its section plane, progress).
     command: Option<PathCommand>,
+    /// Time since the estimate's last update \[s\].
+    estimator_age: f64,
     radius: f64,
 }
 
@@ -72,6 +74,7 @@ impl SurfaceLoop {
             axes: loaded.axes().map(Unit::into_inner),
             last_centre: None,
             command: None,
+            estimator_age: 0.0,
             radius,
         }))
     }
@@ -142,6 +145,7 @@ impl SurfaceLoop {
         let n = self
             .estimator
             .update(force, &velocity, &commanded, period)?;
+        self.estimator_age = 0.0;
         let cmd = self.tracker.update(&PathInputs {
             t,
             normal: n,
@@ -152,15 +156,23 @@ impl SurfaceLoop {
         self.axes = cmd.axes;
         self.velocity = cmd.velocity;
         self.command = Some(cmd);
-        if let Some(o) = self.orientation.as_mut() {
-            o.update(&n, period);
-        }
         Ok(())
     }
 
     /// Advances the target over one physics step `dt` \[s\] to the offsets `offsets` \[m\]
     /// in force at its end.
     pub fn advance(&mut self, offsets: [f64; 3], dt: f64) {
+        // The orientation turns every physics step toward the estimate, extrapolated at its
+        // rate (a turn in steps at the control rate would shake the wrist).
+        if let Some(o) = self.orientation.as_mut() {
+            let since = self.estimator_age;
+            let n = Unit::new_normalize(
+                UnitQuaternion::from_scaled_axis(self.estimator.rate() * (since + dt))
+                    * self.estimator.normal().into_inner(),
+            );
+            o.update(&n, dt);
+        }
+        self.estimator_age += dt;
         let mut p = self.target + self.velocity * dt;
         for ((e, now), before) in self.axes.iter().zip(offsets).zip(self.embodied) {
             p -= e * (now - before);
