@@ -311,19 +311,33 @@ impl NormalEstimator {
             self.rate = Vector3::zeros();
             return Ok(self.normal);
         }
-        let (alpha, beta) = (1.0 - theta * theta, (1.0 - theta).powi(2));
-        let predicted = rotate(&(self.rate * dt), &self.normal);
-        let delta = predicted.cross(&raw);
-        self.normal = rotate(&(delta * alpha), &predicted);
-        let mut rate = self.rate + delta * (beta / dt);
-        rate -= self.normal.into_inner() * rate.dot(&self.normal);
-        let max = self.config.max_rate;
-        if rate.norm() > max {
-            rate *= max / rate.norm();
-        }
-        self.rate = rate;
+        (self.normal, self.rate) =
+            alpha_beta(&self.normal, &self.rate, &raw, theta, dt, self.config.max_rate);
         Ok(self.normal)
     }
+}
+
+/// One step `dt` of the alpha-beta filter on the unit sphere (see the module's docs): the
+/// direction `n` and its angular velocity `rate`, corrected toward the reading `raw` with
+/// `θ = exp(−2π·f_c·dt)`; the rate kept across `n` and below `max_rate`.
+fn alpha_beta(
+    n: &Unit<Vector3<f64>>,
+    rate: &Vector3<f64>,
+    raw: &Unit<Vector3<f64>>,
+    theta: f64,
+    dt: f64,
+    max_rate: f64,
+) -> (Unit<Vector3<f64>>, Vector3<f64>) {
+    let (alpha, beta) = (1.0 - theta * theta, (1.0 - theta).powi(2));
+    let predicted = rotate(&(rate * dt), n);
+    let delta = predicted.cross(raw);
+    let n = rotate(&(delta * alpha), &predicted);
+    let mut rate = rate + delta * (beta / dt);
+    rate -= n.into_inner() * rate.dot(&n);
+    if rate.norm() > max_rate {
+        rate *= max_rate / rate.norm();
+    }
+    (n, rate)
 }
 
 /// The speed along a path segment in time, from rest to rest.
@@ -647,14 +661,20 @@ impl PathTracker {
 }
 
 /// The tool's orientation kept along the estimated normal: the rotation that takes the tool's
-/// initial axis `a₀` (into the wall) onto `−n̂`, applied to the initial orientation, reached at
-/// no more than `max_rate` \[rad/s\].
+/// initial axis `a₀` (into the wall) onto `−n̄`, applied to the initial orientation, reached at
+/// no more than `max_rate` \[rad/s\]. `n̄` is the estimate smoothed by an alpha-beta filter of
+/// its own, of bandwidth `cutoff_hz` (lower than the estimate's: the wrist's motion moves the
+/// contact, and a tool axis that follows the force's direction at the force loop's bandwidth
+/// couples the two; at a constant turn rate the filter does not lag).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct NormalOrientation {
     initial: UnitQuaternion<f64>,
     axis: Unit<Vector3<f64>>,
     current: UnitQuaternion<f64>,
     max_rate: f64,
+    cutoff_hz: f64,
+    smoothed: Unit<Vector3<f64>>,
+    rate: Vector3<f64>,
 }
 
 impl NormalOrientation {
@@ -663,13 +683,18 @@ impl NormalOrientation {
         initial: UnitQuaternion<f64>,
         axis: Unit<Vector3<f64>>,
         max_rate: f64,
+        cutoff_hz: f64,
     ) -> Result<Self> {
         positive("orientation max_rate", max_rate)?;
+        positive("orientation cutoff_hz", cutoff_hz)?;
         Ok(Self {
             initial,
             axis,
             current: initial,
             max_rate,
+            cutoff_hz,
+            smoothed: -axis,
+            rate: Vector3::zeros(),
         })
     }
 
@@ -678,10 +703,15 @@ impl NormalOrientation {
         self.current
     }
 
-    /// One period `dt` \[s\] toward the orientation that puts the tool axis along `−normal`.
+    /// One period `dt` \[s\] toward the orientation that puts the tool axis along the
+    /// smoothed `−normal`.
     pub fn update(&mut self, normal: &Unit<Vector3<f64>>, dt: f64) -> UnitQuaternion<f64> {
-        let turn = UnitQuaternion::rotation_between(&self.axis.into_inner(), &-normal.into_inner())
-            .unwrap_or_else(UnitQuaternion::identity);
+        let theta = (-2.0 * std::f64::consts::PI * self.cutoff_hz * dt).exp();
+        (self.smoothed, self.rate) =
+            alpha_beta(&self.smoothed, &self.rate, normal, theta, dt, self.max_rate);
+        let turn =
+            UnitQuaternion::rotation_between(&self.axis.into_inner(), &-self.smoothed.into_inner())
+                .unwrap_or_else(UnitQuaternion::identity);
         let target = turn * self.initial;
         let angle = self.current.angle_to(&target);
         let step = self.max_rate * dt;

@@ -309,6 +309,13 @@ pub struct TaskSpec {
         skip_serializing_if = "is_default_rate"
     )]
     pub orientation_rate: f64,
+    /// The bandwidth of the normal the tool axis follows with `orientation = "normal"` \[Hz\].
+    /// Default: 5.
+    #[serde(
+        default = "crate::task::default_orientation_cutoff",
+        skip_serializing_if = "is_default_cutoff"
+    )]
+    pub orientation_cutoff_hz: f64,
     /// The surface frame's path. Default: a line along `motion.along`, the motion's timing.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub path: Option<PathSpec>,
@@ -326,6 +333,10 @@ fn is_default<T: Default + PartialEq>(v: &T) -> bool {
 
 fn is_default_rate(v: &f64) -> bool {
     v.to_bits() == crate::task::default_orientation_rate().to_bits()
+}
+
+fn is_default_cutoff(v: &f64) -> bool {
+    v.to_bits() == crate::task::default_orientation_cutoff().to_bits()
 }
 
 fn is_default_normal(v: &NormalEstimation) -> bool {
@@ -949,6 +960,7 @@ impl Scenario {
             .validate()
             .map_err(|c| e("task.normal", c.to_string()))?;
         positive_field(path, "task.orientation_rate", t.orientation_rate)?;
+        positive_field(path, "task.orientation_cutoff_hz", t.orientation_cutoff_hz)?;
         Ok(LoadedScenario {
             path: path.to_path_buf(),
             hash: String::new(),

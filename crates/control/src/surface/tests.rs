@@ -288,12 +288,12 @@ fn a_line_follows_a_cylinder_past_the_quarter_arc() {
 fn the_orientation_turns_at_its_rate_limit_onto_the_normal() {
     let initial = UnitQuaternion::identity();
     let axis = unit(0.0, 0.0, -1.0);
-    let mut o = NormalOrientation::new(initial, axis, 1.0).expect("valid");
+    let mut o = NormalOrientation::new(initial, axis, 1.0, 5.0).expect("valid");
     // The normal tilted 30° about y: the tool axis must go to −n.
     let n = unit(0.5, 0.0, 3f64.sqrt() / 2.0);
     let dt = 2e-3;
     let mut previous = o.current();
-    for _ in 0..1000 {
+    for _ in 0..3000 {
         let now = o.update(&n, dt);
         assert!(previous.angle_to(&now) <= 1.0 * dt + 1e-12);
         previous = now;

@@ -60,6 +60,7 @@ impl SurfaceLoop {
                 *loaded.orientation(),
                 into,
                 s.task.orientation_rate,
+                s.task.orientation_cutoff_hz,
             )?),
         };
         let radius = s.tool.radius;
