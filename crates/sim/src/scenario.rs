@@ -238,6 +238,9 @@ pub struct WallSpec {
     /// Stiffness schedule; default: the wall file's constant stiffness.
     #[serde(default)]
     pub stiffness: Option<StiffnessProfile>,
+    /// The Coulomb friction coefficient μ, replacing the wall file's. Default: the file's.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub friction: Option<f64>,
 }
 
 /// Motion along the wall: minimum jerk.
@@ -303,7 +306,9 @@ pub struct TaskSpec {
     /// The tool's orientation. Default: held.
     #[serde(default, skip_serializing_if = "is_default")]
     pub orientation: Orientation,
-    /// The rate limit of `orientation = "normal"` \[rad/s\]. Default: 1.
+    /// The rate limit of `orientation = "normal"` \[rad/s\]. Default: 0.5 (on the srs7 the
+    /// inside of a pipe, R = 0.3 m, goes unstable during the first impact at 1 rad/s; a part
+    /// whose normal turns faster under the tool, `v·κ`, needs more: the wave's 1 rad/s).
     #[serde(
         default = "crate::task::default_orientation_rate",
         skip_serializing_if = "is_default_rate"
@@ -1215,7 +1220,13 @@ impl Scenario {
                 format!("{} does not exist", wall_path.display()),
             ));
         }
-        let wall = crate::wall::load(&wall_path)?;
+        let mut wall = crate::wall::load(&wall_path)?;
+        if let Some(mu) = self.wall.friction {
+            if !(mu.is_finite() && mu >= 0.0) {
+                return Err(e("wall.friction", format!("must be finite and >= 0, got {mu}")));
+            }
+            wall.contact.friction = mu;
+        }
         let stiffness = self
             .wall
             .stiffness

@@ -7,7 +7,7 @@
 //! [task]
 //! frame = "surface"            # "fixed" (default) | "surface"
 //! orientation = "normal"       # "held" (default) | "normal": the tool axis along the estimate
-//! orientation_rate = 1.0       # the turn's rate limit [rad/s], default 1
+//! orientation_rate = 0.5       # the turn's rate limit [rad/s], default 0.5
 //! orientation_cutoff_hz = 5.0  # the bandwidth of the normal the tool axis follows [Hz]
 //! start = [0.35, 0.0, 0.5]     # as for the fixed frame: the approach along into_wall
 //! into_wall = [1.0, 0.0, 0.0]
@@ -398,7 +398,7 @@ pub(crate) fn default_normal() -> NormalEstimation {
 
 /// The orientation's default rate limit \[rad/s\], for serde.
 pub(crate) fn default_orientation_rate() -> f64 {
-    1.0
+    0.5
 }
 
 /// The orientation's default bandwidth \[Hz\], for serde.
