@@ -5,8 +5,9 @@
 //! commanded velocity and the controller's offsets along the frame's axes.
 //!
 //! The target `P` (the ball centre's) moves by the path's velocity `V` and by the change of
-//! the offsets along the axes in force, `P ← P + V·dt − Σ (x_dc,i(t+dt) − x_dc,i)·e_i`, so that
-//! along the normal it always embodies `−x_dc`: the law sees the 1-D problem of the fixed frame,
+//! the force axis's offset along the normal in force, `P ← P + V·dt − (x_dc(t+dt) − x_dc)·e_x`,
+//! so that along the normal it always embodies `−x_dc` (the tangent plane is the path
+//! tracker's, position-controlled: the motion axes' impedance is not applied): the law sees the 1-D problem of the fixed frame,
 //! with the tool's position along the normal `x = x_d − x_dc + (c − P)·e_x` (`x_d` the task's
 //! desired position, constant; `c − P` the inner loop's tracking error) in a frame that slides
 //! with the surface.
@@ -174,11 +175,11 @@ impl SurfaceLoop {
             o.update(&n, dt);
         }
         self.estimator_age += dt;
-        let mut p = self.target + self.velocity * dt;
-        for ((e, now), before) in self.axes.iter().zip(offsets).zip(self.embodied) {
-            p -= e * (now - before);
-        }
-        self.target = p;
+        // Along the normal only: the tangent plane is the path tracker's, position-controlled
+        // (the motion axes' impedance driven by friction, a force proportional to the sliding
+        // velocity through the regularised Coulomb law, closes a loop of gain
+        // μ·N/(v_ε·b_motion) ≈ 8 at μ = 0.1 — the tool chatters across the path at 1 m/s).
+        self.target += self.velocity * dt - self.axes[0] * (offsets[0] - self.embodied[0]);
         self.embodied = offsets;
     }
 
