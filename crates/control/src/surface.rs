@@ -21,9 +21,10 @@
 //! in which the tool slides fast (above `friction_speed`, and within [`SLIDING_CONE`] of the
 //! plane across the force: not an approach, not an impact) with a steady force (its magnitude
 //! changing by less than `friction_gate`: a changing force is a changing depth, a motion along
-//! the normal). The friction is then removed along
-//! the *commanded* sliding direction `ĉ` (noise-free, in the estimate's tangent plane) with the
-//! onset `σ = |c|/√(|c|² + v₀²)` of a regularised Coulomb law (`v₀ = min_speed`):
+//! the normal). The friction is then removed along the sliding direction `ĉ` in the
+//! estimate's tangent plane — the tool's measured motion there where it exceeds `v₀`, else the
+//! commanded one — with the onset `σ = |c|/√(|c|² + v₀²)` of a regularised Coulomb law
+//! (`v₀ = min_speed`):
 //!
 //! ```text
 //!   ñ = (F + μ̂·σ·(F·n̂)·ĉ)/|F + μ̂·σ·(F·n̂)·ĉ|
@@ -292,9 +293,15 @@ impl NormalEstimator {
             return Ok(self.normal);
         }
         self.read_friction(force, velocity, dt);
-        // The friction removed along the commanded sliding direction, in the tangent plane.
+        // The friction removed along the sliding direction in the tangent plane: the tool's
+        // own (measured) motion where it slides, else the commanded one.
         let n = self.normal.into_inner();
-        let c = commanded - n * commanded.dot(&n);
+        let measured = velocity - n * velocity.dot(&n);
+        let c = if measured.norm() > self.config.min_speed {
+            measured
+        } else {
+            commanded - n * commanded.dot(&n)
+        };
         let speed = c.norm();
         let mut f_n = *force;
         if speed > 0.0 {
