@@ -104,7 +104,6 @@
 //! triangles (non-manifold) and inconsistent winding are errors; degenerate (zero-area)
 //! triangles are removed with a warning. OBJ files are read in full f64 precision.
 
-use std::collections::HashMap;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
@@ -117,8 +116,6 @@ use crate::facets::FacetStats;
 use crate::mesh::TriangleMesh;
 use crate::surface::{Cylinder, SphereCap, Surface, Wave};
 
-/// A vertex position as exact bits, to find shared edges whatever the vertex numbering.
-type VertexKey = (u64, u64, u64);
 use crate::error::{Result, SimError};
 
 /// A triangular burr or indent across the whole width of the wall, along the motion
@@ -865,40 +862,72 @@ fn validate_mesh(
     if kept.is_empty() {
         return Err("no triangle with a non-zero area".into());
     }
-    // Edges by vertex position (files often duplicate vertices per face).
-    let key = |i: u32| {
-        let p = vertices[i as usize];
+    check_edges(vertices, &kept)?;
+    Ok((kept, warnings))
+}
+
+/// Edges by vertex position (files often duplicate vertices per face): no edge shared by
+/// more than two triangles, none run twice in the same direction. Sorting, not hashing: a
+/// million triangles in a fraction of a second and a few tens of MB. The error names the
+/// first offender in the order of a sequential scan (triangle by triangle, edge by edge).
+fn check_edges(vertices: &[Point3<f64>], kept: &[[u32; 3]]) -> std::result::Result<(), String> {
+    // Position classes: equal coordinates (bit for bit), equal class.
+    let key = |i: usize| {
+        let p = vertices[i];
         (p.x.to_bits(), p.y.to_bits(), p.z.to_bits())
     };
-    let mut undirected: HashMap<(VertexKey, VertexKey), usize> = HashMap::new();
+    let mut order: Vec<u32> = (0..vertices.len() as u32).collect();
+    order.sort_unstable_by_key(|&i| key(i as usize));
+    let mut class = vec![0u32; vertices.len()];
+    let mut c = 0u32;
+    for w in 0..order.len() {
+        if w > 0 && key(order[w] as usize) != key(order[w - 1] as usize) {
+            c += 1;
+        }
+        class[order[w] as usize] = c;
+    }
+    // (directed edge as (from, to) classes, sequential position 3·k + e).
+    let mut edges: Vec<(u64, u32)> = Vec::with_capacity(3 * kept.len());
     for (k, t) in kept.iter().enumerate() {
         for e in 0..3 {
-            let (a, b) = (key(t[e]), key(t[(e + 1) % 3]));
-            let u = if a < b { (a, b) } else { (b, a) };
-            let count = undirected.entry(u).or_insert(0);
-            *count += 1;
-            if *count > 2 {
-                return Err(format!(
-                    "an edge of triangle {} is shared by more than two triangles (non-manifold)",
-                    k + 1
-                ));
-            }
+            let (a, b) = (class[t[e] as usize], class[t[(e + 1) % 3] as usize]);
+            edges.push(((u64::from(a) << 32) | u64::from(b), 3 * k as u32 + e as u32));
         }
     }
-    let mut directed: HashMap<(VertexKey, VertexKey), usize> = HashMap::new();
-    for (k, t) in kept.iter().enumerate() {
-        for e in 0..3 {
-            let (a, b) = (key(t[e]), key(t[(e + 1) % 3]));
-            if let Some(other) = directed.insert((a, b), k) {
-                return Err(format!(
-                    "triangles {} and {} run along a shared edge in the same direction: inconsistent winding (wind every triangle counter-clockwise seen from the free side)",
-                    other + 1,
-                    k + 1
-                ));
-            }
-        }
+    let undirected = |x: u64| {
+        let (a, b) = (x >> 32, x & 0xffff_ffff);
+        (a.min(b) << 32) | a.max(b)
+    };
+    let mut by_edge: Vec<(u64, u32)> = edges.iter().map(|&(x, s)| (undirected(x), s)).collect();
+    by_edge.sort_unstable();
+    // The third triangle on an edge, earliest first.
+    let third = by_edge
+        .windows(3)
+        .filter(|w| w[0].0 == w[2].0)
+        .map(|w| w[2].1)
+        .min();
+    if let Some(s) = third {
+        return Err(format!(
+            "an edge of triangle {} is shared by more than two triangles (non-manifold)",
+            s / 3 + 1
+        ));
     }
-    Ok((kept, warnings))
+    drop(by_edge);
+    edges.sort_unstable();
+    // A directed edge met twice: (where the second is met, the first's triangle).
+    let twice = edges
+        .windows(2)
+        .filter(|w| w[0].0 == w[1].0)
+        .map(|w| (w[1].1, w[0].1 / 3))
+        .min();
+    if let Some((s, other)) = twice {
+        return Err(format!(
+            "triangles {} and {} run along a shared edge in the same direction: inconsistent winding (wind every triangle counter-clockwise seen from the free side)",
+            other + 1,
+            s / 3 + 1
+        ));
+    }
+    Ok(())
 }
 
 fn finish(

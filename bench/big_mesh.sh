@@ -1,0 +1,52 @@
+#!/usr/bin/env bash
+# Contact cost and load footprint of large mesh walls: fig06 on its flat wall tessellated into
+# N triangles (a grid over flat.toml's rectangle, the plane x = 0.4 facing −x, 0.8 m along z,
+# 0.3 m along y), timed with `forcetrack bench` (its "contact + sensor" column) and, for the
+# load, `forcetrack check` under /usr/bin/time -v (elapsed time and peak resident memory).
+#
+#   bench/big_mesh.sh [BINARY] [N ...]     # default: target/release/forcetrack, 200 1e5 1e6
+#
+# Writes its walls and scenarios under ${BIG_MESH_DIR:-/tmp/forcetrack-big-mesh}.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+bin=$(realpath "${1:-target/release/forcetrack}")
+shift || true
+sizes=("$@")
+[ ${#sizes[@]} -gt 0 ] || sizes=(200 100000 1000000)
+dir=${BIG_MESH_DIR:-/tmp/forcetrack-big-mesh}
+mkdir -p "$dir"
+for n in "${sizes[@]}"; do
+  n=$(python3 -c "print(int(float('$n')))")
+  python3 - "$dir/flat_$n.obj" "$n" <<'PY'
+import math, sys
+path, n = sys.argv[1], int(sys.argv[2])
+# nz × ny cells of two triangles, about square: 2·nz·ny ≈ n, nz/ny = 0.8/0.3.
+ny = max(1, round(math.sqrt(n / 2 * 0.3 / 0.8)))
+nz = max(1, round(n / 2 / ny))
+with open(path, "w") as f:
+    f.write(f"# flat wall x = 0.4, {2*nz*ny} triangles\n")
+    for i in range(nz + 1):
+        z = 0.1 + 0.8 * i / nz
+        for j in range(ny + 1):
+            f.write(f"v 0.4 {-0.15 + 0.3 * j / ny!r} {z!r}\n")
+    for i in range(nz):
+        for j in range(ny):
+            a = i * (ny + 1) + j + 1
+            b, c, d = a + 1, a + ny + 1, a + ny + 2
+            # Counter-clockwise seen from −x (the free side): normal −x.
+            f.write(f"f {a} {c} {b}\nf {b} {c} {d}\n")
+PY
+  cat >"$dir/flat_$n.toml" <<TOML
+kind = "mesh"
+name = "flat, $n triangles"
+[mesh]
+file = "flat_$n.obj"
+[contact]
+stiffness = 1e4
+TOML
+  sed "s|file = \"../walls/flat.toml\"|file = \"$dir/flat_$n.toml\"|" assets/scenarios/fig06.toml >"$dir/fig06_$n.toml"
+  echo "== $n triangles"
+  /usr/bin/time -v "$bin" wall info "$dir/flat_$n.toml" 2>"$dir/time_$n.txt" | head -3
+  grep -E "Elapsed|Maximum resident" "$dir/time_$n.txt"
+  "$bin" bench "$dir/fig06_$n.toml" --duration "${BIG_MESH_DURATION:-2}"
+done
