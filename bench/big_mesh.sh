@@ -46,7 +46,8 @@ stiffness = 1e4
 TOML
   sed "s|file = \"../walls/flat.toml\"|file = \"$dir/flat_$n.toml\"|" assets/scenarios/fig06.toml >"$dir/fig06_$n.toml"
   echo "== $n triangles"
-  /usr/bin/time -v "$bin" wall info "$dir/flat_$n.toml" 2>"$dir/time_$n.txt" | head -3
+  /usr/bin/time -v "$bin" wall info "$dir/flat_$n.toml" >"$dir/info_$n.txt" 2>"$dir/time_$n.txt"
+  cat "$dir/info_$n.txt"
   grep -E "Elapsed|Maximum resident" "$dir/time_$n.txt"
   "$bin" bench "$dir/fig06_$n.toml" --duration "${BIG_MESH_DURATION:-2}"
 done

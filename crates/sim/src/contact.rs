@@ -178,7 +178,7 @@ pub fn ball_contact_within(
         blend_width,
         search_depth,
         &mut Vec::new(),
-        None,
+        &mut QueryState::default(),
     )
 }
 
@@ -269,9 +269,111 @@ fn gather(
     push_candidates(wall, center, reach, cands);
 }
 
+/// Where a wall's next query starts: the last contact's triangle, and a box known to hold
+/// triangles of one plane only, none with a crease edge.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub(crate) struct QueryState {
+    /// The triangle of the last contact.
+    hint: Option<u32>,
+    /// Centre and half-width of the one-plane box.
+    flat: Option<(Point3<f64>, f64)>,
+    /// Queries to skip before trying to find a one-plane box again (after a failure).
+    backoff: u32,
+}
+
+/// Fewest candidates of a query for a one-plane box to be worth looking for.
+const FLAT_BOX_MIN_CANDIDATES: usize = 64;
+
+/// Most steps of the walk from the last contact's triangle to the one under the centre.
+const WALK_STEPS: usize = 64;
+
+/// The one-plane shortcut: inside a box of one plane without creases, the contact depends
+/// only on the triangle under the centre (the faces blended and the creases near them are
+/// that triangle and none), found by walking the edge neighbours from the last contact's
+/// triangle: a few triangles a step instead of hundreds. Fills `cands` with it, or returns
+/// false (the box does not hold the query, the walk fails, or the centre is over an edge).
+fn flat_shortcut(
+    wall: &Wall,
+    center: &Point3<f64>,
+    blend_width: f64,
+    state: &QueryState,
+    cands: &mut Vec<Candidate>,
+) -> bool {
+    let (Some((box_center, half)), Some(mut t)) = (state.flat, state.hint) else {
+        return false;
+    };
+    for _ in 0..WALK_STEPS {
+        let [a, b, c] = wall.triangles[t as usize].map(|i| wall.vertices[i as usize]);
+        let (point, inside) = closest_on_triangle(center, &a, &b, &c);
+        if inside {
+            let dist = (center - point).norm();
+            let offset = (center - box_center).amax();
+            if offset + (dist + 2.0 * blend_width) * (1.0 + 1e-9) + 1e-12 > half {
+                return false;
+            }
+            cands.clear();
+            cands.push(Candidate {
+                tri: t,
+                point,
+                dist,
+                inside,
+            });
+            return true;
+        }
+        // Across the edge opposite the most negative barycentric coordinate of the foot.
+        let l = crate::facets::barycentric(center, &a, &b, &c);
+        let (i, _) = l
+            .iter()
+            .enumerate()
+            .min_by(|x, y| x.1.total_cmp(y.1))
+            .unwrap_or((0, &0.0));
+        let next = wall.neighbours[t as usize][(i + 1) % 3];
+        if next == crate::facets::NO_NEIGHBOUR || l[i] >= 0.0 {
+            return false;
+        }
+        t = next;
+    }
+    false
+}
+
+/// After a regular query whose nearest triangle `nearest` is under the centre: looks for a
+/// one-plane box of half-width `2·(d + 2·blend_width)` around the centre (its triangles all
+/// in `nearest`'s plane, none with a crease edge) for [`flat_shortcut`].
+fn find_flat_box(
+    wall: &Wall,
+    center: &Point3<f64>,
+    nearest: &Candidate,
+    blend_width: f64,
+    candidates: usize,
+    state: &mut QueryState,
+) {
+    if state.backoff > 0 {
+        state.backoff -= 1;
+        return;
+    }
+    if !nearest.inside || candidates < FLAT_BOX_MIN_CANDIDATES {
+        return;
+    }
+    let n = wall.normals[nearest.tri as usize];
+    let half = 2.0 * (nearest.dist + 2.0 * blend_width.max(0.0));
+    let r = Vector3::repeat(half);
+    let aabb = Aabb::new(to_vec(&(center.coords - r)), to_vec(&(center.coords + r)));
+    let one_plane = wall.mesh.bvh().intersect_aabb(&aabb).all(|o| {
+        let t = wall.triangles[o as usize];
+        wall.normals[o as usize].dot(&n) >= 1.0 - 1e-12
+            && (wall.vertices[t[0] as usize] - nearest.point).dot(&n).abs() <= 1e-12
+            && wall.creases[o as usize] == [false; 3]
+    });
+    if one_plane {
+        state.flat = Some((*center, half));
+    } else {
+        state.backoff = 32;
+    }
+}
+
 /// [`ball_contact_within`] with the candidate triangles in `cands` (cleared first; no
-/// allocation once it has the capacity), starting from the triangle `hint` (that of the last
-/// contact, if any).
+/// allocation once it has the capacity), starting from `state` (that of the last query on
+/// this wall) and updating it.
 fn ball_contact_using(
     wall: &Wall,
     center: &Point3<f64>,
@@ -279,21 +381,46 @@ fn ball_contact_using(
     blend_width: f64,
     search_depth: f64,
     cands: &mut Vec<Candidate>,
-    hint: Option<u32>,
+    state: &mut QueryState,
 ) -> Option<BallContact> {
     let reach = radius + blend_width.max(0.0) + search_depth.max(0.0);
     if let Some(surface) = &wall.surface {
         let near = surface.nearest(center);
         if near.on_patch {
+            state.hint = None;
             return analytic_contact(&near, center, radius, reach);
         }
     }
-    gather(wall, center, radius, blend_width, reach, hint, cands);
+    if !flat_shortcut(wall, center, blend_width.max(0.0), state, cands) {
+        state.flat = None;
+        gather(wall, center, radius, blend_width, reach, state.hint, cands);
+        if let Some(nearest) = cands
+            .iter()
+            .min_by(|x, y| x.dist.total_cmp(&y.dist).then(x.tri.cmp(&y.tri)))
+            && nearest.dist < radius
+        {
+            find_flat_box(wall, center, nearest, blend_width, cands.len(), state);
+        }
+    }
+    let contact = contact_from(wall, center, radius, blend_width, reach, cands);
+    state.hint = contact.map(|c| c.triangle);
+    contact
+}
+
+/// The contact from the candidate triangles (see [`gather`]).
+fn contact_from(
+    wall: &Wall,
+    center: &Point3<f64>,
+    radius: f64,
+    blend_width: f64,
+    reach: f64,
+    cands: &[Candidate],
+) -> Option<BallContact> {
     let nearest = cands
         .iter()
         .min_by(|x, y| x.dist.total_cmp(&y.dist).then(x.tri.cmp(&y.tri)))?;
     let d = nearest.dist;
-    if d >= radius + blend_width.max(0.0) + search_depth.max(0.0) {
+    if d >= reach {
         return None;
     }
     // Which side of the surface is the centre on? The mean normal of the triangles sharing
@@ -496,8 +623,8 @@ pub struct ToolContact {
     )>,
     /// The candidate triangles of the last query (reused: a step allocates nothing).
     candidates: Vec<Candidate>,
-    /// Per wall, the triangle of the last contact: where the next query starts.
-    hints: Vec<Option<u32>>,
+    /// Per wall, where the next query starts (the last contact's triangle, a one-plane box).
+    states: Vec<QueryState>,
 }
 
 impl ToolContact {
@@ -548,7 +675,7 @@ impl ToolContact {
             for wall in &walls {
                 let fixed = arm.world.insert_body(RigidBodyBuilder::fixed());
                 let c = ColliderBuilder::new(rapier3d_f64::geometry::SharedShape::new(
-                    wall.mesh.clone(),
+                    wall.collider_mesh(),
                 ))
                 .solver_groups(InteractionGroups::none())
                 .build();
@@ -565,7 +692,7 @@ impl ToolContact {
             // Room for the triangles near the ball on the bundled walls (a query meets up to
             // ~20 on the burr's and the indent's creases): the steady step never grows it.
             candidates: Vec::with_capacity(64),
-            hints: vec![None; walls_len],
+            states: vec![QueryState::default(); walls_len],
         })
     }
 
@@ -585,8 +712,8 @@ impl ToolContact {
         shift: &Vector3<f64>,
     ) -> ContactSample {
         let mut sample = ContactSample::default();
-        let mut hints = vec![None; self.walls.len()];
-        self.evaluate_using(arm, stiffness, shift, &mut sample, &mut Vec::new(), &mut hints);
+        let mut states = vec![QueryState::default(); self.walls.len()];
+        self.evaluate_using(arm, stiffness, shift, &mut sample, &mut Vec::new(), &mut states);
         sample
     }
 
@@ -600,10 +727,10 @@ impl ToolContact {
         sample: &mut ContactSample,
     ) {
         let mut cands = std::mem::take(&mut self.candidates);
-        let mut hints = std::mem::take(&mut self.hints);
-        self.evaluate_using(arm, stiffness, shift, sample, &mut cands, &mut hints);
+        let mut states = std::mem::take(&mut self.states);
+        self.evaluate_using(arm, stiffness, shift, sample, &mut cands, &mut states);
         self.candidates = cands;
-        self.hints = hints;
+        self.states = states;
     }
 
     fn evaluate_using(
@@ -613,7 +740,7 @@ impl ToolContact {
         shift: &Vector3<f64>,
         sample: &mut ContactSample,
         cands: &mut Vec<Candidate>,
-        hints: &mut [Option<u32>],
+        states: &mut [QueryState],
     ) {
         if self.colliders.is_some() {
             arm.world.detect_collisions(&(), &());
@@ -648,12 +775,10 @@ impl ToolContact {
                 self.model.blend_width,
                 self.model.search_depth,
                 cands,
-                hints[i],
+                &mut states[i],
             ) else {
-                hints[i] = None;
                 continue;
             };
-            hints[i] = (contact.triangle != NO_TRIANGLE).then_some(contact.triangle);
             contact.point += shift;
             contact.surface_point += shift;
             let k = stiffness.get(i).copied().unwrap_or(wall.contact.stiffness);

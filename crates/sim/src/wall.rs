@@ -377,7 +377,8 @@ pub struct Wall {
     pub name: String,
     /// The file it came from (`<inline>` when built in code).
     pub source: PathBuf,
-    /// The parry mesh (world frame, `FIX_INTERNAL_EDGES`).
+    /// The parry mesh (world frame, duplicate vertices merged; its BVH finds the triangles
+    /// near the ball).
     pub mesh: TriMesh,
     /// Vertices \[m\], world frame (after parry's duplicate merging).
     pub vertices: Vec<Point3<f64>>,
@@ -408,6 +409,9 @@ pub struct Wall {
     pub stats: FacetStats,
     /// The crease angle \[rad\] of the statistics and the smooth normals.
     pub crease_angle: f64,
+    /// For each triangle edge, the triangle across it ([`crate::facets::NO_NEIGHBOUR`] on
+    /// the boundary): the contact walks them from the last contact's triangle.
+    pub neighbours: Vec<[u32; 3]>,
 }
 
 fn wall_err(file: &Path, field: &str, message: impl Into<String>) -> SimError {
@@ -866,12 +870,8 @@ fn validate_mesh(
     Ok((kept, warnings))
 }
 
-/// Edges by vertex position (files often duplicate vertices per face): no edge shared by
-/// more than two triangles, none run twice in the same direction. Sorting, not hashing: a
-/// million triangles in a fraction of a second and a few tens of MB. The error names the
-/// first offender in the order of a sequential scan (triangle by triangle, edge by edge).
-fn check_edges(vertices: &[Point3<f64>], kept: &[[u32; 3]]) -> std::result::Result<(), String> {
-    // Position classes: equal coordinates (bit for bit), equal class.
+/// Position classes: equal coordinates (bit for bit), equal class; by sorting.
+fn position_classes(vertices: &[Point3<f64>]) -> Vec<u32> {
     let key = |i: usize| {
         let p = vertices[i];
         (p.x.to_bits(), p.y.to_bits(), p.z.to_bits())
@@ -886,6 +886,42 @@ fn check_edges(vertices: &[Point3<f64>], kept: &[[u32; 3]]) -> std::result::Resu
         }
         class[order[w] as usize] = c;
     }
+    class
+}
+
+/// Merges the vertices of equal coordinates, numbered by first use in the triangles (corner
+/// by corner) and the unused dropped: what parry's `MERGE_DUPLICATE_VERTICES` makes, without
+/// its hash map and without the pseudo-normals that flag also computes.
+fn merge_duplicates(
+    vertices: &[Point3<f64>],
+    triangles: &[[u32; 3]],
+) -> (Vec<rapier3d_f64::math::Vector>, Vec<[u32; 3]>) {
+    let class = position_classes(vertices);
+    let mut new_id = vec![u32::MAX; vertices.len()];
+    let mut merged = Vec::with_capacity(vertices.len());
+    let indices = triangles
+        .iter()
+        .map(|t| {
+            t.map(|i| {
+                let c = class[i as usize] as usize;
+                if new_id[c] == u32::MAX {
+                    new_id[c] = merged.len() as u32;
+                    merged.push(to_vec(&vertices[i as usize].coords));
+                }
+                new_id[c]
+            })
+        })
+        .collect();
+    merged.shrink_to_fit();
+    (merged, indices)
+}
+
+/// Edges by vertex position (files often duplicate vertices per face): no edge shared by
+/// more than two triangles, none run twice in the same direction. Sorting, not hashing: a
+/// million triangles in a fraction of a second and a few tens of MB. The error names the
+/// first offender in the order of a sequential scan (triangle by triangle, edge by edge).
+fn check_edges(vertices: &[Point3<f64>], kept: &[[u32; 3]]) -> std::result::Result<(), String> {
+    let class = position_classes(vertices);
     // (directed edge as (from, to) classes, sequential position 3·k + e).
     let mut edges: Vec<(u64, u32)> = Vec::with_capacity(3 * kept.len());
     for (k, t) in kept.iter().enumerate() {
@@ -938,9 +974,12 @@ fn finish(
     contact: ContactProperties,
     shape: Shape,
 ) -> Result<Wall> {
-    let verts: Vec<_> = vertices.iter().map(|p| to_vec(&p.coords)).collect();
+    // Duplicates merged (as `FIX_INTERNAL_EDGES` does), without the pseudo-normals: the exact
+    // contact never uses them, and they cost a tenth of a million-triangle wall's load and
+    // 84 MB. The narrow-phase cross-check adds them to its own copy (`Wall::collider_mesh`).
+    let (verts, triangles) = merge_duplicates(&vertices, &triangles);
     drop(vertices);
-    let mesh = TriMesh::with_flags(verts, triangles, TriMeshFlags::FIX_INTERNAL_EDGES)
+    let mesh = TriMesh::with_flags(verts, triangles, TriMeshFlags::empty())
         .map_err(|e| wall_err(source, "mesh", format!("parry rejected the mesh: {e:?}")))?;
     let vertices: Vec<Point3<f64>> = mesh
         .vertices()
@@ -958,7 +997,6 @@ fn finish(
     let neighbours = crate::facets::neighbours(&triangles);
     let creases = crate::facets::creases(&neighbours, &normals);
     let stats = crate::facets::stats(&vertices, &triangles, &normals, &neighbours, shape.crease_angle);
-    drop(neighbours);
     let (smooth, normal_reason) = match shape.normals {
         NormalsOption::Auto => {
             let (smooth, why) = crate::facets::auto_smooth(&stats, shape.crease_angle);
@@ -1002,6 +1040,7 @@ fn finish(
         corner_normals,
         stats,
         crease_angle: shape.crease_angle,
+        neighbours,
     })
 }
 
@@ -1092,6 +1131,15 @@ impl Wall {
         }
         let ray = Ray::new(to_vec(&origin.coords), to_vec(&dir.into_inner()));
         self.mesh.cast_local_ray(&ray, max, false)
+    }
+
+    /// The mesh with `FIX_INTERNAL_EDGES` (its pseudo-normals), for a Rapier collider: the
+    /// narrow phase's contacts then do not catch on the internal edges of flat faces.
+    pub fn collider_mesh(&self) -> TriMesh {
+        let mut mesh = self.mesh.clone();
+        // Only adds the pseudo-normals: the duplicates are merged already.
+        let _ = mesh.set_flags(TriMeshFlags::FIX_INTERNAL_EDGES);
+        mesh
     }
 
     /// The mesh as an OBJ file (17 significant digits: reading it back is exact).
