@@ -239,12 +239,14 @@ fn push_candidates(wall: &Wall, center: &Point3<f64>, half: f64, cands: &mut Vec
 /// The candidate triangles of a query: every triangle within `d + 2·blend_width` of the
 /// centre (`d` its distance to the mesh), the set the contact's result depends on (the
 /// nearest, the triangles sharing its point, the faces blended and the creases within
-/// `blend_width` of their nearest points). A box of half-width `near + 2·blend_width` holds
-/// them when its nearest triangle is within `near` (the distance to `hint`, the triangle of
-/// the last contact, or the ball radius): a few triangles, where the full search box (radius
-/// + blend + search depth) meets tens of thousands on a fine mesh. Otherwise the full box.
-/// The BVH's depth-first order of a smaller box is a subsequence of the larger's: the result
-/// is the full search's, bit for bit.
+/// `blend_width` of their nearest points); or, when `d ≥ near`, every triangle within
+/// `d` (and round-off) of it (no contact, or the centre behind the surface: only the nearest
+/// point and the triangles sharing it count). `near` is the distance to `hint` (the triangle
+/// of the last contact) or the ball radius. The first box has the half-width
+/// `near + 2·blend_width`; it doubles until it holds the set, up to the full search box
+/// (radius + blend + search depth), which meets tens of thousands of triangles on a fine mesh
+/// where the first meets a few hundred. The BVH's depth-first order of a smaller box is a
+/// subsequence of the larger's: the result is the full search's, bit for bit.
 fn gather(
     wall: &Wall,
     center: &Point3<f64>,
@@ -259,12 +261,14 @@ fn gather(
         let [a, b, c] = wall.triangles[t as usize].map(|i| wall.vertices[i as usize]);
         near = near.min((center - closest_on_triangle(center, &a, &b, &c).0).norm());
     }
-    let half = (near + 2.0 * blend_width.max(0.0)) * (1.0 + 1e-9) + 1e-12;
-    if half < reach {
+    let mut half = (near + 2.0 * blend_width.max(0.0)) * (1.0 + 1e-9) + 1e-12;
+    while half < reach {
         push_candidates(wall, center, half, cands);
-        if cands.iter().any(|c| c.dist <= near) {
+        let d = cands.iter().map(|c| c.dist).fold(f64::INFINITY, f64::min);
+        if d <= near || (d + 2e-12 * (1.0 + d)) * (1.0 + 1e-9) + 1e-12 <= half {
             return;
         }
+        half *= 2.0;
     }
     push_candidates(wall, center, reach, cands);
 }
@@ -397,14 +401,18 @@ fn ball_contact_using(
         if let Some(nearest) = cands
             .iter()
             .min_by(|x, y| x.dist.total_cmp(&y.dist).then(x.tri.cmp(&y.tri)))
-            && nearest.dist < radius
+            && nearest.dist < 2.0 * radius
         {
             find_flat_box(wall, center, nearest, blend_width, cands.len(), state);
         }
     }
-    let contact = contact_from(wall, center, radius, blend_width, reach, cands);
-    state.hint = contact.map(|c| c.triangle);
-    contact
+    // The next query starts from the nearest triangle, touching or not.
+    state.hint = cands
+        .iter()
+        .min_by(|x, y| x.dist.total_cmp(&y.dist).then(x.tri.cmp(&y.tri)))
+        .filter(|c| c.dist < reach)
+        .map(|c| c.tri);
+    contact_from(wall, center, radius, blend_width, reach, cands)
 }
 
 /// The contact from the candidate triangles (see [`gather`]).
@@ -713,7 +721,14 @@ impl ToolContact {
     ) -> ContactSample {
         let mut sample = ContactSample::default();
         let mut states = vec![QueryState::default(); self.walls.len()];
-        self.evaluate_using(arm, stiffness, shift, &mut sample, &mut Vec::new(), &mut states);
+        self.evaluate_using(
+            arm,
+            stiffness,
+            shift,
+            &mut sample,
+            &mut Vec::new(),
+            &mut states,
+        );
         sample
     }
 

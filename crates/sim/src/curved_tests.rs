@@ -56,13 +56,26 @@ fn convex_cylinder_depth_and_normal_are_the_closed_forms() {
     let w = wall(&cylinder_toml("outside", 90.0));
     assert!(w.parametric.is_none() && w.surface.is_some());
     // A centre at 0.055 m from the axis toward −x+y (inside the arc 135°..225°), at 0.1 m up.
-    for (angle, rho, z) in [(PI, 0.055, 0.5), (0.8 * PI, 0.0512, 0.6), (1.2 * PI, 0.0595, 0.4)] {
+    for (angle, rho, z) in [
+        (PI, 0.055, 0.5),
+        (0.8 * PI, 0.0512, 0.6),
+        (1.2 * PI, 0.0595, 0.4),
+    ] {
         let radial = Vector3::new(angle.cos(), angle.sin(), 0.0);
         let c = Point3::new(0.45, 0.0, z) + radial * rho;
         let k = contact(&w, c);
-        assert!((k.depth - (R - (rho - 0.05))).abs() < 1e-12, "depth {}", k.depth);
+        assert!(
+            (k.depth - (R - (rho - 0.05))).abs() < 1e-12,
+            "depth {}",
+            k.depth
+        );
         assert_vec(&k.normal, &radial, 1e-12, "radial normal");
-        assert_vec(&k.surface_point.coords, &(Point3::new(0.45, 0.0, z) + radial * 0.05).coords, 1e-12, "foot");
+        assert_vec(
+            &k.surface_point.coords,
+            &(Point3::new(0.45, 0.0, z) + radial * 0.05).coords,
+            1e-12,
+            "foot",
+        );
         assert_vec(&k.point.coords, &(c - radial * R).coords, 1e-15, "c − r·n");
         assert!(!k.through);
         check_gradient(&w, c);
@@ -80,7 +93,11 @@ fn concave_cylinder_pushes_toward_the_axis() {
         let radial = Vector3::new(f64::cos(angle), f64::sin(angle), 0.0);
         let c = Point3::new(0.45, 0.0, 0.52) + radial * rho;
         let k = contact(&w, c);
-        assert!((k.depth - (R - (0.05 - rho))).abs() < 1e-12, "depth {}", k.depth);
+        assert!(
+            (k.depth - (R - (0.05 - rho))).abs() < 1e-12,
+            "depth {}",
+            k.depth
+        );
         assert_vec(&k.normal, &-radial, 1e-12, "inward normal");
         check_gradient(&w, c);
     }
@@ -95,8 +112,16 @@ fn sphere_cap_depth_and_normal_are_the_closed_forms() {
         for rho in [0.0405, 0.051, 0.0599] {
             let c = Point3::new(0.45, 0.0, 0.5) + dir * rho;
             let k = contact(&w, c);
-            let expected = if rho < 0.05 { R + (0.05 - rho) } else { R - (rho - 0.05) };
-            assert!((k.depth - expected).abs() < 1e-12, "depth {} vs {expected}", k.depth);
+            let expected = if rho < 0.05 {
+                R + (0.05 - rho)
+            } else {
+                R - (rho - 0.05)
+            };
+            assert!(
+                (k.depth - expected).abs() < 1e-12,
+                "depth {} vs {expected}",
+                k.depth
+            );
             assert_eq!(k.through, rho < 0.05);
             assert_vec(&k.normal, &dir, 1e-12, "radial normal");
             if rho > 0.05 {
@@ -111,7 +136,13 @@ fn wave_nearest_point_is_orthogonal_and_nearest() {
     let w = wall(WAVE);
     assert!(matches!(w.surface, Some(Surface::Wave(_))));
     let (a, k, phase) = (0.004, 2.0 * PI / 0.05, 0.3);
-    for (x, z) in [(0.393, 0.5), (0.3935, 0.517), (0.391, 0.61), (0.404, 0.45), (0.392, 0.5233)] {
+    for (x, z) in [
+        (0.393, 0.5),
+        (0.3935, 0.517),
+        (0.391, 0.61),
+        (0.404, 0.45),
+        (0.392, 0.5233),
+    ] {
         let c = Point3::new(x, 0.01, z);
         let near = w.surface.expect("surface").nearest(&c);
         let s = near.point.z - 0.5;
@@ -119,8 +150,14 @@ fn wave_nearest_point_is_orthogonal_and_nearest() {
         assert!(((0.4 - near.point.x) - a * (k * s + phase).sin()).abs() < 1e-15);
         // Orthogonality: c − p is along the normal, i.e. perpendicular to the tangent.
         let tangent = Vector3::new(-a * k * (k * s + phase).cos(), 0.0, 1.0).normalize();
-        assert!((c - near.point).dot(&tangent).abs() < 1e-13, "orthogonality");
-        assert!((c - near.point).normalize().cross(&near.normal).norm() < 1e-9 || (c - near.point).norm() < 1e-9);
+        assert!(
+            (c - near.point).dot(&tangent).abs() < 1e-13,
+            "orthogonality"
+        );
+        assert!(
+            (c - near.point).normalize().cross(&near.normal).norm() < 1e-9
+                || (c - near.point).norm() < 1e-9
+        );
         // Nearest: no denser sample of the profile is nearer.
         let brute = (0..200_001)
             .map(|i| {
@@ -129,7 +166,10 @@ fn wave_nearest_point_is_orthogonal_and_nearest() {
             })
             .fold(f64::INFINITY, f64::min);
         let d = near.signed_distance.abs();
-        assert!(d <= brute + 1e-12 && brute - d < 1e-8, "d {d} brute {brute}");
+        assert!(
+            d <= brute + 1e-12 && brute - d < 1e-8,
+            "d {d} brute {brute}"
+        );
         if near.signed_distance > 0.0 && d < R {
             check_gradient(&w, c);
         }
@@ -150,21 +190,37 @@ fn analytic_ray_casts_meet_the_surface_exactly() {
 
 #[test]
 fn curved_walls_export_objs_that_read_back_and_lie_on_the_surface() {
-    for text in [cylinder_toml("outside", 90.0), cylinder_toml("inside", 360.0), SPHERE.into(), WAVE.into()] {
+    for text in [
+        cylinder_toml("outside", 90.0),
+        cylinder_toml("inside", 360.0),
+        SPHERE.into(),
+        WAVE.into(),
+    ] {
         let w = wall(&text);
         let (vertices, triangles) = parse_obj(&w.to_obj()).expect("its own OBJ");
-        assert_eq!((vertices.as_slice(), triangles.as_slice()), (w.vertices.as_slice(), w.triangles.as_slice()));
+        assert_eq!(
+            (vertices.as_slice(), triangles.as_slice()),
+            (w.vertices.as_slice(), w.triangles.as_slice())
+        );
         let s = w.surface.expect("surface");
         for (t, n) in w.triangles.iter().zip(&w.normals) {
             let [a, b, c] = t.map(|i| w.vertices[i as usize]);
             for p in [a, b, c] {
-                assert!(s.nearest(&p).signed_distance.abs() < 1e-12, "vertex on the surface");
+                assert!(
+                    s.nearest(&p).signed_distance.abs() < 1e-12,
+                    "vertex on the surface"
+                );
             }
             // Wound toward the free side, and the chord within the chord error (1e-4).
             let centroid = Point3::from((a.coords + b.coords + c.coords) / 3.0);
             let near = s.nearest(&centroid);
             assert!(n.dot(&near.normal) > 0.9, "{}: winding", w.name);
-            assert!(near.signed_distance.abs() <= 1.01e-4, "{}: chord {}", w.name, near.signed_distance);
+            assert!(
+                near.signed_distance.abs() <= 1.01e-4,
+                "{}: chord {}",
+                w.name,
+                near.signed_distance
+            );
         }
     }
 }
@@ -173,18 +229,54 @@ fn curved_walls_export_objs_that_read_back_and_lie_on_the_surface() {
 fn bad_curved_values_name_the_file_and_field() {
     let cyl = cylinder_toml("outside", 90.0);
     for (text, field) in [
-        (cyl.replace("radius = 0.05", "radius = 0.0"), "cylinder.radius"),
-        (cyl.replace("radius = 0.05", "radius = -1.0"), "cylinder.radius"),
-        (cyl.replace("axis = [0.0, 0.0, 1.0]", "axis = [0.0, 0.0, 2.0]"), "cylinder.axis"),
+        (
+            cyl.replace("radius = 0.05", "radius = 0.0"),
+            "cylinder.radius",
+        ),
+        (
+            cyl.replace("radius = 0.05", "radius = -1.0"),
+            "cylinder.radius",
+        ),
+        (
+            cyl.replace("axis = [0.0, 0.0, 1.0]", "axis = [0.0, 0.0, 2.0]"),
+            "cylinder.axis",
+        ),
         (cyl.replace("sweep = 90", "sweep = 400"), "cylinder.sweep"),
-        (cyl.replace("start = [-0.7071067811865476, 0.7071067811865476, 0.0]", "start = [0.0, 0.0, 1.0]"), "cylinder.start"),
-        (cyl.replace("length = 0.4", "length = nan"), "cylinder.length"),
-        (SPHERE.replace("center = [0.45, 0.0, 0.5]", "center = [nan, 0.0, 0.5]"), "sphere.center"),
-        (SPHERE.replace("half_angle = 60.0", "half_angle = 190.0"), "sphere.half_angle"),
-        (SPHERE.replace("radius = 0.05", "radius = 0.05\nchord_error = 0.1"), "sphere.chord_error"),
-        (WAVE.replace("wavelength = 0.05", "wavelength = 0.0"), "wave.wavelength"),
-        (WAVE.replace("amplitude = 0.004", "amplitude = -0.004"), "wave.amplitude"),
-        (WAVE.replace("phase = 0.3", "phase = 0.3\ndirection = [1.0, 0.0, 0.0]"), "wave.direction"),
+        (
+            cyl.replace(
+                "start = [-0.7071067811865476, 0.7071067811865476, 0.0]",
+                "start = [0.0, 0.0, 1.0]",
+            ),
+            "cylinder.start",
+        ),
+        (
+            cyl.replace("length = 0.4", "length = nan"),
+            "cylinder.length",
+        ),
+        (
+            SPHERE.replace("center = [0.45, 0.0, 0.5]", "center = [nan, 0.0, 0.5]"),
+            "sphere.center",
+        ),
+        (
+            SPHERE.replace("half_angle = 60.0", "half_angle = 190.0"),
+            "sphere.half_angle",
+        ),
+        (
+            SPHERE.replace("radius = 0.05", "radius = 0.05\nchord_error = 0.1"),
+            "sphere.chord_error",
+        ),
+        (
+            WAVE.replace("wavelength = 0.05", "wavelength = 0.0"),
+            "wave.wavelength",
+        ),
+        (
+            WAVE.replace("amplitude = 0.004", "amplitude = -0.004"),
+            "wave.amplitude",
+        ),
+        (
+            WAVE.replace("phase = 0.3", "phase = 0.3\ndirection = [1.0, 0.0, 0.0]"),
+            "wave.direction",
+        ),
     ] {
         match load_str(&text, Path::new("bad.toml")) {
             Err(SimError::Wall { file, field: f, .. }) => {
@@ -211,7 +303,12 @@ fn smooth_normals_follow_the_sampled_sphere_across_facet_edges() {
     let dir = std::env::temp_dir().join(format!("forcetrack-smooth-{}", std::process::id()));
     let smooth = sphere_mesh_wall(&dir, "auto");
     let faceted = sphere_mesh_wall(&dir, "faceted");
-    assert_eq!(smooth.normal_mode, NormalMode::Smooth, "{}", smooth.normal_reason);
+    assert_eq!(
+        smooth.normal_mode,
+        NormalMode::Smooth,
+        "{}",
+        smooth.normal_reason
+    );
     assert_eq!(faceted.normal_mode, NormalMode::Faceted);
     let facet = smooth.stats.max_dihedral;
     assert!(facet > 0.1, "facet angle {facet}");
@@ -240,7 +337,10 @@ fn smooth_normals_follow_the_sampled_sphere_across_facet_edges() {
     // (measured 7 % of the facet angle, bound 10 %); the faceted normal's is up to half the
     // facet angle (measured 46 %, bound > 30 %).
     assert!(worst_turn < 2.0 * step, "turn {worst_turn}");
-    assert!(worst_error < 0.1 * facet, "smooth error {worst_error}, facet {facet}");
+    assert!(
+        worst_error < 0.1 * facet,
+        "smooth error {worst_error}, facet {facet}"
+    );
     assert!(faceted_error > 0.3 * facet, "faceted error {faceted_error}");
     let _ = std::fs::remove_dir_all(&dir);
 }
@@ -250,7 +350,12 @@ fn auto_keeps_the_bundled_obj_walls_faceted() {
     let assets = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/walls");
     for name in ["flat_obj", "burr_obj", "indent_obj"] {
         let w = load(&assets.join(format!("{name}.toml"))).expect("bundled wall");
-        assert_eq!(w.normal_mode, NormalMode::Faceted, "{name}: {}", w.normal_reason);
+        assert_eq!(
+            w.normal_mode,
+            NormalMode::Faceted,
+            "{name}: {}",
+            w.normal_reason
+        );
         assert!(w.corner_normals.is_empty());
     }
 }

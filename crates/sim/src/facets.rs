@@ -262,7 +262,13 @@ mod tests {
     #[test]
     fn neighbours_pair_shared_edges_and_leave_boundaries() {
         let nb = neighbours(&[[0, 1, 2], [0, 2, 3]]);
-        assert_eq!(nb, vec![[NO_NEIGHBOUR, NO_NEIGHBOUR, 1], [0, NO_NEIGHBOUR, NO_NEIGHBOUR]]);
+        assert_eq!(
+            nb,
+            vec![
+                [NO_NEIGHBOUR, NO_NEIGHBOUR, 1],
+                [0, NO_NEIGHBOUR, NO_NEIGHBOUR]
+            ]
+        );
     }
 
     #[test]

@@ -237,7 +237,8 @@ impl Cylinder {
 
 impl SphereCap {
     fn on_patch(&self, dir: &Vector3<f64>) -> bool {
-        self.half_angle >= PI - RIM || dir.dot(&self.axis).clamp(-1.0, 1.0).acos() <= self.half_angle + RIM
+        self.half_angle >= PI - RIM
+            || dir.dot(&self.axis).clamp(-1.0, 1.0).acos() <= self.half_angle + RIM
     }
 
     fn nearest(&self, c: &Point3<f64>) -> Nearest {
@@ -305,7 +306,12 @@ impl SphereCap {
         }
         for i in 1..full_rings {
             for j in 0..around {
-                let (a, b, c, d) = (ring(i, j), ring(i, j + 1), ring(i + 1, j), ring(i + 1, j + 1));
+                let (a, b, c, d) = (
+                    ring(i, j),
+                    ring(i, j + 1),
+                    ring(i + 1, j),
+                    ring(i + 1, j + 1),
+                );
                 triangles.push([a, c, b]);
                 triangles.push([b, c, d]);
             }
@@ -371,7 +377,8 @@ impl Wave {
             ((s - u) + (h - z) * h1, 1.0 + h1 * h1 + (h - z) * h2)
         };
         let reach = (z - self.profile(u).0).abs();
-        let n = ((2.0 * reach / (self.wavelength / 16.0)).ceil() as usize).clamp(2, WAVE_SCAN_SAMPLES);
+        let n =
+            ((2.0 * reach / (self.wavelength / 16.0)).ceil() as usize).clamp(2, WAVE_SCAN_SAMPLES);
         let step = 2.0 * reach / n as f64;
         let mut best = (u, g(u));
         for i in 0..=n {
@@ -418,12 +425,17 @@ impl Wave {
         let s = self.nearest_profile(u, z);
         let (h, h1, _) = self.profile(s);
         let point = c - self.direction.into_inner() * (u - s) - self.normal.into_inner() * (z - h);
-        let normal = Unit::new_normalize(self.normal.into_inner() - self.direction.into_inner() * h1);
+        let normal =
+            Unit::new_normalize(self.normal.into_inner() - self.direction.into_inner() * h1);
         let d = (c - point).norm();
         Nearest {
             point,
             normal,
-            signed_distance: if (c - point).dot(&normal) < 0.0 { -d } else { d },
+            signed_distance: if (c - point).dot(&normal) < 0.0 {
+                -d
+            } else {
+                d
+            },
             on_patch: self.on_patch(&point),
         }
     }
@@ -450,7 +462,8 @@ impl Wave {
         if s0 > s1 {
             return None;
         }
-        let n = (((s1 - s0) * du.abs() / (self.wavelength / 64.0)).ceil() as usize + 16).min(200_000);
+        let n =
+            (((s1 - s0) * du.abs() / (self.wavelength / 64.0)).ceil() as usize + 16).min(200_000);
         let step = (s1 - s0) / n as f64;
         let mut prev = (s0, f(s0));
         for i in 1..=n {
@@ -482,7 +495,9 @@ impl Wave {
     fn tessellate(&self, chord_error: f64) -> TriangleMesh {
         let kappa = self.amplitude * self.k() * self.k();
         let du = if kappa > 0.0 {
-            (8.0 * chord_error / kappa).sqrt().min(self.wavelength / 8.0)
+            (8.0 * chord_error / kappa)
+                .sqrt()
+                .min(self.wavelength / 8.0)
         } else {
             self.wavelength / 8.0
         };
@@ -582,14 +597,22 @@ impl Surface {
         match self {
             Surface::Cylinder(s) => format!(
                 "cylinder ({}), radius {} m, length {} m, arc {}°",
-                if s.inside { "inside, concave" } else { "outside, convex" },
+                if s.inside {
+                    "inside, concave"
+                } else {
+                    "outside, convex"
+                },
                 s.radius,
                 s.length,
                 s.sweep.to_degrees()
             ),
             Surface::Sphere(s) => format!(
                 "sphere cap ({}), radius {} m, half-angle {}°",
-                if s.inside { "inside, concave" } else { "outside, convex" },
+                if s.inside {
+                    "inside, concave"
+                } else {
+                    "outside, convex"
+                },
                 s.radius,
                 s.half_angle.to_degrees()
             ),

@@ -507,7 +507,14 @@ pub fn build(description: &WallDescription, source: &Path) -> Result<Wall> {
         } => {
             contact.validate(source)?;
             let surface = cylinder_surface(cylinder, source)?;
-            build_surface(name, source, surface, cylinder.chord_error, "cylinder", *contact)
+            build_surface(
+                name,
+                source,
+                surface,
+                cylinder.chord_error,
+                "cylinder",
+                *contact,
+            )
         }
         WallDescription::Sphere {
             name,
@@ -516,7 +523,14 @@ pub fn build(description: &WallDescription, source: &Path) -> Result<Wall> {
         } => {
             contact.validate(source)?;
             let surface = sphere_surface(sphere, source)?;
-            build_surface(name, source, surface, sphere.chord_error, "sphere", *contact)
+            build_surface(
+                name,
+                source,
+                surface,
+                sphere.chord_error,
+                "sphere",
+                *contact,
+            )
         }
         WallDescription::Wave {
             name,
@@ -596,7 +610,9 @@ fn build_surface(
     }
     let shape = Shape {
         surface: Some(surface),
-        ..Shape::faceted("analytic surface: exact normals (the tessellation, faceted, only at the rim)")
+        ..Shape::faceted(
+            "analytic surface: exact normals (the tessellation, faceted, only at the rim)",
+        )
     };
     finish(name, source, vertices, triangles, contact, shape)
 }
@@ -701,7 +717,11 @@ fn cylinder_surface(c: &CylinderSpec, file: &Path) -> Result<Surface> {
     let axis = unit(file, "cylinder.axis", c.axis)?;
     let sweep = positive(file, "cylinder.sweep", c.sweep)?;
     if sweep > 360.0 {
-        return Err(wall_err(file, "cylinder.sweep", format!("must be <= 360 degrees, got {sweep}")));
+        return Err(wall_err(
+            file,
+            "cylinder.sweep",
+            format!("must be <= 360 degrees, got {sweep}"),
+        ));
     }
     Ok(Surface::Cylinder(Cylinder {
         axis_point: finite_point(file, "cylinder.axis_point", c.axis_point)?,
@@ -717,7 +737,11 @@ fn cylinder_surface(c: &CylinderSpec, file: &Path) -> Result<Surface> {
 fn sphere_surface(c: &SphereSpec, file: &Path) -> Result<Surface> {
     let half = positive(file, "sphere.half_angle", c.half_angle)?;
     if half > 180.0 {
-        return Err(wall_err(file, "sphere.half_angle", format!("must be <= 180 degrees, got {half}")));
+        return Err(wall_err(
+            file,
+            "sphere.half_angle",
+            format!("must be <= 180 degrees, got {half}"),
+        ));
     }
     Ok(Surface::Sphere(SphereCap {
         center: finite_point(file, "sphere.center", c.center)?,
@@ -996,7 +1020,13 @@ fn finish(
         .collect();
     let neighbours = crate::facets::neighbours(&triangles);
     let creases = crate::facets::creases(&neighbours, &normals);
-    let stats = crate::facets::stats(&vertices, &triangles, &normals, &neighbours, shape.crease_angle);
+    let stats = crate::facets::stats(
+        &vertices,
+        &triangles,
+        &normals,
+        &neighbours,
+        shape.crease_angle,
+    );
     let (smooth, normal_reason) = match shape.normals {
         NormalsOption::Auto => {
             let (smooth, why) = crate::facets::auto_smooth(&stats, shape.crease_angle);

@@ -101,7 +101,11 @@ fn print_shape(w: &forcetrack::sim::wall::Wall) {
             "  curvature (exact): {} to {} 1/m{}",
             num(lo),
             num(hi),
-            if surface.concave() { ", concave parts" } else { ", convex" }
+            if surface.concave() {
+                ", concave parts"
+            } else {
+                ", convex"
+            }
         );
     } else if s.bent_edges > 0 {
         let (lo, med, hi) = s.curvature;
