@@ -823,3 +823,109 @@ impl ToolContact {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use std::path::Path;
+
+    use super::*;
+
+    /// The contact from every triangle of the full search box (radius + blend + search
+    /// depth): the query before the small boxes, the walk and the one-plane shortcut.
+    fn full_search(wall: &Wall, c: &Point3<f64>, r: f64, blend: f64) -> Option<BallContact> {
+        let reach = r + blend + default_search();
+        let mut cands = Vec::new();
+        push_candidates(wall, c, reach, &mut cands);
+        contact_from(wall, c, r, blend, reach, &cands)
+    }
+
+    /// A fine flat wall (the plane x = 0.4 facing −x, a 100 × 50 grid over 0.2 × 0.1 m,
+    /// 10 000 triangles) and the burr: a ball swept across them, in contact, hovering and
+    /// through, from one query to the next as a stepper does, gives the full search's contact:
+    /// bit for bit through the small boxes; through the one-plane shortcut, to round-off
+    /// (1e-12 m) where the centre is over an edge between two triangles at the same distance.
+    #[test]
+    fn fast_queries_give_the_full_search_bit_for_bit() {
+        let (nz, ny) = (100, 50);
+        let mut vertices = Vec::new();
+        for i in 0..=nz {
+            for j in 0..=ny {
+                vertices.push(Point3::new(
+                    0.4,
+                    -0.05 + 0.1 * f64::from(j) / f64::from(ny),
+                    0.4 + 0.2 * f64::from(i) / f64::from(nz),
+                ));
+            }
+        }
+        let mut obj = String::new();
+        for v in &vertices {
+            obj.push_str(&format!("v {:?} {:?} {:?}\n", v.x, v.y, v.z));
+        }
+        for i in 0..nz {
+            for j in 0..ny {
+                let a = i * (ny + 1) + j + 1;
+                let (b, c, d) = (a + 1, a + ny + 1, a + ny + 2);
+                obj.push_str(&format!("f {a} {c} {b}\nf {b} {c} {d}\n"));
+            }
+        }
+        let dir = std::env::temp_dir().join(format!("forcetrack-fast-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).expect("dir");
+        std::fs::write(dir.join("fine.obj"), obj).expect("write");
+        let fine = crate::wall::load_str(
+            "kind = \"mesh\"\n[mesh]\nfile = \"fine.obj\"\n",
+            &dir.join("fine.toml"),
+        )
+        .expect("fine wall");
+        let burr = crate::wall::load(
+            &Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/walls/burr.toml"),
+        )
+        .expect("burr");
+        let (r, blend) = (0.01, 1e-3);
+        for wall in [&fine, &burr] {
+            let mut state = QueryState::default();
+            let mut cands = Vec::new();
+            let mut shortcuts = 0;
+            for k in 0..10_000 {
+                let t = f64::from(k) / 10_000.0;
+                // Along the motion over the wall's middle, the depth swinging from 1 cm in
+                // front (hovering) to 3 mm behind the surface (through).
+                let x = 0.4 - 0.0035 + 0.0065 * (40.0 * t).sin();
+                let c = Point3::new(x, 0.003 * (7.0 * t).sin(), 0.45 + 0.1 * t);
+                let shortcut = flat_shortcut(wall, &c, blend, &state, &mut Vec::new());
+                let fast = ball_contact_using(
+                    wall,
+                    &c,
+                    r,
+                    blend,
+                    default_search(),
+                    &mut cands,
+                    &mut state,
+                );
+                let full = full_search(wall, &c, r, blend);
+                if !shortcut {
+                    assert_eq!(fast, full, "{} at {c:?}", wall.name);
+                    continue;
+                }
+                // The shortcut takes the triangle the centre is over; over an edge of the
+                // grid (within round-off) the full search may take the one beside it, at the
+                // same distance: the same depth and normal to round-off.
+                shortcuts += 1;
+                let (a, b) = (fast.expect("touching"), full.expect("touching"));
+                assert!((a.depth - b.depth).abs() < 1e-15, "{c:?}");
+                assert!(
+                    (a.normal.into_inner() - b.normal.into_inner()).norm() < 1e-12,
+                    "{c:?}"
+                );
+                assert!((a.surface_point - b.surface_point).norm() < 1e-12, "{c:?}");
+                assert_eq!(a.through, b.through);
+            }
+            // The fine wall's queries take the shortcut; the burr's never (its faces' creases).
+            if wall.triangles.len() > 1000 {
+                assert!(shortcuts > 7_000, "{shortcuts} shortcuts");
+            } else {
+                assert_eq!(shortcuts, 0);
+            }
+        }
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+}
