@@ -1,7 +1,7 @@
 //! Compliant ball-tool contact against wall meshes: the paper's `f = k_e·(x − x_e)` (eq. 4)
 //! generalised to a triangle mesh.
 //!
-//! The force comes from the *true penetration* of the ball (DESIGN §3): with `d` the distance
+//! The force comes from the *true penetration* of the ball (DESIGN §2): with `d` the distance
 //! from the ball centre `c` to the mesh (the nearest surface point `p`, exact, over every
 //! triangle near the ball), the depth is `δ = r − d` and
 //!
@@ -21,6 +21,18 @@
 //! normals of the faces the centre lies over are blended, with weights
 //! `(1 − (d_i − d)/blend_width)²`, so that the force turns continuously. The depth, and so the
 //! magnitude, is always the true one. With `blend_width = 0` the normal is the plain gradient.
+//!
+//! A mesh wall in the smooth normal mode ([`crate::wall::NormalMode::Smooth`]) takes instead
+//! the Phong normal at the nearest point (its triangle's corner normals interpolated at its
+//! barycentric coordinates), with the same depth. A curved wall ([`crate::surface`]) takes
+//! the exact smooth surface's distance and normal where its nearest point lies on the patch
+//! (`triangle` is then [`NO_TRIANGLE`]), and its tessellation's faceted contact at the rim.
+//!
+//! A query looks at the triangles near the ball only (see `gather`): a box around the
+//! centre sized from the last query's nearest triangle, widened until it holds every
+//! triangle the result depends on, and over one plane without creases only the triangle under
+//! the centre, found by walking the edge neighbours ([`ToolContact`] keeps that state per
+//! wall).
 
 pub use forcetrack_control::stiffness::{StiffnessChange, StiffnessProfile};
 use std::sync::Arc;

@@ -594,6 +594,8 @@ impl Surface {
 
     /// A short description (kind and dimensions) for reports.
     pub fn describe(&self) -> String {
+        // Degrees to 9 decimals: 60, not 59.99999999999999 after the round trip in radians.
+        let deg = |a: f64| (a.to_degrees() * 1e9).round() / 1e9;
         match self {
             Surface::Cylinder(s) => format!(
                 "cylinder ({}), radius {} m, length {} m, arc {}°",
@@ -604,7 +606,7 @@ impl Surface {
                 },
                 s.radius,
                 s.length,
-                s.sweep.to_degrees()
+                deg(s.sweep)
             ),
             Surface::Sphere(s) => format!(
                 "sphere cap ({}), radius {} m, half-angle {}°",
@@ -614,7 +616,7 @@ impl Surface {
                     "outside, convex"
                 },
                 s.radius,
-                s.half_angle.to_degrees()
+                deg(s.half_angle)
             ),
             Surface::Wave(s) => format!(
                 "wave, amplitude {} m, wavelength {} m, phase {} rad, {} m × {} m",

@@ -1001,8 +1001,9 @@ fn finish(
     // Duplicates merged (as `FIX_INTERNAL_EDGES` does), without the pseudo-normals: the exact
     // contact never uses them, and they cost a tenth of a million-triangle wall's load and
     // 84 MB. The narrow-phase cross-check adds them to its own copy (`Wall::collider_mesh`).
-    let (verts, triangles) = merge_duplicates(&vertices, &triangles);
-    drop(vertices);
+    let (verts, merged) = merge_duplicates(&vertices, &triangles);
+    drop((vertices, triangles));
+    let triangles = merged;
     let mesh = TriMesh::with_flags(verts, triangles, TriMeshFlags::empty())
         .map_err(|e| wall_err(source, "mesh", format!("parry rejected the mesh: {e:?}")))?;
     let vertices: Vec<Point3<f64>> = mesh

@@ -118,6 +118,12 @@ fn print_shape(w: &forcetrack::sim::wall::Wall) {
     } else {
         println!("  curvature: 0 (flat faces only)");
     }
+    if w.surface.is_some() {
+        println!(
+            "  contact normals: exact, the analytic surface's (the tessellation's faceted ones only at the patch's rim)"
+        );
+        return;
+    }
     let mode = match w.normal_mode {
         forcetrack::sim::wall::NormalMode::Faceted => "faceted",
         forcetrack::sim::wall::NormalMode::Smooth => "smooth",
