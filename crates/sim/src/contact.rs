@@ -1,7 +1,7 @@
 //! Compliant ball-tool contact against wall meshes: the paper's `f = k_e·(x − x_e)` (eq. 4)
 //! generalised to a triangle mesh.
 //!
-//! The force comes from the *true penetration* of the ball (DESIGN §3): with `d` the distance
+//! The force comes from the *true penetration* of the ball (DESIGN §2): with `d` the distance
 //! from the ball centre `c` to the mesh (the nearest surface point `p`, exact, over every
 //! triangle near the ball), the depth is `δ = r − d` and
 //!
@@ -21,6 +21,18 @@
 //! normals of the faces the centre lies over are blended, with weights
 //! `(1 − (d_i − d)/blend_width)²`, so that the force turns continuously. The depth, and so the
 //! magnitude, is always the true one. With `blend_width = 0` the normal is the plain gradient.
+//!
+//! A mesh wall in the smooth normal mode ([`crate::wall::NormalMode::Smooth`]) takes instead
+//! the Phong normal at the nearest point (its triangle's corner normals interpolated at its
+//! barycentric coordinates), with the same depth. A curved wall ([`crate::surface`]) takes
+//! the exact smooth surface's distance and normal where its nearest point lies on the patch
+//! (`triangle` is then [`NO_TRIANGLE`]), and its tessellation's faceted contact at the rim.
+//!
+//! A query looks at the triangles near the ball only (see `gather`): a box around the
+//! centre sized from the last query's nearest triangle, widened until it holds every
+//! triangle the result depends on, and over one plane without creases only the triangle under
+//! the centre, found by walking the edge neighbours ([`ToolContact`] keeps that state per
+//! wall).
 
 pub use forcetrack_control::stiffness::{StiffnessChange, StiffnessProfile};
 use std::sync::Arc;
@@ -178,7 +190,7 @@ pub fn ball_contact_within(
         blend_width,
         search_depth,
         &mut Vec::new(),
-        None,
+        &mut QueryState::default(),
     )
 }
 
@@ -239,12 +251,14 @@ fn push_candidates(wall: &Wall, center: &Point3<f64>, half: f64, cands: &mut Vec
 /// The candidate triangles of a query: every triangle within `d + 2·blend_width` of the
 /// centre (`d` its distance to the mesh), the set the contact's result depends on (the
 /// nearest, the triangles sharing its point, the faces blended and the creases within
-/// `blend_width` of their nearest points). A box of half-width `near + 2·blend_width` holds
-/// them when its nearest triangle is within `near` (the distance to `hint`, the triangle of
-/// the last contact, or the ball radius): a few triangles, where the full search box (radius
-/// + blend + search depth) meets tens of thousands on a fine mesh. Otherwise the full box.
-/// The BVH's depth-first order of a smaller box is a subsequence of the larger's: the result
-/// is the full search's, bit for bit.
+/// `blend_width` of their nearest points); or, when `d ≥ near`, every triangle within
+/// `d` (and round-off) of it (no contact, or the centre behind the surface: only the nearest
+/// point and the triangles sharing it count). `near` is the distance to `hint` (the triangle
+/// of the last contact) or the ball radius. The first box has the half-width
+/// `near + 2·blend_width`; it doubles until it holds the set, up to the full search box
+/// (radius + blend + search depth), which meets tens of thousands of triangles on a fine mesh
+/// where the first meets a few hundred. The BVH's depth-first order of a smaller box is a
+/// subsequence of the larger's: the result is the full search's, bit for bit.
 fn gather(
     wall: &Wall,
     center: &Point3<f64>,
@@ -259,19 +273,123 @@ fn gather(
         let [a, b, c] = wall.triangles[t as usize].map(|i| wall.vertices[i as usize]);
         near = near.min((center - closest_on_triangle(center, &a, &b, &c).0).norm());
     }
-    let half = (near + 2.0 * blend_width.max(0.0)) * (1.0 + 1e-9) + 1e-12;
-    if half < reach {
+    let mut half = (near + 2.0 * blend_width.max(0.0)) * (1.0 + 1e-9) + 1e-12;
+    while half < reach {
         push_candidates(wall, center, half, cands);
-        if cands.iter().any(|c| c.dist <= near) {
+        let d = cands.iter().map(|c| c.dist).fold(f64::INFINITY, f64::min);
+        if d <= near || (d + 2e-12 * (1.0 + d)) * (1.0 + 1e-9) + 1e-12 <= half {
             return;
         }
+        half *= 2.0;
     }
     push_candidates(wall, center, reach, cands);
 }
 
+/// Where a wall's next query starts: the last contact's triangle, and a box known to hold
+/// triangles of one plane only, none with a crease edge.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub(crate) struct QueryState {
+    /// The triangle of the last contact.
+    hint: Option<u32>,
+    /// Centre and half-width of the one-plane box.
+    flat: Option<(Point3<f64>, f64)>,
+    /// Queries to skip before trying to find a one-plane box again (after a failure).
+    backoff: u32,
+}
+
+/// Fewest candidates of a query for a one-plane box to be worth looking for.
+const FLAT_BOX_MIN_CANDIDATES: usize = 64;
+
+/// Most steps of the walk from the last contact's triangle to the one under the centre.
+const WALK_STEPS: usize = 64;
+
+/// The one-plane shortcut: inside a box of one plane without creases, the contact depends
+/// only on the triangle under the centre (the faces blended and the creases near them are
+/// that triangle and none), found by walking the edge neighbours from the last contact's
+/// triangle: a few triangles a step instead of hundreds. Fills `cands` with it, or returns
+/// false (the box does not hold the query, the walk fails, or the centre is over an edge).
+fn flat_shortcut(
+    wall: &Wall,
+    center: &Point3<f64>,
+    blend_width: f64,
+    state: &QueryState,
+    cands: &mut Vec<Candidate>,
+) -> bool {
+    let (Some((box_center, half)), Some(mut t)) = (state.flat, state.hint) else {
+        return false;
+    };
+    for _ in 0..WALK_STEPS {
+        let [a, b, c] = wall.triangles[t as usize].map(|i| wall.vertices[i as usize]);
+        let (point, inside) = closest_on_triangle(center, &a, &b, &c);
+        if inside {
+            let dist = (center - point).norm();
+            let offset = (center - box_center).amax();
+            if offset + (dist + 2.0 * blend_width) * (1.0 + 1e-9) + 1e-12 > half {
+                return false;
+            }
+            cands.clear();
+            cands.push(Candidate {
+                tri: t,
+                point,
+                dist,
+                inside,
+            });
+            return true;
+        }
+        // Across the edge opposite the most negative barycentric coordinate of the foot.
+        let l = crate::facets::barycentric(center, &a, &b, &c);
+        let (i, _) = l
+            .iter()
+            .enumerate()
+            .min_by(|x, y| x.1.total_cmp(y.1))
+            .unwrap_or((0, &0.0));
+        let next = wall.neighbours[t as usize][(i + 1) % 3];
+        if next == crate::facets::NO_NEIGHBOUR || l[i] >= 0.0 {
+            return false;
+        }
+        t = next;
+    }
+    false
+}
+
+/// After a regular query whose nearest triangle `nearest` is under the centre: looks for a
+/// one-plane box of half-width `2·(d + 2·blend_width)` around the centre (its triangles all
+/// in `nearest`'s plane, none with a crease edge) for [`flat_shortcut`].
+fn find_flat_box(
+    wall: &Wall,
+    center: &Point3<f64>,
+    nearest: &Candidate,
+    blend_width: f64,
+    candidates: usize,
+    state: &mut QueryState,
+) {
+    if state.backoff > 0 {
+        state.backoff -= 1;
+        return;
+    }
+    if !nearest.inside || candidates < FLAT_BOX_MIN_CANDIDATES {
+        return;
+    }
+    let n = wall.normals[nearest.tri as usize];
+    let half = 2.0 * (nearest.dist + 2.0 * blend_width.max(0.0));
+    let r = Vector3::repeat(half);
+    let aabb = Aabb::new(to_vec(&(center.coords - r)), to_vec(&(center.coords + r)));
+    let one_plane = wall.mesh.bvh().intersect_aabb(&aabb).all(|o| {
+        let t = wall.triangles[o as usize];
+        wall.normals[o as usize].dot(&n) >= 1.0 - 1e-12
+            && (wall.vertices[t[0] as usize] - nearest.point).dot(&n).abs() <= 1e-12
+            && wall.creases[o as usize] == [false; 3]
+    });
+    if one_plane {
+        state.flat = Some((*center, half));
+    } else {
+        state.backoff = 32;
+    }
+}
+
 /// [`ball_contact_within`] with the candidate triangles in `cands` (cleared first; no
-/// allocation once it has the capacity), starting from the triangle `hint` (that of the last
-/// contact, if any).
+/// allocation once it has the capacity), starting from `state` (that of the last query on
+/// this wall) and updating it.
 fn ball_contact_using(
     wall: &Wall,
     center: &Point3<f64>,
@@ -279,21 +397,50 @@ fn ball_contact_using(
     blend_width: f64,
     search_depth: f64,
     cands: &mut Vec<Candidate>,
-    hint: Option<u32>,
+    state: &mut QueryState,
 ) -> Option<BallContact> {
     let reach = radius + blend_width.max(0.0) + search_depth.max(0.0);
     if let Some(surface) = &wall.surface {
         let near = surface.nearest(center);
         if near.on_patch {
+            state.hint = None;
             return analytic_contact(&near, center, radius, reach);
         }
     }
-    gather(wall, center, radius, blend_width, reach, hint, cands);
+    if !flat_shortcut(wall, center, blend_width.max(0.0), state, cands) {
+        state.flat = None;
+        gather(wall, center, radius, blend_width, reach, state.hint, cands);
+        if let Some(nearest) = cands
+            .iter()
+            .min_by(|x, y| x.dist.total_cmp(&y.dist).then(x.tri.cmp(&y.tri)))
+            && nearest.dist < 2.0 * radius
+        {
+            find_flat_box(wall, center, nearest, blend_width, cands.len(), state);
+        }
+    }
+    // The next query starts from the nearest triangle, touching or not.
+    state.hint = cands
+        .iter()
+        .min_by(|x, y| x.dist.total_cmp(&y.dist).then(x.tri.cmp(&y.tri)))
+        .filter(|c| c.dist < reach)
+        .map(|c| c.tri);
+    contact_from(wall, center, radius, blend_width, reach, cands)
+}
+
+/// The contact from the candidate triangles (see [`gather`]).
+fn contact_from(
+    wall: &Wall,
+    center: &Point3<f64>,
+    radius: f64,
+    blend_width: f64,
+    reach: f64,
+    cands: &[Candidate],
+) -> Option<BallContact> {
     let nearest = cands
         .iter()
         .min_by(|x, y| x.dist.total_cmp(&y.dist).then(x.tri.cmp(&y.tri)))?;
     let d = nearest.dist;
-    if d >= radius + blend_width.max(0.0) + search_depth.max(0.0) {
+    if d >= reach {
         return None;
     }
     // Which side of the surface is the centre on? The mean normal of the triangles sharing
@@ -496,8 +643,8 @@ pub struct ToolContact {
     )>,
     /// The candidate triangles of the last query (reused: a step allocates nothing).
     candidates: Vec<Candidate>,
-    /// Per wall, the triangle of the last contact: where the next query starts.
-    hints: Vec<Option<u32>>,
+    /// Per wall, where the next query starts (the last contact's triangle, a one-plane box).
+    states: Vec<QueryState>,
 }
 
 impl ToolContact {
@@ -548,7 +695,7 @@ impl ToolContact {
             for wall in &walls {
                 let fixed = arm.world.insert_body(RigidBodyBuilder::fixed());
                 let c = ColliderBuilder::new(rapier3d_f64::geometry::SharedShape::new(
-                    wall.mesh.clone(),
+                    wall.collider_mesh(),
                 ))
                 .solver_groups(InteractionGroups::none())
                 .build();
@@ -565,7 +712,7 @@ impl ToolContact {
             // Room for the triangles near the ball on the bundled walls (a query meets up to
             // ~20 on the burr's and the indent's creases): the steady step never grows it.
             candidates: Vec::with_capacity(64),
-            hints: vec![None; walls_len],
+            states: vec![QueryState::default(); walls_len],
         })
     }
 
@@ -585,8 +732,15 @@ impl ToolContact {
         shift: &Vector3<f64>,
     ) -> ContactSample {
         let mut sample = ContactSample::default();
-        let mut hints = vec![None; self.walls.len()];
-        self.evaluate_using(arm, stiffness, shift, &mut sample, &mut Vec::new(), &mut hints);
+        let mut states = vec![QueryState::default(); self.walls.len()];
+        self.evaluate_using(
+            arm,
+            stiffness,
+            shift,
+            &mut sample,
+            &mut Vec::new(),
+            &mut states,
+        );
         sample
     }
 
@@ -600,10 +754,10 @@ impl ToolContact {
         sample: &mut ContactSample,
     ) {
         let mut cands = std::mem::take(&mut self.candidates);
-        let mut hints = std::mem::take(&mut self.hints);
-        self.evaluate_using(arm, stiffness, shift, sample, &mut cands, &mut hints);
+        let mut states = std::mem::take(&mut self.states);
+        self.evaluate_using(arm, stiffness, shift, sample, &mut cands, &mut states);
         self.candidates = cands;
-        self.hints = hints;
+        self.states = states;
     }
 
     fn evaluate_using(
@@ -613,7 +767,7 @@ impl ToolContact {
         shift: &Vector3<f64>,
         sample: &mut ContactSample,
         cands: &mut Vec<Candidate>,
-        hints: &mut [Option<u32>],
+        states: &mut [QueryState],
     ) {
         if self.colliders.is_some() {
             arm.world.detect_collisions(&(), &());
@@ -648,12 +802,10 @@ impl ToolContact {
                 self.model.blend_width,
                 self.model.search_depth,
                 cands,
-                hints[i],
+                &mut states[i],
             ) else {
-                hints[i] = None;
                 continue;
             };
-            hints[i] = (contact.triangle != NO_TRIANGLE).then_some(contact.triangle);
             contact.point += shift;
             contact.surface_point += shift;
             let k = stiffness.get(i).copied().unwrap_or(wall.contact.stiffness);
@@ -681,5 +833,111 @@ impl ToolContact {
                 torque: Vector3::zeros(),
             });
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use std::path::Path;
+
+    use super::*;
+
+    /// The contact from every triangle of the full search box (radius + blend + search
+    /// depth): the query before the small boxes, the walk and the one-plane shortcut.
+    fn full_search(wall: &Wall, c: &Point3<f64>, r: f64, blend: f64) -> Option<BallContact> {
+        let reach = r + blend + default_search();
+        let mut cands = Vec::new();
+        push_candidates(wall, c, reach, &mut cands);
+        contact_from(wall, c, r, blend, reach, &cands)
+    }
+
+    /// A fine flat wall (the plane x = 0.4 facing −x, a 100 × 50 grid over 0.2 × 0.1 m,
+    /// 10 000 triangles) and the burr: a ball swept across them, in contact, hovering and
+    /// through, from one query to the next as a stepper does, gives the full search's contact:
+    /// bit for bit through the small boxes; through the one-plane shortcut, to round-off
+    /// (1e-12 m) where the centre is over an edge between two triangles at the same distance.
+    #[test]
+    fn fast_queries_give_the_full_search_bit_for_bit() {
+        let (nz, ny) = (100, 50);
+        let mut vertices = Vec::new();
+        for i in 0..=nz {
+            for j in 0..=ny {
+                vertices.push(Point3::new(
+                    0.4,
+                    -0.05 + 0.1 * f64::from(j) / f64::from(ny),
+                    0.4 + 0.2 * f64::from(i) / f64::from(nz),
+                ));
+            }
+        }
+        let mut obj = String::new();
+        for v in &vertices {
+            obj.push_str(&format!("v {:?} {:?} {:?}\n", v.x, v.y, v.z));
+        }
+        for i in 0..nz {
+            for j in 0..ny {
+                let a = i * (ny + 1) + j + 1;
+                let (b, c, d) = (a + 1, a + ny + 1, a + ny + 2);
+                obj.push_str(&format!("f {a} {c} {b}\nf {b} {c} {d}\n"));
+            }
+        }
+        let dir = std::env::temp_dir().join(format!("forcetrack-fast-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).expect("dir");
+        std::fs::write(dir.join("fine.obj"), obj).expect("write");
+        let fine = crate::wall::load_str(
+            "kind = \"mesh\"\n[mesh]\nfile = \"fine.obj\"\n",
+            &dir.join("fine.toml"),
+        )
+        .expect("fine wall");
+        let burr = crate::wall::load(
+            &Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/walls/burr.toml"),
+        )
+        .expect("burr");
+        let (r, blend) = (0.01, 1e-3);
+        for wall in [&fine, &burr] {
+            let mut state = QueryState::default();
+            let mut cands = Vec::new();
+            let mut shortcuts = 0;
+            for k in 0..10_000 {
+                let t = f64::from(k) / 10_000.0;
+                // Along the motion over the wall's middle, the depth swinging from 1 cm in
+                // front (hovering) to 3 mm behind the surface (through).
+                let x = 0.4 - 0.0035 + 0.0065 * (40.0 * t).sin();
+                let c = Point3::new(x, 0.003 * (7.0 * t).sin(), 0.45 + 0.1 * t);
+                let shortcut = flat_shortcut(wall, &c, blend, &state, &mut Vec::new());
+                let fast = ball_contact_using(
+                    wall,
+                    &c,
+                    r,
+                    blend,
+                    default_search(),
+                    &mut cands,
+                    &mut state,
+                );
+                let full = full_search(wall, &c, r, blend);
+                if !shortcut {
+                    assert_eq!(fast, full, "{} at {c:?}", wall.name);
+                    continue;
+                }
+                // The shortcut takes the triangle the centre is over; over an edge of the
+                // grid (within round-off) the full search may take the one beside it, at the
+                // same distance: the same depth and normal to round-off.
+                shortcuts += 1;
+                let (a, b) = (fast.expect("touching"), full.expect("touching"));
+                assert!((a.depth - b.depth).abs() < 1e-15, "{c:?}");
+                assert!(
+                    (a.normal.into_inner() - b.normal.into_inner()).norm() < 1e-12,
+                    "{c:?}"
+                );
+                assert!((a.surface_point - b.surface_point).norm() < 1e-12, "{c:?}");
+                assert_eq!(a.through, b.through);
+            }
+            // The fine wall's queries take the shortcut; the burr's never (its faces' creases).
+            if wall.triangles.len() > 1000 {
+                assert!(shortcuts > 7_000, "{shortcuts} shortcuts");
+            } else {
+                assert_eq!(shortcuts, 0);
+            }
+        }
+        let _ = std::fs::remove_dir_all(&dir);
     }
 }

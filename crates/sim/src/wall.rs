@@ -104,7 +104,6 @@
 //! triangles (non-manifold) and inconsistent winding are errors; degenerate (zero-area)
 //! triangles are removed with a warning. OBJ files are read in full f64 precision.
 
-use std::collections::HashMap;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
@@ -117,8 +116,6 @@ use crate::facets::FacetStats;
 use crate::mesh::TriangleMesh;
 use crate::surface::{Cylinder, SphereCap, Surface, Wave};
 
-/// A vertex position as exact bits, to find shared edges whatever the vertex numbering.
-type VertexKey = (u64, u64, u64);
 use crate::error::{Result, SimError};
 
 /// A triangular burr or indent across the whole width of the wall, along the motion
@@ -380,7 +377,8 @@ pub struct Wall {
     pub name: String,
     /// The file it came from (`<inline>` when built in code).
     pub source: PathBuf,
-    /// The parry mesh (world frame, `FIX_INTERNAL_EDGES`).
+    /// The parry mesh (world frame, duplicate vertices merged; its BVH finds the triangles
+    /// near the ball).
     pub mesh: TriMesh,
     /// Vertices \[m\], world frame (after parry's duplicate merging).
     pub vertices: Vec<Point3<f64>>,
@@ -411,6 +409,9 @@ pub struct Wall {
     pub stats: FacetStats,
     /// The crease angle \[rad\] of the statistics and the smooth normals.
     pub crease_angle: f64,
+    /// For each triangle edge, the triangle across it ([`crate::facets::NO_NEIGHBOUR`] on
+    /// the boundary): the contact walks them from the last contact's triangle.
+    pub neighbours: Vec<[u32; 3]>,
 }
 
 fn wall_err(file: &Path, field: &str, message: impl Into<String>) -> SimError {
@@ -506,7 +507,14 @@ pub fn build(description: &WallDescription, source: &Path) -> Result<Wall> {
         } => {
             contact.validate(source)?;
             let surface = cylinder_surface(cylinder, source)?;
-            build_surface(name, source, surface, cylinder.chord_error, "cylinder", *contact)
+            build_surface(
+                name,
+                source,
+                surface,
+                cylinder.chord_error,
+                "cylinder",
+                *contact,
+            )
         }
         WallDescription::Sphere {
             name,
@@ -515,7 +523,14 @@ pub fn build(description: &WallDescription, source: &Path) -> Result<Wall> {
         } => {
             contact.validate(source)?;
             let surface = sphere_surface(sphere, source)?;
-            build_surface(name, source, surface, sphere.chord_error, "sphere", *contact)
+            build_surface(
+                name,
+                source,
+                surface,
+                sphere.chord_error,
+                "sphere",
+                *contact,
+            )
         }
         WallDescription::Wave {
             name,
@@ -595,7 +610,9 @@ fn build_surface(
     }
     let shape = Shape {
         surface: Some(surface),
-        ..Shape::faceted("analytic surface: exact normals (the tessellation, faceted, only at the rim)")
+        ..Shape::faceted(
+            "analytic surface: exact normals (the tessellation, faceted, only at the rim)",
+        )
     };
     finish(name, source, vertices, triangles, contact, shape)
 }
@@ -700,7 +717,11 @@ fn cylinder_surface(c: &CylinderSpec, file: &Path) -> Result<Surface> {
     let axis = unit(file, "cylinder.axis", c.axis)?;
     let sweep = positive(file, "cylinder.sweep", c.sweep)?;
     if sweep > 360.0 {
-        return Err(wall_err(file, "cylinder.sweep", format!("must be <= 360 degrees, got {sweep}")));
+        return Err(wall_err(
+            file,
+            "cylinder.sweep",
+            format!("must be <= 360 degrees, got {sweep}"),
+        ));
     }
     Ok(Surface::Cylinder(Cylinder {
         axis_point: finite_point(file, "cylinder.axis_point", c.axis_point)?,
@@ -716,7 +737,11 @@ fn cylinder_surface(c: &CylinderSpec, file: &Path) -> Result<Surface> {
 fn sphere_surface(c: &SphereSpec, file: &Path) -> Result<Surface> {
     let half = positive(file, "sphere.half_angle", c.half_angle)?;
     if half > 180.0 {
-        return Err(wall_err(file, "sphere.half_angle", format!("must be <= 180 degrees, got {half}")));
+        return Err(wall_err(
+            file,
+            "sphere.half_angle",
+            format!("must be <= 180 degrees, got {half}"),
+        ));
     }
     Ok(Surface::Sphere(SphereCap {
         center: finite_point(file, "sphere.center", c.center)?,
@@ -865,40 +890,104 @@ fn validate_mesh(
     if kept.is_empty() {
         return Err("no triangle with a non-zero area".into());
     }
-    // Edges by vertex position (files often duplicate vertices per face).
-    let key = |i: u32| {
-        let p = vertices[i as usize];
+    check_edges(vertices, &kept)?;
+    Ok((kept, warnings))
+}
+
+/// Position classes: equal coordinates (bit for bit), equal class; by sorting.
+fn position_classes(vertices: &[Point3<f64>]) -> Vec<u32> {
+    let key = |i: usize| {
+        let p = vertices[i];
         (p.x.to_bits(), p.y.to_bits(), p.z.to_bits())
     };
-    let mut undirected: HashMap<(VertexKey, VertexKey), usize> = HashMap::new();
+    let mut order: Vec<u32> = (0..vertices.len() as u32).collect();
+    order.sort_unstable_by_key(|&i| key(i as usize));
+    let mut class = vec![0u32; vertices.len()];
+    let mut c = 0u32;
+    for w in 0..order.len() {
+        if w > 0 && key(order[w] as usize) != key(order[w - 1] as usize) {
+            c += 1;
+        }
+        class[order[w] as usize] = c;
+    }
+    class
+}
+
+/// Merges the vertices of equal coordinates, numbered by first use in the triangles (corner
+/// by corner) and the unused dropped: what parry's `MERGE_DUPLICATE_VERTICES` makes, without
+/// its hash map and without the pseudo-normals that flag also computes.
+fn merge_duplicates(
+    vertices: &[Point3<f64>],
+    triangles: &[[u32; 3]],
+) -> (Vec<rapier3d_f64::math::Vector>, Vec<[u32; 3]>) {
+    let class = position_classes(vertices);
+    let mut new_id = vec![u32::MAX; vertices.len()];
+    let mut merged = Vec::with_capacity(vertices.len());
+    let indices = triangles
+        .iter()
+        .map(|t| {
+            t.map(|i| {
+                let c = class[i as usize] as usize;
+                if new_id[c] == u32::MAX {
+                    new_id[c] = merged.len() as u32;
+                    merged.push(to_vec(&vertices[i as usize].coords));
+                }
+                new_id[c]
+            })
+        })
+        .collect();
+    merged.shrink_to_fit();
+    (merged, indices)
+}
+
+/// Edges by vertex position (files often duplicate vertices per face): no edge shared by
+/// more than two triangles, none run twice in the same direction. Sorting, not hashing: a
+/// million triangles in a fraction of a second and a few tens of MB. The error names the
+/// first offender in the order of a sequential scan (triangle by triangle, edge by edge).
+fn check_edges(vertices: &[Point3<f64>], kept: &[[u32; 3]]) -> std::result::Result<(), String> {
+    let class = position_classes(vertices);
+    // (directed edge as (from, to) classes, sequential position 3·k + e).
+    let mut edges: Vec<(u64, u32)> = Vec::with_capacity(3 * kept.len());
     for (k, t) in kept.iter().enumerate() {
         for e in 0..3 {
-            let (a, b) = (key(t[e]), key(t[(e + 1) % 3]));
-            let u = if a < b { (a, b) } else { (b, a) };
-            let count = undirected.entry(u).or_insert(0);
-            *count += 1;
-            if *count > 2 {
-                return Err(format!(
-                    "an edge of triangle {} is shared by more than two triangles (non-manifold)",
-                    k + 1
-                ));
-            }
+            let (a, b) = (class[t[e] as usize], class[t[(e + 1) % 3] as usize]);
+            edges.push(((u64::from(a) << 32) | u64::from(b), 3 * k as u32 + e as u32));
         }
     }
-    let mut directed: HashMap<(VertexKey, VertexKey), usize> = HashMap::new();
-    for (k, t) in kept.iter().enumerate() {
-        for e in 0..3 {
-            let (a, b) = (key(t[e]), key(t[(e + 1) % 3]));
-            if let Some(other) = directed.insert((a, b), k) {
-                return Err(format!(
-                    "triangles {} and {} run along a shared edge in the same direction: inconsistent winding (wind every triangle counter-clockwise seen from the free side)",
-                    other + 1,
-                    k + 1
-                ));
-            }
-        }
+    let undirected = |x: u64| {
+        let (a, b) = (x >> 32, x & 0xffff_ffff);
+        (a.min(b) << 32) | a.max(b)
+    };
+    let mut by_edge: Vec<(u64, u32)> = edges.iter().map(|&(x, s)| (undirected(x), s)).collect();
+    by_edge.sort_unstable();
+    // The third triangle on an edge, earliest first.
+    let third = by_edge
+        .windows(3)
+        .filter(|w| w[0].0 == w[2].0)
+        .map(|w| w[2].1)
+        .min();
+    if let Some(s) = third {
+        return Err(format!(
+            "an edge of triangle {} is shared by more than two triangles (non-manifold)",
+            s / 3 + 1
+        ));
     }
-    Ok((kept, warnings))
+    drop(by_edge);
+    edges.sort_unstable();
+    // A directed edge met twice: (where the second is met, the first's triangle).
+    let twice = edges
+        .windows(2)
+        .filter(|w| w[0].0 == w[1].0)
+        .map(|w| (w[1].1, w[0].1 / 3))
+        .min();
+    if let Some((s, other)) = twice {
+        return Err(format!(
+            "triangles {} and {} run along a shared edge in the same direction: inconsistent winding (wind every triangle counter-clockwise seen from the free side)",
+            other + 1,
+            s / 3 + 1
+        ));
+    }
+    Ok(())
 }
 
 fn finish(
@@ -909,9 +998,13 @@ fn finish(
     contact: ContactProperties,
     shape: Shape,
 ) -> Result<Wall> {
-    let verts: Vec<_> = vertices.iter().map(|p| to_vec(&p.coords)).collect();
-    drop(vertices);
-    let mesh = TriMesh::with_flags(verts, triangles, TriMeshFlags::FIX_INTERNAL_EDGES)
+    // Duplicates merged (as `FIX_INTERNAL_EDGES` does), without the pseudo-normals: the exact
+    // contact never uses them, and they cost a tenth of a million-triangle wall's load and
+    // 84 MB. The narrow-phase cross-check adds them to its own copy (`Wall::collider_mesh`).
+    let (verts, merged) = merge_duplicates(&vertices, &triangles);
+    drop((vertices, triangles));
+    let triangles = merged;
+    let mesh = TriMesh::with_flags(verts, triangles, TriMeshFlags::empty())
         .map_err(|e| wall_err(source, "mesh", format!("parry rejected the mesh: {e:?}")))?;
     let vertices: Vec<Point3<f64>> = mesh
         .vertices()
@@ -928,8 +1021,13 @@ fn finish(
         .collect();
     let neighbours = crate::facets::neighbours(&triangles);
     let creases = crate::facets::creases(&neighbours, &normals);
-    let stats = crate::facets::stats(&vertices, &triangles, &normals, &neighbours, shape.crease_angle);
-    drop(neighbours);
+    let stats = crate::facets::stats(
+        &vertices,
+        &triangles,
+        &normals,
+        &neighbours,
+        shape.crease_angle,
+    );
     let (smooth, normal_reason) = match shape.normals {
         NormalsOption::Auto => {
             let (smooth, why) = crate::facets::auto_smooth(&stats, shape.crease_angle);
@@ -973,6 +1071,7 @@ fn finish(
         corner_normals,
         stats,
         crease_angle: shape.crease_angle,
+        neighbours,
     })
 }
 
@@ -1063,6 +1162,15 @@ impl Wall {
         }
         let ray = Ray::new(to_vec(&origin.coords), to_vec(&dir.into_inner()));
         self.mesh.cast_local_ray(&ray, max, false)
+    }
+
+    /// The mesh with `FIX_INTERNAL_EDGES` (its pseudo-normals), for a Rapier collider: the
+    /// narrow phase's contacts then do not catch on the internal edges of flat faces.
+    pub fn collider_mesh(&self) -> TriMesh {
+        let mut mesh = self.mesh.clone();
+        // Only adds the pseudo-normals: the duplicates are merged already.
+        let _ = mesh.set_flags(TriMeshFlags::FIX_INTERNAL_EDGES);
+        mesh
     }
 
     /// The mesh as an OBJ file (17 significant digits: reading it back is exact).

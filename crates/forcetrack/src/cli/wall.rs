@@ -101,7 +101,11 @@ fn print_shape(w: &forcetrack::sim::wall::Wall) {
             "  curvature (exact): {} to {} 1/m{}",
             num(lo),
             num(hi),
-            if surface.concave() { ", concave parts" } else { ", convex" }
+            if surface.concave() {
+                ", concave parts"
+            } else {
+                ", convex"
+            }
         );
     } else if s.bent_edges > 0 {
         let (lo, med, hi) = s.curvature;
@@ -113,6 +117,12 @@ fn print_shape(w: &forcetrack::sim::wall::Wall) {
         );
     } else {
         println!("  curvature: 0 (flat faces only)");
+    }
+    if w.surface.is_some() {
+        println!(
+            "  contact normals: exact, the analytic surface's (the tessellation's faceted ones only at the patch's rim)"
+        );
+        return;
     }
     let mode = match w.normal_mode {
         forcetrack::sim::wall::NormalMode::Faceted => "faceted",
