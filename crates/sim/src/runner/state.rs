@@ -4,7 +4,6 @@
 
 use nalgebra::Vector3;
 
-pub use super::log::SurfaceColumns;
 
 /// What the last step observed and commanded at its time `t`, on the task axes (x along
 /// `into_wall`, y along the motion, z across). Before the first step: the initial pose at
@@ -39,4 +38,87 @@ pub struct LoopState {
     /// The surface-frame columns: the sensed wrench, the normal and tangential force, the
     /// contact geometry and the estimate (logged for every frame).
     pub surface: SurfaceColumns,
+}
+
+/// The columns of the contact in the surface's own frame, logged for every task frame after
+/// the joints' (world frame; NaN where undefined, e.g. out of contact).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct SurfaceColumns {
+    /// The sensor's wrench reading `(f_x, f_y, f_z, τ_x, τ_y, τ_z)` in world axes \[N, N·m\]
+    /// (about the sensor's origin; before the injected sensor faults).
+    pub wrench_world: [f64; 6],
+    /// The same reading in the sensor's own axes.
+    pub wrench_sensor: [f64; 6],
+    /// The true normal force `N = F·n` \[N\]: the contact force on the tool along the true
+    /// surface normal (compressive positive; 0 out of contact).
+    pub normal_force: f64,
+    /// The true tangential (friction) force `|F − N·n|` \[N\].
+    pub tangential_force: f64,
+    /// The contact point, the nearest surface point \[m, world\].
+    pub contact_point: [f64; 3],
+    /// The true surface normal at it (unit, out of the wall), from the wall's geometry.
+    pub true_normal: [f64; 3],
+    /// The normal the controller presses along (unit, out of the wall): the surface frame's
+    /// estimate, or `−into_wall` for the fixed frame.
+    pub estimated_normal: [f64; 3],
+    /// The angle between the two \[deg\].
+    pub normal_error_deg: f64,
+    /// The tool axis's tilt from the true normal \[deg\] (the axis that starts along
+    /// `into_wall`, against `−n`).
+    pub tilt_deg: f64,
+    /// The contact point's distance from the path in the tangent plane \[m\] (surface frame,
+    /// on a path segment; NaN otherwise).
+    pub path_deviation: f64,
+    /// Whether the tool touches the wall.
+    pub in_contact: bool,
+}
+
+impl SurfaceColumns {
+    /// Column names, in [`values`](Self::values)' order.
+    pub const NAMES: [&'static str; 27] = [
+        "fx_world_n",
+        "fy_world_n",
+        "fz_world_n",
+        "tx_world_nm",
+        "ty_world_nm",
+        "tz_world_nm",
+        "fx_sensor_n",
+        "fy_sensor_n",
+        "fz_sensor_n",
+        "tx_sensor_nm",
+        "ty_sensor_nm",
+        "tz_sensor_nm",
+        "f_normal_n",
+        "f_tangential_n",
+        "contact_x_m",
+        "contact_y_m",
+        "contact_z_m",
+        "n_true_x",
+        "n_true_y",
+        "n_true_z",
+        "n_est_x",
+        "n_est_y",
+        "n_est_z",
+        "normal_error_deg",
+        "tilt_deg",
+        "path_deviation_m",
+        "in_contact",
+    ];
+
+    /// The values, in [`NAMES`](Self::NAMES)' order (`in_contact` 1 or 0).
+    pub fn values(&self) -> impl Iterator<Item = f64> + '_ {
+        self.wrench_world
+            .into_iter()
+            .chain(self.wrench_sensor)
+            .chain([self.normal_force, self.tangential_force])
+            .chain(self.contact_point)
+            .chain(self.true_normal)
+            .chain(self.estimated_normal)
+            .chain([
+                self.normal_error_deg,
+                self.tilt_deg,
+                self.path_deviation,
+                f64::from(u8::from(self.in_contact)),
+            ])
+    }
 }
