@@ -87,8 +87,7 @@ fn fig10_burr_in_the_surface_frame() {
 fn freeform_mesh_force_and_normal() {
     let (loaded, m) = run_edited("freeform", &[]);
     assert_eq!(surface_targets(&loaded), SurfaceTargets::FREEFORM);
-    let (ok, why) =
-        surface_verdict(&m, &SurfaceTargets::FREEFORM, false).expect("surface frame");
+    let (ok, why) = surface_verdict(&m, &SurfaceTargets::FREEFORM, false).expect("surface frame");
     assert!(ok, "freeform: {why}");
 }
 
@@ -118,5 +117,8 @@ fn the_fixed_frame_misses_the_wave() {
         .surface
         .max_normal_force_error_motion_n
         .unwrap_or(f64::INFINITY);
-    assert!(max > 1.0, "the fixed frame on the wave: max |f_d − N| = {max} N");
+    assert!(
+        max > 1.0,
+        "the fixed frame on the wave: max |f_d − N| = {max} N"
+    );
 }

@@ -318,8 +318,14 @@ impl NormalEstimator {
             self.rate = Vector3::zeros();
             return Ok(self.normal);
         }
-        (self.normal, self.rate) =
-            alpha_beta(&self.normal, &self.rate, &raw, theta, dt, self.config.max_rate);
+        (self.normal, self.rate) = alpha_beta(
+            &self.normal,
+            &self.rate,
+            &raw,
+            theta,
+            dt,
+            self.config.max_rate,
+        );
         Ok(self.normal)
     }
 }

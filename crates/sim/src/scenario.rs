@@ -1223,7 +1223,10 @@ impl Scenario {
         let mut wall = crate::wall::load(&wall_path)?;
         if let Some(mu) = self.wall.friction {
             if !(mu.is_finite() && mu >= 0.0) {
-                return Err(e("wall.friction", format!("must be finite and >= 0, got {mu}")));
+                return Err(e(
+                    "wall.friction",
+                    format!("must be finite and >= 0, got {mu}"),
+                ));
             }
             wall.contact.friction = mu;
         }

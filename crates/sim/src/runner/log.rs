@@ -4,8 +4,8 @@
 //! The row is a view of the state, never read back by the loop: the accessors of
 //! [`Stepper`](super::Stepper) read the state, the sink and the CSV read the row.
 
-pub use super::state::SurfaceColumns;
 use super::state::LoopState;
+pub use super::state::SurfaceColumns;
 
 /// One logged physics step. Positions are world coordinates along the task axes: `x` along
 /// `into_wall` (the paper's x), `y` along the motion (the paper's y), `z` across.

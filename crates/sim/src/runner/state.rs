@@ -4,7 +4,6 @@
 
 use nalgebra::Vector3;
 
-
 /// What the last step observed and commanded at its time `t`, on the task axes (x along
 /// `into_wall`, y along the motion, z across). Before the first step: the initial pose at
 /// `t = 0`, no force, the offsets at rest.
