@@ -84,10 +84,17 @@ pub fn run(args: CheckArgs) -> Result<()> {
                 "  first impact: no wall surface along into_wall from the start (the tool may never touch it)"
             ),
         }
+        let what = if loaded.surface_path().is_some() {
+            // The surface frame's path follows a part the controller does not know: only the
+            // fixed frame's straight line can be checked before the run.
+            "  path (surface frame: the path follows the part, unknown before the run; checked: task.motion's straight line)"
+        } else {
+            "  path"
+        };
         match &path.first_failure {
             Some(f) => println!("  WARNING: {}", f.describe()),
             None => println!(
-                "  path: reachable with the held orientation at {} samples (largest IK residual {} m, {} rad)",
+                "{what}: reachable with the held orientation at {} samples (largest IK residual {} m, {} rad)",
                 path.samples,
                 num(path.max_position_residual_m),
                 num(path.max_orientation_residual_rad)
