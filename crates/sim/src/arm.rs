@@ -865,7 +865,7 @@ pub struct EffortMonitor {
 }
 
 /// One joint's record from an [`EffortMonitor`].
-#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct JointEffort {
     /// The joint (generalized coordinate) name.
     pub joint: String,

@@ -14,13 +14,16 @@
 //!    text: the run's [`LoadedScenario::hash`] is the edited text's, so two different sets of
 //!    overrides never share a hash.
 //! 2. **Typed edits** on the parsed [`Scenario`]: a cut of the duration (never longer than the
-//!    file's), the law on the constrained axis, and `expect_unstable`. These leave the hash as
-//!    the file's (or the overridden text's): the same input, run shorter or under another law.
+//!    file's), the law on the constrained axis, the task frame (the fixed frame drops the
+//!    surface frame's path and normal orientation), and `expect_unstable`. These leave the hash
+//!    as the file's (or the overridden text's): the same input, run shorter, under another law
+//!    or in another frame.
 
 use std::path::Path;
 
 use crate::error::{Result, SimError};
 use crate::scenario::{LawSpec, LoadedScenario, RealizationSpec, Scenario, sc_err};
+use crate::task::{Frame, Orientation};
 
 /// Where a scenario's text comes from.
 #[derive(Debug, Clone, Copy)]
@@ -60,6 +63,12 @@ pub struct Edits {
     /// The law on the constrained axis, and its realization where the law has one (`None`
     /// keeps the file's realization). Default: `None`, the file's law.
     pub law: Option<(LawSpec, Option<RealizationSpec>)>,
+    /// The task frame (`task.frame`). [`Frame::Fixed`] also drops what only the surface frame
+    /// has: `task.path` and `task.orientation` (back to the default, held), so a surface-frame
+    /// scenario runs as the paper's fixed axis `into_wall` with its straight `task.motion`
+    /// (what `compare` puts beside the surface frame). [`Frame::Surface`] sets the frame only:
+    /// the path defaults to a line along `motion.along`. Default: `None`, the file's frame.
+    pub frame: Option<Frame>,
     /// Run even where the stability check predicts instability (sets `expect_unstable`).
     /// Default: false, the file's setting.
     pub expect_unstable: bool,
@@ -146,6 +155,9 @@ impl Edits {
                 set_override(&mut table, "controller.realization", r, path)?;
             }
         }
+        if let Some(frame) = self.frame {
+            set_frame_in_table(&mut table, frame, path)?;
+        }
         if self.expect_unstable {
             table.insert("expect_unstable".into(), toml::Value::Boolean(true));
         }
@@ -164,11 +176,33 @@ impl Edits {
                 scenario.controller.realization = r;
             }
         }
+        if let Some(frame) = self.frame {
+            let task = &mut scenario.task;
+            task.frame = frame;
+            if frame == Frame::Fixed {
+                task.path = None;
+                task.orientation = Orientation::Held;
+            }
+        }
         if self.expect_unstable {
             scenario.expect_unstable = true;
         }
         Ok(())
     }
+}
+
+/// [`Edits::frame`] written into a scenario's table: `task.frame` set, and for the fixed
+/// frame `task.path` and `task.orientation` removed.
+fn set_frame_in_table(table: &mut toml::Table, frame: Frame, path: &Path) -> Result<()> {
+    let name = toml::Value::try_from(frame).map_err(|e| sc_err(path, "toml", e.to_string()))?;
+    set_override(table, "task.frame", name, path)?;
+    if frame == Frame::Fixed
+        && let Some(toml::Value::Table(task)) = table.get_mut("task")
+    {
+        task.remove("path");
+        task.remove("orientation");
+    }
+    Ok(())
 }
 
 /// [`set_dotted`], its error a [`SimError::Override`] naming `path` and `key`.
@@ -311,6 +345,40 @@ mod tests {
         assert_eq!(e, "an empty part in the dotted key");
         // A failed edit leaves the table as it was.
         assert_eq!(t, before);
+    }
+
+    const SURFACE: &str = r#"
+name = "s"
+[task]
+frame = "surface"
+orientation = "normal"
+[task.path]
+kind = "line"
+speed = 0.05
+"#;
+
+    #[test]
+    fn the_fixed_frame_drops_the_path_and_the_orientation() {
+        let edits = Edits {
+            frame: Some(Frame::Fixed),
+            ..Edits::default()
+        };
+        assert!(!edits.is_empty());
+        let text = edits.to_text(SURFACE, Path::new("s.toml")).expect("text");
+        let t = table(&text);
+        assert_eq!(t["task"]["frame"].as_str(), Some("fixed"));
+        assert!(t["task"].get("path").is_none(), "{text}");
+        assert!(t["task"].get("orientation").is_none(), "{text}");
+        assert_eq!(t["name"].as_str(), Some("s"));
+        // The surface frame keeps the file's path and orientation.
+        let edits = Edits {
+            frame: Some(Frame::Surface),
+            ..Edits::default()
+        };
+        let t = table(&edits.to_text(SURFACE, Path::new("s.toml")).expect("text"));
+        assert_eq!(t["task"]["frame"].as_str(), Some("surface"));
+        assert_eq!(t["task"]["orientation"].as_str(), Some("normal"));
+        assert_eq!(t["task"]["path"]["speed"].as_float(), Some(0.05));
     }
 
     #[test]

@@ -4,7 +4,7 @@
 //! final hold. All forces in N, times in s, lengths in m; `None` where not applicable.
 
 use forcetrack_control::{AxisMode, Realization};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use crate::arm::JointEffort;
 use crate::runner::{Row, RunLog, RunStats};
@@ -25,8 +25,9 @@ pub const SETTLED_DRIFT_N: f64 = 1e-6;
 /// Length \[s\] of the steady windows (the end of the first hold, the end of the run).
 pub const STEADY_WINDOW_S: f64 = 0.5;
 
-/// The metrics of `summary.json`.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+/// The metrics of `summary.json` (read back from it, or from `compare.json`'s entries, by
+/// `Deserialize`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Metrics {
     /// Scenario name.
     pub scenario: String,
@@ -88,7 +89,7 @@ pub struct Metrics {
 /// columns ([`crate::runner::SurfaceColumns`]): the true normal force `N = F·n` against `f_d`,
 /// the friction, the estimated normal against the true one, the tool's tilt, the path
 /// deviation. `None` where no row of the window defines the quantity.
-#[derive(Debug, Clone, PartialEq, Serialize, Default)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
 pub struct SurfaceMetrics {
     /// The task frame: `fixed` or `surface`.
     pub frame: String,

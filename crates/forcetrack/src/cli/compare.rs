@@ -1,4 +1,10 @@
 //! `forcetrack compare`: one scenario under each force law, side by side.
+//!
+//! On a surface-frame scenario (`[task] frame = "surface"`) the laws run in the surface frame,
+//! and the scenario's own law runs once more in the fixed frame (the paper's constant axis
+//! `into_wall`, its straight motion: [`Edits::frame`]), first in the table: why the surface
+//! frame is there. Every entry is graded against the surface targets; a fixed-frame run the
+//! watchdog stops on a curved part is a result (its outcome), not an error.
 
 use std::path::PathBuf;
 
@@ -6,7 +12,8 @@ use anyhow::{Context, Result, bail};
 use forcetrack::control::AxisMode;
 use forcetrack::report::{self, CompareEntry};
 use forcetrack::sim::edit::{Edits, Source};
-use forcetrack::sim::scenario::{LawSpec, LoadedScenario, RealizationSpec};
+use forcetrack::sim::scenario::{LawSpec, LoadedScenario, RealizationSpec, Scenario};
+use forcetrack::sim::task::{Frame, Orientation};
 use rayon::prelude::*;
 
 use super::{catch_interrupts, execute, load_with, num};
@@ -34,7 +41,8 @@ pub struct Args {
     #[arg(long)]
     json: bool,
     /// Output folder: compare.json, compare.md, compare.png/svg and one folder per law with
-    /// its run [default: out/compare/<scenario name>].
+    /// its run (`<law>-fixed-frame` for a surface-frame scenario's fixed-frame run) [default:
+    /// out/compare/<scenario name>].
     #[arg(long)]
     out: Option<PathBuf>,
     /// Simulate only the first SECONDS of the scenario.
@@ -70,50 +78,129 @@ fn law_edits(law: &str, duration: Option<f64>) -> Result<Edits> {
     })
 }
 
+/// The name `compare` gives the scenario's own law (`None` for none of [`LAWS`]).
+fn file_law(scenario: &Scenario) -> Option<&'static str> {
+    let c = &scenario.controller;
+    Some(match (c.law, c.realization) {
+        (LawSpec::PureImpedance, _) => "pure-impedance",
+        (LawSpec::VariableStiffness, RealizationSpec::Literal) => "literal",
+        (LawSpec::VariableStiffness, RealizationSpec::EquivalentDamping) => "equivalent-damping",
+        (LawSpec::VariableStiffness, RealizationSpec::WallVelocityFeedForward) => {
+            "wall-velocity-feedforward"
+        }
+        (LawSpec::JungHsiaBonitz, _) => "jung-hsia-bonitz",
+        (LawSpec::SerajiColbaugh, _) => "seraji-colbaugh",
+    })
+}
+
+/// One run of the comparison, loaded.
+struct Planned {
+    /// The law's name.
+    law: String,
+    /// Its folder under the output folder.
+    dir: String,
+    /// Its frame, on a surface-frame scenario.
+    frame: Option<Frame>,
+    /// The edited scenario.
+    loaded: LoadedScenario,
+}
+
+/// The runs: each of `laws` in the scenario's frame; on a surface-frame scenario (`base`)
+/// first the scenario's own law in the fixed frame.
+fn plan(args: &Args, base: &LoadedScenario, laws: &[String]) -> Result<Vec<Planned>> {
+    let surface = base.scenario().task.frame == Frame::Surface;
+    let source = Source::File(&args.scenario);
+    let mut runs = Vec::with_capacity(laws.len() + 1);
+    if surface {
+        let law = file_law(base.scenario()).unwrap_or("wall-velocity-feedforward");
+        let edits = Edits {
+            frame: Some(Frame::Fixed),
+            ..law_edits(law, args.duration)?
+        };
+        runs.push(Planned {
+            law: law.into(),
+            dir: format!("{law}-fixed-frame"),
+            frame: Some(Frame::Fixed),
+            loaded: edits.load(source)?,
+        });
+    }
+    for law in laws {
+        let edits = law_edits(law, args.duration)?;
+        runs.push(Planned {
+            law: law.clone(),
+            dir: law.clone(),
+            frame: surface.then_some(Frame::Surface),
+            loaded: edits.load(source)?,
+        });
+    }
+    Ok(runs)
+}
+
+/// Runs `p` into its folder under `out`: its entry and its decimated rows.
+fn run_one(
+    p: &Planned,
+    out: &std::path::Path,
+) -> Result<(CompareEntry, Vec<forcetrack::sim::runner::Row>)> {
+    let l = &p.loaded;
+    let stability = l.stability();
+    let (predicted_stable, spectral_radius) = match &stability {
+        Ok(rep) => (Some(l.predicted_stable(rep)), Some(rep.spectral_radius)),
+        Err(_) => (None, None),
+    };
+    let (stats, metrics, _, plot) = execute(l, None, &out.join(&p.dir))?;
+    let mode = l.scenario().controller.force_axis().mode;
+    let surface_targets = p.frame.map(|_| {
+        let tilt = l.scenario().task.orientation == Orientation::Normal;
+        let (met, detail) = report::surface_grade(&metrics, &report::surface_targets(l), tilt);
+        report::SurfaceGrade { met, detail }
+    });
+    let description = match p.frame {
+        Some(Frame::Fixed) => format!(
+            "{}; fixed frame: the constant axis into_wall, the straight motion",
+            describe(&mode)
+        ),
+        Some(Frame::Surface) => format!("{}; surface frame", describe(&mode)),
+        None => describe(&mode),
+    };
+    let frame = p.frame.map(|f| match f {
+        Frame::Fixed => "fixed".to_string(),
+        Frame::Surface => "surface".to_string(),
+    });
+    Ok((
+        CompareEntry {
+            law: p.law.clone(),
+            description,
+            predicted_stable,
+            spectral_radius,
+            stopped_at_s: (!stats.complete).then_some(stats.last_time),
+            frame,
+            surface_targets,
+            metrics,
+        },
+        plot,
+    ))
+}
+
 /// Runs the command.
 pub fn run(args: Args) -> Result<()> {
     let base = load_with(&args.scenario, args.duration)?;
     let laws: Vec<String> = args
         .laws
+        .clone()
         .unwrap_or_else(|| LAWS.iter().map(|s| s.to_string()).collect());
     if laws.is_empty() {
         bail!("--laws: name at least one law");
     }
-    let scenarios: Vec<(String, LoadedScenario)> = laws
-        .iter()
-        .map(|law| {
-            let edits = law_edits(law, args.duration)?;
-            Ok((law.clone(), edits.load(Source::File(&args.scenario))?))
-        })
-        .collect::<Result<_>>()?;
+    let runs = plan(&args, &base, &laws)?;
     catch_interrupts();
-    let out = args.out.unwrap_or_else(|| {
+    let out = args.out.clone().unwrap_or_else(|| {
         PathBuf::from("out")
             .join("compare")
             .join(&base.scenario().name)
     });
-    let entries: Vec<(CompareEntry, Vec<forcetrack::sim::runner::Row>)> = scenarios
+    let entries: Vec<(CompareEntry, Vec<forcetrack::sim::runner::Row>)> = runs
         .par_iter()
-        .map(|(law, l)| {
-            let stability = l.stability();
-            let (predicted_stable, spectral_radius) = match &stability {
-                Ok(rep) => (Some(l.predicted_stable(rep)), Some(rep.spectral_radius)),
-                Err(_) => (None, None),
-            };
-            let (stats, metrics, _, plot) = execute(l, None, &out.join(law))?;
-            let mode = l.scenario().controller.force_axis().mode;
-            Ok((
-                CompareEntry {
-                    law: law.clone(),
-                    description: describe(&mode),
-                    predicted_stable,
-                    spectral_radius,
-                    stopped_at_s: (!stats.complete).then_some(stats.last_time),
-                    metrics,
-                },
-                plot,
-            ))
-        })
+        .map(|p| run_one(p, &out))
         .collect::<Result<_>>()?;
     let (table, _) = report::write_compare(&out, base.scenario(), &entries)
         .with_context(|| format!("writing the comparison into {}", out.display()))?;

@@ -1,5 +1,9 @@
 //! `forcetrack compare`'s outputs: one entry per law, the table, `compare.json`,
 //! `compare.md` and the overlay plot.
+//!
+//! On a surface-frame scenario the entries also carry their frame and their grade against the
+//! surface targets, and the table the surface columns ([`SURFACE_COLUMNS`]): the scenario's
+//! law in the fixed frame beside every law in the surface frame.
 
 use std::path::Path;
 
@@ -23,9 +27,57 @@ pub struct CompareEntry {
     pub spectral_radius: Option<f64>,
     /// When the watchdog stopped the run \[s\], if it did.
     pub stopped_at_s: Option<f64>,
+    /// The task frame the entry ran in (`fixed` or `surface`), on a surface-frame scenario
+    /// (`None`, and no key in `compare.json`, on a fixed-frame scenario).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub frame: Option<String>,
+    /// The entry against the surface targets ([`super::surface_grade`]), on a surface-frame
+    /// scenario.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub surface_targets: Option<SurfaceGrade>,
     /// The run's metrics.
     #[serde(flatten)]
     pub metrics: Metrics,
+}
+
+/// An entry's grade against the surface targets.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct SurfaceGrade {
+    /// Whether every target is met.
+    pub met: bool,
+    /// The figures against the targets.
+    pub detail: String,
+}
+
+/// The columns the table adds on a surface-frame scenario, after the others: the frame, the
+/// true normal force's error in motion (max, RMS), the normal's angle error, the tilt, the
+/// path deviation, and whether the surface targets are met.
+pub const SURFACE_COLUMNS: [&str; 7] = [
+    "frame",
+    "max ∣f_d − N∣ [N]",
+    "RMS f_d − N [N]",
+    "normal off [° RMS]",
+    "tilt max [°]",
+    "path deviation [mm RMS]",
+    "surface targets",
+];
+
+/// The [`SURFACE_COLUMNS`] of one entry.
+fn surface_cells(e: &CompareEntry) -> Vec<String> {
+    let s = &e.metrics.surface;
+    vec![
+        e.frame.clone().unwrap_or_else(|| s.frame.clone()),
+        opt(s.max_normal_force_error_motion_n),
+        opt(s.rms_normal_force_error_motion_n),
+        opt(s.rms_normal_angle_error_motion_deg),
+        opt(s.max_tilt_motion_deg),
+        opt(s.rms_path_deviation_motion_m.map(|v| v * 1e3)),
+        match &e.surface_targets {
+            Some(g) if g.met => "met".into(),
+            Some(_) => "NOT met".into(),
+            None => "—".into(),
+        },
+    ]
 }
 
 /// A number of the table, or `—` where there is none.
@@ -33,9 +85,11 @@ fn opt(v: Option<f64>) -> String {
     v.map_or("—".into(), format_number)
 }
 
-/// The comparison table's header and rows for `entries`.
+/// The comparison table's header and rows for `entries`; the [`SURFACE_COLUMNS`] follow
+/// where an entry has a frame (a surface-frame scenario).
 pub fn compare_table(entries: &[CompareEntry]) -> (Vec<&'static str>, Vec<Vec<String>>) {
-    let header = vec![
+    let surface = entries.iter().any(|e| e.frame.is_some());
+    let mut header = vec![
         "law",
         "check",
         "outcome",
@@ -47,11 +101,14 @@ pub fn compare_table(entries: &[CompareEntry]) -> (Vec<&'static str>, Vec<Vec<St
         "recovery [s]",
         "contact lost [s]",
     ];
+    if surface {
+        header.extend(SURFACE_COLUMNS);
+    }
     let rows = entries
         .iter()
         .map(|e| {
             let m = &e.metrics;
-            vec![
+            let mut row = vec![
                 e.law.clone(),
                 match e.predicted_stable {
                     Some(true) => "stable".into(),
@@ -69,7 +126,11 @@ pub fn compare_table(entries: &[CompareEntry]) -> (Vec<&'static str>, Vec<Vec<St
                 opt(m.settling_time_s),
                 opt(m.recovery_time_after_stiffness_step_s),
                 format_number(m.contact_lost_s),
-            ]
+            ];
+            if surface {
+                row.extend(surface_cells(e));
+            }
+            row
         })
         .collect();
     (header, rows)
@@ -99,7 +160,22 @@ pub fn write_compare(
     );
     md += "\nLaws:\n\n";
     for e in &list {
-        md += &format!("- `{}`: {}\n", e.law, e.description);
+        match &e.frame {
+            Some(f) => md += &format!("- `{}` ({f} frame): {}\n", e.law, e.description),
+            None => md += &format!("- `{}`: {}\n", e.law, e.description),
+        }
+    }
+    let grades: Vec<_> = list
+        .iter()
+        .filter_map(|e| Some((e, e.surface_targets.as_ref()?)))
+        .collect();
+    if !grades.is_empty() {
+        md += "\nSurface targets:\n\n";
+        for (e, g) in grades {
+            let frame = e.frame.as_deref().unwrap_or("?");
+            let met = if g.met { "met" } else { "NOT met" };
+            md += &format!("- `{}` ({frame} frame): {met} ({})\n", e.law, g.detail);
+        }
     }
     md += "\n![f(t) of every law](compare.png)\n";
     write_atomic(&dir.join("compare.md"), md.as_bytes())?;
@@ -163,7 +239,10 @@ fn draw_compare<DB: DrawingBackend>(
         chart
             .draw_series(LineSeries::new(s, c.stroke_width(2)))
             .map_err(err)?
-            .label(e.law.clone())
+            .label(match &e.frame {
+                Some(f) if f != "surface" => format!("{} ({f} frame)", e.law),
+                _ => e.law.clone(),
+            })
             .legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], c.stroke_width(3)));
     }
     super::figure::legend(&mut chart, 0.85)?;

@@ -59,12 +59,12 @@ pub mod figure;
 pub mod summary;
 pub mod verdict;
 
-pub use compare::{CompareEntry, compare_table, write_compare};
+pub use compare::{CompareEntry, SurfaceGrade, compare_table, write_compare};
 pub use csv::{PLOT_POINTS, RunWriter, write_outputs};
 pub use figure::{Heatmap, MISSING_COLOUR, write_heatmap};
 pub use summary::{Reference, Summary, reference, summary_json};
 pub use verdict::{
-    SurfaceTargets, claim, surface_line, surface_targets, surface_verdict, verdict,
+    SurfaceTargets, claim, surface_grade, surface_line, surface_targets, surface_verdict, verdict,
 };
 
 pub use crate::format::{format_number, markdown_table};

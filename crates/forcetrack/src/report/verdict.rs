@@ -160,10 +160,16 @@ pub fn surface_verdict(
     targets: &SurfaceTargets,
     tilt_graded: bool,
 ) -> Option<(bool, String)> {
+    (m.surface.frame == "surface").then(|| surface_grade(m, targets, tilt_graded))
+}
+
+/// Any run's surface metrics against `targets`, whatever its frame: whether every target is
+/// met, and the figures. A fixed-frame run on a curved part is graded on the true normal
+/// force and the normal it presses along (its fixed axis); it has no path deviation (no
+/// path on the surface), which misses the target. What `compare` marks each entry with;
+/// [`surface_verdict`] is this for surface-frame runs only.
+pub fn surface_grade(m: &Metrics, targets: &SurfaceTargets, tilt_graded: bool) -> (bool, String) {
     let s = &m.surface;
-    if s.frame != "surface" {
-        return None;
-    }
     let nan = |v: Option<f64>| v.unwrap_or(f64::NAN);
     let max = nan(s.max_normal_force_error_motion_n);
     let rms = nan(s.rms_normal_force_error_motion_n);
@@ -196,7 +202,7 @@ pub fn surface_verdict(
         ok &= tilt <= targets.max_tilt_deg;
         text += &format!("; tilt max {tilt:.3}° (≤ {})", targets.max_tilt_deg);
     }
-    Some((ok, text))
+    (ok, text)
 }
 
 /// The surface metrics in one line, for every frame: the true normal force's error, the
