@@ -279,6 +279,97 @@ fn compare_runs_six_laws_and_writes_its_outputs() {
     assert!(!ok && err.contains("unknown law 'nonsense'"), "{err}");
 }
 
+/// `compare` on the wave (a surface-frame scenario): the scenario's law in the fixed frame
+/// first, then every law in the surface frame; graded through `surface_verdict` against the
+/// wave's targets, the fixed axis misses them (its sensed error along the fixed axis is within
+/// the force target all the same: what the surface columns show) and the surface frame meets
+/// them.
+#[test]
+fn compare_on_a_curved_part_shows_the_fixed_frame_missing_the_surface_targets() {
+    use forcetrack::report::{surface_grade, surface_targets, surface_verdict};
+    use forcetrack::sim::metrics::Metrics;
+    let dir = crate::temp_dir("compare-wave");
+    let scenario = concat!(env!("CARGO_MANIFEST_DIR"), "/assets/scenarios/wave.toml");
+    let out = dir.to_str().expect("utf-8 path");
+    let v = json(&["compare", scenario, "--json", "--out", out]);
+    let list = v.as_array().expect("a list");
+    let frames: Vec<(&str, &str)> = list
+        .iter()
+        .map(|e| {
+            let law = e["law"].as_str().expect("law");
+            (law, e["frame"].as_str().expect("frame"))
+        })
+        .collect();
+    assert_eq!(frames.len(), 7, "{frames:?}");
+    assert_eq!(frames[0], ("wall-velocity-feedforward", "fixed"));
+    assert!(
+        frames[1..].iter().all(|(_, f)| *f == "surface"),
+        "{frames:?}"
+    );
+    let targets = surface_targets(
+        &forcetrack::sim::scenario::Scenario::load(std::path::Path::new(scenario))
+            .expect("the wave loads"),
+    );
+    let metrics = |e: &serde_json::Value| -> Metrics {
+        serde_json::from_value(e.clone()).expect("an entry's metrics")
+    };
+    let entry = |law: &str, frame: &str| {
+        list.iter()
+            .find(|e| e["law"] == law && e["frame"] == frame)
+            .unwrap_or_else(|| panic!("{law} in the {frame} frame"))
+    };
+    let fixed = entry("wall-velocity-feedforward", "fixed");
+    let m = metrics(fixed);
+    assert_eq!(m.surface.frame, "fixed");
+    assert!(!matches!(
+        surface_verdict(&m, &targets, false),
+        Some((true, _))
+    ));
+    let (met, why) = surface_grade(&m, &targets, false);
+    assert!(!met, "the fixed frame meets the surface targets: {why}");
+    assert_eq!(fixed["surface_targets"]["met"], false);
+    // Along its own axis the fixed frame sees the force within the target: only the true
+    // normal force shows what it misses.
+    let sensed = m.max_force_error_motion_n.expect("a motion");
+    let normal = m.surface.max_normal_force_error_motion_n.expect("a motion");
+    assert!(sensed <= targets.max_normal_error_n && normal > targets.max_normal_error_n);
+    let surface = entry("wall-velocity-feedforward", "surface");
+    let m = metrics(surface);
+    let verdict = surface_verdict(&m, &targets, true).expect("a surface-frame run");
+    assert!(
+        verdict.0,
+        "the surface frame misses the targets: {}",
+        verdict.1
+    );
+    assert_eq!(surface["surface_targets"]["met"], true);
+    // Pure impedance presses along the estimated normal too, with its offset.
+    let pure = metrics(entry("pure-impedance", "surface"));
+    assert!(!surface_verdict(&pure, &targets, true).expect("surface").0);
+    let md = std::fs::read_to_string(dir.join("compare.md")).expect("compare.md");
+    assert!(
+        md.contains("surface targets") && md.contains("| fixed "),
+        "{md}"
+    );
+    assert!(
+        dir.join("wall-velocity-feedforward-fixed-frame/run.csv")
+            .is_file()
+    );
+    assert!(dir.join("wall-velocity-feedforward/run.csv").is_file());
+    // The surface figure is drawn for the surface-frame runs only.
+    for f in ["surface.png", "surface.svg"] {
+        assert!(
+            dir.join("wall-velocity-feedforward").join(f).is_file(),
+            "{f}"
+        );
+        assert!(
+            !dir.join("wall-velocity-feedforward-fixed-frame")
+                .join(f)
+                .exists()
+        );
+    }
+    std::fs::remove_dir_all(&dir).ok();
+}
+
 #[test]
 fn stability_covers_the_wall_feedforward_while_sliding() {
     let v = json(&[

@@ -142,8 +142,13 @@ pub fn run(args: RunArgs) -> Result<()> {
             if ok { "met" } else { "NOT met" }
         );
     }
+    let surface_figure = if loaded.surface_path().is_some() {
+        ", surface.png, surface.svg"
+    } else {
+        ""
+    };
     println!(
-        "  outputs: {}/{{run.csv, summary.json, figure.png, figure.svg}}",
+        "  outputs: {}/{{run.csv, summary.json, figure.png, figure.svg{surface_figure}}}",
         out.display()
     );
     Ok(())

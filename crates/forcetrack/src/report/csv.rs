@@ -1,4 +1,5 @@
-//! `run.csv` streamed as the run goes, then `summary.json` and the figure at its end.
+//! `run.csv` streamed as the run goes, then `summary.json` and the figures at its end (the
+//! run figure, and for a surface-frame run the surface figure).
 
 use std::path::{Path, PathBuf};
 
@@ -8,10 +9,11 @@ use forcetrack_sim::scenario::LoadedScenario;
 use plotters::prelude::*;
 
 use super::figure::draw;
+use super::figure::surface::draw_surface;
 use super::{Reference, ReportError, io, summary_json, write_atomic};
 
-/// Writes `run.csv`, `summary.json`, `figure.png` and `figure.svg` into `dir` for a run held
-/// in memory (through a [`RunWriter`]). When the run is incomplete the summary says so
+/// Writes `run.csv`, `summary.json`, `figure.png` and `figure.svg` (and for a surface-frame
+/// run `surface.png` and `surface.svg`) into `dir` for a run held in memory (through a [`RunWriter`]). When the run is incomplete the summary says so
 /// (`complete: false`, `stop_reason`) and the CSV holds the log up to the stop.
 pub fn write_outputs(
     dir: &Path,
@@ -111,7 +113,9 @@ impl RunWriter {
         &self.plot
     }
 
-    /// Completes the CSV, writes `summary.json` and the figures, and returns the figure rows.
+    /// Completes the CSV, writes `summary.json` and the figures (`figure.png`/`.svg`; for a
+    /// surface-frame run also `surface.png`/`.svg`: the true normal force against `f_d`, the
+    /// friction, the angles), and returns the figure rows.
     pub fn finish(
         mut self,
         loaded: &LoadedScenario,
@@ -142,6 +146,15 @@ impl RunWriter {
             (1400, 520),
             draw(&title, &x_axis, &self.plot, reference)
         );
+        if loaded.surface_path().is_some() {
+            let title = format!("{}: in the surface frame", loaded.scenario().name);
+            png_and_svg!(
+                self.dir,
+                "surface",
+                (1800, 520),
+                draw_surface(&title, &self.plot)
+            );
+        }
         Ok(self.plot)
     }
 }

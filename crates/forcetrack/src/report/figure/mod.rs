@@ -1,4 +1,5 @@
-//! The figures: a run's paper-style figure (here) and a sweep's heatmap ([`heatmap`]); the
+//! The figures: a run's paper-style figure (here), a surface-frame run's surface figure
+//! ([`surface`]) and a sweep's heatmap ([`heatmap`]); the
 //! overlay of every law's force is drawn with the rest of `compare`'s outputs
 //! ([`compare`](super::compare)).
 
@@ -7,6 +8,7 @@ use plotters::prelude::*;
 use super::Reference;
 
 pub mod heatmap;
+pub mod surface;
 
 pub use heatmap::{Heatmap, MISSING_COLOUR, write_heatmap};
 
