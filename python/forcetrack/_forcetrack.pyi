@@ -20,7 +20,14 @@ class Run:
         """``summary.json`` as a dict, exactly its keys."""
     @property
     def data(self) -> dict[str, npt.NDArray[np.float64]]:
-        """One float64 array per CSV column (``t_s``, ``f_n``, ``k_n_per_m`` NaN where undefined, …)."""
+        """One float64 array per CSV column (``t_s``, ``f_n``, ``k_n_per_m`` NaN where undefined, …,
+        the surface columns ``f_normal_n``, ``f_tangential_n``, ``normal_error_deg``, ``tilt_deg``,
+        ``path_deviation_m``, ``in_contact`` 1.0/0.0)."""
+    @property
+    def surface(self) -> dict[str, Any]:
+        """The summary's surface metrics, ``summary["surface"]``: ``frame`` and the motion's
+        normal force error, friction, normal angle error, tilt and path deviation (``None``
+        where undefined)."""
     @property
     def complete(self) -> bool:
         """Whether the run reached its duration."""

@@ -210,6 +210,18 @@ pub struct Run {
 
 #[pymethods]
 impl Run {
+    /// The summary's surface metrics (`summary["surface"]`): the frame, the true normal
+    /// force's error, the friction, the normal's angle error, the tilt and the path deviation
+    /// in motion (`None` where undefined). Their time series are the data's surface columns
+    /// (`f_normal_n`, `f_tangential_n`, `normal_error_deg`, `tilt_deg`, `path_deviation_m`, …).
+    #[getter]
+    fn surface<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        self.summary
+            .bind(py)
+            .get_item("surface")?
+            .ok_or_else(|| ForceTrackError::new_err("the summary has no `surface` metrics"))
+    }
+
     fn __repr__(&self, py: Python<'_>) -> PyResult<String> {
         let name = self
             .summary

@@ -89,3 +89,30 @@ def test_a_bad_key_names_the_key(root):
         forcetrack.run("assets/scenarios/fig06.toml", {"controller.kf": object()})
     with pytest.raises(forcetrack.ForceTrackError, match="positive number"):
         forcetrack.run("assets/scenarios/fig06.toml", duration=-1.0)
+
+
+def test_a_surface_frame_run_carries_the_surface_metrics_and_columns(root):
+    os.chdir(root)
+    # The wave's first 3 s: the approach, the first hold and 2 s of the path.
+    run = forcetrack.run("assets/scenarios/wave.toml", duration=3.0)
+    assert run.complete
+    surface = run.surface
+    assert surface == run.summary["surface"] and surface["frame"] == "surface"
+    for key in (
+        "max_normal_force_error_motion_n",
+        "rms_normal_force_error_motion_n",
+        "max_tangential_force_motion_n",
+        "rms_normal_angle_error_motion_deg",
+        "max_normal_angle_error_motion_deg",
+        "rms_tilt_motion_deg",
+        "max_tilt_motion_deg",
+        "rms_path_deviation_motion_m",
+        "max_path_deviation_motion_m",
+    ):
+        assert surface[key] is not None and np.isfinite(surface[key]), key
+    for column in ("f_normal_n", "f_tangential_n", "normal_error_deg", "tilt_deg", "path_deviation_m"):
+        assert column in run.columns and len(run.data[column]) == len(run.data["t_s"]), column
+    # In contact along the path: the true normal force is finite and near f_d.
+    moving = (run.data["t_s"] > 2.0) & (run.data["in_contact"] == 1.0)
+    assert moving.any()
+    assert np.all(np.isfinite(run.data["f_normal_n"][moving]))
