@@ -128,6 +128,32 @@ pub(crate) fn invalid(name: impl Into<String>, message: impl Into<String>) -> Si
     }
 }
 
+/// A [`SimError::Scenario`]: the scenario file `file`, its `field`, what is wrong.
+pub(crate) fn scenario_err(
+    file: &std::path::Path,
+    field: &str,
+    message: impl Into<String>,
+) -> SimError {
+    SimError::Scenario {
+        file: file.to_path_buf(),
+        field: field.into(),
+        message: message.into(),
+    }
+}
+
+/// `v` if finite and positive, else an error naming `field` of the scenario at `file`.
+pub(crate) fn positive_scenario_field(file: &std::path::Path, field: &str, v: f64) -> Result<f64> {
+    if v.is_finite() && v > 0.0 {
+        Ok(v)
+    } else {
+        Err(scenario_err(
+            file,
+            field,
+            format!("must be finite and > 0, got {v}"),
+        ))
+    }
+}
+
 /// Reads and parses a TOML file. Syntax and type errors go through `make` with the key the
 /// parser names (`toml` when it names none) and its message with line and column.
 pub(crate) fn read_toml<T: serde::de::DeserializeOwned>(

@@ -861,26 +861,8 @@ pub struct LoadedScenario {
     pub(crate) surface_path: Option<SurfacePath>,
 }
 
-/// `v` if finite and positive, else an error naming `field` of the scenario at `path`.
-fn positive_field(path: &Path, field: &str, v: f64) -> Result<f64> {
-    if v.is_finite() && v > 0.0 {
-        Ok(v)
-    } else {
-        Err(sc_err(
-            path,
-            field,
-            format!("must be finite and > 0, got {v}"),
-        ))
-    }
-}
-
-pub(crate) fn sc_err(file: &Path, field: &str, message: impl Into<String>) -> SimError {
-    SimError::Scenario {
-        file: file.to_path_buf(),
-        field: field.into(),
-        message: message.into(),
-    }
-}
+use crate::error::positive_scenario_field as positive_field;
+pub(crate) use crate::error::scenario_err as sc_err;
 
 /// FNV-1a, 64 bit.
 pub fn fnv1a(bytes: &[u8]) -> u64 {

@@ -45,16 +45,9 @@ use forcetrack_control::surface::{
 use nalgebra::{Unit, Vector3};
 use serde::{Deserialize, Serialize};
 
-use crate::error::{Result, SimError};
+use crate::error::Result;
 
-/// An error in the scenario file `file` at `field`.
-fn sc_err(file: &std::path::Path, field: &str, message: impl Into<String>) -> SimError {
-    SimError::Scenario {
-        file: file.to_path_buf(),
-        field: field.into(),
-        message: message.into(),
-    }
-}
+use crate::error::{positive_scenario_field as positive, scenario_err as sc_err};
 
 /// What a surface path takes from the rest of the task: the start, the approach direction,
 /// and the fixed frame's motion (the default path).
@@ -173,19 +166,6 @@ fn unit_field(path: &std::path::Path, field: &str, v: [f64; 3]) -> Result<Unit<V
         return Err(sc_err(path, field, "must be a finite, non-zero direction"));
     }
     Ok(Unit::new_normalize(v))
-}
-
-/// `v` finite and > 0, or an error naming `field`.
-fn positive(path: &std::path::Path, field: &str, v: f64) -> Result<f64> {
-    if v.is_finite() && v > 0.0 {
-        Ok(v)
-    } else {
-        Err(sc_err(
-            path,
-            field,
-            format!("must be finite and > 0, got {v}"),
-        ))
-    }
 }
 
 /// The direction `v` made perpendicular to `g`, unit, with the length of the perpendicular part.
