@@ -652,7 +652,12 @@ impl Stepper {
                     .surface
                     .as_ref()
                     .map_or_else(|| self.motion.velocity(t), SurfaceLoop::tangential_speed),
-                offset_rates: self.held.command.map(|c| c.offset_rate),
+                // The surface frame does not apply the motion axes' offsets: their rates are
+                // no motion of the tool.
+                offset_rates: match self.surface {
+                    Some(_) => [self.held.command[0].offset_rate, 0.0, 0.0],
+                    None => self.held.command.map(|c| c.offset_rate),
+                },
             });
             if let Some(surface) = &self.surface {
                 // The normal coordinate of the frame that slides with the surface.
