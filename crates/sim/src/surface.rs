@@ -330,10 +330,10 @@ impl SphereCap {
 }
 
 /// Most iterations of the wave's Newton refinement (it converges quadratically in a handful).
-const WAVE_NEWTON_ITERATIONS: usize = 60;
+pub const WAVE_NEWTON_ITERATIONS: usize = 60;
 
 /// Most samples of the wave's bracketing scan over the nearest point's range.
-const WAVE_SCAN_SAMPLES: usize = 512;
+pub const WAVE_SCAN_SAMPLES: usize = 512;
 
 impl Wave {
     fn k(&self) -> f64 {
