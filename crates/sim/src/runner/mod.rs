@@ -40,6 +40,14 @@
 //! 6. **physics** (`physics.rs`): the contact force is applied to the tool body and Rapier
 //!    steps.
 //!
+//! In the surface frame (`[task] frame = "surface"`, [`surface`]) the task axes turn: at each
+//! control tick, before the controller reads the forces, the normal is estimated from the
+//! sensed force and the ball centre's motion and the path tracker gives the frame and the
+//! velocity; the inner loop tracks the ball centre's target integrated from that velocity and
+//! the force axis's offset along the normal (the motion axes' offsets are not applied), with
+//! the tool's orientation turned toward the normal where it follows it. The log's task-axis
+//! columns stay on the scenario's fixed axes; the surface columns carry the rest.
+//!
 //! The watchdog stops the run, keeping the log, on a non-finite state, a contact force above
 //! `watchdog.max_force`, a filter offset above `watchdog.max_offset` (a diverging
 //! controller, or a limit reached by a steady drift with the force error bounded: see
