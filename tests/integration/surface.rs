@@ -81,14 +81,14 @@ fn fig10_burr_in_the_surface_frame() {
     );
 }
 
-/// The freeform mesh (Bullet's terrain, read as the smooth surface it samples): the force and
-/// the normal meet their targets; the tilt is graded apart (below).
+/// The freeform mesh (Bullet's terrain, read as the smooth surface it samples), graded against
+/// the freeform targets (1.0 N max; the normal, the tilt, the path and the contact as on the
+/// analytic parts).
 #[test]
-fn freeform_mesh_force_and_normal() {
-    let (loaded, m) = run_edited("freeform", &[]);
+fn freeform_mesh() {
+    let loaded = forcetrack::sim::scenario::Scenario::load(&scenario("freeform")).expect("loads");
     assert_eq!(surface_targets(&loaded), SurfaceTargets::FREEFORM);
-    let (ok, why) = surface_verdict(&m, &SurfaceTargets::FREEFORM, false).expect("surface frame");
-    assert!(ok, "freeform: {why}");
+    meets_targets("freeform");
 }
 
 /// The same scenario pressed along the fixed axis instead (its `[task.path]` and the
