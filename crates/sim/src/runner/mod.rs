@@ -697,16 +697,15 @@ impl Stepper {
         let offset = self.held.held(t);
         let xc = self.compliant(t);
         // The surface frame's desired tip: the compliant one plus the offset along the normal.
-        let xd = match &self.surface {
+        let desired = match &self.surface {
             Some(surface) => xc + e0 * surface.embodied()[0],
             None => *xd,
         };
-        let xd = &xd;
         self.state.surface = self.surface_columns(sensed);
         self.arm.positions_into(&mut self.state.q);
         let state = &mut self.state;
         state.t = t;
-        state.desired = coords(xd);
+        state.desired = coords(&desired);
         state.compliant = coords(&xc);
         state.actual = coords(&tip);
         state.forces = sensed.forces;
