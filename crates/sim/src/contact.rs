@@ -38,7 +38,6 @@ pub use forcetrack_control::stiffness::{StiffnessChange, StiffnessProfile};
 use std::sync::Arc;
 
 use nalgebra::{Point3, Unit, Vector3};
-use rapier3d_f64::parry::bounding_volume::Aabb;
 use serde::{Deserialize, Serialize};
 
 use crate::convert::to_vec;
@@ -230,59 +229,75 @@ fn analytic_contact(
 /// [`BallContact::triangle`] of a contact with a curved wall's exact surface.
 pub const NO_TRIANGLE: u32 = u32::MAX;
 
-/// Pushes the triangles whose bounding boxes meet the box of half-width `half` around
-/// `center` into `cands`, in the BVH's depth-first order.
-fn push_candidates(wall: &Wall, center: &Point3<f64>, half: f64, cands: &mut Vec<Candidate>) {
-    let r = Vector3::repeat(half);
-    let aabb = Aabb::new(to_vec(&(center.coords - r)), to_vec(&(center.coords + r)));
-    cands.clear();
-    for tri in wall.mesh.bvh().intersect_aabb(&aabb) {
-        let [a, b, c] = wall.triangles[tri as usize].map(|i| wall.vertices[i as usize]);
-        let (point, inside) = closest_on_triangle(center, &a, &b, &c);
-        cands.push(Candidate {
-            tri,
-            point,
-            dist: (center - point).norm(),
-            inside,
-        });
-    }
+/// Whether triangle `t`'s bounding box meets the box `[lo, hi]`.
+fn triangle_meets_box(wall: &Wall, t: u32, lo: &Point3<f64>, hi: &Point3<f64>) -> bool {
+    let p = wall.triangles[t as usize].map(|i| wall.vertices[i as usize]);
+    (0..3).all(|k| {
+        p[0][k].min(p[1][k]).min(p[2][k]) <= hi[k] && p[0][k].max(p[1][k]).max(p[2][k]) >= lo[k]
+    })
 }
 
-/// The candidate triangles of a query: every triangle within `d + 2·blend_width` of the
-/// centre (`d` its distance to the mesh), the set the contact's result depends on (the
-/// nearest, the triangles sharing its point, the faces blended and the creases within
-/// `blend_width` of their nearest points); or, when `d ≥ near`, every triangle within
-/// `d` (and round-off) of it (no contact, or the centre behind the surface: only the nearest
-/// point and the triangles sharing it count). `near` is the distance to `hint` (the triangle
-/// of the last contact) or the ball radius. The first box has the half-width
-/// `near + 2·blend_width`; it doubles until it holds the set, up to the full search box
-/// (radius + blend + search depth), which meets tens of thousands of triangles on a fine mesh
-/// where the first meets a few hundred. The BVH's depth-first order of a smaller box is a
-/// subsequence of the larger's: the result is the full search's, bit for bit.
+/// How far from the centre a query's candidates reach when the nearest triangle found is at
+/// `d`: `d + 2·blend_width`, and round-off.
+fn candidate_bound(d: f64, blend_width: f64) -> f64 {
+    (d + 2.0 * blend_width + 2e-12 * (1.0 + d)) * (1.0 + 1e-9) + 1e-12
+}
+
+/// The candidate triangles of a query, sorted by index: those of the full search (every
+/// triangle whose bounding box meets the box of half-width `reach` around the centre) within
+/// [`candidate_bound`] of the centre's distance `d` to the mesh, the set the contact's result
+/// depends on (the nearest, the triangles sharing its point, the faces blended and the
+/// creases within `blend_width` of their nearest points; with no contact, or the centre
+/// behind the surface, only the nearest point and the triangles sharing it). One depth-first
+/// walk of the BVH, nearer children first, skipping the nodes farther than the bound of the
+/// nearest triangle found so far (from the start, `hint`'s: the triangle of the last
+/// contact). The contact sums over the candidates in their order: sorted, a subset of the
+/// full search's set gives its result, bit for bit.
 fn gather(
     wall: &Wall,
     center: &Point3<f64>,
-    radius: f64,
     blend_width: f64,
     reach: f64,
     hint: Option<u32>,
     cands: &mut Vec<Candidate>,
 ) {
-    let mut near = radius;
+    let blend_width = blend_width.max(0.0);
+    let r = Vector3::repeat(reach);
+    let (lo, hi) = (center - r, center + r);
+    let mut start = f64::INFINITY;
     if let Some(t) = hint.filter(|&t| (t as usize) < wall.triangles.len()) {
         let [a, b, c] = wall.triangles[t as usize].map(|i| wall.vertices[i as usize]);
-        near = near.min((center - closest_on_triangle(center, &a, &b, &c).0).norm());
+        let d = (center - closest_on_triangle(center, &a, &b, &c).0).norm();
+        start = candidate_bound(d, blend_width);
     }
-    let mut half = (near + 2.0 * blend_width.max(0.0)) * (1.0 + 1e-9) + 1e-12;
-    while half < reach {
-        push_candidates(wall, center, half, cands);
-        let d = cands.iter().map(|c| c.dist).fold(f64::INFINITY, f64::min);
-        if d <= near || (d + 2e-12 * (1.0 + d)) * (1.0 + 1e-9) + 1e-12 <= half {
-            return;
-        }
-        half *= 2.0;
-    }
-    push_candidates(wall, center, reach, cands);
+    let bound = std::cell::Cell::new(start);
+    cands.clear();
+    wall.bvh.traverse(
+        |b| {
+            let d2 = b.distance_squared(center);
+            (b.meets(&lo, &hi) && d2 <= (bound.get() * (1.0 + 1e-12)).powi(2)).then_some(d2)
+        },
+        |tri| {
+            if triangle_meets_box(wall, tri, &lo, &hi) {
+                let [a, b, c] = wall.triangles[tri as usize].map(|i| wall.vertices[i as usize]);
+                let (point, inside) = closest_on_triangle(center, &a, &b, &c);
+                let dist = (center - point).norm();
+                if dist <= bound.get() {
+                    cands.push(Candidate {
+                        tri,
+                        point,
+                        dist,
+                        inside,
+                    });
+                    bound.set(bound.get().min(candidate_bound(dist, blend_width)));
+                }
+            }
+            std::ops::ControlFlow::<()>::Continue(())
+        },
+    );
+    let bound = bound.get();
+    cands.retain(|c| c.dist <= bound);
+    cands.sort_unstable_by_key(|c| c.tri);
 }
 
 /// Where a wall's next query starts: the last contact's triangle, and a box known to hold
@@ -373,13 +388,23 @@ fn find_flat_box(
     let n = wall.normals[nearest.tri as usize];
     let half = 2.0 * (nearest.dist + 2.0 * blend_width.max(0.0));
     let r = Vector3::repeat(half);
-    let aabb = Aabb::new(to_vec(&(center.coords - r)), to_vec(&(center.coords + r)));
-    let one_plane = wall.mesh.bvh().intersect_aabb(&aabb).all(|o| {
+    let (lo, hi) = (center - r, center + r);
+    let in_plane = |o: u32| {
         let t = wall.triangles[o as usize];
         wall.normals[o as usize].dot(&n) >= 1.0 - 1e-12
             && (wall.vertices[t[0] as usize] - nearest.point).dot(&n).abs() <= 1e-12
             && wall.creases[o as usize] == [false; 3]
-    });
+    };
+    let one_plane = wall
+        .bvh
+        .in_box(&lo, &hi, |o| {
+            if !triangle_meets_box(wall, o, &lo, &hi) || in_plane(o) {
+                std::ops::ControlFlow::Continue(())
+            } else {
+                std::ops::ControlFlow::Break(())
+            }
+        })
+        .is_none();
     if one_plane {
         state.flat = Some((*center, half));
     } else {
@@ -409,7 +434,7 @@ fn ball_contact_using(
     }
     if !flat_shortcut(wall, center, blend_width.max(0.0), state, cands) {
         state.flat = None;
-        gather(wall, center, radius, blend_width, reach, state.hint, cands);
+        gather(wall, center, blend_width, reach, state.hint, cands);
         if let Some(nearest) = cands
             .iter()
             .min_by(|x, y| x.dist.total_cmp(&y.dist).then(x.tri.cmp(&y.tri)))
@@ -647,6 +672,37 @@ pub struct ToolContact {
     states: Vec<QueryState>,
 }
 
+/// The tool ball and fixed wall colliders of the narrow-phase cross-check, solver-less.
+fn insert_colliders(
+    arm: &mut crate::ArmSim,
+    tool: &crate::model::BodyFrame,
+    radius: f64,
+    walls: &[Arc<Wall>],
+) -> crate::Result<(
+    rapier3d_f64::geometry::ColliderHandle,
+    Vec<rapier3d_f64::geometry::ColliderHandle>,
+)> {
+    use rapier3d_f64::dynamics::RigidBodyBuilder;
+    use rapier3d_f64::geometry::{ColliderBuilder, InteractionGroups, SharedShape};
+    arm.world.integration_parameters.contact_recycling = false;
+    let ball = ColliderBuilder::ball(radius)
+        .position(crate::convert::to_pose(&tool.pose))
+        .density(0.0)
+        .solver_groups(InteractionGroups::none())
+        .build();
+    let body = arm.body_handle(tool.body);
+    let tool_collider = arm.world.insert_collider(ball, Some(body));
+    let mut wall_colliders = Vec::new();
+    for wall in walls {
+        let fixed = arm.world.insert_body(RigidBodyBuilder::fixed());
+        let c = ColliderBuilder::new(SharedShape::new(wall.collider_mesh()?))
+            .solver_groups(InteractionGroups::none())
+            .build();
+        wall_colliders.push(arm.world.insert_collider(c, Some(fixed)));
+    }
+    Ok((tool_collider, wall_colliders))
+}
+
 impl ToolContact {
     /// Adds the tool ball and the walls (owned [`Wall`]s or shared `Arc<Wall>`s) to `arm`'s
     /// world.
@@ -658,8 +714,6 @@ impl ToolContact {
         model: ContactModel,
     ) -> crate::Result<Self> {
         let walls: Vec<Arc<Wall>> = walls.into_iter().map(Into::into).collect();
-        use rapier3d_f64::dynamics::RigidBodyBuilder;
-        use rapier3d_f64::geometry::{ColliderBuilder, InteractionGroups};
         if !(radius.is_finite() && radius > 0.0) {
             return Err(crate::error::invalid(
                 "tool radius",
@@ -682,27 +736,11 @@ impl ToolContact {
             ));
         }
         let walls_len = walls.len();
-        let colliders = model.narrow_phase_check.then(|| {
-            arm.world.integration_parameters.contact_recycling = false;
-            let ball = ColliderBuilder::ball(radius)
-                .position(crate::convert::to_pose(&tool.pose))
-                .density(0.0)
-                .solver_groups(InteractionGroups::none())
-                .build();
-            let body = arm.body_handle(tool.body);
-            let tool_collider = arm.world.insert_collider(ball, Some(body));
-            let mut wall_colliders = Vec::new();
-            for wall in &walls {
-                let fixed = arm.world.insert_body(RigidBodyBuilder::fixed());
-                let c = ColliderBuilder::new(rapier3d_f64::geometry::SharedShape::new(
-                    wall.collider_mesh(),
-                ))
-                .solver_groups(InteractionGroups::none())
-                .build();
-                wall_colliders.push(arm.world.insert_collider(c, Some(fixed)));
-            }
-            (tool_collider, wall_colliders)
-        });
+        let colliders = if model.narrow_phase_check {
+            Some(insert_colliders(arm, &tool, radius, &walls)?)
+        } else {
+            None
+        };
         Ok(Self {
             tool,
             radius,

@@ -16,6 +16,7 @@
 //! Units are SI, the world frame is z-up.
 
 pub mod arm;
+pub mod bvh;
 pub mod contact;
 pub mod convert;
 pub mod edit;

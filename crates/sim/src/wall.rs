@@ -109,6 +109,8 @@ use std::path::{Path, PathBuf};
 
 use nalgebra::{Isometry3, Point3, Translation3, Unit, UnitQuaternion, Vector3};
 use rapier3d_f64::parry::shape::{TriMesh, TriMeshFlags};
+
+use crate::bvh::TriangleBvh;
 use serde::{Deserialize, Serialize};
 
 use crate::convert::to_vec;
@@ -370,17 +372,18 @@ pub enum WallDescription {
 }
 
 /// A loaded wall: world-frame triangles (wound so that normals point out of the wall), the
-/// parry mesh built from them, and the contact properties.
+/// bounding-volume hierarchy over them, and the contact properties.
 #[derive(Debug, Clone)]
 pub struct Wall {
     /// Display name.
     pub name: String,
     /// The file it came from (`<inline>` when built in code).
     pub source: PathBuf,
-    /// The parry mesh (world frame, duplicate vertices merged; its BVH finds the triangles
-    /// near the ball).
-    pub mesh: TriMesh,
-    /// Vertices \[m\], world frame (after parry's duplicate merging).
+    /// The hierarchy over [`Wall::triangles`] that finds the triangles near the ball (a
+    /// parry mesh is built only for Rapier's narrow phase: [`Wall::collider_mesh`]).
+    pub bvh: TriangleBvh,
+    /// Vertices \[m\], world frame (duplicates merged, as parry's `MERGE_DUPLICATE_VERTICES`
+    /// would).
     pub vertices: Vec<Point3<f64>>,
     /// Triangles.
     pub triangles: Vec<[u32; 3]>,
@@ -919,7 +922,7 @@ fn position_classes(vertices: &[Point3<f64>]) -> Vec<u32> {
 fn merge_duplicates(
     vertices: &[Point3<f64>],
     triangles: &[[u32; 3]],
-) -> (Vec<rapier3d_f64::math::Vector>, Vec<[u32; 3]>) {
+) -> (Vec<Point3<f64>>, Vec<[u32; 3]>) {
     let class = position_classes(vertices);
     let mut new_id = vec![u32::MAX; vertices.len()];
     let mut merged = Vec::with_capacity(vertices.len());
@@ -930,7 +933,7 @@ fn merge_duplicates(
                 let c = class[i as usize] as usize;
                 if new_id[c] == u32::MAX {
                     new_id[c] = merged.len() as u32;
-                    merged.push(to_vec(&vertices[i as usize].coords));
+                    merged.push(vertices[i as usize]);
                 }
                 new_id[c]
             })
@@ -1000,18 +1003,17 @@ fn finish(
 ) -> Result<Wall> {
     // Duplicates merged (as `FIX_INTERNAL_EDGES` does), without the pseudo-normals: the exact
     // contact never uses them, and they cost a tenth of a million-triangle wall's load and
-    // 84 MB. The narrow-phase cross-check adds them to its own copy (`Wall::collider_mesh`).
-    let (verts, merged) = merge_duplicates(&vertices, &triangles);
-    drop((vertices, triangles));
-    let triangles = merged;
-    let mesh = TriMesh::with_flags(verts, triangles, TriMeshFlags::empty())
-        .map_err(|e| wall_err(source, "mesh", format!("parry rejected the mesh: {e:?}")))?;
-    let vertices: Vec<Point3<f64>> = mesh
-        .vertices()
-        .iter()
-        .map(|v| Point3::new(v.x, v.y, v.z))
-        .collect();
-    let triangles = mesh.indices().to_vec();
+    // 84 MB. No parry mesh: its BVH (f64 nodes, 128 MB for a million triangles, twice that
+    // while it is built) gives way to the compact one of `crate::bvh`; the narrow-phase
+    // cross-check builds its own (`Wall::collider_mesh`).
+    let (vertices, triangles) = {
+        let (input_vertices, input_triangles) = (vertices, triangles);
+        merge_duplicates(&input_vertices, &input_triangles)
+    };
+    if triangles.is_empty() {
+        return Err(wall_err(source, "mesh", "no triangles"));
+    }
+    let bvh = TriangleBvh::new(&vertices, &triangles);
     let normals: Vec<Unit<Vector3<f64>>> = triangles
         .iter()
         .map(|t| {
@@ -1054,7 +1056,7 @@ fn finish(
             name.to_string()
         },
         source: source.to_path_buf(),
-        mesh,
+        bvh,
         vertices,
         triangles,
         normals,
@@ -1157,20 +1159,37 @@ impl Wall {
         max: f64,
     ) -> Option<f64> {
         use rapier3d_f64::parry::query::{Ray, RayCast};
+        use rapier3d_f64::parry::shape::Triangle;
+        use std::ops::ControlFlow;
         if let Some(surface) = &self.surface {
             return surface.cast_ray(origin, dir, max);
         }
+        // Parry's triangle ray cast on every triangle the ray may meet, the nearest hit: what
+        // parry's `TriMesh::cast_local_ray` returns, bit for bit.
         let ray = Ray::new(to_vec(&origin.coords), to_vec(&dir.into_inner()));
-        self.mesh.cast_local_ray(&ray, max, false)
+        let best = std::cell::Cell::new(max);
+        self.bvh.traverse(
+            |b| b.meets_ray(origin, dir, best.get()).then_some(0.0),
+            |t| {
+                let [a, b, c] =
+                    self.triangles[t as usize].map(|i| to_vec(&self.vertices[i as usize].coords));
+                if let Some(toi) = Triangle::new(a, b, c).cast_local_ray(&ray, best.get(), false) {
+                    best.set(best.get().min(toi));
+                }
+                ControlFlow::<()>::Continue(())
+            },
+        );
+        (best.get() < max).then_some(best.get())
     }
 
-    /// The mesh with `FIX_INTERNAL_EDGES` (its pseudo-normals), for a Rapier collider: the
-    /// narrow phase's contacts then do not catch on the internal edges of flat faces.
-    pub fn collider_mesh(&self) -> TriMesh {
-        let mut mesh = self.mesh.clone();
-        // Only adds the pseudo-normals: the duplicates are merged already.
-        let _ = mesh.set_flags(TriMeshFlags::FIX_INTERNAL_EDGES);
-        mesh
+    /// A parry mesh of the triangles with `FIX_INTERNAL_EDGES` (its pseudo-normals), for a
+    /// Rapier collider: the narrow phase's contacts then do not catch on the internal edges
+    /// of flat faces. Built on each call (only the narrow-phase cross-check needs one).
+    pub fn collider_mesh(&self) -> Result<TriMesh> {
+        let vertices = self.vertices.iter().map(|v| to_vec(&v.coords)).collect();
+        // The duplicates are merged already: the flag only adds the pseudo-normals.
+        TriMesh::with_flags(vertices, self.triangles.clone(), TriMeshFlags::FIX_INTERNAL_EDGES)
+            .map_err(|e| wall_err(&self.source, "mesh", format!("parry rejected the mesh: {e:?}")))
     }
 
     /// The mesh as an OBJ file (17 significant digits: reading it back is exact).
