@@ -313,7 +313,7 @@ pub(crate) struct QueryState {
 }
 
 /// Fewest candidates of a query for a one-plane box to be worth looking for.
-const FLAT_BOX_MIN_CANDIDATES: usize = 64;
+const FLAT_BOX_MIN_CANDIDATES: usize = 16;
 
 /// Most steps of the walk from the last contact's triangle to the one under the centre.
 const WALK_STEPS: usize = 64;
