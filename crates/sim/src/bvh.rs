@@ -115,7 +115,22 @@ pub struct TriangleBvh {
     nodes: Vec<Node>,
     /// Triangle indices, leaf by leaf.
     order: Vec<u32>,
+    /// Per node, when its triangles are all crease-free with one normal (bit for bit): see
+    /// [`TriangleBvh::plane`]. Empty until [`TriangleBvh::summarize_planes`].
+    planes: Vec<NodePlane>,
 }
+
+/// A node's plane summary: a triangle of it whose normal all its triangles share, bit for
+/// bit, none with a crease edge ([`NO_PLANE`] otherwise), and the range of `v·n` over the
+/// subtree's vertices (computed as `v.coords.dot(&n)`).
+#[derive(Debug, Clone, Copy)]
+struct NodePlane {
+    triangle: u32,
+    range: [f64; 2],
+}
+
+/// [`NodePlane::triangle`] of a node whose triangles are not one crease-free plane.
+const NO_PLANE: u32 = u32::MAX;
 
 /// What the build reads: the triangles, their vertices and centroids.
 struct Build<'a> {
@@ -144,6 +159,7 @@ impl TriangleBvh {
         let mut bvh = TriangleBvh {
             nodes: Vec::with_capacity(2 * triangles.len().div_ceil(LEAF_SIZE)),
             order: (0..triangles.len() as u32).collect(),
+            planes: Vec::new(),
         };
         if !triangles.is_empty() {
             bvh.build_range(&build, 0, triangles.len());
@@ -200,21 +216,86 @@ impl TriangleBvh {
 
     /// Heap bytes held.
     pub fn heap_bytes(&self) -> usize {
-        self.nodes.capacity() * std::mem::size_of::<Node>() + self.order.capacity() * 4
+        self.nodes.capacity() * std::mem::size_of::<Node>()
+            + self.order.capacity() * 4
+            + self.planes.capacity() * std::mem::size_of::<NodePlane>()
     }
 
-    /// Walks the tree depth first: enters a node when `enter` says yes to its box, and calls
-    /// `leaf` on each triangle of an entered leaf until it breaks (that value is returned).
-    /// Of an inner node's children, the one `enter` ranks nearer (a smaller key) goes first.
-    /// Allocates nothing.
+    /// Computes the per-node plane summaries (see [`TriangleBvh::plane`]) from the mesh's
+    /// triangles, their unit normals and crease flags (all indexed as the tree's triangles).
+    pub fn summarize_planes(
+        &mut self,
+        vertices: &[Point3<f64>],
+        triangles: &[[u32; 3]],
+        normals: &[nalgebra::Unit<Vector3<f64>>],
+        creases: &[[bool; 3]],
+    ) {
+        let none = NodePlane {
+            triangle: NO_PLANE,
+            range: [0.0; 2],
+        };
+        let same = |a: u32, b: u32| {
+            let (x, y) = (normals[a as usize], normals[b as usize]);
+            (0..3).all(|k| x[k].to_bits() == y[k].to_bits())
+        };
+        let mut planes = vec![none; self.nodes.len()];
+        // Children come after their parent: a reverse sweep sees them first.
+        for i in (0..self.nodes.len()).rev() {
+            let node = self.nodes[i];
+            planes[i] = if node.count > 0 {
+                let ts = &self.order[node.first as usize..(node.first + node.count) as usize];
+                let t0 = ts[0];
+                let n = normals[t0 as usize].into_inner();
+                if ts.iter().all(|&t| same(t, t0) && creases[t as usize] == [false; 3]) {
+                    let mut range = [f64::INFINITY, f64::NEG_INFINITY];
+                    for &t in ts {
+                        for &v in &triangles[t as usize] {
+                            let h = vertices[v as usize].coords.dot(&n);
+                            range = [range[0].min(h), range[1].max(h)];
+                        }
+                    }
+                    NodePlane { triangle: t0, range }
+                } else {
+                    none
+                }
+            } else {
+                let (l, r) = (planes[i + 1], planes[node.first as usize]);
+                if l.triangle != NO_PLANE && r.triangle != NO_PLANE && same(l.triangle, r.triangle)
+                {
+                    NodePlane {
+                        triangle: l.triangle,
+                        range: [l.range[0].min(r.range[0]), l.range[1].max(r.range[1])],
+                    }
+                } else {
+                    none
+                }
+            };
+        }
+        self.planes = planes;
+    }
+
+    /// Node `index`'s plane summary, when [`TriangleBvh::summarize_planes`] found its
+    /// triangles all crease-free with one normal: a triangle of it (whose normal they share)
+    /// and the range of `v·n` over their vertices.
+    pub fn plane(&self, index: usize) -> Option<(u32, [f64; 2])> {
+        self.planes
+            .get(index)
+            .filter(|p| p.triangle != NO_PLANE)
+            .map(|p| (p.triangle, p.range))
+    }
+
+    /// Walks the tree depth first: enters a node when `enter` says yes (a key) to its index
+    /// and box, and calls `leaf` on each triangle of an entered leaf until it breaks (that
+    /// value is returned). Of an inner node's children, the one `enter` ranks nearer (a
+    /// smaller key) goes first. Allocates nothing.
     pub fn traverse<B>(
         &self,
-        mut enter: impl FnMut(&NodeBox) -> Option<f64>,
+        mut enter: impl FnMut(usize, &NodeBox) -> Option<f64>,
         mut leaf: impl FnMut(u32) -> ControlFlow<B>,
     ) -> Option<B> {
         let mut stack = [0u32; STACK];
         let mut len = 0;
-        if self.nodes.first().is_some_and(|n| enter(&n.bounds).is_some()) {
+        if self.nodes.first().is_some_and(|n| enter(0, &n.bounds).is_some()) {
             stack[0] = 0;
             len = 1;
         }
@@ -231,8 +312,8 @@ impl TriangleBvh {
                 continue;
             }
             let (l, r) = (stack[len] + 1, node.first);
-            let kl = enter(&self.nodes[l as usize].bounds);
-            let kr = enter(&self.nodes[r as usize].bounds);
+            let kl = enter(l as usize, &self.nodes[l as usize].bounds);
+            let kr = enter(r as usize, &self.nodes[r as usize].bounds);
             // Pushed last, popped first: the nearer child.
             let order = match (kl, kr) {
                 (Some(a), Some(b)) if b < a => [Some(l), Some(r)],
@@ -254,7 +335,7 @@ impl TriangleBvh {
         hi: &Point3<f64>,
         f: impl FnMut(u32) -> ControlFlow<B>,
     ) -> Option<B> {
-        self.traverse(|b| b.meets(lo, hi).then_some(0.0), f)
+        self.traverse(|_, b| b.meets(lo, hi).then_some(0.0), f)
     }
 }
 
@@ -308,7 +389,7 @@ mod tests {
         assert!(f64::from(down(-0.1)) <= -0.1 && f64::from(up(-0.1)) >= -0.1);
         let (v, t) = grid(8);
         let bvh = TriangleBvh::new(&v, &t);
-        let first = bvh.traverse(|_| Some(0.0), ControlFlow::Break);
+        let first = bvh.traverse(|_, _| Some(0.0), ControlFlow::Break);
         assert!(first.is_some_and(|i| (i as usize) < t.len()));
         assert_eq!(TriangleBvh::new(&v, &[]).in_box(&v[0], &v[0], ControlFlow::Break), None);
     }

@@ -273,7 +273,7 @@ fn gather(
     let bound = std::cell::Cell::new(start);
     cands.clear();
     wall.bvh.traverse(
-        |b| {
+        |_, b| {
             let d2 = b.distance_squared(center);
             (b.meets(&lo, &hi) && d2 <= (bound.get() * (1.0 + 1e-12)).powi(2)).then_some(d2)
         },
@@ -367,6 +367,31 @@ fn flat_shortcut(
     false
 }
 
+/// Whether every triangle of a BVH node passes [`find_flat_box`]'s test against the plane
+/// of normal `n` through `p`, from the node's plane summary (its triangles' shared normal
+/// `shared`, the range of `v·shared` over their vertices, its box): the normal test is theirs
+/// when `shared` is `n` bit for bit, and the plane test `|(v − p)·n| ≤ 1e-12` holds for all
+/// when the range's distance from `p·n`, with a bound on the round-off of both sides, does.
+fn plane_holds(
+    shared: &Unit<Vector3<f64>>,
+    range: [f64; 2],
+    bounds: &crate::bvh::NodeBox,
+    n: &Unit<Vector3<f64>>,
+    p: &Point3<f64>,
+) -> bool {
+    if (0..3).any(|k| shared[k].to_bits() != n[k].to_bits()) || shared.dot(n) < 1.0 - 1e-12 {
+        return false;
+    }
+    let extent = (0..3)
+        .map(|k| f64::from(bounds.lo[k].abs().max(bounds.hi[k].abs())))
+        .fold(0.0, f64::max);
+    // Three-term dot products and differences of coordinates up to `extent` and `|p|`:
+    // each within a few units in the last place of their magnitude.
+    let slack = 64.0 * f64::EPSILON * (extent + p.coords.amax()) + 1e-300;
+    let pn = p.coords.dot(n);
+    (range[0] - pn).abs().max((range[1] - pn).abs()) + slack <= 1e-12
+}
+
 /// After a regular query whose nearest triangle `nearest` is under the centre: looks for a
 /// one-plane box of half-width `2·(d + 2·blend_width)` around the centre (its triangles all
 /// in `nearest`'s plane, none with a crease edge) for [`flat_shortcut`].
@@ -395,15 +420,24 @@ fn find_flat_box(
             && (wall.vertices[t[0] as usize] - nearest.point).dot(&n).abs() <= 1e-12
             && wall.creases[o as usize] == [false; 3]
     };
+    // Whole nodes whose plane summary proves every triangle in the plane are not entered.
     let one_plane = wall
         .bvh
-        .in_box(&lo, &hi, |o| {
-            if !triangle_meets_box(wall, o, &lo, &hi) || in_plane(o) {
-                std::ops::ControlFlow::Continue(())
-            } else {
-                std::ops::ControlFlow::Break(())
-            }
-        })
+        .traverse(
+            |i, b| {
+                let whole = wall.bvh.plane(i).is_some_and(|(t, range)| {
+                    plane_holds(&wall.normals[t as usize], range, b, &n, &nearest.point)
+                });
+                (b.meets(&lo, &hi) && !whole).then_some(0.0)
+            },
+            |o| {
+                if !triangle_meets_box(wall, o, &lo, &hi) || in_plane(o) {
+                    std::ops::ControlFlow::Continue(())
+                } else {
+                    std::ops::ControlFlow::Break(())
+                }
+            },
+        )
         .is_none();
     if one_plane {
         state.flat = Some((*center, half));

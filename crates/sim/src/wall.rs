@@ -1013,7 +1013,7 @@ fn finish(
     if triangles.is_empty() {
         return Err(wall_err(source, "mesh", "no triangles"));
     }
-    let bvh = TriangleBvh::new(&vertices, &triangles);
+    let mut bvh = TriangleBvh::new(&vertices, &triangles);
     let normals: Vec<Unit<Vector3<f64>>> = triangles
         .iter()
         .map(|t| {
@@ -1023,6 +1023,7 @@ fn finish(
         .collect();
     let neighbours = crate::facets::neighbours(&triangles);
     let creases = crate::facets::creases(&neighbours, &normals);
+    bvh.summarize_planes(&vertices, &triangles, &normals, &creases);
     let stats = crate::facets::stats(
         &vertices,
         &triangles,
@@ -1169,7 +1170,7 @@ impl Wall {
         let ray = Ray::new(to_vec(&origin.coords), to_vec(&dir.into_inner()));
         let best = std::cell::Cell::new(max);
         self.bvh.traverse(
-            |b| b.meets_ray(origin, dir, best.get()).then_some(0.0),
+            |_, b| b.meets_ray(origin, dir, best.get()).then_some(0.0),
             |t| {
                 let [a, b, c] =
                     self.triangles[t as usize].map(|i| to_vec(&self.vertices[i as usize].coords));
