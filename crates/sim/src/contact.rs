@@ -237,6 +237,27 @@ fn triangle_meets_box(wall: &Wall, t: u32, lo: &Point3<f64>, hi: &Point3<f64>) -
     })
 }
 
+/// Whether triangle `abc`'s bounding box meets the box `[lo, hi]` and comes within `bound`
+/// of `center` (with a relative slack: never no to a triangle within `bound`).
+fn triangle_within(
+    [a, b, c]: &[Point3<f64>; 3],
+    lo: &Point3<f64>,
+    hi: &Point3<f64>,
+    center: &Point3<f64>,
+    bound: f64,
+) -> bool {
+    let mut d2 = 0.0;
+    for k in 0..3 {
+        let (tlo, thi) = (a[k].min(b[k]).min(c[k]), a[k].max(b[k]).max(c[k]));
+        if tlo > hi[k] || thi < lo[k] {
+            return false;
+        }
+        let d = (tlo - center[k]).max(center[k] - thi).max(0.0);
+        d2 += d * d;
+    }
+    d2 <= (bound * (1.0 + 1e-12)).powi(2)
+}
+
 /// How far from the centre a query's candidates reach when the nearest triangle found is at
 /// `d`: `d + 2·blend_width`, and round-off.
 fn candidate_bound(d: f64, blend_width: f64) -> f64 {
@@ -278,8 +299,9 @@ fn gather(
             (b.meets(&lo, &hi) && d2 <= (bound.get() * (1.0 + 1e-12)).powi(2)).then_some(d2)
         },
         |tri| {
-            if triangle_meets_box(wall, tri, &lo, &hi) {
-                let [a, b, c] = wall.triangles[tri as usize].map(|i| wall.vertices[i as usize]);
+            let abc = wall.triangles[tri as usize].map(|i| wall.vertices[i as usize]);
+            if triangle_within(&abc, &lo, &hi, center, bound.get()) {
+                let [a, b, c] = abc;
                 let (point, inside) = closest_on_triangle(center, &a, &b, &c);
                 let dist = (center - point).norm();
                 if dist <= bound.get() {
