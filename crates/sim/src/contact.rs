@@ -936,12 +936,26 @@ mod tests {
 
     use super::*;
 
-    /// The contact from every triangle of the full search box (radius + blend + search
-    /// depth): the query before the small boxes, the walk and the one-plane shortcut.
+    /// The contact from every triangle whose box meets the full search box (radius + blend +
+    /// search depth), found by scanning them all (no BVH), in index order: the query before
+    /// the bounded gather, the walk and the one-plane shortcut.
     fn full_search(wall: &Wall, c: &Point3<f64>, r: f64, blend: f64) -> Option<BallContact> {
         let reach = r + blend + default_search();
-        let mut cands = Vec::new();
-        push_candidates(wall, c, reach, &mut cands);
+        let v = Vector3::repeat(reach);
+        let (lo, hi) = (c - v, c + v);
+        let cands: Vec<Candidate> = (0..wall.triangles.len() as u32)
+            .filter(|&t| triangle_meets_box(wall, t, &lo, &hi))
+            .map(|tri| {
+                let [a, b, d] = wall.triangles[tri as usize].map(|i| wall.vertices[i as usize]);
+                let (point, inside) = closest_on_triangle(c, &a, &b, &d);
+                Candidate {
+                    tri,
+                    point,
+                    dist: (c - point).norm(),
+                    inside,
+                }
+            })
+            .collect();
         contact_from(wall, c, r, blend, reach, &cands)
     }
 

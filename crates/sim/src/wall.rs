@@ -1248,6 +1248,26 @@ mod tests {
     }
 
     #[test]
+    fn ray_casts_through_the_bvh_match_parrys_trimesh_bit_for_bit() {
+        use rapier3d_f64::parry::query::{Ray, RayCast};
+        let text = "kind = \"parametric\"\nname = \"burr\"\n[plane]\npoint = [0.4, 0.0, 0.5]\nnormal = [-1.0, 0.0, 0.0]\nalong = [0.0, 0.0, 1.0]\nlength = 0.8\nwidth = 0.3\n[feature]\nkind = \"burr\"\ndepth = 0.01\nbase_width = 0.1\ncenter = 0.0\n";
+        let wall = load_str(text, Path::new("burr.toml")).expect("valid wall");
+        let parry = wall.collider_mesh().expect("a parry mesh");
+        let mut hits = 0;
+        for i in 0..40 {
+            for j in 0..12 {
+                let o = Point3::new(0.3, -0.18 + 0.03 * f64::from(j), 0.05 + 0.0225 * f64::from(i));
+                let d = Unit::new_normalize(Vector3::new(1.0, 0.1 * f64::from(j % 3) - 0.1, 0.05));
+                let ray = Ray::new(to_vec(&o.coords), to_vec(&d.into_inner()));
+                let expected = parry.cast_local_ray(&ray, 1.0, false);
+                assert_eq!(wall.cast_ray(&o, &d, 1.0), expected, "ray {i}, {j}");
+                hits += usize::from(expected.is_some());
+            }
+        }
+        assert!(hits > 300, "{hits} hits");
+    }
+
+    #[test]
     fn a_parametric_wall_exports_an_obj_that_reads_back_exactly() {
         let text = "kind = \"parametric\"\nname = \"burr\"\n[plane]\npoint = [0.4, 0.0, 0.5]\nnormal = [-1.0, 0.0, 0.0]\nalong = [0.0, 0.0, 1.0]\nlength = 0.8\nwidth = 0.3\n[feature]\nkind = \"burr\"\ndepth = 0.01\nbase_width = 0.1\ncenter = 0.0\n";
         let wall = load_str(text, Path::new("burr.toml")).expect("valid wall");
