@@ -197,10 +197,9 @@ impl TriangleBvh {
             // Split at the median centroid along the centroids' widest axis.
             let mut spread = NodeBox::EMPTY;
             for &t in &self.order[start..end] {
-                let c = b.centroids[t as usize];
-                for k in 0..3 {
-                    spread.lo[k] = spread.lo[k].min(c[k]);
-                    spread.hi[k] = spread.hi[k].max(c[k]);
+                for (k, &c) in b.centroids[t as usize].iter().enumerate() {
+                    spread.lo[k] = spread.lo[k].min(c);
+                    spread.hi[k] = spread.hi[k].max(c);
                 }
             }
             let axis = (0..3)
