@@ -30,7 +30,10 @@
 //!   ñ = (F + μ̂·σ·(F·n̂)·ĉ)/|F + μ̂·σ·(F·n̂)·ĉ|
 //! ```
 //!
-//! The raw direction `ñ` is
+//! While the tool does not slide (its measured speed in the tangent plane below
+//! `friction_speed`) the force says less: static friction holds it anywhere within `atan μ` of
+//! the normal, so the estimate holds from the first reading in contact until the tool slides
+//! (at rest the normal under it does not turn). The raw direction `ñ` is
 //! tracked by an alpha-beta (g-h) filter on the unit sphere, with the normal `n̂` and its
 //! angular velocity `ω̂` as state: per control period `T`,
 //!
@@ -105,7 +108,8 @@ pub struct NormalEstimation {
     /// The speed `v₀` of the friction's onset \[m/s\]. Default: 1e-3.
     #[serde(default = "d_min_speed")]
     pub min_speed: f64,
-    /// Tool speed above which the friction ratio is read \[m/s\]. Default: 5e-3.
+    /// Tool speed above which the friction ratio is read, and below which (in the tangent
+    /// plane) the tool is taken to be at rest and the estimate holds \[m/s\]. Default: 5e-3.
     #[serde(default = "d_friction_speed")]
     pub friction_speed: f64,
     /// Largest rate of change of the force magnitude at which the friction ratio is read
@@ -188,6 +192,8 @@ pub struct NormalEstimator {
     locked: bool,
     /// The force magnitude at the previous reading in contact \[N\].
     last_force: Option<f64>,
+    /// The number of friction readings taken (the low-pass starts as their running mean).
+    readings: u64,
 }
 
 impl NormalEstimator {
@@ -211,7 +217,12 @@ impl NormalEstimator {
         let along = force.dot(&u);
         let normal = (force - u * along).norm();
         if normal > 0.0 {
-            let a = 1.0 - (-2.0 * std::f64::consts::PI * self.config.friction_cutoff_hz * dt).exp();
+            // The low-pass starts as the running mean of the readings (an unbiased start: from
+            // 0, μ̂ would lag the truth by e^(−t/τ), and the normal read with it tilts by
+            // that much of atan μ as the tool starts to slide).
+            self.readings += 1;
+            let lp = 1.0 - (-2.0 * std::f64::consts::PI * self.config.friction_cutoff_hz * dt).exp();
+            let a = lp.max(1.0 / self.readings as f64);
             self.friction += a * (-along / normal - self.friction);
         }
     }
@@ -235,6 +246,7 @@ impl NormalEstimator {
             raw: initial,
             locked: false,
             last_force: None,
+            readings: 0,
         })
     }
 
@@ -297,6 +309,14 @@ impl NormalEstimator {
         // own (measured) motion where it slides, else the commanded one.
         let n = self.normal.into_inner();
         let measured = velocity - n * velocity.dot(&n);
+        if self.locked && measured.norm() < self.config.friction_speed {
+            // Not sliding: static friction holds the force anywhere within the cone of half
+            // angle atan μ around the normal, so its direction says no more than that. The
+            // estimate holds (turning on at its decaying rate) until the tool slides again.
+            self.rate *= theta;
+            self.normal = rotate(&(self.rate * dt), &self.normal);
+            return Ok(self.normal);
+        }
         let c = if measured.norm() > self.config.min_speed {
             measured
         } else {
@@ -679,6 +699,16 @@ impl PathTracker {
 /// its own, of bandwidth `cutoff_hz` (lower than the estimate's: the wrist's motion moves the
 /// contact, and a tool axis that follows the force's direction at the force loop's bandwidth
 /// couples the two; at a constant turn rate the filter does not lag).
+///
+/// With `max_acceleration` the turn is a servo instead: its angular velocity `w` is the
+/// smoothed normal's rate `ω̄` plus a proportional pull on the remaining rotation `e`
+/// (braked so as to stop at it, `min(k·|e|, √(2·a·|e|))`, `k` =
+/// [`ORIENTATION_SERVO_GAIN`]), capped at `max_rate`, and `w` changes by at most
+/// `a = max_acceleration` per second. Reaching the target within each step turns the wrist by
+/// the estimate's step-to-step jitter; with friction that jitter slides the contact (the ball
+/// turns with the tool) and tilts the force the estimate reads, a loop that chattered at
+/// 13–50 Hz at μ = 0.1. Bounding the acceleration bounds what the wrist does at those
+/// frequencies by `a/(2πf)²`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct NormalOrientation {
     initial: UnitQuaternion<f64>,
@@ -686,29 +716,69 @@ pub struct NormalOrientation {
     current: UnitQuaternion<f64>,
     max_rate: f64,
     cutoff_hz: f64,
+    max_acceleration: Option<f64>,
     smoothed: Unit<Vector3<f64>>,
     rate: Vector3<f64>,
+    /// The servo's angular velocity \[rad/s, world\].
+    spin: Vector3<f64>,
 }
 
+/// The proportional gain `k` of the acceleration-limited orientation servo \[1/s\]: a time
+/// constant of 0.1 s, below the 5 Hz of the normal it follows.
+pub const ORIENTATION_SERVO_GAIN: f64 = 10.0;
+
 impl NormalOrientation {
-    /// Starts at `initial` with the tool axis `axis` (world, into the wall).
+    /// Starts at `initial` with the tool axis `axis` (world, into the wall); the turn at
+    /// `max_rate` \[rad/s\] at most and, where given, `max_acceleration` \[rad/s²\].
     pub fn new(
         initial: UnitQuaternion<f64>,
         axis: Unit<Vector3<f64>>,
         max_rate: f64,
         cutoff_hz: f64,
+        max_acceleration: Option<f64>,
     ) -> Result<Self> {
         positive("orientation max_rate", max_rate)?;
         positive("orientation cutoff_hz", cutoff_hz)?;
+        if let Some(a) = max_acceleration {
+            positive("orientation max_acceleration", a)?;
+        }
         Ok(Self {
             initial,
             axis,
             current: initial,
             max_rate,
             cutoff_hz,
+            max_acceleration,
             smoothed: -axis,
             rate: Vector3::zeros(),
+            spin: Vector3::zeros(),
         })
+    }
+
+    /// The servo's angular velocity \[rad/s, world\] (zero without `max_acceleration`).
+    pub fn spin(&self) -> Vector3<f64> {
+        self.spin
+    }
+
+    /// One servo step `dt` toward `target` with the acceleration limit `a`.
+    fn servo(&mut self, target: &UnitQuaternion<f64>, a: f64, dt: f64) {
+        let e = (target * self.current.inverse()).scaled_axis();
+        let left = e.norm();
+        let mut want = self.rate;
+        if left > 0.0 {
+            want += e * ((ORIENTATION_SERVO_GAIN * left).min((2.0 * a * left).sqrt()) / left);
+        }
+        if want.norm() > self.max_rate {
+            want *= self.max_rate / want.norm();
+        }
+        let change = want - self.spin;
+        let most = a * dt;
+        self.spin += if change.norm() > most {
+            change * (most / change.norm())
+        } else {
+            change
+        };
+        self.current = UnitQuaternion::from_scaled_axis(self.spin * dt) * self.current;
     }
 
     /// The orientation in force.
@@ -726,6 +796,10 @@ impl NormalOrientation {
             UnitQuaternion::rotation_between(&self.axis.into_inner(), &-self.smoothed.into_inner())
                 .unwrap_or_else(UnitQuaternion::identity);
         let target = turn * self.initial;
+        if let Some(a) = self.max_acceleration {
+            self.servo(&target, a, dt);
+            return self.current;
+        }
         let angle = self.current.angle_to(&target);
         let step = self.max_rate * dt;
         self.current = if angle <= step {

@@ -321,6 +321,13 @@ pub struct TaskSpec {
         skip_serializing_if = "is_default_cutoff"
     )]
     pub orientation_cutoff_hz: f64,
+    /// The largest angular acceleration of the tool's turn with `orientation = "normal"`
+    /// \[rad/s²\]: a servo that turns smoothly instead of reaching the smoothed normal within
+    /// each step ([`forcetrack_control::surface::NormalOrientation`]). Default: none (the
+    /// rate limit alone). Needed against friction: at μ = 0.1 the wrist's jitter slides the
+    /// contact and the tool chatters (10 rad/s² in the bundled curved scenarios).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub orientation_acceleration: Option<f64>,
     /// The surface frame's path. Default: a line along `motion.along`, the motion's timing.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub path: Option<PathSpec>,
@@ -948,6 +955,9 @@ impl Scenario {
             .map_err(|c| e("task.normal", c.to_string()))?;
         positive_field(path, "task.orientation_rate", t.orientation_rate)?;
         positive_field(path, "task.orientation_cutoff_hz", t.orientation_cutoff_hz)?;
+        if let Some(a) = t.orientation_acceleration {
+            positive_field(path, "task.orientation_acceleration", a)?;
+        }
         Ok(LoadedScenario {
             path: path.to_path_buf(),
             hash: String::new(),

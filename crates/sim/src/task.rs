@@ -9,6 +9,7 @@
 //! orientation = "normal"       # "held" (default) | "normal": the tool axis along the estimate
 //! orientation_rate = 0.5       # the turn's rate limit [rad/s], default 0.5
 //! orientation_cutoff_hz = 5.0  # the bandwidth of the normal the tool axis follows [Hz]
+//! orientation_acceleration = 10.0  # the turn's acceleration limit [rad/s²], default none
 //! start = [0.35, 0.0, 0.5]     # as for the fixed frame: the approach along into_wall
 //! into_wall = [1.0, 0.0, 0.0]
 //! desired_depth = 0.01

@@ -54,7 +54,7 @@ fn an_approach_along_the_normal_is_not_read_as_sliding() {
 }
 
 #[test]
-fn a_slow_tool_reads_the_force_direction_as_it_is() {
+fn the_first_reading_in_contact_locks_onto_the_force_direction() {
     let mut est =
         NormalEstimator::new(NormalEstimation::default(), unit(0.0, 0.0, 1.0)).expect("valid");
     let force = Vector3::new(1.0, 2.0, 30.0);
@@ -80,13 +80,38 @@ fn a_slow_tool_reads_the_force_direction_as_it_is() {
 }
 
 #[test]
+fn at_rest_the_estimate_holds_whatever_static_friction_does() {
+    // Locked onto the normal, the tool at rest: a tangential force of 0.1·N (static friction
+    // at the edge of its cone) does not tilt the estimate; sliding at 5 cm/s with the same
+    // force (friction now along −û, μ̂ read from it) does not either.
+    let n = unit(0.0, 0.0, 1.0);
+    let mut est = NormalEstimator::new(NormalEstimation::default(), n).expect("valid");
+    est.update(&(n.into_inner() * 50.0), &Vector3::zeros(), &Vector3::zeros(), 2e-3)
+        .expect("finite");
+    let tilted = Vector3::new(5.0, 0.0, 50.0);
+    for _ in 0..500 {
+        let got = est
+            .update(&tilted, &Vector3::new(1e-4, 0.0, 0.0), &Vector3::zeros(), 2e-3)
+            .expect("finite");
+        assert!(got.angle(&n) < 1e-12, "{}", got.angle(&n));
+    }
+    // Sliding along −x against that friction: μ̂ is its running mean from the first reading.
+    let v = Vector3::new(-0.05, 0.0, 0.0);
+    let got = est.update(&tilted, &v, &v, 2e-3).expect("finite");
+    assert!((est.friction() - 0.1).abs() < 1e-12, "{}", est.friction());
+    assert!(got.angle(&n) < 1e-3, "{}", got.angle(&n));
+}
+
+#[test]
 fn a_normal_turning_at_a_constant_rate_is_tracked_without_lag() {
     // ω = 1 rad/s about z (the wave's largest turn rate at 5 cm/s); after the filter settles
     // (θ = 0.73 at 25 Hz and 2 ms: 1000 ticks is ~300 time constants) the error is rounding
     // (an angle read through acos resolves √ε ≈ 1.5e-8 rad), not the first-order lag
     // ω/(2π·f_c) = 6.4 mrad.
+    // The tool slides at 5 cm/s along z, across the force (the estimate holds at rest).
     let dt = 2e-3;
     let omega = 1.0;
+    let sliding = Vector3::new(0.0, 0.0, 0.05);
     let normal_at = |t: f64| unit((omega * t).cos(), (omega * t).sin(), 0.0);
     let mut est = NormalEstimator::new(NormalEstimation::default(), normal_at(0.0)).expect("valid");
     let mut worst_late = 0.0f64;
@@ -95,8 +120,8 @@ fn a_normal_turning_at_a_constant_rate_is_tracked_without_lag() {
         let got = est
             .update(
                 &(normal_at(t).into_inner() * 50.0),
-                &Vector3::zeros(),
-                &Vector3::zeros(),
+                &sliding,
+                &sliding,
                 dt,
             )
             .expect("finite");
@@ -112,7 +137,9 @@ fn a_normal_turning_at_a_constant_rate_is_tracked_without_lag() {
 fn a_step_in_the_normal_settles_without_overshoot_past_a_few_percent() {
     // Critically damped: a 10° step is within 0.1° after 40 ms (20 ticks, 5 time constants
     // of 6.4 ms) and never overshoots by more than 15 % of the step (α-β with these gains).
+    // The tool slides at 5 cm/s along y, across both normals.
     let dt = 2e-3;
+    let sliding = Vector3::new(0.0, 0.05, 0.0);
     let n0 = unit(0.0, 0.0, 1.0);
     let n1 = unit(10f64.to_radians().sin(), 0.0, 10f64.to_radians().cos());
     let mut est = NormalEstimator::new(NormalEstimation::default(), n0).expect("valid");
@@ -129,8 +156,8 @@ fn a_step_in_the_normal_settles_without_overshoot_past_a_few_percent() {
         let got = est
             .update(
                 &(n1.into_inner() * 50.0),
-                &Vector3::zeros(),
-                &Vector3::zeros(),
+                &sliding,
+                &sliding,
                 dt,
             )
             .expect("finite");
@@ -288,7 +315,7 @@ fn a_line_follows_a_cylinder_past_the_quarter_arc() {
 fn the_orientation_turns_at_its_rate_limit_onto_the_normal() {
     let initial = UnitQuaternion::identity();
     let axis = unit(0.0, 0.0, -1.0);
-    let mut o = NormalOrientation::new(initial, axis, 1.0, 5.0).expect("valid");
+    let mut o = NormalOrientation::new(initial, axis, 1.0, 5.0, None).expect("valid");
     // The normal tilted 30° about y: the tool axis must go to −n.
     let n = unit(0.5, 0.0, 3f64.sqrt() / 2.0);
     let dt = 2e-3;
@@ -307,4 +334,36 @@ fn a_segment_along_the_guide_is_refused() {
     let mut path = line_on(Vector3::z(), 0.1, Progress::Projected);
     path.guide = Some(unit(0.0, 0.0, 1.0));
     assert!(PathTracker::new(path).is_err());
+}
+
+#[test]
+fn the_orientation_servo_bounds_its_acceleration_and_follows_a_turn_without_lag() {
+    // A normal turning at 0.33 rad/s about y (5 cm/s over R = 0.15 m), the servo at
+    // a = 10 rad/s² and 0.5 rad/s: the spin never changes by more than a·dt a step, and once
+    // the turn is steady (after 3 s: the 5 Hz filter and the servo's 0.1 s have settled) the
+    // tool axis is on −n to within one step's turn ω·dt = 0.33 mrad (the step moves the tool
+    // on by w·dt past the normal it was given) plus 1e-6 — the rate feed-forward leaves no
+    // lag (a proportional servo alone would lag ω/k = 33 mrad).
+    let axis = unit(0.0, 0.0, -1.0);
+    let (a, rate, omega, dt) = (10.0, 0.5, 0.33, 1e-3);
+    let mut o =
+        NormalOrientation::new(UnitQuaternion::identity(), axis, rate, 5.0, Some(a)).expect("ok");
+    let normal_at = |t: f64| unit((omega * t).sin(), 0.0, (omega * t).cos());
+    let mut previous = o.spin();
+    let mut worst_late = 0.0f64;
+    for k in 0..4000 {
+        let t = k as f64 * dt;
+        o.update(&normal_at(t), dt);
+        assert!((o.spin() - previous).norm() <= a * dt * (1.0 + 1e-12));
+        assert!(o.spin().norm() <= rate * (1.0 + 1e-12));
+        previous = o.spin();
+        if k > 3000 {
+            let tool_axis = o.current() * axis.into_inner();
+            worst_late = worst_late.max(tool_axis.angle(&-normal_at(t).into_inner()));
+        }
+    }
+    assert!(worst_late < omega * dt + 1e-6, "{worst_late} rad");
+    assert!(
+        NormalOrientation::new(UnitQuaternion::identity(), axis, rate, 5.0, Some(0.0)).is_err()
+    );
 }

@@ -62,6 +62,7 @@ impl SurfaceLoop {
                 into,
                 s.task.orientation_rate,
                 s.task.orientation_cutoff_hz,
+                s.task.orientation_acceleration,
             )?),
         };
         let radius = s.tool.radius;
