@@ -40,7 +40,12 @@ fn run_edited(name: &str, overrides: &[(&str, toml::Value)]) -> (LoadedScenario,
 
 /// The scenario meets its surface targets.
 fn meets_targets(name: &str) -> Metrics {
-    let (loaded, m) = run_edited(name, &[]);
+    meets_targets_with(name, &[])
+}
+
+/// The scenario with `overrides` meets its surface targets.
+fn meets_targets_with(name: &str, overrides: &[(&str, toml::Value)]) -> Metrics {
+    let (loaded, m) = run_edited(name, overrides);
     let tilt = loaded.scenario().task.orientation == Orientation::Normal;
     let (ok, why) = surface_verdict(&m, &surface_targets(&loaded), tilt).expect("surface frame");
     assert!(ok, "{name}: surface targets not met: {why}");
@@ -68,6 +73,33 @@ fn sphere_cap_raster() {
 #[test]
 fn sinusoidal_wave() {
     meets_targets("wave");
+}
+
+/// μ = 0.1 (`wall.friction`), the same `[controller]` and targets: the friction removed from
+/// the force along the tool's measured sliding direction, the estimate held while the tool
+/// is at rest, the tool turned by the acceleration-limited servo.
+#[test]
+fn with_friction_the_curved_parts_meet_the_same_targets() {
+    let mu = [("wall.friction", toml::Value::Float(0.1))];
+    for name in ["cylinder_convex", "pipe_concave", "dome_raster", "wave"] {
+        let m = meets_targets_with(name, &mu);
+        // The friction was there: μ·N = 5 N along the path.
+        let friction = m.surface.max_tangential_force_motion_n.unwrap_or(0.0);
+        assert!((friction - 5.0).abs() < 0.5, "{name}: friction {friction} N");
+    }
+}
+
+/// The freeform mesh at μ = 0.1: stable, the normal force within its 1.0 N and the estimate
+/// within 1°; its tilt target (≤ 2°) is not met (4.5° as the motion starts: the estimate
+/// locked at the first contact, off by static friction, turns the tool once the tool slides),
+/// so the full verdict is not asserted here.
+#[test]
+fn with_friction_the_freeform_mesh_holds_its_force_and_normal() {
+    let (_, m) = run_edited("freeform", &[("wall.friction", toml::Value::Float(0.1))]);
+    assert!(m.complete, "{:?}", m.stop_reason);
+    let s = &m.surface;
+    assert!(s.max_normal_force_error_motion_n.is_some_and(|e| e <= 1.0), "{s:?}");
+    assert!(s.rms_normal_angle_error_motion_deg.is_some_and(|e| e <= 1.0), "{s:?}");
 }
 
 #[test]
@@ -104,6 +136,7 @@ fn the_fixed_frame_misses_the_wave() {
         .replace("frame = \"surface\"\n", "")
         .replace("orientation = \"normal\"\n", "")
         .replace("orientation_rate = 1.5\n", "")
+        .replace("orientation_acceleration = 10.0\n", "")
         .replace("../walls/", &format!("{}/", walls.display()));
     let dir = crate::temp_dir("surface-fixed-wave");
     let path = dir.join("wave_fixed.toml");
