@@ -85,7 +85,10 @@ fn with_friction_the_curved_parts_meet_the_same_targets() {
         let m = meets_targets_with(name, &mu);
         // The friction was there: μ·N = 5 N along the path.
         let friction = m.surface.max_tangential_force_motion_n.unwrap_or(0.0);
-        assert!((friction - 5.0).abs() < 0.5, "{name}: friction {friction} N");
+        assert!(
+            (friction - 5.0).abs() < 0.5,
+            "{name}: friction {friction} N"
+        );
     }
 }
 
@@ -98,8 +101,15 @@ fn with_friction_the_freeform_mesh_holds_its_force_and_normal() {
     let (_, m) = run_edited("freeform", &[("wall.friction", toml::Value::Float(0.1))]);
     assert!(m.complete, "{:?}", m.stop_reason);
     let s = &m.surface;
-    assert!(s.max_normal_force_error_motion_n.is_some_and(|e| e <= 1.0), "{s:?}");
-    assert!(s.rms_normal_angle_error_motion_deg.is_some_and(|e| e <= 1.0), "{s:?}");
+    assert!(
+        s.max_normal_force_error_motion_n.is_some_and(|e| e <= 1.0),
+        "{s:?}"
+    );
+    assert!(
+        s.rms_normal_angle_error_motion_deg
+            .is_some_and(|e| e <= 1.0),
+        "{s:?}"
+    );
 }
 
 #[test]

@@ -221,7 +221,8 @@ impl NormalEstimator {
             // 0, μ̂ would lag the truth by e^(−t/τ), and the normal read with it tilts by
             // that much of atan μ as the tool starts to slide).
             self.readings += 1;
-            let lp = 1.0 - (-2.0 * std::f64::consts::PI * self.config.friction_cutoff_hz * dt).exp();
+            let lp =
+                1.0 - (-2.0 * std::f64::consts::PI * self.config.friction_cutoff_hz * dt).exp();
             let a = lp.max(1.0 / self.readings as f64);
             self.friction += a * (-along / normal - self.friction);
         }

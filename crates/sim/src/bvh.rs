@@ -214,7 +214,11 @@ impl TriangleBvh {
     ) -> Option<B> {
         let mut stack = [0u32; STACK];
         let mut len = 0;
-        if self.nodes.first().is_some_and(|n| enter(&n.bounds).is_some()) {
+        if self
+            .nodes
+            .first()
+            .is_some_and(|n| enter(&n.bounds).is_some())
+        {
             stack[0] = 0;
             len = 1;
         }
@@ -310,6 +314,9 @@ mod tests {
         let bvh = TriangleBvh::new(&v, &t);
         let first = bvh.traverse(|_| Some(0.0), ControlFlow::Break);
         assert!(first.is_some_and(|i| (i as usize) < t.len()));
-        assert_eq!(TriangleBvh::new(&v, &[]).in_box(&v[0], &v[0], ControlFlow::Break), None);
+        assert_eq!(
+            TriangleBvh::new(&v, &[]).in_box(&v[0], &v[0], ControlFlow::Break),
+            None
+        );
     }
 }

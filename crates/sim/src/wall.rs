@@ -1188,8 +1188,18 @@ impl Wall {
     pub fn collider_mesh(&self) -> Result<TriMesh> {
         let vertices = self.vertices.iter().map(|v| to_vec(&v.coords)).collect();
         // The duplicates are merged already: the flag only adds the pseudo-normals.
-        TriMesh::with_flags(vertices, self.triangles.clone(), TriMeshFlags::FIX_INTERNAL_EDGES)
-            .map_err(|e| wall_err(&self.source, "mesh", format!("parry rejected the mesh: {e:?}")))
+        TriMesh::with_flags(
+            vertices,
+            self.triangles.clone(),
+            TriMeshFlags::FIX_INTERNAL_EDGES,
+        )
+        .map_err(|e| {
+            wall_err(
+                &self.source,
+                "mesh",
+                format!("parry rejected the mesh: {e:?}"),
+            )
+        })
     }
 
     /// The mesh as an OBJ file (17 significant digits: reading it back is exact).

@@ -86,12 +86,22 @@ fn at_rest_the_estimate_holds_whatever_static_friction_does() {
     // force (friction now along −û, μ̂ read from it) does not either.
     let n = unit(0.0, 0.0, 1.0);
     let mut est = NormalEstimator::new(NormalEstimation::default(), n).expect("valid");
-    est.update(&(n.into_inner() * 50.0), &Vector3::zeros(), &Vector3::zeros(), 2e-3)
-        .expect("finite");
+    est.update(
+        &(n.into_inner() * 50.0),
+        &Vector3::zeros(),
+        &Vector3::zeros(),
+        2e-3,
+    )
+    .expect("finite");
     let tilted = Vector3::new(5.0, 0.0, 50.0);
     for _ in 0..500 {
         let got = est
-            .update(&tilted, &Vector3::new(1e-4, 0.0, 0.0), &Vector3::zeros(), 2e-3)
+            .update(
+                &tilted,
+                &Vector3::new(1e-4, 0.0, 0.0),
+                &Vector3::zeros(),
+                2e-3,
+            )
             .expect("finite");
         assert!(got.angle(&n) < 1e-12, "{}", got.angle(&n));
     }
@@ -118,12 +128,7 @@ fn a_normal_turning_at_a_constant_rate_is_tracked_without_lag() {
     for k in 0..1500 {
         let t = k as f64 * dt;
         let got = est
-            .update(
-                &(normal_at(t).into_inner() * 50.0),
-                &sliding,
-                &sliding,
-                dt,
-            )
+            .update(&(normal_at(t).into_inner() * 50.0), &sliding, &sliding, dt)
             .expect("finite");
         if k > 1000 {
             worst_late = worst_late.max(got.angle(&normal_at(t)));
@@ -154,12 +159,7 @@ fn a_step_in_the_normal_settles_without_overshoot_past_a_few_percent() {
     let mut after = 0.0;
     for k in 0..100 {
         let got = est
-            .update(
-                &(n1.into_inner() * 50.0),
-                &sliding,
-                &sliding,
-                dt,
-            )
+            .update(&(n1.into_inner() * 50.0), &sliding, &sliding, dt)
             .expect("finite");
         // Signed position along the step: beyond n1 is overshoot.
         let beyond = got.x.atan2(got.z) - 10f64.to_radians();
