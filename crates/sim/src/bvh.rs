@@ -254,7 +254,10 @@ impl TriangleBvh {
                 let ts = &self.order[node.first as usize..(node.first + node.count) as usize];
                 let t0 = ts[0];
                 let n = normals[t0 as usize].into_inner();
-                if ts.iter().all(|&t| same(t, t0) && creases[t as usize] == [false; 3]) {
+                if ts
+                    .iter()
+                    .all(|&t| same(t, t0) && creases[t as usize] == [false; 3])
+                {
                     let mut range = [f64::INFINITY, f64::NEG_INFINITY];
                     for &t in ts {
                         for &v in &triangles[t as usize] {
@@ -262,7 +265,10 @@ impl TriangleBvh {
                             range = [range[0].min(h), range[1].max(h)];
                         }
                     }
-                    NodePlane { triangle: t0, range }
+                    NodePlane {
+                        triangle: t0,
+                        range,
+                    }
                 } else {
                     none
                 }
@@ -303,7 +309,11 @@ impl TriangleBvh {
     ) -> Option<B> {
         let mut stack = [0u32; STACK];
         let mut len = 0;
-        if self.nodes.first().is_some_and(|n| enter(0, &n.bounds).is_some()) {
+        if self
+            .nodes
+            .first()
+            .is_some_and(|n| enter(0, &n.bounds).is_some())
+        {
             stack[0] = 0;
             len = 1;
         }
@@ -402,6 +412,9 @@ mod tests {
         let bvh = TriangleBvh::new(&v, &t);
         let first = bvh.traverse(|_, _| Some(0.0), ControlFlow::Break);
         assert!(first.is_some_and(|i| (i as usize) < t.len()));
-        assert_eq!(TriangleBvh::new(&v, &[]).in_box(&v[0], &v[0], ControlFlow::Break), None);
+        assert_eq!(
+            TriangleBvh::new(&v, &[]).in_box(&v[0], &v[0], ControlFlow::Break),
+            None
+        );
     }
 }

@@ -1189,8 +1189,18 @@ impl Wall {
     pub fn collider_mesh(&self) -> Result<TriMesh> {
         let vertices = self.vertices.iter().map(|v| to_vec(&v.coords)).collect();
         // The duplicates are merged already: the flag only adds the pseudo-normals.
-        TriMesh::with_flags(vertices, self.triangles.clone(), TriMeshFlags::FIX_INTERNAL_EDGES)
-            .map_err(|e| wall_err(&self.source, "mesh", format!("parry rejected the mesh: {e:?}")))
+        TriMesh::with_flags(
+            vertices,
+            self.triangles.clone(),
+            TriMeshFlags::FIX_INTERNAL_EDGES,
+        )
+        .map_err(|e| {
+            wall_err(
+                &self.source,
+                "mesh",
+                format!("parry rejected the mesh: {e:?}"),
+            )
+        })
     }
 
     /// The mesh as an OBJ file (17 significant digits: reading it back is exact).
@@ -1256,7 +1266,11 @@ mod tests {
         let mut hits = 0;
         for i in 0..40 {
             for j in 0..12 {
-                let o = Point3::new(0.3, -0.18 + 0.03 * f64::from(j), 0.05 + 0.0225 * f64::from(i));
+                let o = Point3::new(
+                    0.3,
+                    -0.18 + 0.03 * f64::from(j),
+                    0.05 + 0.0225 * f64::from(i),
+                );
                 let d = Unit::new_normalize(Vector3::new(1.0, 0.1 * f64::from(j % 3) - 0.1, 0.05));
                 let ray = Ray::new(to_vec(&o.coords), to_vec(&d.into_inner()));
                 let expected = parry.cast_local_ray(&ray, 1.0, false);
