@@ -880,6 +880,26 @@ mod tests {
 
     use super::*;
 
+    /// Every triangle meeting the box of half-width `reach` about `c`, sorted by index (the
+    /// brute-force candidates the pruned gather must reproduce).
+    fn push_candidates(wall: &Wall, c: &Point3<f64>, reach: f64, cands: &mut Vec<Candidate>) {
+        let r = Vector3::repeat(reach);
+        let (lo, hi) = (c - r, c + r);
+        for tri in 0..wall.triangles.len() as u32 {
+            if triangle_meets_box(wall, tri, &lo, &hi) {
+                let [a, b, d] = wall.triangles[tri as usize].map(|i| wall.vertices[i as usize]);
+                let (point, inside) = closest_on_triangle(c, &a, &b, &d);
+                let dist = (c - point).norm();
+                cands.push(Candidate {
+                    tri,
+                    point,
+                    dist,
+                    inside,
+                });
+            }
+        }
+    }
+
     /// The contact from every triangle of the full search box (radius + blend + search
     /// depth): the query before the small boxes, the walk and the one-plane shortcut.
     fn full_search(wall: &Wall, c: &Point3<f64>, r: f64, blend: f64) -> Option<BallContact> {
