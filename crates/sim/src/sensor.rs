@@ -6,7 +6,12 @@
 //! sensor-frame wrench each physics step:
 //!
 //! 1. a first-order low-pass of cut-off `f_c` (exact discretization, `a = 1 − e^{−2π·f_c·dt}`);
-//! 2. a constant bias;
+//! 2. a constant bias, plus the drift: per axis a first-order Gauss–Markov bias `β` of
+//!    stationary standard deviation `σ` and correlation time `T`, advanced between readings
+//!    `Δ` apart exactly (`β ← φ·β + σ·√(1 − φ²)·w`, `φ = e^{−Δ/T}`, `w` standard normal; the
+//!    first value drawn from the stationary `N(0, σ²)`; autocorrelation `e^{−|lag|/T}`), and a
+//!    linear drift `rate·t` (temperature-like), from their own seeded stream so that switching
+//!    drift on leaves the white noise's draws unchanged;
 //! 3. Gaussian white noise of given standard deviations, from a seeded generator (SplitMix64 +
 //!    Box–Muller: the same seed gives the same readings on every machine);
 //! 4. saturation at ±limits, reported in the reading;
@@ -38,6 +43,58 @@ pub struct SensorOptions {
     pub saturation: [f64; 2],
     /// Reading rate \[Hz\]; `None` (default): every physics step.
     pub rate_hz: Option<f64>,
+    // Issue 21: the drift, the controller's payload compensation and its wrench frame.
+    /// Stationary standard deviation of the Gauss–Markov bias of force and torque, per axis
+    /// \[N, N·m\]. Default: 0, 0 (none).
+    pub drift_std: [f64; 2],
+    /// Correlation time `T` of the Gauss–Markov bias \[s\]. Default: +∞ (a random
+    /// constant bias drawn once).
+    pub drift_correlation_time: f64,
+    /// Linear drift per axis, `[Fx, Fy, Fz, τx, τy, τz]` in sensor axes \[N/s, N·m/s\]:
+    /// `rate·t` is added at the reading time `t`. Default: zeros.
+    pub drift_rate: [f64; 6],
+    /// What the controller subtracts from the reading ([`Compensation`]). Default: none.
+    pub compensation: Compensation,
+    /// Relative mis-statement of the compensated payload's mass: the controller subtracts
+    /// `(1 + payload_error)` times its mass (and first moment). Default: 0.
+    pub payload_error: f64,
+    /// The frame of the wrench the controller uses ([`WrenchFrame`]). Default: world.
+    pub frame: WrenchFrame,
+    /// Static poses of the payload identification (`compensation = "identified"`).
+    /// Default: 10.
+    pub identification_poses: usize,
+    /// Readings averaged at each pose. Default: 200.
+    pub identification_readings: usize,
+}
+
+/// What the controller subtracts from the sensor's reading before it uses it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Compensation {
+    /// Nothing: the reading as it is (today's behaviour).
+    #[default]
+    None,
+    /// The true payload's gravity and inertial wrench (from the true motion) and the
+    /// constant `bias`: what a perfect model would remove.
+    Ideal,
+    /// The payload identified by least squares from static poses before the task
+    /// ([`crate::payload::identify`]): its gravity wrench and the identified bias.
+    Identified,
+}
+
+/// The frame of the wrench the controller uses (and the log's compensated and true
+/// wrenches): the axes and the point the torque is taken about.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum WrenchFrame {
+    /// Sensor axes, about the sensor origin.
+    Sensor,
+    /// Tool axes (the ball centre's frame), about the ball centre:
+    /// `τ_tool = τ_sensor − (p_tool − o_sensor) × F`.
+    Tool,
+    /// World axes, about the sensor origin (today's).
+    #[default]
+    World,
 }
 
 impl Default for SensorOptions {
@@ -50,6 +107,14 @@ impl Default for SensorOptions {
             cutoff_hz: None,
             saturation: [f64::INFINITY; 2],
             rate_hz: None,
+            drift_std: [0.0; 2],
+            drift_correlation_time: f64::INFINITY,
+            drift_rate: [0.0; 6],
+            compensation: Compensation::None,
+            payload_error: 0.0,
+            frame: WrenchFrame::World,
+            identification_poses: 10,
+            identification_readings: 200,
         }
     }
 }
@@ -57,12 +122,18 @@ impl Default for SensorOptions {
 impl SensorOptions {
     /// Validates every option, naming the first bad one.
     pub fn validate(&self) -> Result<()> {
-        if !self.bias.iter().all(|b| b.is_finite()) {
-            return Err(invalid("sensor.bias", "must be finite"));
+        for (name, v) in [
+            ("sensor.bias", self.bias),
+            ("sensor.drift_rate", self.drift_rate),
+        ] {
+            if !v.iter().all(|b| b.is_finite()) {
+                return Err(invalid(name, "must be finite"));
+            }
         }
         for (name, v) in [
             ("sensor.noise_std", self.noise_std),
             ("sensor.resolution", self.resolution),
+            ("sensor.drift_std", self.drift_std),
         ] {
             if !v.iter().all(|x| x.is_finite() && *x >= 0.0) {
                 return Err(invalid(name, "must be finite and >= 0"));
@@ -80,6 +151,24 @@ impl SensorOptions {
             {
                 return Err(invalid(name, "must be finite and > 0"));
             }
+        }
+        if !(self.drift_correlation_time > 0.0) {
+            return Err(invalid(
+                "sensor.drift_correlation_time",
+                "must be > 0 (+inf: a constant random bias)",
+            ));
+        }
+        if !(self.payload_error.is_finite() && self.payload_error > -1.0) {
+            return Err(invalid("sensor.payload_error", "must be finite and > -1"));
+        }
+        if self.identification_poses < 3 {
+            return Err(invalid(
+                "sensor.identification_poses",
+                "must be >= 3 (three gravity directions make the payload identifiable)",
+            ));
+        }
+        if self.identification_readings == 0 {
+            return Err(invalid("sensor.identification_readings", "must be >= 1"));
         }
         Ok(())
     }
@@ -112,6 +201,38 @@ pub struct FtSensor {
     filtered: Option<Vector6<f64>>,
     held: Option<Reading>,
     next_sample: f64,
+    drift: Drift,
+}
+
+/// The Gauss–Markov bias's state: its value per axis, the time of its last reading, and its
+/// own generator (seeded from the sensor's seed, a stream apart from the white noise's).
+#[derive(Debug, Clone)]
+struct Drift {
+    rng: SplitMix64,
+    value: Option<Vector6<f64>>,
+    last: f64,
+}
+
+/// The drift stream's seed: the sensor's seed moved by a fixed odd constant.
+const DRIFT_STREAM: u64 = 0xd1b5_4a32_d192_ed03;
+
+impl Drift {
+    /// The Gauss–Markov bias at reading time `time` (see the module's item 2).
+    fn advance(&mut self, options: &SensorOptions, time: f64) -> Vector6<f64> {
+        let [sf, st] = options.drift_std;
+        let sigma = |i: usize| if i < 3 { sf } else { st };
+        let value = match self.value {
+            None => Vector6::from_fn(|i, _| sigma(i) * normal(&mut self.rng)),
+            Some(prev) => {
+                let phi = (-(time - self.last) / options.drift_correlation_time).exp();
+                let gain = (1.0 - phi * phi).max(0.0).sqrt();
+                Vector6::from_fn(|i, _| phi * prev[i] + sigma(i) * gain * normal(&mut self.rng))
+            }
+        };
+        self.value = Some(value);
+        self.last = time;
+        value
+    }
 }
 
 /// The wrench about `origin` of a force `force` acting at `point` (world frame).
@@ -134,6 +255,11 @@ impl FtSensor {
             filtered: None,
             held: None,
             next_sample: f64::NEG_INFINITY,
+            drift: Drift {
+                rng: SplitMix64::new(options.seed ^ DRIFT_STREAM),
+                value: None,
+                last: 0.0,
+            },
         })
     }
 
@@ -172,7 +298,37 @@ impl FtSensor {
         {
             return held;
         }
-        let mut v = filtered + Vector6::from(self.options.bias);
+        let v = self.read(time, &filtered);
+        let f = r * v.0.fixed_rows::<3>(0);
+        let t = r * v.0.fixed_rows::<3>(3);
+        let reading = Reading {
+            time,
+            sensor: v.0,
+            world: Vector6::new(f.x, f.y, f.z, t.x, t.y, t.z),
+            saturated: v.1,
+        };
+        if let Some(rate) = self.options.rate_hz {
+            let period = 1.0 / rate;
+            self.next_sample = if self.next_sample.is_finite() {
+                self.next_sample + period
+            } else {
+                time + period
+            };
+        }
+        self.held = Some(reading);
+        reading
+    }
+
+    /// One reading at `time` of the (filtered) sensor-frame wrench `w`: bias, drift, noise,
+    /// saturation and quantization (items 2-5); whether it saturated.
+    fn read(&mut self, time: f64, w: &Vector6<f64>) -> (Vector6<f64>, bool) {
+        let mut v = w + Vector6::from(self.options.bias);
+        if self.options.drift_std != [0.0; 2] {
+            v += self.drift.advance(&self.options, time);
+        }
+        if self.options.drift_rate != [0.0; 6] {
+            v += Vector6::from(self.options.drift_rate) * time;
+        }
         let [sf, st] = self.options.noise_std;
         for i in 0..6 {
             let s = if i < 3 { sf } else { st };
@@ -192,23 +348,120 @@ impl FtSensor {
                 v[i] = (v[i] / q).round() * q;
             }
         }
-        let f = r * v.fixed_rows::<3>(0);
-        let t = r * v.fixed_rows::<3>(3);
-        let reading = Reading {
-            time,
-            sensor: v,
-            world: Vector6::new(f.x, f.y, f.z, t.x, t.y, t.z),
-            saturated,
-        };
-        if let Some(rate) = self.options.rate_hz {
-            let period = 1.0 / rate;
-            self.next_sample = if self.next_sample.is_finite() {
-                self.next_sample + period
-            } else {
-                time + period
-            };
+        (v, saturated)
+    }
+
+    /// A reading at `time` \[s\] of a constant sensor-frame wrench `w` (the sensor at rest:
+    /// the low-pass settled, the reading rate not involved), advancing the noise and the drift
+    /// as a reading does. The payload identification's readings.
+    pub fn read_static(&mut self, time: f64, w: &Vector6<f64>) -> Vector6<f64> {
+        self.read(time, w).0
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The Gauss–Markov bias sampled at `Δ = T/10` over `N = 10⁶` readings: its stationary
+    /// standard deviation and its autocorrelation at the lag `T` (`e^{−1}`), each axis, within
+    /// 5 standard errors of the estimates. For an AR(1) of coefficient `φ`:
+    /// `sd(s)/σ ≈ ½·√(2/N·(1 + φ²)/(1 − φ²))` (0.22 %), and Bartlett's
+    /// `var(r̂_k) ≈ [(1 + φ²)(1 − φ^{2k})/(1 − φ²) − 2k·φ^{2k}]/N` (sd 0.0024 at `k = 10`).
+    /// The first value is drawn stationary, so no burn-in is needed.
+    #[test]
+    fn the_gauss_markov_bias_has_its_stated_std_and_correlation_time() {
+        let (sigma_f, sigma_t, tau) = (0.1, 0.004, 30.0);
+        let mut s = FtSensor::new(SensorOptions {
+            drift_std: [sigma_f, sigma_t],
+            drift_correlation_time: tau,
+            seed: 7,
+            ..SensorOptions::default()
+        })
+        .unwrap();
+        let (n, k) = (1_000_000usize, 10usize);
+        let dt = tau / k as f64;
+        let x: Vec<Vector6<f64>> = (0..n)
+            .map(|i| s.read_static(i as f64 * dt, &Vector6::zeros()))
+            .collect();
+        let phi2 = (-2.0 * dt / tau).exp();
+        let nf = n as f64;
+        let sd_rel = 0.5 * (2.0 / nf * (1.0 + phi2) / (1.0 - phi2)).sqrt();
+        let phi2k = phi2.powi(k as i32);
+        let var_r = ((1.0 + phi2) * (1.0 - phi2k) / (1.0 - phi2) - 2.0 * k as f64 * phi2k) / nf;
+        for axis in 0..6 {
+            let sigma = if axis < 3 { sigma_f } else { sigma_t };
+            let mean = x.iter().map(|v| v[axis]).sum::<f64>() / nf;
+            let dev: Vec<f64> = x.iter().map(|v| v[axis] - mean).collect();
+            let var = dev.iter().map(|d| d * d).sum::<f64>() / nf;
+            let std = var.sqrt();
+            assert!(
+                (std / sigma - 1.0).abs() < 5.0 * sd_rel,
+                "axis {axis}: std {std} against {sigma} (tolerance {})",
+                5.0 * sd_rel
+            );
+            let r = dev.iter().zip(&dev[k..]).map(|(a, b)| a * b).sum::<f64>() / nf / var;
+            assert!(
+                (r - (-1.0f64).exp()).abs() < 5.0 * var_r.sqrt(),
+                "axis {axis}: autocorrelation at T {r} (tolerance {})",
+                5.0 * var_r.sqrt()
+            );
         }
-        self.held = Some(reading);
-        reading
+    }
+
+    /// The linear drift adds `rate·t` exactly; switching the drift on leaves the white
+    /// noise's draws unchanged (its own stream).
+    #[test]
+    fn linear_drift_adds_rate_times_t_and_drift_keeps_the_noise_stream() {
+        let noisy = SensorOptions {
+            noise_std: [0.05, 0.001],
+            seed: 3,
+            ..SensorOptions::default()
+        };
+        let rate = [0.01, -0.02, 0.03, 1e-3, 0.0, -1e-3];
+        let mut a = FtSensor::new(noisy).unwrap();
+        let mut b = FtSensor::new(SensorOptions {
+            drift_rate: rate,
+            ..noisy
+        })
+        .unwrap();
+        let w = Vector6::new(1.0, 2.0, 3.0, 0.1, 0.2, 0.3);
+        for i in 0..100 {
+            let t = i as f64 * 0.01;
+            let d = b.read_static(t, &w) - a.read_static(t, &w);
+            for j in 0..6 {
+                assert!((d[j] - rate[j] * t).abs() < 1e-12, "{d}");
+            }
+        }
+    }
+
+    #[test]
+    fn bad_drift_options_are_named() {
+        for (opts, key) in [
+            (
+                SensorOptions {
+                    drift_std: [-1.0, 0.0],
+                    ..SensorOptions::default()
+                },
+                "sensor.drift_std",
+            ),
+            (
+                SensorOptions {
+                    drift_correlation_time: 0.0,
+                    ..SensorOptions::default()
+                },
+                "sensor.drift_correlation_time",
+            ),
+            (
+                SensorOptions {
+                    payload_error: -1.0,
+                    ..SensorOptions::default()
+                },
+                "sensor.payload_error",
+            ),
+        ] {
+            let e = opts.validate().unwrap_err().to_string();
+            assert!(e.contains(key), "{e}");
+        }
     }
 }
