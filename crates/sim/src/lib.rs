@@ -27,6 +27,7 @@ pub mod ik;
 pub mod mesh;
 pub mod metrics;
 pub mod model;
+pub mod payload;
 pub mod rng;
 pub mod robots;
 pub mod runner;

@@ -185,6 +185,14 @@ pub struct Frame {
     pub body: usize,
     /// Pose of the frame in the body frame.
     pub pose: Isometry3<f64>,
+    /// The URDF parent link (`None` for the root link).
+    pub parent: Option<String>,
+    /// The link's own `<inertial>` mass \[kg\] (0 without one).
+    pub mass: f64,
+    /// Its centre of mass in the body frame \[m\].
+    pub com: Vector3<f64>,
+    /// Its inertia about its centre of mass, in body-frame axes \[kg·m²\].
+    pub inertia: Matrix3<f64>,
 }
 
 /// A point (and orientation) rigidly attached to a body: the tool centre point, the F/T sensor.
@@ -562,6 +570,99 @@ pub fn orientation_error(
         e = UnitQuaternion::new_unchecked(-e.into_inner());
     }
     e.scaled_axis()
+}
+
+/// A rigid body's motion at an instant (world axes): the angular velocity `ω` and
+/// acceleration `α`, and the velocity and acceleration of the body frame's origin `o`.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct RigidMotion {
+    /// The origin `o` \[m\].
+    pub origin: Vector3<f64>,
+    /// `ω` \[rad/s\].
+    pub omega: Vector3<f64>,
+    /// `α = ω̇` \[rad/s²\].
+    pub alpha: Vector3<f64>,
+    /// `v_o` \[m/s\].
+    pub velocity: Vector3<f64>,
+    /// `a_o` \[m/s²\].
+    pub accel: Vector3<f64>,
+}
+
+impl RigidMotion {
+    /// The acceleration of the body's point `p` \[m, world\]:
+    /// `a_p = a_o + α × r + ω × (ω × r)`, `r = p − o`.
+    pub fn accel_at(&self, p: &Vector3<f64>) -> Vector3<f64> {
+        let r = p - self.origin;
+        self.accel + self.alpha.cross(&r) + self.omega.cross(&self.omega.cross(&r))
+    }
+}
+
+impl RobotModel {
+    /// Every body's motion (body order; the root at rest) from the body poses `poses` (from
+    /// [`body_poses_with`](Self::body_poses_with)), the generalized velocities `qd` and
+    /// accelerations `qdd`, by the forward recursion of rigid-body kinematics (exact given
+    /// them). With `s` the joint axis (world), `q̇, q̈` the joint's rates, `r = o_i − o_p`:
+    ///
+    /// - revolute: `ω_i = ω_p + s·q̇`, `α_i = α_p + s·q̈ + ω_p × s·q̇`, `v_i = v_p + ω_p × r`,
+    ///   `a_i = a_p + α_p × r + ω_p × (ω_p × r)` (the joint's origin is fixed on the parent);
+    /// - prismatic: `ω_i = ω_p`, `α_i = α_p`, `v_i = v_p + ω_p × r + s·q̇`,
+    ///   `a_i = a_p + α_p × r + ω_p × (ω_p × r) + 2·ω_p × s·q̇ + s·q̈`.
+    ///
+    /// # Panics
+    /// If `poses`, `qd` or `qdd` has the wrong length.
+    pub fn body_motions_into(
+        &self,
+        poses: &[Isometry3<f64>],
+        qd: &[f64],
+        qdd: &[f64],
+        out: &mut Vec<RigidMotion>,
+    ) {
+        assert_eq!(poses.len(), self.bodies.len(), "poses has the wrong length");
+        assert!(qd.len() == self.ndofs() && qdd.len() == self.ndofs());
+        out.clear();
+        out.push(RigidMotion {
+            origin: poses[0].translation.vector,
+            ..RigidMotion::default()
+        });
+        for (i, body) in self.bodies.iter().enumerate().skip(1) {
+            let origin = poses[i].translation.vector;
+            let Some(j) = body.parent_joint else {
+                out.push(RigidMotion {
+                    origin,
+                    ..RigidMotion::default()
+                });
+                continue;
+            };
+            let joint = &self.joints[j];
+            let p = out[joint.parent];
+            let (dof, factor) = self.joint_dof(j);
+            let (rate, rate_dot) = if dof == usize::MAX {
+                (0.0, 0.0)
+            } else {
+                (factor * qd[dof], factor * qdd[dof])
+            };
+            let s = (poses[joint.parent] * joint.origin).rotation * joint.axis.into_inner();
+            let r = origin - p.origin;
+            let mut m = RigidMotion {
+                origin,
+                omega: p.omega,
+                alpha: p.alpha,
+                velocity: p.velocity + p.omega.cross(&r),
+                accel: p.accel_at(&origin),
+            };
+            match joint.kind {
+                JointKind::Revolute | JointKind::Continuous => {
+                    m.omega += s * rate;
+                    m.alpha += s * rate_dot + p.omega.cross(&(s * rate));
+                }
+                JointKind::Prismatic => {
+                    m.velocity += s * rate;
+                    m.accel += p.omega.cross(&(s * rate)) * 2.0 + s * rate_dot;
+                }
+            }
+            out.push(m);
+        }
+    }
 }
 
 /// Reusable buffers of the kinematics: joint values, body poses and one 6×n Jacobian (see

@@ -78,7 +78,7 @@ pub enum Compensation {
     /// constant `bias`: what a perfect model would remove.
     Ideal,
     /// The payload identified by least squares from static poses before the task
-    /// ([`crate::payload::identify`]): its gravity wrench and the identified bias.
+    /// (`payload::identify`): its gravity wrench and the identified bias.
     Identified,
 }
 

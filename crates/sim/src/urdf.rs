@@ -802,12 +802,20 @@ impl Builder<'_> {
         while let Some((link_name, body, t)) = stack.pop() {
             let link = links[link_name.as_str()];
             tree.bodies[body].links.push(link_name.clone());
+            let mp = self.link_mass(link)?.transformed(&t);
             tree.frames.push(Frame {
                 name: link_name.clone(),
                 body,
                 pose: t,
+                parent: robot
+                    .joints
+                    .iter()
+                    .find(|j| j.child.link == link_name)
+                    .map(|j| j.parent.link.clone()),
+                mass: mp.mass,
+                com: mp.com,
+                inertia: mp.inertia,
             });
-            let mp = self.link_mass(link)?.transformed(&t);
             tree.body_mass[body] = tree.body_mass[body].combined(&mp);
             for v in &link.visual {
                 let rgba = v.material.as_ref().and_then(|m| {
