@@ -175,21 +175,26 @@ pub struct Identification {
 }
 
 impl Identification {
-    /// The wrench the compensation subtracts at sensor orientation `rotation`: the payload's
-    /// gravity wrench with its mass (and first moment) scaled by `1 + payload_error`, plus the
-    /// bias.
+    /// The payload the compensation subtracts: the identified mass (and so first moment)
+    /// scaled by `1 + payload_error`, at the identified centre of mass, with no rotational
+    /// inertia (static poses do not identify it).
+    pub fn payload(&self, payload_error: f64) -> Payload {
+        Payload {
+            mass: self.mass * (1.0 + payload_error),
+            com: self.com,
+            inertia: Matrix3::zeros(),
+        }
+    }
+
+    /// The wrench the gravity compensation subtracts at sensor orientation `rotation`
+    /// (sensor axes): [`payload`](Self::payload)'s gravity wrench plus the bias.
     pub fn wrench(
         &self,
         rotation: &UnitQuaternion<f64>,
         g: &Vector3<f64>,
         payload_error: f64,
     ) -> Vector6<f64> {
-        let p = Payload {
-            mass: self.mass * (1.0 + payload_error),
-            com: self.com,
-            inertia: Matrix3::zeros(),
-        };
-        p.gravity_wrench(rotation, g) + self.bias
+        self.payload(payload_error).gravity_wrench(rotation, g) + self.bias
     }
 }
 

@@ -29,6 +29,12 @@
 //! offset = [0.0, 0.0, 0.0]            # ball centre in that link's frame [m]
 //! radius = 0.01                       # ball radius [m] (default 0.01)
 //! sensor_link = "ft_sensor"           # F/T sensor frame (default ft_sensor)
+//! payload = "none"                    # what the sensor carries: "none" (massless, default) or
+//!                                     #   "urdf" (the links beyond it: forcetrack_sim::payload)
+//! mass = 1.2                          # override [kg] (implies a payload; replaces the URDF's
+//! com = [0.04, 0.0, 0.045]            #   in the multibody too): COM in the sensor frame [m],
+//! inertia = [2e-3, 2e-3, 1e-3, 0.0, 0.0, 0.0]  # [ixx, iyy, izz, ixy, ixz, iyz] about the COM,
+//!                                     #   sensor axes [kg·m²]
 //!
 //! [wall]
 //! file = "../walls/flat.toml"         # the wall: swap it by editing this line
@@ -111,6 +117,7 @@ use crate::contact::{ContactModel, StiffnessProfile};
 use crate::error::{Result, SimError};
 use crate::ik::{Chain, IkOptions, SeedUsed, solve_with_retries};
 use crate::model::{BodyFrame, RobotModel};
+use crate::payload::Payload;
 use crate::sensor::SensorOptions;
 use crate::task::{Frame, Orientation, PathSpec, TaskContext};
 use crate::urdf::LoaderOptions;
@@ -216,6 +223,37 @@ pub struct ToolSpec {
     /// URDF link of the F/T sensor frame. Default: `ft_sensor`.
     #[serde(default = "d_sensor_link")]
     pub sensor_link: String,
+    /// What the sensor carries ([`PayloadKind`]). Default: none (massless).
+    #[serde(default, skip_serializing_if = "PayloadKind::is_none")]
+    pub payload: PayloadKind,
+    /// The payload's mass \[kg\]; given, it implies a payload (the URDF's COM and its
+    /// inertia scaled by the mass ratio where `com` and `inertia` are not given).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub mass: Option<f64>,
+    /// The payload's centre of mass in the sensor frame \[m\].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub com: Option<[f64; 3]>,
+    /// The payload's inertia about its centre of mass, sensor axes, `[ixx, iyy, izz, ixy,
+    /// ixz, iyz]` \[kg·m²\].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub inertia: Option<[f64; 6]>,
+}
+
+/// What the F/T sensor carries beyond it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum PayloadKind {
+    /// Nothing: the reading is the environment's wrench alone (today's behaviour).
+    #[default]
+    None,
+    /// The URDF's links beyond the sensor, as the multibody has them.
+    Urdf,
+}
+
+impl PayloadKind {
+    fn is_none(&self) -> bool {
+        *self == PayloadKind::None
+    }
 }
 
 impl Default for ToolSpec {
@@ -225,6 +263,10 @@ impl Default for ToolSpec {
             offset: [0.0; 3],
             radius: d_radius(),
             sensor_link: d_sensor_link(),
+            payload: PayloadKind::None,
+            mass: None,
+            com: None,
+            inertia: None,
         }
     }
 }
@@ -866,6 +908,8 @@ pub struct LoadedScenario {
     pub(crate) surface_position: Option<f64>,
     /// The surface frame's path (`None` for the fixed frame).
     pub(crate) surface_path: Option<SurfacePath>,
+    /// What the sensor carries, in its frame (`None`: massless, today's reading).
+    pub(crate) payload: Option<Payload>,
 }
 
 use crate::error::positive_scenario_field as positive_field;
@@ -922,7 +966,9 @@ impl Scenario {
             .map_err(|c| e("sensor", c.to_string()))?;
 
         let base = path.parent().unwrap_or(Path::new("."));
-        let model = Arc::new(self.robot_model(base)?);
+        let mut model = self.robot_model(base)?;
+        let payload = self.tool_payload(path, &mut model)?;
+        let model = Arc::new(model);
         let faults = self.checked_faults(path, &model)?;
         let (tool, sensor_frame) = self.tool_frames(path, &model)?;
         let (wall, stiffness) = self.wall_and_stiffness(path, base)?;
@@ -974,7 +1020,62 @@ impl Scenario {
             start_seed,
             surface_position,
             surface_path,
+            payload,
         })
+    }
+
+    /// The payload `[tool]` asks for (the module doc's `payload`, `mass`, `com`, `inertia`),
+    /// in the sensor frame; an override replaces the URDF's payload in `model`'s body too, so
+    /// that the arm carries what the sensor weighs.
+    fn tool_payload(&self, path: &Path, model: &mut RobotModel) -> Result<Option<Payload>> {
+        let e = |field: &str, m: String| sc_err(path, field, m);
+        let t = &self.tool;
+        let overridden = t.mass.is_some() || t.com.is_some() || t.inertia.is_some();
+        if t.payload == PayloadKind::None && !overridden {
+            return Ok(None);
+        }
+        let urdf =
+            Payload::beyond(model, &t.sensor_link).map_err(|c| e("tool.payload", c.to_string()))?;
+        if !overridden {
+            return Ok(Some(urdf));
+        }
+        let mass = t.mass.unwrap_or(urdf.mass);
+        if !(mass.is_finite() && mass > 0.0) {
+            return Err(e("tool.mass", format!("{mass} kg: must be finite and > 0")));
+        }
+        let com = t.com.map_or(urdf.com, Vector3::from);
+        if !com.iter().all(|v| v.is_finite()) {
+            return Err(e("tool.com", "must be finite".into()));
+        }
+        let inertia = match t.inertia {
+            Some([xx, yy, zz, xy, xz, yz]) => {
+                nalgebra::Matrix3::new(xx, xy, xz, xy, yy, yz, xz, yz, zz)
+            }
+            None if urdf.mass > 0.0 => urdf.inertia * (mass / urdf.mass),
+            None => nalgebra::Matrix3::zeros(),
+        };
+        check_inertia(&inertia).map_err(|m| e("tool.inertia", m))?;
+        let payload = Payload { mass, com, inertia };
+        // The body: minus the URDF's payload, plus the override (both moved into the body frame).
+        let frame = model
+            .frame(&t.sensor_link)
+            .map(|f| (f.body, f.pose))
+            .ok_or_else(|| e("tool.sensor_link", format!("no link '{}'", t.sensor_link)))?;
+        let body = &mut model.bodies[frame.0];
+        let now = Payload {
+            mass: body.mass,
+            com: body.com,
+            inertia: body.inertia,
+        };
+        let removed = Payload {
+            mass: -urdf.mass,
+            ..urdf
+        };
+        let new = now
+            .combined(&removed.transformed(&frame.1))
+            .combined(&payload.transformed(&frame.1));
+        (body.mass, body.com, body.inertia) = (new.mass, new.com, new.inertia);
+        Ok(Some(payload))
     }
 
     /// What the surface path takes from the task.
@@ -1438,6 +1539,11 @@ impl LoadedScenario {
         self.sensor_frame
     }
 
+    /// What the sensor carries, in its frame (`None`: a massless tool).
+    pub fn payload(&self) -> Option<Payload> {
+        self.payload
+    }
+
     /// The wall.
     pub fn wall(&self) -> &Wall {
         &self.wall
@@ -1779,4 +1885,22 @@ impl LoadedScenario {
             initial_offset: 0.0,
         })
     }
+}
+
+/// An inertia tensor is physical: finite, principal moments `≥ 0` and obeying the triangle
+/// inequality (`I_a ≤ I_b + I_c`, within 1e-12 of the largest).
+fn check_inertia(i: &nalgebra::Matrix3<f64>) -> std::result::Result<(), String> {
+    if !i.iter().all(|v| v.is_finite()) {
+        return Err("must be finite".into());
+    }
+    let e = i.symmetric_eigen().eigenvalues;
+    let tol = 1e-12 * e.amax().max(1e-300);
+    let sum = e.sum();
+    if e.iter().any(|&v| v < -tol || v > sum - v + tol) {
+        return Err(format!(
+            "principal moments {:?} kg·m² are not physical (each >= 0 and at most the sum of the other two)",
+            e.as_slice()
+        ));
+    }
+    Ok(())
 }

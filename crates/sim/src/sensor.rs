@@ -58,6 +58,10 @@ pub struct SensorOptions {
     /// Relative mis-statement of the compensated payload's mass: the controller subtracts
     /// `(1 + payload_error)` times its mass (and first moment). Default: 0.
     pub payload_error: f64,
+    /// `compensation = "identified"` also subtracts the identified payload's inertial force
+    /// `m̂·a_ĉ` (and its moment), `a_ĉ` from the encoders' motion (the joint velocities'
+    /// difference over the step). Default: false (gravity and bias only).
+    pub inertial_compensation: bool,
     /// The frame of the wrench the controller uses ([`WrenchFrame`]). Default: world.
     pub frame: WrenchFrame,
     /// Static poses of the payload identification (`compensation = "identified"`).
@@ -112,6 +116,7 @@ impl Default for SensorOptions {
             drift_rate: [0.0; 6],
             compensation: Compensation::None,
             payload_error: 0.0,
+            inertial_compensation: false,
             frame: WrenchFrame::World,
             identification_poses: 10,
             identification_readings: 200,

@@ -5,7 +5,7 @@
 //! [`Stepper`](super::Stepper) read the state, the sink and the CSV read the row.
 
 use super::state::LoopState;
-pub use super::state::SurfaceColumns;
+pub use super::state::{SurfaceColumns, WrenchColumns};
 
 /// One logged physics step. Positions are world coordinates along the task axes: `x` along
 /// `into_wall` (the paper's x), `y` along the motion (the paper's y), `z` across.
@@ -39,6 +39,8 @@ pub struct Row {
     pub q_target: Vec<f64>,
     /// The surface columns, after the joints'.
     pub surface: SurfaceColumns,
+    /// The wrench columns, after the surface columns.
+    pub wrench: WrenchColumns,
 }
 
 impl Row {
@@ -60,6 +62,7 @@ impl Row {
             q: Vec::with_capacity(ndofs),
             q_target: Vec::with_capacity(ndofs),
             surface: SurfaceColumns::default(),
+            wrench: WrenchColumns::default(),
         }
     }
 
@@ -82,13 +85,15 @@ impl Row {
         self.q_target.clear();
         self.q_target.extend_from_slice(q_target);
         self.surface = state.surface;
+        self.wrench = state.wrench;
     }
 }
 
 /// The CSV header line (with its newline). Columns: `t_s, x_d_m, y_d_m, z_d_m, x_c_m, y_c_m,
 /// z_c_m, x_m, y_m, z_m, f_d_n, f_n, e_f_n, k_n_per_m, x_dc_m, y_dc_m, z_dc_m, depth_m,
 /// k_e_n_per_m`, then `q_<joint>_rad` and `q_target_<joint>_rad` for every joint, then the
-/// surface columns ([`SurfaceColumns::NAMES`]).
+/// surface columns ([`SurfaceColumns::NAMES`]), then the wrench columns
+/// ([`WrenchColumns::NAMES`]).
 pub fn csv_header(joints: &[String]) -> String {
     let mut s = String::from(
         "t_s,x_d_m,y_d_m,z_d_m,x_c_m,y_c_m,z_c_m,x_m,y_m,z_m,f_d_n,f_n,e_f_n,k_n_per_m,x_dc_m,y_dc_m,z_dc_m,depth_m,k_e_n_per_m",
@@ -99,7 +104,7 @@ pub fn csv_header(joints: &[String]) -> String {
     for j in joints {
         s += &format!(",q_target_{j}_rad");
     }
-    for name in SurfaceColumns::NAMES {
+    for name in SurfaceColumns::NAMES.iter().chain(&WrenchColumns::NAMES) {
         s.push(',');
         s.push_str(name);
     }
@@ -135,6 +140,7 @@ pub fn row_values(r: &Row) -> impl Iterator<Item = f64> + '_ {
         .chain(r.q.iter().copied())
         .chain(r.q_target.iter().copied())
         .chain(r.surface.values())
+        .chain(r.wrench.values())
 }
 
 /// The index of `k_n_per_m` among [`row_values`]: the column the CSV leaves empty where the
@@ -208,6 +214,7 @@ mod tests {
             q: vec![0.1, -0.2],
             q_target: vec![0.15, -0.25],
             surface: SurfaceColumns::default(),
+            wrench: WrenchColumns::default(),
         }
     }
 
@@ -216,7 +223,8 @@ mod tests {
         let joints = ["a".to_string(), "b".to_string()];
         let header = csv_header(&joints);
         assert!(header.contains(",q_a_rad,q_b_rad,q_target_a_rad,q_target_b_rad,fx_world_n,"));
-        assert!(header.ends_with(",tilt_deg,path_deviation_m,in_contact\n"));
+        assert!(header.contains(",tilt_deg,path_deviation_m,in_contact,fx_raw_n,"));
+        assert!(header.ends_with(",ty_true_nm,tz_true_nm\n"));
         let mut line = String::new();
         write_csv_row(&mut line, &row());
         // Today's columns first, unchanged; the surface columns after them.
@@ -242,7 +250,9 @@ mod tests {
 
 #[cfg(test)]
 mod column_tests {
-    use super::{Row, SurfaceColumns, column_names, push_number, row_values, write_csv_row};
+    use super::{
+        Row, SurfaceColumns, WrenchColumns, column_names, push_number, row_values, write_csv_row,
+    };
 
     fn row(stiffness: Option<f64>) -> Row {
         Row {
@@ -260,6 +270,7 @@ mod column_tests {
             q: vec![0.1, 0.2],
             q_target: vec![0.3, 0.4],
             surface: SurfaceColumns::default(),
+            wrench: WrenchColumns::default(),
         }
     }
 
@@ -282,7 +293,7 @@ mod column_tests {
         assert_eq!(names.len(), row_values(&r).count());
         assert_eq!(names[13], "k_n_per_m");
         assert_eq!(names[22], "q_target_b_rad");
-        assert_eq!(names.last().map(String::as_str), Some("in_contact"));
+        assert_eq!(names.last().map(String::as_str), Some("tz_true_nm"));
     }
 
     #[test]

@@ -70,7 +70,6 @@ use crate::error::{Result, SimError};
 use crate::faults::{FaultKind, SensorFaults};
 use crate::ik::{Chain, IkOptions, InnerLoop};
 use crate::scenario::LoadedScenario;
-use crate::sensor::FtSensor;
 
 pub mod control;
 pub mod inner;
@@ -80,16 +79,19 @@ mod physics;
 pub mod state;
 pub mod surface;
 pub mod watchdog;
+pub mod wrench;
 
 pub use control::HeldCommand;
 pub use log::{Row, column_names, csv_header, push_number, row_values, write_csv_row};
 pub use observe::Sensed;
-pub use state::{LoopState, SurfaceColumns};
+pub use state::{LoopState, SurfaceColumns, WrenchColumns};
 pub use surface::SurfaceLoop;
 pub use watchdog::{BadReading, StopReason};
+pub use wrench::{express, run_sensor};
 
 use observe::{Observer, ReadingHold, WeakMotor};
 use watchdog::{Checked, Watchdog};
+use wrench::WrenchPath;
 
 /// How a run ended, without its rows (what a streaming run returns).
 #[derive(Debug, Clone, Default)]
@@ -331,15 +333,10 @@ impl Stepper {
             vec![std::sync::Arc::clone(&loaded.wall)],
             s.contact,
         )?;
-        // The scenario's seed drives the sensor noise unless the sensor section sets its own.
-        let sensor = FtSensor::new(crate::sensor::SensorOptions {
-            seed: seed.unwrap_or(if s.sensor.seed == 0 {
-                s.seed
-            } else {
-                s.sensor.seed
-            }),
-            ..s.sensor
-        })?;
+        // The scenario's seed drives the sensor noise unless the sensor section sets its own;
+        // an identified payload is identified on that sensor before the task.
+        let (sensor, identified) = wrench::run_sensor(loaded, seed)?;
+        let wrench = WrenchPath::new(loaded, &arm, identified);
         let controller = ImpedanceController::new([
             s.controller.force_axis(),
             s.controller.motion_axis(),
@@ -384,6 +381,7 @@ impl Stepper {
                 hold: ReadingHold::default(),
                 weak,
                 sample: ContactSample::default(),
+                wrench,
             },
             controller,
             held: HeldCommand::default(),
@@ -412,6 +410,7 @@ impl Stepper {
                 contact_force: Vector3::zeros(),
                 q: loaded.q0.clone(),
                 surface: SurfaceColumns::default(),
+                wrench: WrenchColumns::default(),
             },
             row: Row::new(model.ndofs(), s.task.desired_force),
             stop: None,
@@ -702,6 +701,7 @@ impl Stepper {
             None => *xd,
         };
         self.state.surface = self.surface_columns(sensed);
+        self.state.wrench = sensed.columns;
         self.arm.positions_into(&mut self.state.q);
         let state = &mut self.state;
         state.t = t;

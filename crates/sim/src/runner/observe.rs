@@ -8,7 +8,9 @@
 
 use nalgebra::{Vector3, Vector6};
 
+use super::state::WrenchColumns;
 use super::watchdog::{BadReading, StopReason};
+use super::wrench::WrenchPath;
 use crate::arm::ArmSim;
 use crate::contact::{ContactSample, ToolContact};
 use crate::error::Result;
@@ -34,6 +36,8 @@ pub struct Sensed {
     pub depth: f64,
     /// The sensor's reading before its faults: world axes, then sensor axes \[N, N·m\].
     pub wrench: [[f64; 6]; 2],
+    /// The raw, compensated and true wrenches in the `[sensor] frame`.
+    pub columns: WrenchColumns,
     /// The deepest contact's surface point \[m, world\] and the true normal there (unit, out
     /// of the wall); `None` out of contact.
     pub geometry: Option<(Vector3<f64>, Vector3<f64>)>,
@@ -107,6 +111,7 @@ pub(super) struct Observer {
     pub(super) hold: ReadingHold,
     pub(super) weak: Vec<WeakMotor>,
     pub(super) sample: ContactSample,
+    pub(super) wrench: WrenchPath,
 }
 
 impl Observer {
@@ -139,8 +144,20 @@ impl Observer {
         let wrench = sample.contacts.iter().fold(Vector6::zeros(), |w, c| {
             w + wrench_about(&origin, &c.force, &c.contact.point.coords)
         });
-        let reading = self.sensor.measure(t, dt, &wrench, &sensor_pose);
-        let measured = Vector3::new(reading.world[0], reading.world[1], reading.world[2]);
+        // A real wrist sensor also feels the payload's weight and inertia (opt-in).
+        let body = loaded.sensor_frame.body;
+        let felt = match self
+            .wrench
+            .payload_wrench(arm, &loaded.model, body, &sensor_pose, dt)
+        {
+            Some(p) => wrench + p,
+            None => wrench,
+        };
+        let reading = self.sensor.measure(t, dt, &felt, &sensor_pose);
+        let tool_pose = arm.body_pose(loaded.tool.body) * loaded.tool.pose;
+        let (measured, columns) =
+            self.wrench
+                .compensate(&reading, &wrench, &sensor_pose, &tool_pose);
         // The controller never sees a missing or non-finite reading: the last valid one is
         // held for up to watchdog.hold_bad_readings_for, then the run stops.
         let hold_bad = loaded.scenario.watchdog.hold_bad_readings_for;
@@ -155,6 +172,7 @@ impl Observer {
             centre: sample.center.coords,
             depth: sample.depth(),
             wrench: [reading.world.into(), reading.sensor.into()],
+            columns,
             geometry: sample
                 .contacts
                 .iter()

@@ -37,6 +37,54 @@ pub struct LoopState {
     /// The surface-frame columns: the sensed wrench, the normal and tangential force, the
     /// contact geometry and the estimate (logged for every frame).
     pub surface: SurfaceColumns,
+    /// The wrench columns: raw, compensated and true, in the `[sensor] frame`.
+    pub wrench: WrenchColumns,
+}
+
+/// The wrench columns, after the surface columns: the sensor's raw reading (before its
+/// faults), the compensated wrench the controller uses, and the true contact wrench of the
+/// environment on the tool, each `(f_x, f_y, f_z, τ_x, τ_y, τ_z)` in the `[sensor] frame`
+/// (its axes, about its point) \[N, N·m\].
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct WrenchColumns {
+    /// The raw reading (payload, bias, drift and noise in it).
+    pub raw: [f64; 6],
+    /// The reading less the compensation.
+    pub compensated: [f64; 6],
+    /// The environment's wrench on the tool.
+    pub truth: [f64; 6],
+}
+
+impl WrenchColumns {
+    /// Column names, in [`values`](Self::values)' order.
+    pub const NAMES: [&'static str; 18] = [
+        "fx_raw_n",
+        "fy_raw_n",
+        "fz_raw_n",
+        "tx_raw_nm",
+        "ty_raw_nm",
+        "tz_raw_nm",
+        "fx_comp_n",
+        "fy_comp_n",
+        "fz_comp_n",
+        "tx_comp_nm",
+        "ty_comp_nm",
+        "tz_comp_nm",
+        "fx_true_n",
+        "fy_true_n",
+        "fz_true_n",
+        "tx_true_nm",
+        "ty_true_nm",
+        "tz_true_nm",
+    ];
+
+    /// The values, in [`NAMES`](Self::NAMES)' order.
+    pub fn values(&self) -> impl Iterator<Item = f64> + '_ {
+        self.raw
+            .into_iter()
+            .chain(self.compensated)
+            .chain(self.truth)
+    }
 }
 
 /// The columns of the contact in the surface's own frame, logged for every task frame after
