@@ -25,10 +25,9 @@ pub fn run(args: CheckArgs) -> Result<()> {
     let stable = loaded.predicted_stable(&rep);
     let impact = loaded.impact();
     let path = loaded.check_path()?;
+    let payload = payload_report(&loaded)?;
     if args.json {
-        println!(
-            "{}",
-            serde_json::to_string_pretty(&json!({
+        let mut v = json!({
                 "scenario": loaded.scenario().name,
                 "valid": true,
                 "stable": stable,
@@ -45,8 +44,11 @@ pub fn run(args: CheckArgs) -> Result<()> {
                     forcetrack::sim::ik::SeedUsed::Given => "given".to_string(),
                     forcetrack::sim::ik::SeedUsed::Retry(n) => format!("retry {n}"),
                 },
-            }))?
-        );
+        });
+        if let Some((json, _)) = &payload {
+            v["payload"] = json.clone();
+        }
+        println!("{}", serde_json::to_string_pretty(&v)?);
     } else {
         println!(
             "{}: valid ({} joints, wall '{}', {} s)",
@@ -91,6 +93,9 @@ pub fn run(args: CheckArgs) -> Result<()> {
         } else {
             "  path"
         };
+        for line in payload.iter().flat_map(|(_, lines)| lines) {
+            println!("  {line}");
+        }
         match &path.first_failure {
             Some(f) => println!("  WARNING: {}", f.describe()),
             None => println!(
@@ -102,4 +107,50 @@ pub fn run(args: CheckArgs) -> Result<()> {
         }
     }
     Ok(())
+}
+
+/// The payload the sensor carries and, for `compensation = "identified"`, the payload
+/// identified before the task (the run's own identification, the same seed): JSON and
+/// lines of text; `None` for a massless tool without identification.
+fn payload_report(
+    loaded: &forcetrack::sim::scenario::LoadedScenario,
+) -> Result<Option<(serde_json::Value, Vec<String>)>> {
+    let (_, identified) = forcetrack::sim::runner::run_sensor(loaded, None)?;
+    let truth = loaded.payload();
+    if truth.is_none() && identified.is_none() {
+        return Ok(None);
+    }
+    let vec3 = |v: &forcetrack::sim::nalgebra::Vector3<f64>| [v.x, v.y, v.z].map(num).join(", ");
+    let mut lines = Vec::new();
+    let mut json = json!({});
+    if let Some(p) = truth {
+        lines.push(format!(
+            "payload (beyond the sensor): {} kg, centre of mass [{}] m in the sensor frame",
+            num(p.mass),
+            vec3(&p.com)
+        ));
+        json["true"] = json!({"mass_kg": p.mass, "com_m": [p.com.x, p.com.y, p.com.z]});
+    }
+    if let Some(id) = identified {
+        let b = id.bias;
+        lines.push(format!(
+            "identified payload ({} static poses): {} kg, centre of mass [{}] m; bias [{}] N, [{}] N·m; residual at rest {} N, {} N·m (RMS over the poses)",
+            id.poses,
+            num(id.mass),
+            vec3(&id.com),
+            [b[0], b[1], b[2]].map(num).join(", "),
+            [b[3], b[4], b[5]].map(num).join(", "),
+            num(id.residual_force),
+            num(id.residual_torque)
+        ));
+        json["identified"] = json!({
+            "mass_kg": id.mass,
+            "com_m": [id.com.x, id.com.y, id.com.z],
+            "bias": b.as_slice(),
+            "residual_force_n": id.residual_force,
+            "residual_torque_nm": id.residual_torque,
+            "poses": id.poses,
+        });
+    }
+    Ok(Some((json, lines)))
 }

@@ -131,6 +131,12 @@ pub fn run(args: RunArgs) -> Result<()> {
             if ok { "met" } else { "NOT met" }
         );
     }
+    if let Some((ok, why)) = report::real_sensor_verdict(&loaded.scenario().name, &metrics) {
+        println!(
+            "  real-sensor targets: {} ({why})",
+            if ok { "met" } else { "NOT met" }
+        );
+    }
     if loaded.surface_path().is_some() || loaded.wall().parametric.is_none() {
         println!("  {}", report::surface_line(&metrics));
     }

@@ -64,7 +64,8 @@ pub use csv::{PLOT_POINTS, RunWriter, write_outputs};
 pub use figure::{Heatmap, MISSING_COLOUR, write_heatmap};
 pub use summary::{Reference, Summary, reference, summary_json};
 pub use verdict::{
-    SurfaceTargets, claim, surface_grade, surface_line, surface_targets, surface_verdict, verdict,
+    SurfaceTargets, claim, real_sensor_verdict, surface_grade, surface_line, surface_targets,
+    surface_verdict, verdict,
 };
 
 pub use crate::format::{format_number, markdown_table};

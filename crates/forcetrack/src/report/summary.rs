@@ -60,7 +60,8 @@ impl<'a> Summary<'a> {
             scenario_file: loaded.path().display().to_string(),
             scenario_hash: loaded.hash(),
             reference_1d: reference.map(|r| &r.metrics),
-            verdict: verdict(&loaded.scenario().name, metrics),
+            verdict: verdict(&loaded.scenario().name, metrics)
+                .or_else(|| super::verdict::real_sensor_verdict(&loaded.scenario().name, metrics)),
             task_axes: loaded
                 .axes()
                 .map(|a| forcetrack_sim::scenario::direction_name(&a)),

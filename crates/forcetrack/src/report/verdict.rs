@@ -119,6 +119,28 @@ pub fn verdict(name: &str, m: &Metrics) -> Option<(bool, String)> {
     Some(r)
 }
 
+/// The real-sensor scenario (`fig10_real_sensor`: fig10's burr through a wrist sensor with a
+/// 1.2 kg tool, identified compensation, noise and drift), graded like fig10 with issue 21's
+/// targets: complete, no contact lost in motion, max `|e_f|` in motion ≤ 1.0 N, RMS ≤ 0.1 N.
+/// `None` for other scenarios.
+pub fn real_sensor_verdict(name: &str, m: &Metrics) -> Option<(bool, String)> {
+    const MAX_N: f64 = 1.0;
+    const RMS_N: f64 = 0.1;
+    if name != "fig10_real_sensor" {
+        return None;
+    }
+    let max = m.max_force_error_motion_n.unwrap_or(f64::NAN);
+    let rms = m.rms_force_error_motion_n.unwrap_or(f64::NAN);
+    let ok = m.complete && m.contact_lost_motion_s == 0.0 && max <= MAX_N && rms <= RMS_N;
+    Some((
+        ok,
+        format!(
+            "max |e_f| in motion {max:.2} N (≤ {MAX_N} N), RMS {rms:.3} N (≤ {RMS_N} N); contact lost {} s",
+            m.contact_lost_motion_s
+        ),
+    ))
+}
+
 /// The targets of a constant-normal-force task on a curved part (2 ms control, f_d = 50 N,
 /// k_e = 1e4 N/m, 5 cm/s): what a surface-frame run is graded against.
 #[derive(Debug, Clone, Copy, PartialEq)]
