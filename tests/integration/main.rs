@@ -17,6 +17,7 @@ mod reference;
 #[cfg(feature = "render")]
 mod render;
 mod scenarios;
+mod sensor;
 mod stability;
 mod surface;
 mod sweep;
