@@ -206,6 +206,8 @@ pub struct FtSensor {
     filtered: Option<Vector6<f64>>,
     held: Option<Reading>,
     next_sample: f64,
+    first_sample: f64,
+    readings: u64,
     drift: Drift,
 }
 
@@ -260,6 +262,8 @@ impl FtSensor {
             filtered: None,
             held: None,
             next_sample: f64::NEG_INFINITY,
+            first_sample: 0.0,
+            readings: 0,
             drift: Drift {
                 rng: SplitMix64::new(options.seed ^ DRIFT_STREAM),
                 value: None,
@@ -313,12 +317,14 @@ impl FtSensor {
             saturated: v.1,
         };
         if let Some(rate) = self.options.rate_hz {
-            let period = 1.0 / rate;
-            self.next_sample = if self.next_sample.is_finite() {
-                self.next_sample + period
-            } else {
-                time + period
-            };
+            // The n-th next reading at `first + n/rate`, not a running sum of periods: the
+            // sum's rounding (~1e-14 s after 8000 readings at 1 kHz, up to 1e-11 s) passed
+            // the 1e-12 s tolerance and held a reading at the physics rate.
+            if self.readings == 0 {
+                self.first_sample = time;
+            }
+            self.readings += 1;
+            self.next_sample = self.first_sample + self.readings as f64 / rate;
         }
         self.held = Some(reading);
         reading
@@ -437,6 +443,23 @@ mod tests {
             for j in 0..6 {
                 assert!((d[j] - rate[j] * t).abs() < 1e-12, "{d}");
             }
+        }
+    }
+
+    /// A reading rate equal to the physics rate takes a fresh reading every step, through
+    /// 10⁴ steps (a running sum of periods once fell 1e-12 s behind and held one).
+    #[test]
+    fn a_rate_at_the_physics_rate_reads_every_step() {
+        let dt = 1e-3;
+        let mut s = FtSensor::new(SensorOptions {
+            rate_hz: Some(1.0 / dt),
+            ..SensorOptions::default()
+        })
+        .unwrap();
+        for k in 0..10_000 {
+            let t = k as f64 * dt;
+            let r = s.measure(t, dt, &Vector6::zeros(), &Isometry3::identity());
+            assert_eq!(r.time, t, "step {k} held the reading of {}", r.time);
         }
     }
 
