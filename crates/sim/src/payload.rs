@@ -204,7 +204,7 @@ fn least_squares(a: DMatrix<f64>, b: DVector<f64>) -> Result<DVector<f64>> {
     let svd = a.svd(true, true);
     let s = &svd.singular_values;
     let (hi, lo) = (s.max(), s.min());
-    if !(lo > 1e-9 * hi) {
+    if lo.is_nan() || lo <= 1e-9 * hi {
         return Err(invalid(
             "sensor.identification_poses",
             "the poses do not turn gravity through three independent directions in the sensor frame: the payload is not identifiable",
@@ -330,7 +330,7 @@ mod tests {
     use crate::sensor::SensorOptions;
 
     fn srs7() -> RobotModel {
-        crate::robots::srs7(&crate::LoaderOptions::default()).unwrap()
+        crate::robots::srs7(&crate::LoaderOptions::default()).expect("valid")
     }
 
     fn random_q(model: &RobotModel, rng: &mut SplitMix64) -> Vec<f64> {
@@ -348,7 +348,7 @@ mod tests {
     fn motion(model: &RobotModel, q: &[f64], qd: &[f64]) -> (Isometry3<f64>, RigidMotion) {
         let sensor = model
             .body_frame("ft_sensor", Isometry3::identity())
-            .unwrap();
+            .expect("valid");
         let mut scratch = KinematicsScratch::default();
         let poses = model.body_poses_with(q, &mut scratch).to_vec();
         let mut out = Vec::new();
@@ -367,7 +367,7 @@ mod tests {
 
     #[test]
     fn the_srs7_payload_is_the_sensor_and_the_tool() {
-        let p = Payload::beyond(&srs7(), "ft_sensor").unwrap();
+        let p = Payload::beyond(&srs7(), "ft_sensor").expect("valid");
         let (m, c) = urdf_com();
         assert!(
             (p.mass - m).abs() < 1e-15 && (p.com - c).norm() < 1e-15,
@@ -380,7 +380,7 @@ mod tests {
     #[test]
     fn at_rest_the_reading_is_the_weight_moment_armed_to_the_sensor() {
         let model = srs7();
-        let p = Payload::beyond(&model, "ft_sensor").unwrap();
+        let p = Payload::beyond(&model, "ft_sensor").expect("valid");
         let (m, c) = urdf_com();
         let g = STANDARD_GRAVITY;
         let mut rng = SplitMix64::new(5);
@@ -472,12 +472,14 @@ mod tests {
                 (r.inverse() * g, truth.gravity_wrench(&r, &g) + bias)
             })
             .collect();
-        let id = identify(&samples).unwrap();
+        let id = identify(&samples).expect("valid");
         assert!((id.mass - 1.2).abs() < 1e-12, "{id:?}");
         assert!((id.com - truth.com).norm() < 1e-12 && (id.bias - bias).norm() < 1e-12);
         assert!(id.residual_force < 1e-12 && id.residual_torque < 1e-12);
         // One gravity direction only: refused, naming the key.
-        let e = identify(&vec![samples[0]; 6]).unwrap_err().to_string();
+        let e = identify(&vec![samples[0]; 6])
+            .expect_err("refused")
+            .to_string();
         assert!(e.contains("identification_poses"), "{e}");
     }
 
@@ -490,7 +492,7 @@ mod tests {
         let model = srs7();
         let sensor_frame = model
             .body_frame("ft_sensor", Isometry3::identity())
-            .unwrap();
+            .expect("valid");
         let truth = Payload {
             mass: 1.2,
             com: Vector3::new(0.04, 0.0, 0.045),
@@ -503,7 +505,7 @@ mod tests {
             seed: 9,
             ..SensorOptions::default()
         })
-        .unwrap();
+        .expect("valid");
         let q0 = crate::scenario::SRS7_SEED;
         let cell = Cell {
             model: &model,
@@ -513,7 +515,7 @@ mod tests {
             gravity: STANDARD_GRAVITY,
             reading_period: 1e-3,
         };
-        let id = identify_on_cell(&cell, &mut sensor, 9).unwrap();
+        let id = identify_on_cell(&cell, &mut sensor, 9).expect("valid");
         assert!(id.residual_force < 0.02, "{id:?}");
         assert!((id.mass - 1.2).abs() < 0.01, "{id:?}");
         let mut rng = SplitMix64::new(77);

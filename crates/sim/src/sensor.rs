@@ -157,7 +157,7 @@ impl SensorOptions {
                 return Err(invalid(name, "must be finite and > 0"));
             }
         }
-        if !(self.drift_correlation_time > 0.0) {
+        if self.drift_correlation_time.is_nan() || self.drift_correlation_time <= 0.0 {
             return Err(invalid(
                 "sensor.drift_correlation_time",
                 "must be > 0 (+inf: a constant random bias)",
@@ -334,10 +334,10 @@ impl FtSensor {
     /// saturation and quantization (items 2-5); whether it saturated.
     fn read(&mut self, time: f64, w: &Vector6<f64>) -> (Vector6<f64>, bool) {
         let mut v = w + Vector6::from(self.options.bias);
-        if self.options.drift_std != [0.0; 2] {
+        if self.options.drift_std.iter().any(|&s| s != 0.0) {
             v += self.drift.advance(&self.options, time);
         }
-        if self.options.drift_rate != [0.0; 6] {
+        if self.options.drift_rate.iter().any(|&r| r != 0.0) {
             v += Vector6::from(self.options.drift_rate) * time;
         }
         let [sf, st] = self.options.noise_std;
@@ -389,7 +389,7 @@ mod tests {
             seed: 7,
             ..SensorOptions::default()
         })
-        .unwrap();
+        .expect("valid");
         let (n, k) = (1_000_000usize, 10usize);
         let dt = tau / k as f64;
         let x: Vec<Vector6<f64>> = (0..n)
@@ -430,12 +430,12 @@ mod tests {
             ..SensorOptions::default()
         };
         let rate = [0.01, -0.02, 0.03, 1e-3, 0.0, -1e-3];
-        let mut a = FtSensor::new(noisy).unwrap();
+        let mut a = FtSensor::new(noisy).expect("valid");
         let mut b = FtSensor::new(SensorOptions {
             drift_rate: rate,
             ..noisy
         })
-        .unwrap();
+        .expect("valid");
         let w = Vector6::new(1.0, 2.0, 3.0, 0.1, 0.2, 0.3);
         for i in 0..100 {
             let t = i as f64 * 0.01;
@@ -455,11 +455,15 @@ mod tests {
             rate_hz: Some(1.0 / dt),
             ..SensorOptions::default()
         })
-        .unwrap();
+        .expect("valid");
         for k in 0..10_000 {
             let t = k as f64 * dt;
             let r = s.measure(t, dt, &Vector6::zeros(), &Isometry3::identity());
-            assert_eq!(r.time, t, "step {k} held the reading of {}", r.time);
+            assert!(
+                r.time.to_bits() == t.to_bits(),
+                "step {k} held the reading of {}",
+                r.time
+            );
         }
     }
 
@@ -488,7 +492,7 @@ mod tests {
                 "sensor.payload_error",
             ),
         ] {
-            let e = opts.validate().unwrap_err().to_string();
+            let e = opts.validate().expect_err("refused").to_string();
             assert!(e.contains(key), "{e}");
         }
     }
