@@ -4,7 +4,7 @@
 
 use std::path::{Path, PathBuf};
 
-use crate::temp_dir;
+use crate::{forcetrack, temp_dir};
 
 use forcetrack::report::real_sensor_verdict;
 use forcetrack::sim::metrics::{Metrics, compute};
@@ -165,4 +165,31 @@ fn a_bad_payload_names_the_key() {
         let e = Scenario::load(&path).expect_err("refused").to_string();
         assert!(e.contains("bad.toml") && e.contains(key), "{e}");
     }
+}
+
+/// `[tool] mass / com` replace the URDF's payload in the multibody too: the sensor's body
+/// weighs the URDF's body less its 0.5 kg payload plus the 1.2 kg tool, and its centre of
+/// mass moves accordingly (first moments add: `M'·c' = M·c − m_u·c_u + m·c_t`, body frame).
+#[test]
+fn a_payload_override_is_carried_by_the_arm() {
+    let plain = Scenario::load(&scenario("fig10")).expect("loads");
+    let heavy = Scenario::load(&scenario("fig10_real_sensor")).expect("loads");
+    let b = plain.sensor_frame().body;
+    let (before, after) = (&plain.model().bodies[b], &heavy.model().bodies[b]);
+    assert!(
+        (after.mass - (before.mass - 0.5 + 1.2)).abs() < 1e-12,
+        "{}",
+        after.mass
+    );
+    let urdf = plain.model().frame("ft_sensor").expect("sensor").pose;
+    let c_u = urdf * forcetrack::sim::nalgebra::Point3::new(0.0, 0.0, 0.04875);
+    let c_t = urdf * forcetrack::sim::nalgebra::Point3::new(0.04, 0.0, 0.045);
+    let moment = before.com * before.mass - c_u.coords * 0.5 + c_t.coords * 1.2;
+    assert!(
+        (after.com * after.mass - moment).norm() < 1e-12,
+        "{}",
+        after.com
+    );
+    let p = heavy.payload().expect("a payload");
+    assert!(p.mass == 1.2 && plain.payload().is_none());
 }
