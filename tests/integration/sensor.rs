@@ -4,7 +4,7 @@
 
 use std::path::{Path, PathBuf};
 
-use crate::{forcetrack, temp_dir};
+use crate::temp_dir;
 
 use forcetrack::report::real_sensor_verdict;
 use forcetrack::sim::metrics::{Metrics, compute};
