@@ -18,6 +18,7 @@ mod reference;
 mod render;
 mod scenarios;
 mod stability;
+mod stability_latency;
 mod surface;
 mod sweep;
 mod urdf;

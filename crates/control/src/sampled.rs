@@ -11,7 +11,7 @@ use serde::Serialize;
 use crate::controller::AxisController;
 use crate::error::{Result, finite, positive};
 use crate::signal::AxisMeasurement;
-use crate::stability::{InnerLoopPlant, LoopModel};
+use crate::stability::{InnerLoopPlant, LoopModel, MAX_LATENCY};
 
 /// A 1-D sampled run: a linear unilateral wall, constant set points.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -56,7 +56,8 @@ pub struct SampledTick {
     pub force: f64,
     /// Force the controller used (delayed or not) \[N\].
     pub measured_force: f64,
-    /// Compliant target sent to the inner loop \[m\].
+    /// Compliant target computed at the tick \[m\] (it drives the inner loop
+    /// [`LoopModel::command_latency`] ticks later).
     pub target: f64,
     /// Adapted stiffness, when defined \[N/m\].
     pub stiffness: Option<f64>,
@@ -99,17 +100,24 @@ impl SampledLoop {
         let mut plant = InnerLoopPlant::new(self.model.inner_loop, t_ctrl, self.initial_position)?;
         let ticks_n = (duration / t_ctrl).round() as usize;
         let mut ticks = Vec::with_capacity(ticks_n);
-        let mut delayed: Option<f64> = None;
+        // The delay lines: the readings of the last N ticks (the first reading repeated until
+        // there are N) and the commands of the last M (the tool held where it starts).
+        let mut readings = std::collections::VecDeque::with_capacity(MAX_LATENCY + 2);
+        let mut commands = std::collections::VecDeque::from(vec![
+            self.initial_position;
+            self.model.command_latency
+        ]);
         let force_at = |x: f64| self.wall_stiffness * (x - self.wall_position).max(0.0);
         for i in 0..ticks_n {
             let t = i as f64 * t_ctrl;
             let x = plant.position();
             let force = force_at(x);
-            let measured_force = if self.model.measurement_delay {
-                delayed.replace(force).unwrap_or(force)
-            } else {
-                force
-            };
+            let latency = self.model.total_sensor_latency();
+            if readings.is_empty() {
+                readings.extend(std::iter::repeat_n(force, latency));
+            }
+            readings.push_back(force);
+            let measured_force = readings.pop_front().unwrap_or(force);
             let command = controller.update(
                 &AxisMeasurement {
                     force: measured_force,
@@ -139,7 +147,8 @@ impl SampledLoop {
                 target,
                 stiffness: command.stiffness,
             });
-            plant.step(target);
+            commands.push_back(target);
+            plant.step(commands.pop_front().unwrap_or(target));
             if diverged(plant.position()) {
                 return Ok(SampledTrace {
                     ticks,

@@ -5,15 +5,29 @@
 //!
 //! ```text
 //!   tick k:   f_k    = k_e·(x_k − x_e)                 (in contact)
-//!             f̃_k    = f_k, or f_{k−1} with a one-period measurement delay
+//!             f̃_k    = f_{k−N}                          (sensor latency N periods)
 //!             u_k    = realization(f̃_k, f̃_{k−1}, …)    (see crate::law)
 //!             x_dc   ← Φ_f·x_dc + Γ_f·u_k               (filter, exact over T)
-//!             c_k    = x_d − x_dc                       (held over [t_k, t_k+T])
-//!   plant:    ẍ = ω_p²·(c − x) − 2ζ_p·ω_p·ẋ             (exact over T), or x = c (ideal)
+//!             c_k    = x_d − x_dc                       (computed at tick k)
+//!             c̃_k    = c_{k−M}                          (command latency M periods,
+//!                                                        held over [t_k, t_k+T])
+//!   plant:    ẍ = ω_p²·(c̃ − x) − 2ζ_p·ω_p·ẋ             (exact over T), or x = c̃ (ideal)
 //! ```
 //!
 //! Collecting every state (filter, plant, the previous measurement for the literal
-//! difference, its low-pass, the delay line) in `z`, one period is `z_{k+1} = A·z_k + c`.
+//! difference, its low-pass, the delay lines) in `z`, one period is `z_{k+1} = A·z_k + c`.
+//!
+//! **The delay lines.** A latency of N periods adds N states `d_1 … d_N` holding past
+//! readings, a shift register: `d_1 ← f_k`, `d_j ← d_{j−1}`, and the controller reads
+//! `f̃_k = d_N = f_{k−N}` ([`LoopModel::sensor_latency`], plus one with
+//! [`LoopModel::measurement_delay`]). A command latency of M periods adds M states
+//! `p_1 … p_M`: `p_1 ← c_k`, `p_j ← p_{j−1}`, and the plant is driven by `p_M = c_{k−M}`
+//! ([`LoopModel::command_latency`]). A pure delay line alone has the characteristic
+//! polynomial `z^N` (all its eigenvalues at 0); closed around a loop of transfer function
+//! `L(z)` it makes the characteristic equation `1 + z^{−(N+M)}·L(z) = 0`, so for a single
+//! loop only the total `N + M` matters (the wall-velocity feed-forward's surface observer,
+//! which also reads the undelayed encoders, is a second path: there the split matters).
+//! [`max_stable_latency`] finds the largest latency that keeps `ρ(A) < 1`.
 //! The loop is asymptotically stable iff the spectral radius `ρ(A) < 1`; the slowest mode
 //! decays with the time constant `−T/ln ρ`. Contact is assumed maintained (the analysis is the
 //! linearization about the in-contact equilibrium).
@@ -149,11 +163,23 @@ pub struct LoopModel {
     pub axis: AxisConfig,
     /// Control period `T` \[s\]; the paper's 2 ms.
     pub period: f64,
-    /// Whether the force used at tick k is the one sampled at tick k−1.
+    /// Whether the force used at tick k is the one sampled at tick k−1 (one period of
+    /// sensor latency on top of [`sensor_latency`](Self::sensor_latency)).
     pub measurement_delay: bool,
     /// The inner position loop model.
     pub inner_loop: InnerLoopModel,
+    /// Sensor latency `N` \[control periods\]: the force used at tick k is the one sampled
+    /// at tick k−N. Default 0; at most [`MAX_LATENCY`].
+    #[serde(default)]
+    pub sensor_latency: usize,
+    /// Command latency `M` \[control periods\]: the command computed at tick k drives the
+    /// inner loop from tick k+M. Default 0; at most [`MAX_LATENCY`].
+    #[serde(default)]
+    pub command_latency: usize,
 }
+
+/// The largest latency, sensor or command, a [`LoopModel`] accepts \[control periods\].
+pub const MAX_LATENCY: usize = 50;
 
 impl Default for LoopModel {
     /// The paper's force axis (wall-velocity feed-forward, k̄_e = 1e4 N/m), T = 2 ms, no delay,
@@ -164,6 +190,8 @@ impl Default for LoopModel {
             period: 2e-3,
             measurement_delay: false,
             inner_loop: InnerLoopModel::Ideal,
+            sensor_latency: 0,
+            command_latency: 0,
         }
     }
 }
@@ -173,7 +201,25 @@ impl LoopModel {
     pub fn validate(&self) -> Result<()> {
         self.axis.validate()?;
         positive("period", self.period)?;
+        for (name, n) in [
+            ("sensor_latency", self.sensor_latency),
+            ("command_latency", self.command_latency),
+        ] {
+            if n > MAX_LATENCY {
+                return Err(ControlError::OutOfRange {
+                    name,
+                    value: n as f64,
+                    requirement: "must be at most 50 control periods",
+                });
+            }
+        }
         self.inner_loop.validate()
+    }
+
+    /// The periods between a reading and the controller's use of it: `N`, plus one with
+    /// [`measurement_delay`](Self::measurement_delay).
+    pub fn total_sensor_latency(&self) -> usize {
+        self.sensor_latency + usize::from(self.measurement_delay)
     }
 }
 
@@ -324,6 +370,22 @@ fn inner_loop_rows(
     Ok(())
 }
 
+/// The rows of a delay line (a shift register) at `line`: `line[0] ← input`,
+/// `line[j] ← line[j−1]`.
+fn shift_rows(
+    rows: &mut [DVector<f64>],
+    line: &[usize],
+    input: &DVector<f64>,
+    unit: impl Fn(usize) -> DVector<f64>,
+) {
+    for (j, &i) in line.iter().enumerate() {
+        rows[i] = match j {
+            0 => input.clone(),
+            _ => unit(line[j - 1]),
+        };
+    }
+}
+
 /// The matrix whose rows are `rows` (each a column vector over the state).
 fn matrix_of_rows(rows: &[DVector<f64>]) -> DMatrix<f64> {
     let n = rows.len();
@@ -341,7 +403,10 @@ struct StateLayout {
     plant_v: Option<usize>,
     prev_meas: Option<usize>,
     lpf: Option<(usize, f64)>,
-    delayed: Option<usize>,
+    /// The sensor delay line `d_1 … d_N` (`d_N` the reading the controller uses).
+    delayed: Vec<usize>,
+    /// The command delay line `p_1 … p_M` (`p_M` the command in force).
+    commands: Vec<usize>,
     wall_ff: Option<(WallFollowing, ForceTrackingGains)>,
     jung_phi: Option<usize>,
     friction_state: Option<(usize, WallFollowing, ForceTrackingGains)>,
@@ -379,10 +444,16 @@ impl StateLayout {
             labels.push("de_f_lpf");
             (labels.len() - 1, low_pass_coefficient(fc, t))
         });
-        let delayed = model.measurement_delay.then(|| {
-            labels.push("f_delayed");
-            labels.len() - 1
-        });
+        let mut line = |n: usize, label: &'static str| -> Vec<usize> {
+            (0..n)
+                .map(|_| {
+                    labels.push(label);
+                    labels.len() - 1
+                })
+                .collect()
+        };
+        let delayed = line(model.total_sensor_latency(), "f_delayed");
+        let commands = line(model.command_latency, "command_delayed");
         // The wall-velocity feed-forward's friction ratio, while sliding faster than its gate
         // (the settled gate is taken as open: the loop with the integral action it gates).
         let wall_ff = match model.axis.mode {
@@ -422,6 +493,7 @@ impl StateLayout {
             prev_meas,
             lpf,
             delayed,
+            commands,
             wall_ff,
             jung_phi,
             friction_state,
@@ -456,8 +528,8 @@ pub fn closed_loop(
     let f_d = operating.desired_force;
 
     let f_true = unit(ix) * wall_stiffness - unit(one) * (wall_stiffness * x_e);
-    let f_meas = match layout.delayed {
-        Some(i) => unit(i),
+    let f_meas = match layout.delayed.last() {
+        Some(&i) => unit(i),
         None => f_true.clone(),
     };
     let error = unit(one) * f_d - &f_meas;
@@ -553,17 +625,23 @@ pub fn closed_loop(
     let mut rows: Vec<DVector<f64>> = vec![DVector::zeros(n1); n1];
     rows[ix_dc] = x_dc_next;
     rows[iv_dc] = v_dc_next;
+    // The command in force: c_k, or p_M = c_{k−M} through the command delay line.
+    let in_force = layout
+        .commands
+        .last()
+        .map_or_else(|| command.clone(), |&i| unit(i));
     inner_loop_rows(
         model,
         &mut rows,
         (ix, layout.plant_v.unwrap_or(ix)),
-        command,
+        in_force,
     )?;
+    shift_rows(&mut rows, &layout.delayed, &f_true, unit);
+    shift_rows(&mut rows, &layout.commands, &command, unit);
     // The states the law and the measurement add, each with its update row.
     let extra = [
         layout.prev_meas.map(|i| (i, f_meas.clone())),
         layout.lpf.map(|(i, _)| i).zip(rate_row),
-        layout.delayed.map(|i| (i, f_true)),
         friction_row,
         observer_row,
         peer_row,
@@ -808,4 +886,54 @@ fn bisect_edge(model: &LoopModel, operating: &OperatingPoint, a: f64, b: f64) ->
         }
     }
     Ok(s)
+}
+
+/// Where an added latency sits in the loop.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum LatencySide {
+    /// In the measurement path: [`LoopModel::sensor_latency`].
+    Sensor,
+    /// In the command path: [`LoopModel::command_latency`].
+    Command,
+}
+
+/// The largest latency `L ≤ cap` \[control periods\], added on `side` to `model`'s own, such
+/// that the loop is stable (`ρ(A) < 1`) at `wall_stiffness` for every added latency
+/// `0, 1, …, L`; `None` when it is unstable with none added. `cap` is clamped so that the
+/// model's latency on `side` stays within [`MAX_LATENCY`]; a result equal to that bound
+/// means "at least".
+///
+/// For the loop `x_{k+1} = x_k − a·x_{k−d}` (a first-order loop of gain `a` per period with
+/// `d` periods of delay) the bound is Levin & May's (1976): stable iff
+/// `0 < a < 2·cos(d·π/(2d + 1))`. The force loop of the equivalent damping at an ideal inner
+/// loop is that loop with `a ≈ T·(1 + k0·k_f)·k_e/(b + k0·k_v·k̄_e)`.
+pub fn max_stable_latency(
+    model: &LoopModel,
+    wall_stiffness: f64,
+    operating: &OperatingPoint,
+    side: LatencySide,
+    cap: usize,
+) -> Result<Option<usize>> {
+    let base = match side {
+        LatencySide::Sensor => model.sensor_latency,
+        LatencySide::Command => model.command_latency,
+    };
+    let cap = cap.min(MAX_LATENCY.saturating_sub(base));
+    let with = |extra: usize| {
+        let mut m = *model;
+        match side {
+            LatencySide::Sensor => m.sensor_latency = base + extra,
+            LatencySide::Command => m.command_latency = base + extra,
+        }
+        radius_at(&m, operating, wall_stiffness)
+    };
+    let mut largest = None;
+    for extra in 0..=cap {
+        if with(extra)? >= 1.0 {
+            break;
+        }
+        largest = Some(extra);
+    }
+    Ok(largest)
 }

@@ -1518,6 +1518,8 @@ impl LoadedScenario {
                 natural_frequency_hz: s.stability.inner_loop_hz,
                 damping_ratio: s.stability.inner_loop_damping,
             },
+            sensor_latency: 0,
+            command_latency: 0,
         }
     }
 

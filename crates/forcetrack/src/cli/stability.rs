@@ -362,6 +362,8 @@ fn loop_model(args: &Args, source: &str) -> Result<(Law, LoopModel)> {
         period: args.period.unwrap_or(2e-3),
         measurement_delay: args.measurement_delay,
         inner_loop,
+        sensor_latency: 0,
+        command_latency: 0,
     };
     Ok((law, model))
 }

@@ -1,0 +1,308 @@
+//! Latency in the loop: the stability map's delay lines against closed forms, the sampled
+//! simulation, and the arm.
+//!
+//! The closed form (Levin & May 1976): `x_{k+1} = x_k − a·x_{k−d}` is asymptotically stable
+//! iff `0 < a < 2·cos(d·π/(2d + 1))`. The equivalent damping at an ideal inner loop is that
+//! loop: its filter `m·ẍ_dc + b_eff·ẋ_dc = u` has the fast pole `e^{−b_eff·T/m}` (b_eff·T/m =
+//! 5.2e5), 0 in f64, so per period `x_dc ← x_dc + γ·u`, `u = (1 + k0·k_f)·f̃ − k0·k_f·f_d`, with
+//! the force `f̃ = k_e·(x_d − x_dc)` from `d = N + M` periods earlier: `a = γ·(1 + k0·k_f)·k_e`.
+
+use forcetrack::control::nalgebra::{DMatrix, DVector};
+use forcetrack::control::sampled::SampledLoop;
+use forcetrack::control::stability::{
+    InnerLoopModel, LatencySide, LoopModel, MAX_LATENCY, OperatingPoint, closed_loop,
+    max_stable_latency,
+};
+use forcetrack::control::{
+    AxisConfig, AxisMode, ControlError, ForceTrackingGains, Realization, SecondOrderFilter,
+};
+
+use crate::assert_close;
+
+/// The equivalent damping of the paper's gains, k̄_e = 1e4 N/m.
+fn equivalent_damping() -> LoopModel {
+    LoopModel {
+        axis: AxisConfig {
+            mode: AxisMode::ForceTracking {
+                gains: ForceTrackingGains::default(),
+                realization: Realization::EquivalentDamping {
+                    nominal_stiffness: 1e4,
+                },
+            },
+            ..AxisConfig::paper_force_tracking()
+        },
+        ..LoopModel::default()
+    }
+}
+
+/// `(Φ, Γ)` of the equivalent damping's filter `m·ẍ_dc + b_eff·ẋ_dc = u` over T = 2 ms
+/// (b_eff = b + k0·k_v·k̄_e; k·x_dc = k0·α leaves it no stiffness), row-major, and `a = Γ_0·(1 + k0·k_f)` per N/m of `k_e`.
+fn filter_discretization() -> ([f64; 4], [f64; 2], f64) {
+    let b_eff = 100.0 + 1e3 * 26.0 * 1e4;
+    let mut f = SecondOrderFilter::new(1.0, b_eff, 0.0).expect("filter");
+    let (phi, gamma) = f.discretization(2e-3).expect("discretizes");
+    (
+        [phi[(0, 0)], phi[(0, 1)], phi[(1, 0)], phi[(1, 1)]],
+        [gamma[0], gamma[1]],
+        gamma[0] * (1.0 + 1e6),
+    )
+}
+
+/// Levin & May's largest stable delay for gain `a`: the largest `d` with
+/// `a < 2·cos(d·π/(2d + 1))` (the bound decreases with `d`).
+fn levin_may_max_delay(a: f64) -> Option<usize> {
+    let bound = |d: usize| 2.0 * (d as f64 * std::f64::consts::PI / (2 * d + 1) as f64).cos();
+    (0..=MAX_LATENCY).take_while(|&d| a < bound(d)).last()
+}
+
+#[test]
+fn a_delay_line_is_a_shift_register_whose_characteristic_polynomial_is_z_to_the_n() {
+    // The N delay states' block of A is the lower shift matrix J (ones under the diagonal):
+    // J^{N−1} ≠ 0, J^N = 0, so its characteristic polynomial is z^N (every eigenvalue 0).
+    // Exact: the entries are copied ones and zeros.
+    for (sensor, command) in [(1, 0), (4, 0), (0, 3), (2, 5)] {
+        let model = LoopModel {
+            sensor_latency: sensor,
+            command_latency: command,
+            ..equivalent_damping()
+        };
+        let cl = closed_loop(&model, 1e4, &OperatingPoint::default()).expect("builds");
+        let a = cl.dynamics();
+        for (label, n) in [("f_delayed", sensor), ("command_delayed", command)] {
+            let idx: Vec<usize> = (0..cl.labels.len())
+                .filter(|&i| cl.labels[i] == label)
+                .collect();
+            assert_eq!(idx.len(), n, "{label} states");
+            let block = DMatrix::from_fn(n, n, |i, j| a[(idx[i], idx[j])]);
+            let shift = DMatrix::from_fn(n, n, |i, j| if i == j + 1 { 1.0 } else { 0.0 });
+            assert_eq!(block, shift, "{label}: the shift register");
+            if n > 0 {
+                assert_ne!(block.pow(n as u32 - 1), DMatrix::zeros(n, n));
+                assert_eq!(block.pow(n as u32), DMatrix::zeros(n, n), "J^N = 0");
+            }
+        }
+    }
+}
+
+#[test]
+fn the_delayed_loop_has_the_closed_form_characteristic_polynomial() {
+    // The filter X = (x_dc, ẋ_dc) with the force fed back d = N + M periods late,
+    // X_{k+1} = Φ·X_k − Γ·c·e_1ᵀ·X_{k−d} (c = (1 + k0·k_f)·k_e, the ideal inner loop's
+    // x_k = x_d − x_dc,k−M), has (det(M + u·vᵀ) = det M + vᵀ·adj(M)·u)
+    //   p(z) = z^d·(z² − tr Φ·z + det Φ) + c·(Γ_0·(z − Φ_11) + Φ_01·Γ_1),
+    // and the map's other states (the position, the delay lines) add only zero eigenvalues.
+    // With Φ_10 = Φ_11 = 0 (the dead fast pole, e^{−5.2e5}) p is z^{d+1}·(z − 1) + a·z + ε,
+    // ε = c·Φ_01·Γ_1 ≈ 4e-9·a: d + 1 roots near those of z^d·(z − 1) + a (all above 1e-3 in
+    // modulus here) and one within 1e-5 of 0, among the zeros the other states add. So the
+    // map has d + 1 eigenvalues above 1e-3, each a root of p. Tolerance: |p(λ)| ≤ tol·(the
+    // sum of |terms|) with tol = 16·ε·k_e², the eigen-solver's error ε·‖A‖·κ: the force
+    // rows are k_e (N/m) times the position rows, and the eigenvectors' force components
+    // k_e times their positions, so ‖A‖·κ grows as k_e² (measured: 4e-9 relative at 3e3 N/m,
+    // the bound's 3e-8).
+    let ([p00, p01, p10, p11], [g0, g1], a_per_ke) = filter_discretization();
+    let (trace, det) = (p00 + p11, p00 * p11 - p01 * p10);
+    for ke in [3e3, 1e4, 5e4] {
+        let c = (1.0 + 1e6) * ke;
+        for (sensor, command) in [(0, 0), (1, 0), (0, 1), (3, 2), (7, 0)] {
+            let d = sensor + command;
+            let model = LoopModel {
+                sensor_latency: sensor,
+                command_latency: command,
+                ..equivalent_damping()
+            };
+            let cl = closed_loop(&model, ke, &OperatingPoint::default()).expect("builds");
+            let eig = cl.eigenvalues().expect("eigenvalues");
+            let roots: Vec<_> = eig
+                .iter()
+                .filter(|&&(re, im)| re.hypot(im) > 1e-3)
+                .collect();
+            assert_eq!(roots.len(), d + 1, "k_e {ke}, d {d}: p's roots in {eig:?}");
+            for &&(re, im) in &roots {
+                let z = forcetrack::control::nalgebra::Complex::new(re, im);
+                let zd = z.powu(d as u32);
+                let p = zd * (z * z - z * trace + det) + (z * g0 - g0 * p11 + p01 * g1) * c;
+                let r = z.norm();
+                let scale = r.powi(d as i32) * (r * r + trace.abs() * r + det.abs())
+                    + c * (g0 * (r + p11.abs()) + (p01 * g1).abs());
+                let tol = 16.0 * f64::EPSILON * ke * ke;
+                assert!(
+                    p.norm() <= tol * scale,
+                    "k_e {ke}, N {sensor}, M {command}: p({z}) = {p}"
+                );
+            }
+            // Levin & May's loop is this one with ẋ_dc dropped: a = Γ_0·(1 + k0·k_f)·k_e.
+            assert!((a_per_ke * ke - g0 * c).abs() <= 1e-15 * g0 * c);
+        }
+    }
+}
+
+#[test]
+fn the_largest_stable_latency_is_levin_and_mays_bound() {
+    // Over k_e = 1e3 … 3e5, on either side of the loop: the largest stable latency of the
+    // map is the closed form's largest stable delay. What the closed form leaves out, the
+    // rate coupling Φ_01·Γ_1·c (the filter's ẋ_dc, settled within the period), is 4e-9·a:
+    // the grid's a stays 1e-4 away from every bound (checked).
+    let (_, _, a_per_ke) = filter_discretization();
+    let model = equivalent_damping();
+    let op = OperatingPoint::default();
+    let mut seen = std::collections::BTreeSet::new();
+    for i in 0..=40 {
+        let ke = 1e3 * 300f64.powf(i as f64 / 40.0);
+        let a = a_per_ke * ke;
+        let expected = levin_may_max_delay(a);
+        let bound = |d: usize| 2.0 * (d as f64 * std::f64::consts::PI / (2 * d + 1) as f64).cos();
+        assert!(
+            (0..=MAX_LATENCY).all(|d| (a / bound(d) - 1.0).abs() > 1e-4),
+            "k_e {ke} too close to a bound"
+        );
+        for side in [LatencySide::Sensor, LatencySide::Command] {
+            let got = max_stable_latency(&model, ke, &op, side, MAX_LATENCY).expect("scans");
+            assert_eq!(got, expected, "k_e {ke}, a = {a}, {side:?}");
+        }
+        seen.insert(expected);
+    }
+    // The grid crosses many bounds: from ≥ 50 periods down to unstable-free small delays.
+    assert!(seen.len() > 10, "bounds crossed: {seen:?}");
+    // The paper's walls: 19 periods at 1e4 N/m, 3 at 5e4 N/m.
+    for (ke, d) in [(1e4, 19), (5e4, 3)] {
+        let got = max_stable_latency(&model, ke, &op, LatencySide::Sensor, MAX_LATENCY);
+        assert_eq!(got.expect("scans"), Some(d), "k_e {ke}");
+    }
+}
+
+#[test]
+fn only_the_total_latency_matters_to_a_single_loop() {
+    // One loop, z^{−(N+M)}·L(z): the spectral radius depends on N + M alone. Tolerance:
+    // 16·ε·k_e², the eigen-solver's error for these matrices (see the closed-form test
+    // above: the force rows k_e times the position rows), for the same polynomial's roots
+    // from differently built matrices (measured: 5e-9 at 2e4 N/m, the bound's 1.4e-6).
+    // ζ = 0.7, not 1: a critically damped plant's double pole is a Jordan block, whose
+    // eigenvalues the solver finds only to √ε.
+    let inner = InnerLoopModel::SecondOrder {
+        natural_frequency_hz: 20.0,
+        damping_ratio: 0.7,
+    };
+    for base in [
+        equivalent_damping(),
+        LoopModel {
+            inner_loop: inner,
+            ..equivalent_damping()
+        },
+    ] {
+        let rho = |sensor, command| {
+            let m = LoopModel {
+                sensor_latency: sensor,
+                command_latency: command,
+                ..base
+            };
+            let cl = closed_loop(&m, 2e4, &OperatingPoint::default()).expect("builds");
+            let tol = 16.0 * f64::EPSILON * 2e4 * 2e4;
+            (cl.spectral_radius().expect("ρ"), tol)
+        };
+        for total in [1, 3, 6] {
+            let (r0, tol) = rho(total, 0);
+            for m in 1..=total {
+                let (r, _) = rho(total - m, m);
+                assert_close(r, r0, tol, &format!("N + M = {total}"));
+            }
+        }
+        // And the old one-period measurement delay is one period of sensor latency.
+        let delayed = LoopModel {
+            measurement_delay: true,
+            sensor_latency: 1,
+            ..base
+        };
+        let r = closed_loop(&delayed, 2e4, &OperatingPoint::default())
+            .and_then(|c| c.spectral_radius())
+            .expect("ρ");
+        let (r2, tol) = rho(2, 0);
+        assert_close(r, r2, tol, "measurement_delay + 1");
+    }
+}
+
+#[test]
+fn the_delayed_map_is_the_sampled_loop_with_delays() {
+    // Iterating the map reproduces the sampled simulation with the real controller and the
+    // same delay lines, tick by tick, in contact (the filter settles without losing contact
+    // at these latencies). Initial delay states: the first reading (k_e·x0) and the tool held
+    // at x0, as the simulation fills its lines. Tolerance as in the undelayed test: round-off
+    // of 0.4 m positions (1e-12 m) times k_e, grown over the ticks.
+    let inner = InnerLoopModel::SecondOrder {
+        natural_frequency_hz: 20.0,
+        damping_ratio: 1.0,
+    };
+    for (sensor, command, inner_loop) in
+        [(3, 0, inner), (0, 2, inner), (2, 3, InnerLoopModel::Ideal)]
+    {
+        let model = LoopModel {
+            sensor_latency: sensor,
+            command_latency: command,
+            inner_loop,
+            ..LoopModel::default()
+        };
+        let (ke, x0) = (1e4, 0.005);
+        let op = OperatingPoint::default();
+        let cl = closed_loop(&model, ke, &op).expect("builds");
+        let sim = SampledLoop {
+            model,
+            wall_stiffness: ke,
+            wall_position: 0.0,
+            desired_position: op.desired_penetration,
+            desired_force: op.desired_force,
+            initial_position: x0,
+        };
+        let trace = sim.simulate(0.5).expect("runs");
+        assert!(trace.diverged_at.is_none());
+        let n = cl.labels.len() - 1;
+        let mut z = DVector::zeros(n);
+        z[cl.position_index] = x0;
+        for (i, l) in cl.labels.iter().enumerate() {
+            match *l {
+                "f_delayed" => z[i] = ke * x0,
+                "command_delayed" => z[i] = x0,
+                _ => {}
+            }
+        }
+        for tick in &trace.ticks {
+            assert!(tick.force > 0.0, "contact kept (the map is linear)");
+            assert_close(
+                cl.force(&z),
+                tick.force,
+                1e-7,
+                &format!("N {sensor}, M {command} at t = {}", tick.t),
+            );
+            z = cl.step(&z);
+        }
+    }
+}
+
+#[test]
+fn a_latency_beyond_the_cap_is_refused_by_name() {
+    for (sensor, command, name) in [
+        (MAX_LATENCY + 1, 0, "sensor_latency"),
+        (0, MAX_LATENCY + 1, "command_latency"),
+    ] {
+        let model = LoopModel {
+            sensor_latency: sensor,
+            command_latency: command,
+            ..LoopModel::default()
+        };
+        match closed_loop(&model, 1e4, &OperatingPoint::default()) {
+            Err(ControlError::OutOfRange { name: n, .. }) => assert_eq!(n, name),
+            other => panic!("{name}: {other:?}"),
+        }
+    }
+    // At the cap, the scan does not go past it.
+    let at_cap = LoopModel {
+        sensor_latency: MAX_LATENCY,
+        ..equivalent_damping()
+    };
+    let got = max_stable_latency(
+        &at_cap,
+        1e3,
+        &OperatingPoint::default(),
+        LatencySide::Sensor,
+        10,
+    );
+    assert_eq!(got.expect("scans"), Some(0), "no room above the cap");
+}
