@@ -17,6 +17,13 @@ use forcetrack::control::{
     AxisConfig, AxisMode, ControlError, ForceTrackingGains, Realization, SecondOrderFilter,
 };
 
+use std::path::Path;
+
+use forcetrack::sim::edit::{Edits, Source};
+use forcetrack::sim::runner::control::DelayLine;
+use forcetrack::sim::runner::run;
+use forcetrack::sim::scenario::{LoadedScenario, Scenario};
+
 use crate::assert_close;
 
 /// The equivalent damping of the paper's gains, k̄_e = 1e4 N/m.
@@ -277,6 +284,21 @@ fn the_delayed_map_is_the_sampled_loop_with_delays() {
 }
 
 #[test]
+fn the_runners_delay_line_gives_each_value_n_ticks_later() {
+    // n = 3: out = the first value for the first three ticks, then in[k − 3]. Exact: the
+    // values are moved, not computed.
+    let mut line = DelayLine::new(3);
+    let out: Vec<i32> = (10..18).map(|v| line.pass(v)).collect();
+    assert_eq!(out, [10, 10, 10, 10, 11, 12, 13, 14]);
+    let mut none = DelayLine::new(0);
+    assert_eq!((none.pass(4), none.pass(5)), (4, 5));
+    // Refilled (a caller's override): the next three ticks give the fill, then the new ones.
+    line.fill(&-1);
+    assert_eq!([line.pass(1), line.pass(2), line.pass(3)], [-1; 3]);
+    assert_eq!(line.pass(4), 1);
+}
+
+#[test]
 fn a_latency_beyond_the_cap_is_refused_by_name() {
     for (sensor, command, name) in [
         (MAX_LATENCY + 1, 0, "sensor_latency"),
@@ -305,4 +327,133 @@ fn a_latency_beyond_the_cap_is_refused_by_name() {
         10,
     );
     assert_eq!(got.expect("scans"), Some(0), "no room above the cap");
+}
+
+/// fig06's flat wall at `k_e`, the tool held (the motion after the end), 4 s, with the
+/// latencies `(sensor, command)` and the check's inner loop at 200 Hz (the arm's position
+/// loop, motors 1e6 N·m/rad and one IK step, is far faster than the 20 Hz default).
+fn fig06_held(ke: f64, (sensor, command): (usize, usize)) -> LoadedScenario {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/scenarios/fig06.toml");
+    let value = |s: &str| s.parse::<toml::Table>().expect("toml")["v"].clone();
+    let edits = Edits {
+        overrides: [
+            ("wall.stiffness", format!("v = {{ initial = {ke:e} }}")),
+            ("sensor.latency", format!("v = {sensor}")),
+            ("robot.command_latency", format!("v = {command}")),
+            ("task.motion.start", "v = 100.0".into()),
+            ("stability.inner_loop_hz", "v = 200.0".into()),
+        ]
+        .into_iter()
+        .map(|(k, v)| (k.to_string(), value(&v)))
+        .collect(),
+        max_duration: Some(4.0),
+        ..Edits::default()
+    };
+    edits.load(Source::File(&path)).expect("fig06 loads")
+}
+
+/// Whether the arm holds: the run completes and the force error's envelope decays, its
+/// largest |e_f| over 3-4 s below that over 1-2 s, or both within 1e-3 N (settled: e_ss =
+/// 5e-5 N). Returns the verdict and the two maxima [N].
+fn arm_holds(loaded: &LoadedScenario) -> (bool, f64, f64) {
+    let log = run(loaded, &mut |_| {}).expect("runs");
+    let max_in = |a: f64, b: f64| {
+        log.rows
+            .iter()
+            .filter(|r| r.t >= a && r.t < b)
+            .map(|r| r.force_error.abs())
+            .fold(0.0, f64::max)
+    };
+    let (mid, late) = (max_in(1.0, 2.0), max_in(3.0, 4.0));
+    (
+        log.stats.complete && (late < mid || late.max(mid) < 1e-3),
+        mid,
+        late,
+    )
+}
+
+#[test]
+fn the_arm_confirms_the_predicted_latency_edge_within_one_period() {
+    // The check's edge L (largest stable latency, from the scenario's own loop model) against
+    // the arm's: at L the arm holds; beyond its edge the loop is unstable, and the unilateral
+    // wall bounds the growth in a limit cycle through contact loss (|e_f| ≥ f_d = 50 N).
+    // Measured: k_e = 1e4, L = 19, the arm holds at 19 and 20 (20 decays 0.73×/s; the model's
+    // ρ there is 1.00014, e-fold in 14 s), at 21 it cycles at 55 N: the arm's edge is L + 1.
+    // k_e = 5e4, L = 3: the arm holds at 3 and cycles at 61 N at 4, on either side.
+    for (ke, side, beyond) in [
+        (1e4, LatencySide::Sensor, 2),
+        (5e4, LatencySide::Sensor, 1),
+        (5e4, LatencySide::Command, 1),
+    ] {
+        let at = |n: usize| match side {
+            LatencySide::Sensor => (n, 0),
+            LatencySide::Command => (0, n),
+        };
+        let base = fig06_held(ke, (0, 0));
+        // The tool held: the loop at rest (no sliding, no friction estimate).
+        let op = OperatingPoint::default();
+        let edge = max_stable_latency(&base.loop_model(), ke, &op, side, MAX_LATENCY)
+            .expect("scans")
+            .expect("stable without latency");
+        let (holds, mid, late) = arm_holds(&fig06_held(ke, at(edge)));
+        assert!(holds, "k_e {ke}, {side:?} {edge}: |e_f| {mid} → {late} N");
+        let (holds, mid, late) = arm_holds(&fig06_held(ke, at(edge + beyond)));
+        assert!(
+            !holds && late >= 50.0,
+            "k_e {ke}, {side:?} {}: |e_f| {mid} → {late} N",
+            edge + beyond
+        );
+        println!("k_e {ke}: {side:?} edge {edge}, beyond +{beyond}: {mid} → {late} N");
+    }
+}
+
+#[test]
+fn the_paper_walls_edges_from_the_scenario_check() {
+    // The scenario's check (200 Hz inner-loop model) at rest gives the edges the arm test
+    // uses: 19 and 3 periods, the ideal inner loop's Levin-May values (above).
+    for (ke, edge) in [(1e4, 19), (5e4, 3)] {
+        let loaded = fig06_held(ke, (0, 0));
+        let got = max_stable_latency(
+            &loaded.loop_model(),
+            ke,
+            &OperatingPoint::default(),
+            LatencySide::Sensor,
+            MAX_LATENCY,
+        );
+        assert_eq!(got.expect("scans"), Some(edge), "k_e {ke}");
+    }
+}
+
+#[test]
+fn the_latency_keys_are_checked_and_named() {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/scenarios/fig06.toml");
+    let text = std::fs::read_to_string(&path).expect("fig06");
+    for (section, line, key) in [
+        ("[sensor]", "latency = 51", "sensor.latency"),
+        ("[robot]", "command_latency = 51", "robot.command_latency"),
+        ("[sensor]", "latency = -1", "latency"),
+        ("[robot]", "command_latency = 1.5", "command_latency"),
+    ] {
+        let edited = match text.contains(section) {
+            true => text.replacen(section, &format!("{section}\n{line}"), 1),
+            false => format!("{text}\n{section}\n{line}\n"),
+        };
+        let err = Scenario::load_str(&edited, &path)
+            .err()
+            .unwrap_or_else(|| panic!("{line} accepted"))
+            .to_string();
+        assert!(
+            err.contains("fig06.toml") && err.contains(key),
+            "{line}: {err}"
+        );
+    }
+    // And a loaded scenario's check carries them into its loop model and its words.
+    let loaded = fig06_held(1e4, (2, 1));
+    let m = loaded.loop_model();
+    assert_eq!((m.sensor_latency, m.command_latency), (2, 1));
+    assert_eq!(
+        loaded.latency_text().as_deref(),
+        Some("sensor latency 2, command latency 1 control periods")
+    );
+    assert_eq!(fig06_held(1e4, (0, 0)).latency_text(), None);
 }

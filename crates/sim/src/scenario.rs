@@ -23,6 +23,7 @@
 //! ik_seed = [0.0, 0.3, 0.0, 1.4, 0.0, 1.0, 0.0]   # start of the initial IK (default: srs7's)
 //! min_link_mass = 0.01                # lower bounds for moving bodies, applied with a warning
 //! min_link_inertia = 1e-6             #   (MuJoCo's boundmass/boundinertia; default none)
+//! command_latency = 0                 # the controller's offsets act this many control periods late
 //!
 //! [tool]                              # optional
 //! link = "tool_tip"                   # URDF link at the ball centre (default tool_tip)
@@ -69,6 +70,7 @@
 //! motion_stiffness = 1000.0
 //!
 //! [sensor]                            # optional: forcetrack_sim::sensor::SensorOptions
+//! latency = 0                         #   the controller reads the reading this many periods old
 //! [contact]                           # optional: forcetrack_sim::contact::ContactModel
 //! [watchdog]                          # optional
 //! max_force = 1000.0                  # stop above this contact force [N]
@@ -181,6 +183,10 @@ pub struct RobotSpec {
     /// `boundinertia`), applied with a warning. Default: none.
     #[serde(default)]
     pub min_link_inertia: Option<f64>,
+    /// Command latency `M` \[control periods\], 0 to 50: the offsets the controller computes
+    /// at tick k take effect at tick k+M. Default: 0.
+    #[serde(default)]
+    pub command_latency: usize,
 }
 
 impl Default for RobotSpec {
@@ -196,6 +202,7 @@ impl Default for RobotSpec {
             ik_seed: None,
             min_link_mass: None,
             min_link_inertia: None,
+            command_latency: 0,
         }
     }
 }
@@ -1012,6 +1019,16 @@ impl Scenario {
         }
         pos("tool.radius", self.tool.radius)?;
         pos("robot.motor_stiffness", self.robot.motor_stiffness)?;
+        let max = forcetrack_control::stability::MAX_LATENCY;
+        if self.robot.command_latency > max {
+            return Err(e(
+                "robot.command_latency",
+                format!(
+                    "must be 0 to {max} control periods, got {}",
+                    self.robot.command_latency
+                ),
+            ));
+        }
         if self.physics.substeps == 0 || self.physics.pgs_iterations == 0 {
             return Err(e(
                 "physics",
@@ -1518,9 +1535,19 @@ impl LoadedScenario {
                 natural_frequency_hz: s.stability.inner_loop_hz,
                 damping_ratio: s.stability.inner_loop_damping,
             },
-            sensor_latency: 0,
-            command_latency: 0,
+            sensor_latency: s.sensor.latency,
+            command_latency: s.robot.command_latency,
         }
+    }
+
+    /// The run's latencies in words, `sensor latency N, command latency M control periods`;
+    /// `None` when both are 0 (what the stability statements append).
+    pub fn latency_text(&self) -> Option<String> {
+        let (n, m) = (
+            self.scenario.sensor.latency,
+            self.scenario.robot.command_latency,
+        );
+        (n + m > 0).then(|| format!("sensor latency {n}, command latency {m} control periods"))
     }
 
     /// The stability check over the range of wall stiffness the run will see.
@@ -1698,12 +1725,14 @@ impl LoadedScenario {
         let s = &self.scenario;
         if !self.predicted_stable(report) && !s.expect_unstable {
             return Some(Refusal::Unstable(format!(
-                "the stability check rejects these gains (spectral radius {:.6} at k_e = {} N/m, control period {} s, inner loop {} Hz): \
+                "the stability check rejects these gains (spectral radius {:.6} at k_e = {} N/m, control period {} s, inner loop {} Hz{}): \
                  the run would diverge. Fix the gains (see `forcetrack stability`), or set `expect_unstable = true` to run it anyway.",
                 report.spectral_radius,
                 report.wall_stiffness,
                 s.control_period,
-                s.stability.inner_loop_hz
+                s.stability.inner_loop_hz,
+                self.latency_text()
+                    .map_or_else(String::new, |l| format!(", {l}"))
             )));
         }
         self.impact()

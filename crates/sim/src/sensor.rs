@@ -18,6 +18,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::{Result, invalid};
 use crate::rng::SplitMix64;
+use forcetrack_control::stability::MAX_LATENCY;
 
 /// Options of the sensor; each default is stated on its field (all off: an ideal sensor).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -38,6 +39,10 @@ pub struct SensorOptions {
     pub saturation: [f64; 2],
     /// Reading rate \[Hz\]; `None` (default): every physics step.
     pub rate_hz: Option<f64>,
+    /// Latency `N` \[control periods\], 0 to [`MAX_LATENCY`]: the controller's tick k uses
+    /// the reading taken at tick k−N (the runner's delay line; the log keeps the reading at
+    /// its own time). Default: 0.
+    pub latency: usize,
 }
 
 impl Default for SensorOptions {
@@ -50,6 +55,7 @@ impl Default for SensorOptions {
             cutoff_hz: None,
             saturation: [f64::INFINITY; 2],
             rate_hz: None,
+            latency: 0,
         }
     }
 }
@@ -80,6 +86,15 @@ impl SensorOptions {
             {
                 return Err(invalid(name, "must be finite and > 0"));
             }
+        }
+        if self.latency > MAX_LATENCY {
+            return Err(invalid(
+                "sensor.latency",
+                format!(
+                    "must be 0 to {MAX_LATENCY} control periods, got {}",
+                    self.latency
+                ),
+            ));
         }
         Ok(())
     }

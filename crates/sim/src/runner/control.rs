@@ -1,7 +1,12 @@
 //! The control stage: at every control tick, the controller's measurements are built from
 //! the observation ([`measurements`]) and the controller updated ([`tick`]); its command is
 //! held between ticks as a first-order hold ([`HeldCommand`]), or replaced by a caller's
-//! offsets ([`HeldCommand::set_override`]).
+//! offsets ([`HeldCommand::set_override`]). The latencies are delay lines of control ticks
+//! ([`DelayLine`]): the reading the controller sees at tick k is the one taken at tick k−N
+//! (`[sensor] latency`), and the command it computes there is in force from tick k+M
+//! (`[robot] command_latency`), its first-order hold shifted by M periods.
+
+use std::collections::VecDeque;
 
 use forcetrack_control::error::ControlError;
 use forcetrack_control::{AxisCommand, AxisMeasurement, ImpedanceController};
@@ -34,6 +39,45 @@ impl HeldCommand {
         });
         self.command[0].force_error = force_error;
         self.tick_end = t;
+    }
+}
+
+/// A delay of `n` control ticks: the value passed in at tick k comes out at tick k+n. Until
+/// `n` values have gone in, the first one comes out (the line starts filled with it). No
+/// allocation after [`new`](Self::new); `n = 0` passes every value straight through.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DelayLine<T> {
+    line: VecDeque<T>,
+    n: usize,
+}
+
+impl<T: Clone> DelayLine<T> {
+    /// An empty line of `n` ticks.
+    pub fn new(n: usize) -> Self {
+        Self {
+            line: VecDeque::with_capacity(n + 1),
+            n,
+        }
+    }
+
+    /// The tick's `value` in; out, the one passed in `n` ticks earlier.
+    pub fn pass(&mut self, value: T) -> T {
+        if self.n == 0 {
+            return value;
+        }
+        if self.line.is_empty() {
+            self.fill(&value);
+        }
+        // The line holds n ≥ 1 values here: the fallback is never taken.
+        let out = self.line.pop_front().unwrap_or_else(|| value.clone());
+        self.line.push_back(value);
+        out
+    }
+
+    /// Every value in the line replaced by `value` (what the next `n` ticks give out).
+    pub fn fill(&mut self, value: &T) {
+        self.line.clear();
+        self.line.extend(std::iter::repeat_n(value.clone(), self.n));
     }
 }
 
@@ -99,14 +143,18 @@ pub fn measurements(m: &MeasurementInputs) -> [AxisMeasurement; 3] {
 /// One control tick at `t` \[s\]: the controller updated with `measurements` over `period`
 /// \[s\]; its command, the state at `t + period`, held from now on. On an error the command
 /// in force stays.
+///
+/// With a command latency the command computed now goes into `line` and the one computed
+/// M ticks ago comes out, re-timed to this period (`tick_end = t + period`): the hold is the
+/// undelayed one shifted by M periods.
 pub fn tick(
     controller: &mut ImpedanceController,
-    held: &mut HeldCommand,
+    (held, line): (&mut HeldCommand, &mut DelayLine<[AxisCommand; 3]>),
     measurements: &[AxisMeasurement; 3],
     t: f64,
     period: f64,
 ) -> Result<(), ControlError> {
-    held.command = controller.update(measurements, period)?;
+    held.command = line.pass(controller.update(measurements, period)?);
     held.tick_end = t + period;
     Ok(())
 }

@@ -25,7 +25,10 @@
 //! 2. **control** ([`control`]), at every control tick (`control_period`, a multiple of
 //!    `dt`): the controller's measurements built from the observation
 //!    ([`control::measurements`]) and one update of each axis controller; its outputs `x_dc`
-//!    are held until the next tick ([`HeldCommand`]);
+//!    are held until the next tick ([`HeldCommand`]). With `[sensor] latency = N` the tick
+//!    sees the reading taken N ticks earlier, with `[robot] command_latency = M` the command
+//!    is in force M ticks after it was computed ([`control::DelayLine`]); the log keeps the
+//!    reading of its own step and the command in force;
 //! 3. **log** ([`state`], [`log`]): the step's [`LoopState`] (what the accessors read), the
 //!    [`Row`] written from it and handed to the sink;
 //! 4. **watchdog** ([`watchdog`]): the state against the scenario's limits, a typed
@@ -60,7 +63,7 @@ use std::sync::OnceLock;
 use std::time::Instant;
 
 use forcetrack_control::reference::MotionProfile;
-use forcetrack_control::{ImpedanceController, TargetImpedance};
+use forcetrack_control::{AxisCommand, ImpedanceController, TargetImpedance};
 use nalgebra::Vector3;
 use serde::Serialize;
 
@@ -252,6 +255,10 @@ pub struct Stepper {
     controller: ImpedanceController,
     /// The controller's command in force (or a caller's override).
     held: HeldCommand,
+    /// The latencies: the readings of the last `sensor.latency` ticks, the commands of the
+    /// last `robot.command_latency`.
+    readings: control::DelayLine<Vector3<f64>>,
+    commands: control::DelayLine<[AxisCommand; 3]>,
     inner: InnerLoop,
     watchdog: Watchdog,
     motion: MotionProfile,
@@ -387,6 +394,8 @@ impl Stepper {
             },
             controller,
             held: HeldCommand::default(),
+            readings: control::DelayLine::new(s.sensor.latency),
+            commands: control::DelayLine::new(s.robot.command_latency),
             inner,
             watchdog: Watchdog::new(s.watchdog, s.task.desired_force, model.dof_limits()),
             motion: s.task.motion.profile(),
@@ -532,21 +541,36 @@ impl Stepper {
         let mut sensed = self
             .observer
             .observe(&mut self.arm, &self.loaded, &axes, t, dt)?;
+        let tick = self.k.is_multiple_of(self.per_tick);
+        // The reading the controller sees: the one taken `sensor.latency` ticks ago.
+        let seen = if tick {
+            self.readings.pass(sensed.force_world)
+        } else {
+            sensed.force_world
+        };
         if let Some(surface) = self.surface.as_mut()
-            && self.k.is_multiple_of(self.per_tick)
+            && tick
         {
             // The frame turns at the tick, before the controller reads the forces along it.
             let period = self.loaded.scenario.control_period;
-            surface.tick(&sensed.force_world, &sensed.centre, t, period)?;
+            surface.tick(&seen, &sensed.centre, t, period)?;
             let [ex, ey, ez] = *surface.axes();
             let f = sensed.force_world;
             sensed.forces = [-f.dot(&ex), -f.dot(&ey), -f.dot(&ez)];
         }
+        let seen = Seen {
+            forces: if seen == sensed.force_world {
+                sensed.forces
+            } else {
+                self.task_axes().map(|e| -seen.dot(&e))
+            },
+            force_world: seen,
+        };
         let t1 = now();
         // 2. Control at the ticks (or the caller's offsets).
         let xd = self.loaded.desired_tip(t);
         let mut stop = sensed.bad.take();
-        if let Some(e) = self.control(offset_override, &sensed, &xd, t) {
+        if let Some(e) = self.control(offset_override, (&sensed, &seen), &xd, t) {
             stop = Some(e);
         }
         let t2 = now();
@@ -632,13 +656,15 @@ impl Stepper {
         })
     }
 
-    /// The control stage of the step at `t` (desired tip `xd`): a caller's override held,
-    /// or at a tick the controller updated with the measurements built from `sensed`.
-    /// Returns the stop of a controller that refused its measurements.
+    /// The control stage of the step at `t` (desired tip `xd`): a caller's override held
+    /// (in force at once, and for the command latency's ticks after it ends), or at a tick
+    /// the controller updated with the measurements built from `sensed`, the force being
+    /// the reading it `seen` (the latency's). Returns the stop of a controller that refused
+    /// its measurements.
     fn control(
         &mut self,
         offset_override: Option<[f64; 3]>,
-        sensed: &Sensed,
+        (sensed, seen): (&Sensed, &Seen),
         xd: &Vector3<f64>,
         t: f64,
     ) -> Option<StopReason> {
@@ -646,12 +672,13 @@ impl Stepper {
         if let Some(o) = offset_override {
             self.held
                 .set_override(o, s.task.desired_force - sensed.forces[0], t);
+            self.commands.fill(&self.held.command);
             None
         } else if self.k.is_multiple_of(self.per_tick) {
             let mut m = control::measurements(&control::MeasurementInputs {
                 axes: self.task_axes(),
-                force_world: sensed.force_world,
-                forces: sensed.forces,
+                force_world: seen.force_world,
+                forces: seen.forces,
                 desired_force: s.task.desired_force,
                 desired: *xd,
                 centre: sensed.centre,
@@ -675,7 +702,7 @@ impl Stepper {
             }
             control::tick(
                 &mut self.controller,
-                &mut self.held,
+                (&mut self.held, &mut self.commands),
                 &m,
                 t,
                 s.control_period,
@@ -930,6 +957,13 @@ impl Stepper {
     }
 }
 
+/// The reading the control tick sees (after the sensor latency): world force, and along
+/// the task axes `f_i = −F·e_i` \[N\].
+struct Seen {
+    force_world: Vector3<f64>,
+    forces: [f64; 3],
+}
+
 /// The angle between two vectors \[deg\] (`atan2` of the cross and dot products: accurate at
 /// small angles, where `acos` of the dot product loses half the digits).
 fn angle_deg(a: &Vector3<f64>, b: &Vector3<f64>) -> f64 {
@@ -946,14 +980,17 @@ pub fn word_stop(loaded: &LoadedScenario, stop: &StopReason) -> String {
     }
     let prediction = match loaded.stability() {
         Ok(rep) => format!(
-            "the stability check predicted {} (spectral radius {:.4} at k_e = {} N/m)",
+            "the stability check predicted {} (spectral radius {:.4} at k_e = {} N/m{})",
             if loaded.predicted_stable(&rep) {
                 "a stable loop"
             } else {
                 "instability"
             },
             rep.spectral_radius,
-            rep.wall_stiffness
+            rep.wall_stiffness,
+            loaded
+                .latency_text()
+                .map_or_else(String::new, |l| format!(", {l}"))
         ),
         Err(e) => format!("the stability check failed: {e}"),
     };
