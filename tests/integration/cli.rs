@@ -550,3 +550,78 @@ fn a_closed_pipe_ends_quietly() {
         );
     }
 }
+
+#[test]
+fn stability_max_latency_prints_each_realizations_edge() {
+    // The paper's gains, ideal inner loop: the law as written is unstable at any latency, the
+    // equivalent damping and the default hold 19 periods at 1e4 N/m and 3 at 5e4 N/m
+    // (Levin & May's bound, see stability_latency.rs).
+    let args = [
+        "stability",
+        "--max-latency",
+        "--ke-min",
+        "1e4",
+        "--ke-max",
+        "5e4",
+        "--ke-points",
+        "2",
+    ];
+    let (ok, out, err) = forcetrack(&args);
+    assert!(ok, "{err}");
+    assert!(
+        out.contains("latency: sensor 0, command 0 periods"),
+        "{out}"
+    );
+    let row = |ke: &str| {
+        out.lines()
+            .find(|l| l.split_whitespace().next() == Some(ke))
+            .map(|l| l.split_whitespace().skip(1).collect::<Vec<_>>())
+            .unwrap_or_else(|| panic!("no row {ke}: {out}"))
+    };
+    assert_eq!(row("10000"), ["—", "19", "19"]);
+    assert_eq!(row("50000"), ["—", "3", "3"]);
+    let mut with_json = args.to_vec();
+    with_json.push("--json");
+    let v = json(&with_json);
+    let cells = &v["max_latency"][1]["columns"];
+    assert_eq!(cells[2]["model"], "wall-velocity-feedforward");
+    assert_eq!(
+        (cells[2]["sensor"].as_u64(), cells[0]["sensor"].as_u64()),
+        (Some(3), None)
+    );
+    // A latency beyond the cap is an error naming it.
+    let (ok, _, err) = forcetrack(&["stability", "--command-latency", "51"]);
+    assert!(!ok && err.contains("command_latency"), "{err}");
+}
+
+#[test]
+fn check_and_run_state_the_scenarios_latencies() {
+    let root = env!("CARGO_MANIFEST_DIR");
+    let dir = crate::temp_dir("latency-check");
+    let text = std::fs::read_to_string(format!("{root}/assets/scenarios/fig06.toml"))
+        .expect("fig06")
+        .replace(
+            "file = \"../walls/flat.toml\"",
+            &format!("file = \"{root}/assets/walls/flat.toml\""),
+        );
+    let write = |name: &str, sensor: usize| {
+        let p = dir.join(name);
+        std::fs::write(&p, format!("{text}\n[sensor]\nlatency = {sensor}\n")).expect("write");
+        p.to_str().expect("utf-8").to_string()
+    };
+    let one = write("one.toml", 1);
+    let (ok, out, err) = forcetrack(&["check", &one]);
+    assert!(ok, "{err}");
+    assert!(
+        out.contains("stability check: stable")
+            && out.contains("sensor latency 1, command latency 0 control periods"),
+        "{out}"
+    );
+    // 20 periods is beyond the check's edge (14 with its 20 Hz inner loop): refused, saying so.
+    let twenty = write("twenty.toml", 20);
+    let (ok, _, err) = forcetrack(&["run", &twenty, "--out", dir.to_str().expect("utf-8")]);
+    assert!(
+        !ok && err.contains("stability check rejects") && err.contains("sensor latency 20"),
+        "{err}"
+    );
+}

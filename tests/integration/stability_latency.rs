@@ -332,7 +332,12 @@ fn a_latency_beyond_the_cap_is_refused_by_name() {
 /// fig06's flat wall at `k_e`, the tool held (the motion after the end), 4 s, with the
 /// latencies `(sensor, command)` and the check's inner loop at 200 Hz (the arm's position
 /// loop, motors 1e6 N·m/rad and one IK step, is far faster than the 20 Hz default).
-fn fig06_held(ke: f64, (sensor, command): (usize, usize)) -> LoadedScenario {
+fn fig06_held(ke: f64, latency: (usize, usize)) -> LoadedScenario {
+    fig06_held_with(ke, latency, 1e4)
+}
+
+/// [`fig06_held`] with the equivalent damping's nominal stiffness `k̄_e` \[N/m\].
+fn fig06_held_with(ke: f64, (sensor, command): (usize, usize), nominal: f64) -> LoadedScenario {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/scenarios/fig06.toml");
     let value = |s: &str| s.parse::<toml::Table>().expect("toml")["v"].clone();
     let edits = Edits {
@@ -342,6 +347,7 @@ fn fig06_held(ke: f64, (sensor, command): (usize, usize)) -> LoadedScenario {
             ("robot.command_latency", format!("v = {command}")),
             ("task.motion.start", "v = 100.0".into()),
             ("stability.inner_loop_hz", "v = 200.0".into()),
+            ("controller.nominal_stiffness", format!("v = {nominal:e}")),
         ]
         .into_iter()
         .map(|(k, v)| (k.to_string(), value(&v)))
@@ -379,31 +385,34 @@ fn the_arm_confirms_the_predicted_latency_edge_within_one_period() {
     // wall bounds the growth in a limit cycle through contact loss (|e_f| ≥ f_d = 50 N).
     // Measured: k_e = 1e4, L = 19, the arm holds at 19 and 20 (20 decays 0.73×/s; the model's
     // ρ there is 1.00014, e-fold in 14 s), at 21 it cycles at 55 N: the arm's edge is L + 1.
-    // k_e = 5e4, L = 3: the arm holds at 3 and cycles at 61 N at 4, on either side.
-    for (ke, side, beyond) in [
-        (1e4, LatencySide::Sensor, 2),
-        (5e4, LatencySide::Sensor, 1),
-        (5e4, LatencySide::Command, 1),
+    // k_e = 5e4, L = 3: the arm holds at 3 and cycles at 61 N at 4, on either side. The
+    // recommendation for more latency, k̄_e = 2e4 N/m: L = 7 at 5e4, the arm holds at 7 and
+    // cycles at 52 N at 8.
+    for (ke, side, beyond, nominal) in [
+        (1e4, LatencySide::Sensor, 2, 1e4),
+        (5e4, LatencySide::Sensor, 1, 1e4),
+        (5e4, LatencySide::Command, 1, 1e4),
+        (5e4, LatencySide::Sensor, 1, 2e4),
     ] {
         let at = |n: usize| match side {
             LatencySide::Sensor => (n, 0),
             LatencySide::Command => (0, n),
         };
-        let base = fig06_held(ke, (0, 0));
+        let base = fig06_held_with(ke, (0, 0), nominal);
         // The tool held: the loop at rest (no sliding, no friction estimate).
         let op = OperatingPoint::default();
         let edge = max_stable_latency(&base.loop_model(), ke, &op, side, MAX_LATENCY)
             .expect("scans")
             .expect("stable without latency");
-        let (holds, mid, late) = arm_holds(&fig06_held(ke, at(edge)));
+        let (holds, mid, late) = arm_holds(&fig06_held_with(ke, at(edge), nominal));
         assert!(holds, "k_e {ke}, {side:?} {edge}: |e_f| {mid} → {late} N");
-        let (holds, mid, late) = arm_holds(&fig06_held(ke, at(edge + beyond)));
+        let (holds, mid, late) = arm_holds(&fig06_held_with(ke, at(edge + beyond), nominal));
         assert!(
             !holds && late >= 50.0,
             "k_e {ke}, {side:?} {}: |e_f| {mid} → {late} N",
             edge + beyond
         );
-        println!("k_e {ke}: {side:?} edge {edge}, beyond +{beyond}: {mid} → {late} N");
+        println!("k_e {ke}, k̄_e {nominal}: {side:?} edge {edge}, +{beyond}: {mid} → {late} N");
     }
 }
 
@@ -456,4 +465,47 @@ fn the_latency_keys_are_checked_and_named() {
         Some("sensor latency 2, command latency 1 control periods")
     );
     assert_eq!(fig06_held(1e4, (0, 0)).latency_text(), None);
+}
+
+#[test]
+fn while_sliding_the_surface_observer_is_what_a_sensor_latency_upsets() {
+    // The map while sliding (fig06's peak 0.094 m/s): the default realization tolerates one
+    // period of sensor latency with its 100 Hz surface observer (which compares the encoders'
+    // position, undelayed, with the delayed force), 19 with it off or on the command side.
+    // On the arm (fig06 as bundled, 10 s, the 0.4 m slide): without latency max |e_f| in
+    // motion is 2.6e-4 N; with 2 periods of sensor latency the observer's loop, unstable in
+    // the map, is held by its slope limit and gate at 1.6 N; with it off the latency costs
+    // nothing (the same 2.6e-4 N to 1e-6 N), and so does a 2-period command latency.
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/scenarios/fig06.toml");
+    let max_in_motion = |overrides: &[(&str, &str)]| {
+        let edits = Edits {
+            overrides: overrides
+                .iter()
+                .map(|(k, v)| {
+                    let t: toml::Table = format!("v = {v}").parse().expect("toml");
+                    ((*k).to_string(), t["v"].clone())
+                })
+                .collect(),
+            ..Edits::default()
+        };
+        let loaded = edits.load(Source::File(&path)).expect("loads");
+        let log = run(&loaded, &mut |_| {}).expect("runs");
+        let m = forcetrack::sim::metrics::compute(&loaded, &log);
+        assert!(m.complete, "{overrides:?}");
+        m.max_force_error_motion_n.expect("motion")
+    };
+    let none = max_in_motion(&[]);
+    assert!(none < 3e-4, "no latency: {none} N");
+    let observed = max_in_motion(&[("sensor.latency", "2")]);
+    assert!(observed > 1.0, "observer on, 2 periods: {observed} N");
+    for overrides in [
+        &[
+            ("sensor.latency", "2"),
+            ("controller.observer_cutoff_hz", "0.0"),
+        ][..],
+        &[("robot.command_latency", "2")][..],
+    ] {
+        let got = max_in_motion(overrides);
+        assert_close(got, none, 1e-6, &format!("{overrides:?}"));
+    }
 }

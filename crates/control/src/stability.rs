@@ -370,6 +370,32 @@ fn inner_loop_rows(
     Ok(())
 }
 
+/// The inner loop's and the delay lines' rows: the plant (position at `ix`) driven by the
+/// command in force, `c_k` or `p_M = c_{k−M}` through the command delay line, and the shift
+/// registers of the readings (fed `f_k`) and of the commands (fed `c_k`).
+fn plant_and_delay_rows(
+    model: &LoopModel,
+    layout: &StateLayout,
+    rows: &mut [DVector<f64>],
+    (command, f_true): (&DVector<f64>, &DVector<f64>),
+    ix: usize,
+) -> Result<()> {
+    let n1 = rows.len();
+    let unit = |i: usize| {
+        let mut r = DVector::zeros(n1);
+        r[i] = 1.0;
+        r
+    };
+    let in_force = layout
+        .commands
+        .last()
+        .map_or_else(|| command.clone(), |&i| unit(i));
+    inner_loop_rows(model, rows, (ix, layout.plant_v.unwrap_or(ix)), in_force)?;
+    shift_rows(rows, &layout.delayed, f_true, unit);
+    shift_rows(rows, &layout.commands, command, unit);
+    Ok(())
+}
+
 /// The rows of a delay line (a shift register) at `line`: `line[0] ← input`,
 /// `line[j] ← line[j−1]`.
 fn shift_rows(
@@ -625,19 +651,7 @@ pub fn closed_loop(
     let mut rows: Vec<DVector<f64>> = vec![DVector::zeros(n1); n1];
     rows[ix_dc] = x_dc_next;
     rows[iv_dc] = v_dc_next;
-    // The command in force: c_k, or p_M = c_{k−M} through the command delay line.
-    let in_force = layout
-        .commands
-        .last()
-        .map_or_else(|| command.clone(), |&i| unit(i));
-    inner_loop_rows(
-        model,
-        &mut rows,
-        (ix, layout.plant_v.unwrap_or(ix)),
-        in_force,
-    )?;
-    shift_rows(&mut rows, &layout.delayed, &f_true, unit);
-    shift_rows(&mut rows, &layout.commands, &command, unit);
+    plant_and_delay_rows(model, &layout, &mut rows, (&command, &f_true), ix)?;
     // The states the law and the measurement add, each with its update row.
     let extra = [
         layout.prev_meas.map(|i| (i, f_meas.clone())),

@@ -40,6 +40,8 @@ pub fn run(args: CheckArgs) -> Result<()> {
                 "stable_ke_range_n_per_m": rep.scan.as_ref().and_then(|s| s.stable_range).map(|(a, b)| [a, b]),
                 "predicted_steady_error_n": rep.predicted_steady_error_n,
                 "dominant_time_constant_s": rep.dominant_time_constant_s,
+                "sensor_latency": loaded.scenario().sensor.latency,
+                "command_latency": loaded.scenario().robot.command_latency,
                 "initial_configuration_rad": loaded.q0(),
                 "start_seed": match loaded.start_seed() {
                     forcetrack::sim::ik::SeedUsed::Given => "given".to_string(),
@@ -61,11 +63,14 @@ pub fn run(args: CheckArgs) -> Result<()> {
             );
         }
         println!(
-            "  stability check: {} (spectral radius {} at k_e = {} N/m; predicted e_ss {} N)",
+            "  stability check: {} (spectral radius {} at k_e = {} N/m; predicted e_ss {} N; {})",
             if stable { "stable" } else { "UNSTABLE" },
             num(rep.spectral_radius),
             num(rep.wall_stiffness),
-            num(rep.predicted_steady_error_n)
+            num(rep.predicted_steady_error_n),
+            loaded
+                .latency_text()
+                .unwrap_or_else(|| "no latency".to_string())
         );
         if !stable && !loaded.scenario().expect_unstable {
             println!(

@@ -8,7 +8,8 @@ use forcetrack::control::law::WallFollowing;
 use forcetrack::control::paper;
 use forcetrack::control::peers::{JungParams, SerajiParams, eta_bound};
 use forcetrack::control::stability::{
-    InnerLoopModel, LoopModel, OperatingPoint, ScanReport, StabilityReport, StiffnessScan, analyze,
+    InnerLoopModel, LatencySide, LoopModel, MAX_LATENCY, OperatingPoint, ScanReport,
+    StabilityReport, StiffnessScan, analyze, max_stable_latency,
 };
 use forcetrack::control::{AxisConfig, AxisMode, ForceTrackingGains, Realization, TargetImpedance};
 use serde::{Deserialize, Serialize};
@@ -83,6 +84,10 @@ pub struct Args {
     /// Wall-velocity feed-forward: cut-off of the friction estimate [Hz] [default: 0.2].
     #[arg(long)]
     friction_cutoff_hz: Option<f64>,
+    /// Wall-velocity feed-forward: bandwidth of the surface observer while sliding [Hz]; 0
+    /// turns it off (`[controller] observer_cutoff_hz`) [default: 100].
+    #[arg(long)]
+    observer_cutoff_hz: Option<f64>,
     /// Speed at which the tool slides along the wall [m/s] [default: 0]; above 5 mm/s the
     /// wall-velocity feed-forward's friction estimate is part of the loop analysed.
     #[arg(long)]
@@ -100,6 +105,22 @@ pub struct Args {
     #[arg(long)]
     #[serde(default)]
     measurement_delay: bool,
+    /// Sensor latency N [control periods, 0-50]: the force used at tick k is the one read at
+    /// tick k−N (a scenario's `[sensor] latency`) [default: 0].
+    #[arg(long, value_name = "N")]
+    sensor_latency: Option<usize>,
+    /// Command latency M [control periods, 0-50]: the command computed at tick k drives the
+    /// inner loop from tick k+M (a scenario's `[robot] command_latency`) [default: 0].
+    #[arg(long, value_name = "M")]
+    command_latency: Option<usize>,
+    /// Also print, for each k_e of the scan, the largest latency (every one from 0 up to it
+    /// stable, up to 50 periods) of each realization of the variable-stiffness law at these
+    /// gains (literal = the paper's law as written; wall-velocity-feedforward = the default),
+    /// or of the law analysed: the sensor latency with the command latency as given, and the
+    /// command latency with the sensor latency as given.
+    #[arg(long)]
+    #[serde(default)]
+    max_latency: bool,
     /// Inner position loop natural frequency [Hz]; without it the inner loop is ideal.
     #[arg(long)]
     inner_loop_hz: Option<f64>,
@@ -145,11 +166,15 @@ impl Args {
             nominal_stiffness: self.nominal_stiffness.or(file.nominal_stiffness),
             derivative_cutoff_hz: self.derivative_cutoff_hz.or(file.derivative_cutoff_hz),
             friction_cutoff_hz: self.friction_cutoff_hz.or(file.friction_cutoff_hz),
+            observer_cutoff_hz: self.observer_cutoff_hz.or(file.observer_cutoff_hz),
             sliding_speed: self.sliding_speed.or(file.sliding_speed),
             friction: self.friction.or(file.friction),
             eta: self.eta.or(file.eta),
             period: self.period.or(file.period),
             measurement_delay: self.measurement_delay || file.measurement_delay,
+            sensor_latency: self.sensor_latency.or(file.sensor_latency),
+            command_latency: self.command_latency.or(file.command_latency),
+            max_latency: self.max_latency || file.max_latency,
             inner_loop_hz: self.inner_loop_hz.or(file.inner_loop_hz),
             inner_loop_damping: self.inner_loop_damping.or(file.inner_loop_damping),
             ke: self.ke.or(file.ke),
@@ -177,6 +202,24 @@ struct JsonReport {
     eigenvalues: Vec<[f64; 2]>,
     model: LoopModel,
     operating_point: OperatingPoint,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    max_latency: Option<Vec<LatencyRow>>,
+}
+
+/// The largest stable latencies at one `k_e`, per realization (or for the one law).
+#[derive(Debug, Serialize)]
+struct LatencyRow {
+    ke_n_per_m: f64,
+    columns: Vec<LatencyCell>,
+}
+
+/// One model's largest stable sensor latency (command latency as given) and command latency
+/// (sensor latency as given) [control periods]; `None`: unstable at the given latencies.
+#[derive(Debug, Serialize)]
+struct LatencyCell {
+    model: &'static str,
+    sensor: Option<usize>,
+    command: Option<usize>,
 }
 
 #[derive(Debug, Serialize)]
@@ -221,6 +264,10 @@ pub fn run(args: Args) -> Result<()> {
     let report = analyze(&model, ke, &operating, Some(&scan))
         .with_context(|| format!("invalid stability input from {source}"))?;
     let scan_report = report.scan.clone().context("scan missing from report")?;
+    let latency = match args.max_latency {
+        true => Some(latency_rows(&model, &operating, &scan)?),
+        false => None,
+    };
 
     if args.json {
         let json = JsonReport {
@@ -240,6 +287,7 @@ pub fn run(args: Args) -> Result<()> {
             eigenvalues: report.eigenvalues.iter().map(|&(r, i)| [r, i]).collect(),
             model,
             operating_point: operating,
+            max_latency: latency,
         };
         println!("{}", serde_json::to_string_pretty(&json)?);
         return Ok(());
@@ -249,7 +297,121 @@ pub fn run(args: Args) -> Result<()> {
         bail!("eta applies to the jung-hsia-bonitz law only (from {source})");
     }
     print_report(&model, ke, &scan, &report, &scan_report);
+    if let Some(rows) = latency {
+        print_latency(&rows);
+    }
     Ok(())
+}
+
+/// The models whose latency is scanned: the three realizations of the variable-stiffness
+/// law at `model`'s gains (the wall-velocity feed-forward's and the equivalent damping's
+/// k̄_e shared, the literal's low-pass kept), or `model` alone for the other laws.
+fn latency_models(model: &LoopModel) -> Vec<(&'static str, LoopModel)> {
+    let AxisMode::ForceTracking { gains, realization } = model.axis.mode else {
+        return vec![("law", *model)];
+    };
+    let with = |realization| LoopModel {
+        axis: AxisConfig {
+            mode: AxisMode::ForceTracking { gains, realization },
+            ..model.axis
+        },
+        ..*model
+    };
+    let defaults = WallFollowing::default();
+    let (literal, wall) = match realization {
+        Realization::Literal { .. } => (realization, defaults),
+        Realization::EquivalentDamping { nominal_stiffness } => (
+            Realization::Literal {
+                derivative_cutoff_hz: None,
+            },
+            WallFollowing {
+                nominal_stiffness,
+                ..defaults
+            },
+        ),
+        Realization::WallVelocityFeedForward(w) => (
+            Realization::Literal {
+                derivative_cutoff_hz: None,
+            },
+            w,
+        ),
+    };
+    vec![
+        ("literal", with(literal)),
+        (
+            "equivalent-damping",
+            with(Realization::EquivalentDamping {
+                nominal_stiffness: wall.nominal_stiffness,
+            }),
+        ),
+        (
+            "wall-velocity-feedforward",
+            with(Realization::WallVelocityFeedForward(wall)),
+        ),
+    ]
+}
+
+/// For each `k_e` of `scan`, each [`latency_models`] model's largest stable latencies.
+fn latency_rows(
+    model: &LoopModel,
+    operating: &OperatingPoint,
+    scan: &StiffnessScan,
+) -> Result<Vec<LatencyRow>> {
+    let models = latency_models(model);
+    scan.grid()
+        .into_iter()
+        .map(|ke| {
+            let columns = models
+                .iter()
+                .map(|(name, m)| {
+                    let largest = |side| max_stable_latency(m, ke, operating, side, MAX_LATENCY);
+                    Ok(LatencyCell {
+                        model: name,
+                        sensor: largest(LatencySide::Sensor)?.map(|e| e + m.sensor_latency),
+                        command: largest(LatencySide::Command)?.map(|e| e + m.command_latency),
+                    })
+                })
+                .collect::<Result<Vec<_>>>()?;
+            Ok(LatencyRow {
+                ke_n_per_m: ke,
+                columns,
+            })
+        })
+        .collect()
+}
+
+/// The latency table: one row per `k_e`, one column per model; a cell is the largest
+/// stable latency, `sensor / command` where the two differ.
+fn print_latency(rows: &[LatencyRow]) {
+    println!(
+        "largest stable latency [control periods] (every latency from 0 to it stable; \
+         `N / M`: sensor N, command M where they differ; —: unstable; ≥{MAX_LATENCY}: the cap)"
+    );
+    let cell = |v: Option<usize>| match v {
+        None => "—".to_string(),
+        Some(n) if n >= MAX_LATENCY => format!("≥{n}"),
+        Some(n) => n.to_string(),
+    };
+    let Some(first) = rows.first() else { return };
+    let names: Vec<&str> = first.columns.iter().map(|c| c.model).collect();
+    let widths: Vec<usize> = names.iter().map(|n| n.len().max(7)).collect();
+    let mut header = format!("  {:<12}", "k_e [N/m]");
+    for (n, w) in names.iter().zip(&widths) {
+        header += &format!("  {n:>w$}");
+    }
+    println!("{header}");
+    for r in rows {
+        let mut line = format!("  {:<12}", num(r.ke_n_per_m));
+        for (c, w) in r.columns.iter().zip(&widths) {
+            let text = if c.sensor == c.command {
+                cell(c.sensor)
+            } else {
+                format!("{} / {}", cell(c.sensor), cell(c.command))
+            };
+            line += &format!("  {text:>w$}");
+        }
+        println!("{line}");
+    }
 }
 
 /// The law and the 1-D loop model of the options (the paper's defaults where not given);
@@ -295,15 +457,16 @@ fn loop_model(args: &Args, source: &str) -> Result<(Law, LoopModel)> {
             Realization::WallVelocityFeedForward(WallFollowing {
                 nominal_stiffness: args.nominal_stiffness.unwrap_or(d.nominal_stiffness),
                 friction_cutoff_hz: args.friction_cutoff_hz.unwrap_or(d.friction_cutoff_hz),
+                observer_cutoff_hz: args.observer_cutoff_hz.unwrap_or(d.observer_cutoff_hz),
                 ..d
             })
         }
     };
     if !matches!(realization, Realization::WallVelocityFeedForward(_))
-        && args.friction_cutoff_hz.is_some()
+        && (args.friction_cutoff_hz.is_some() || args.observer_cutoff_hz.is_some())
     {
         bail!(
-            "friction_cutoff_hz applies to the wall-velocity-feedforward realization only (from {source})"
+            "friction_cutoff_hz and observer_cutoff_hz apply to the wall-velocity-feedforward realization only (from {source})"
         );
     }
     if law != Law::VariableStiffness {
@@ -362,8 +525,8 @@ fn loop_model(args: &Args, source: &str) -> Result<(Law, LoopModel)> {
         period: args.period.unwrap_or(2e-3),
         measurement_delay: args.measurement_delay,
         inner_loop,
-        sensor_latency: 0,
-        command_latency: 0,
+        sensor_latency: args.sensor_latency.unwrap_or(0),
+        command_latency: args.command_latency.unwrap_or(0),
     };
     Ok((law, model))
 }
@@ -402,9 +565,14 @@ fn print_report(
                     format!("equivalent damping (k̄_e = {} N/m)", num(nominal_stiffness))
                 }
                 Realization::WallVelocityFeedForward(w) => format!(
-                    "wall-velocity feed-forward (k̄_e = {} N/m, friction estimate {} Hz)",
+                    "wall-velocity feed-forward (k̄_e = {} N/m, friction estimate {} Hz, surface observer {})",
                     num(w.nominal_stiffness),
-                    num(w.friction_cutoff_hz)
+                    num(w.friction_cutoff_hz),
+                    if w.observer_cutoff_hz > 0.0 {
+                        format!("{} Hz", num(w.observer_cutoff_hz))
+                    } else {
+                        "off".to_string()
+                    }
                 ),
             };
             format!(
@@ -439,13 +607,15 @@ fn print_report(
         (
             "control period",
             format!(
-                "{} s{}",
+                "{} s{}; latency: sensor {}, command {} periods",
                 num(model.period),
                 if model.measurement_delay {
                     ", one-period measurement delay"
                 } else {
                     ""
-                }
+                },
+                model.sensor_latency,
+                model.command_latency
             ),
         ),
         ("inner loop", inner),
