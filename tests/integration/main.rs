@@ -19,6 +19,7 @@ mod render;
 mod scenarios;
 mod sensor;
 mod stability;
+mod stability_latency;
 mod surface;
 mod sweep;
 mod urdf;

@@ -23,6 +23,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::{Result, invalid};
 use crate::rng::SplitMix64;
+use forcetrack_control::stability::MAX_LATENCY;
 
 /// Options of the sensor; each default is stated on its field (all off: an ideal sensor).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -69,6 +70,10 @@ pub struct SensorOptions {
     pub identification_poses: usize,
     /// Readings averaged at each pose. Default: 200.
     pub identification_readings: usize,
+    /// Latency `N` \[control periods\], 0 to [`MAX_LATENCY`]: the controller's tick k uses
+    /// the reading taken at tick k−N (the runner's delay line; the log keeps the reading at
+    /// its own time). Default: 0.
+    pub latency: usize,
 }
 
 /// What the controller subtracts from the sensor's reading before it uses it.
@@ -120,6 +125,7 @@ impl Default for SensorOptions {
             frame: WrenchFrame::World,
             identification_poses: 10,
             identification_readings: 200,
+            latency: 0,
         }
     }
 }
@@ -174,6 +180,15 @@ impl SensorOptions {
         }
         if self.identification_readings == 0 {
             return Err(invalid("sensor.identification_readings", "must be >= 1"));
+        }
+        if self.latency > MAX_LATENCY {
+            return Err(invalid(
+                "sensor.latency",
+                format!(
+                    "must be 0 to {MAX_LATENCY} control periods, got {}",
+                    self.latency
+                ),
+            ));
         }
         Ok(())
     }
