@@ -42,7 +42,7 @@ fn fig10_with(tag: &str, tool: &str, sensor: &str) -> (Metrics, RunLog) {
 const TOOL: &str = "mass = 1.2\ncom = [0.04, 0.0, 0.045]";
 
 /// The bundled scenario meets issue 21's targets: max |e_f| in motion ≤ 1.0 N, RMS ≤ 0.1 N
-/// (measured: 0.66 N, 0.067 N), with no contact lost.
+/// (measured: 0.97 N, 0.073 N, with its 1-period latency), with no contact lost.
 #[test]
 fn fig10_real_sensor_meets_its_targets() {
     let loaded = Scenario::load(&scenario("fig10_real_sensor")).expect("loads");
@@ -192,4 +192,46 @@ fn a_payload_override_is_carried_by_the_arm() {
     );
     let p = heavy.payload().expect("a payload");
     assert!(p.mass == 1.2 && plain.payload().is_none());
+}
+
+/// A late reading paired with the current encoder position reads, to the wall observer, as a
+/// wall moving by the tool's motion over the delay: with `timestamped = false` the same
+/// scenario misses its targets by far (measured 3.3 N), so the time stamps are what lets the
+/// 1-period latency through. At zero latency the flag changes nothing, bit for bit.
+#[test]
+fn time_stamped_readings_pair_the_late_force_with_its_position() {
+    let text = std::fs::read_to_string(scenario("fig10_real_sensor")).expect("read");
+    let edited = |from: &str, to: &str, name: &str| {
+        assert!(text.contains(from), "{from}");
+        let dir = crate::temp_dir(name);
+        let path = dir.join("fig10_real_sensor.toml");
+        let body = text.replace(from, to).replace(
+            "../robots/",
+            &format!("{}/assets/robots/", env!("CARGO_MANIFEST_DIR")),
+        );
+        let body = body.replace(
+            "../walls/",
+            &format!("{}/assets/walls/", env!("CARGO_MANIFEST_DIR")),
+        );
+        std::fs::write(&path, body).expect("write");
+        let loaded = Scenario::load(&path).expect("loads");
+        let log = run(&loaded, &mut |_| {}).expect("runs");
+        (compute(&loaded, &log), log)
+    };
+    let (untimed, _) = edited("timestamped = true", "timestamped = false", "rs-untimed");
+    let max = untimed.max_force_error_motion_n.unwrap_or(f64::INFINITY);
+    assert!(max > 2.0, "a late force beside a current position: {max} N");
+    let (_, a) = edited("latency = 1\n", "latency = 0\n", "rs-l0-timed");
+    let (_, b) = edited(
+        "latency = 1\ntimestamped = true",
+        "latency = 0\ntimestamped = false",
+        "rs-l0-untimed",
+    );
+    // Compared through their printed form: the rows hold NaN (columns a fixed-frame run leaves
+    // undefined), which `==` never equates.
+    assert_eq!(a.rows.len(), b.rows.len());
+    assert!(
+        format!("{:?}", a.rows) == format!("{:?}", b.rows),
+        "timestamped changes nothing without latency"
+    );
 }

@@ -74,6 +74,12 @@ pub struct SensorOptions {
     /// the reading taken at tick k−N (the runner's delay line; the log keeps the reading at
     /// its own time). Default: 0.
     pub latency: usize,
+    /// The readings carry their time stamp and the controller pairs each with the encoders'
+    /// ball centre of that time: with `latency`, the position the controller uses is delayed
+    /// with the force (one measurement N periods old, as time-stamped readings give),
+    /// instead of a delayed force beside a current position, which the wall observer reads as
+    /// a wall moving (fig10_real_sensor at 1 period: 3.3 N against 0.97 N). Default: false.
+    pub timestamped: bool,
 }
 
 /// What the controller subtracts from the sensor's reading before it uses it.
@@ -126,6 +132,7 @@ impl Default for SensorOptions {
             identification_poses: 10,
             identification_readings: 200,
             latency: 0,
+            timestamped: false,
         }
     }
 }

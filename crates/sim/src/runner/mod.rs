@@ -260,6 +260,9 @@ pub struct Stepper {
     /// The latencies: the readings of the last `sensor.latency` ticks, the commands of the
     /// last `robot.command_latency`.
     readings: control::DelayLine<Vector3<f64>>,
+    /// The ball centres the controller pairs with the readings (`sensor.timestamped`: delayed
+    /// with them).
+    centres: control::DelayLine<Vector3<f64>>,
     commands: control::DelayLine<[AxisCommand; 3]>,
     inner: InnerLoop,
     watchdog: Watchdog,
@@ -393,6 +396,11 @@ impl Stepper {
             controller,
             held: HeldCommand::default(),
             readings: control::DelayLine::new(s.sensor.latency),
+            centres: control::DelayLine::new(if s.sensor.timestamped {
+                s.sensor.latency
+            } else {
+                0
+            }),
             commands: control::DelayLine::new(s.robot.command_latency),
             inner,
             watchdog: Watchdog::new(s.watchdog, s.task.desired_force, model.dof_limits()),
@@ -542,17 +550,20 @@ impl Stepper {
             .observe(&mut self.arm, &self.loaded, &axes, t, dt)?;
         let tick = self.k.is_multiple_of(self.per_tick);
         // The reading the controller sees: the one taken `sensor.latency` ticks ago.
-        let seen = if tick {
-            self.readings.pass(sensed.force_world)
+        let (seen, seen_centre) = if tick {
+            (
+                self.readings.pass(sensed.force_world),
+                self.centres.pass(sensed.centre),
+            )
         } else {
-            sensed.force_world
+            (sensed.force_world, sensed.centre)
         };
         if let Some(surface) = self.surface.as_mut()
             && tick
         {
             // The frame turns at the tick, before the controller reads the forces along it.
             let period = self.loaded.scenario.control_period;
-            surface.tick(&seen, &sensed.centre, t, period)?;
+            surface.tick(&seen, &seen_centre, t, period)?;
             let [ex, ey, ez] = *surface.axes();
             let f = sensed.force_world;
             sensed.forces = [-f.dot(&ex), -f.dot(&ey), -f.dot(&ez)];
@@ -564,6 +575,7 @@ impl Stepper {
                 self.task_axes().map(|e| -seen.dot(&e))
             },
             force_world: seen,
+            centre: seen_centre,
         };
         let t1 = now();
         // 2. Control at the ticks (or the caller's offsets).
@@ -680,7 +692,7 @@ impl Stepper {
                 forces: seen.forces,
                 desired_force: s.task.desired_force,
                 desired: *xd,
-                centre: sensed.centre,
+                centre: seen.centre,
                 radius: s.tool.radius,
                 motion_speed: self
                     .surface
@@ -697,7 +709,7 @@ impl Stepper {
                 // The normal coordinate of the frame that slides with the surface.
                 let x_d = s.task.desired_position;
                 m[0].desired_position = x_d;
-                m[0].position = surface.position(x_d, &sensed.centre);
+                m[0].position = surface.position(x_d, &seen.centre);
             }
             control::tick(
                 &mut self.controller,
@@ -962,6 +974,8 @@ impl Stepper {
 struct Seen {
     force_world: Vector3<f64>,
     forces: [f64; 3],
+    /// The ball centre paired with the reading (`sensor.timestamped`: of its time).
+    centre: Vector3<f64>,
 }
 
 /// The angle between two vectors \[deg\] (`atan2` of the cross and dot products: accurate at
