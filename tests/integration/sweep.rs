@@ -430,3 +430,170 @@ fn a_cancelled_sweep_keeps_the_finished_rows() {
     let err = sweep::merge_dirs(&[out]).expect_err("points 2 and 3 are missing");
     assert!(err.to_string().contains("2, 3"), "{err}");
 }
+
+/// A 4 x 4 grid, long enough per point that a kill lands mid-sweep.
+const GRID_4X4: &str = r#"metric = "peak_force_n"
+[grid]
+"task.desired_force" = [20.0, 30.0, 40.0, 50.0]
+"controller.kf" = [500.0, 750.0, 1000.0, 1250.0]
+"#;
+
+fn sweep_args<'a>(file: &'a str, out: &'a str, extra: &[&'a str]) -> Vec<&'a str> {
+    let mut a = vec![
+        "sweep",
+        file,
+        "--duration",
+        "2",
+        "--jobs",
+        "1",
+        "--quiet",
+        "--out",
+        out,
+    ];
+    a.extend_from_slice(extra);
+    a
+}
+
+/// SIGKILL a running sweep once rows are on disk: every row the log holds is the
+/// uninterrupted run's row of its point, a torn tail is dropped, and `--resume` ends with
+/// sweep.json and sweep.csv identical byte for byte to the uninterrupted run's; merge accepts
+/// the resumed output.
+#[test]
+fn a_killed_sweep_resumes_to_the_uninterrupted_rows() {
+    let dir = temp_dir("sweep-kill");
+    let file = sweep_file(&dir, "grid.toml", GRID_4X4);
+    let f = file.to_str().expect("utf-8");
+    let whole = dir.join("whole");
+    let (ok, _, err) = bin(&sweep_args(f, whole.to_str().expect("utf-8"), &[]));
+    assert!(ok, "{err}");
+    let expected = SweepOutput::read(&whole).expect("whole output");
+    let cut = dir.join("cut");
+    let c = cut.to_str().expect("utf-8");
+    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_forcetrack"))
+        .args(sweep_args(f, c, &[]))
+        .spawn()
+        .expect("spawn");
+    // Kill once two rows are logged (or let it be if it already finished).
+    loop {
+        let rows = sweep::read_log(&cut)
+            .ok()
+            .flatten()
+            .map_or(0, |l| l.lines.len());
+        if rows >= 2 || child.try_wait().expect("wait").is_some() {
+            break;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(2));
+    }
+    child.kill().ok();
+    child.wait().expect("reaped");
+    // Tear the last line too, as a kill mid-write would.
+    let log_path = cut.join(sweep::ROWS_FILE);
+    let bytes = std::fs::read(&log_path).expect("log");
+    std::fs::write(&log_path, &bytes[..bytes.len() - 7]).expect("tear");
+    let log = sweep::read_log(&cut).expect("reads").expect("a log");
+    assert!(log.torn);
+    for l in &log.lines {
+        assert_eq!(
+            l.row, expected.rows[l.row.point],
+            "logged row of {}",
+            l.row.point
+        );
+    }
+    let (ok, _, err) = bin(&sweep_args(f, c, &["--resume"]));
+    assert!(ok, "{err}");
+    for name in ["sweep.json", "sweep.csv"] {
+        let a = std::fs::read(whole.join(name)).expect("whole");
+        let b = std::fs::read(cut.join(name)).expect("resumed");
+        assert!(a == b, "{name} differs after resume");
+    }
+    let merged = sweep::merge_dirs(&[cut.clone()]).expect("a resumed output merges");
+    assert_eq!(merged.rows, expected.rows);
+    let (ok, stdout, err) = bin(&["sweep", "status", dir.to_str().expect("utf-8")]);
+    assert!(ok, "{err}");
+    assert!(stdout.contains("16/16"), "{stdout}");
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+/// A resume into the output of a changed sweep file, base scenario or --duration is refused
+/// before anything runs, naming what changed; a plain run into another sweep's folder too.
+#[test]
+fn resume_refuses_a_changed_sweep_naming_what_changed() {
+    let dir = temp_dir("sweep-refuse");
+    let walls = concat!(env!("CARGO_MANIFEST_DIR"), "/assets/walls/burr.toml");
+    let base = std::fs::read_to_string(FIG10)
+        .expect("fig10")
+        .replace("\"../walls/burr.toml\"", &format!("{walls:?}"));
+    let scenario = dir.join("base.toml");
+    std::fs::write(&scenario, &base).expect("write");
+    let body = format!("scenario = {scenario:?}\n{GRID_2X2}");
+    let file = dir.join("grid.toml");
+    std::fs::write(&file, &body).expect("write");
+    let f = file.to_str().expect("utf-8");
+    let out = dir.join("out");
+    let o = out.to_str().expect("utf-8");
+    let (ok, _, err) = bin(&sweep_args(f, o, &[]));
+    assert!(ok, "{err}");
+    let before = std::fs::read(out.join(sweep::ROWS_FILE)).expect("log");
+    let mut shorter = sweep_args(f, o, &["--resume"]);
+    shorter[3] = "1";
+    let (ok, _, err) = bin(&shorter);
+    assert!(
+        !ok && err.contains("--duration changed (was 2 s, now 1 s)"),
+        "{err}"
+    );
+    std::fs::write(&file, format!("{body}# edited\n")).expect("edit");
+    let (ok, _, err) = bin(&sweep_args(f, o, &["--resume"]));
+    assert!(!ok && err.contains("the sweep file changed"), "{err}");
+    let (ok, _, err) = bin(&sweep_args(f, o, &[]));
+    assert!(
+        !ok && err.contains("holds the output of another sweep"),
+        "{err}"
+    );
+    std::fs::write(&file, &body).expect("restore");
+    std::fs::write(&scenario, base.replace("[task]", "# edited\n[task]")).expect("edit");
+    let (ok, _, err) = bin(&sweep_args(f, o, &["--resume"]));
+    assert!(!ok && err.contains("the base scenario"), "{err}");
+    assert_eq!(
+        std::fs::read(out.join(sweep::ROWS_FILE)).expect("log"),
+        before,
+        "a refused resume leaves the log alone"
+    );
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+/// A grid past a million points is refused before anything is listed or run.
+#[test]
+fn a_grid_past_a_million_points_needs_allow_large() {
+    let dir = temp_dir("sweep-large");
+    let values: Vec<String> = (0..1001).map(|i| format!("{}.0", 500 + i)).collect();
+    let body = format!(
+        "[grid]\n\"controller.kf\" = [{}]\n\"task.desired_force\" = [{}]\n",
+        values.join(", "),
+        values[..1000].join(", ")
+    );
+    let file = sweep_file(&dir, "large.toml", &body);
+    let out = dir.join("out");
+    let e = Sweep::load_limited(&file, sweep::LARGE_POINTS).expect_err("too large");
+    assert!(
+        matches!(
+            e,
+            SweepError::TooLarge {
+                points: 1_001_000,
+                ..
+            }
+        ),
+        "{e}"
+    );
+    let (ok, _, err) = bin(&sweep_args(
+        file.to_str().expect("utf-8"),
+        out.to_str().expect("utf-8"),
+        &[],
+    ));
+    assert!(
+        !ok && err.contains("1001000 points") && err.contains("--allow-large"),
+        "{err}"
+    );
+    assert!(err.contains("large.toml"), "{err}");
+    assert!(!out.exists(), "nothing written");
+    std::fs::remove_dir_all(&dir).ok();
+}

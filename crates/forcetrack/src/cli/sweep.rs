@@ -1,10 +1,12 @@
 //! `forcetrack sweep`: a parameter sweep over a scenario, and `sweep merge` of its shards.
 //! The logic is the library's (`forcetrack::sweep`); this is the command line around it.
 
+use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
+use std::sync::Mutex;
 
 use anyhow::{Context, Result, bail};
-use forcetrack::sweep::{self, Sweep, SweepOutput};
+use forcetrack::sweep::{self, OpenMode, ShardStatus, Sweep, SweepOutput};
 use indicatif::ProgressBar;
 
 use super::num;
@@ -39,6 +41,17 @@ pub struct Args {
     /// No progress bar even on a terminal.
     #[arg(long)]
     quiet: bool,
+    /// Continue the sweep in --out: skip the points whose rows OUT/rows.jsonl holds, run the
+    /// rest. Refused, naming what changed, when the sweep file, the base scenario, the
+    /// forcetrack version, --duration or --shard differ from the logged run's.
+    #[arg(long, conflicts_with = "overwrite")]
+    resume: bool,
+    /// Write into an --out that holds another sweep's output (refused otherwise).
+    #[arg(long)]
+    overwrite: bool,
+    /// Allow a sweep of more than 1,000,000 points (up to 10,000,000).
+    #[arg(long)]
+    allow_large: bool,
 }
 
 #[derive(Debug, clap::Subcommand)]
@@ -47,6 +60,21 @@ enum Command {
     /// sweep.csv, sweep.json and heatmap, rows in point order. Refuses shards of different
     /// sweeps, and names points held twice or by no shard.
     Merge(MergeArgs),
+    /// Where running or stopped sweep outputs stand, from their rows.jsonl (safe while the
+    /// sweep runs): per shard, points finished, failed (outcome error), remaining and an ETA
+    /// from the finished points' wall times. DIR is a shard output or a folder of them.
+    Status(StatusArgs),
+}
+
+/// Options of `forcetrack sweep status`.
+#[derive(Debug, clap::Args)]
+struct StatusArgs {
+    /// Shard output folders, or folders holding them (e.g. results/).
+    #[arg(required = true, value_name = "DIR")]
+    dirs: Vec<PathBuf>,
+    /// Print the status as JSON.
+    #[arg(long)]
+    json: bool,
 }
 
 /// Options of `forcetrack sweep merge`.
@@ -69,13 +97,20 @@ fn progress_bar(points: usize, quiet: bool) -> Option<ProgressBar> {
 
 /// Runs the command.
 pub fn run(args: Args) -> Result<()> {
-    if let Some(Command::Merge(m)) = args.command {
-        return merge(m);
+    match args.command {
+        Some(Command::Merge(m)) => return merge(m),
+        Some(Command::Status(s)) => return status(s),
+        None => {}
     }
     let Some(file) = args.sweep else {
         bail!("name a sweep file (or `forcetrack sweep merge DIR...`)");
     };
-    let sweep = Sweep::load(&file)
+    let limit = if args.allow_large {
+        sweep::MAX_POINTS
+    } else {
+        sweep::LARGE_POINTS
+    };
+    let sweep = Sweep::load_limited(&file, limit)
         .and_then(|s| s.with_duration(args.duration))
         .with_context(|| format!("sweep {}", file.display()))?;
     let (index, count) = match &args.shard {
@@ -98,12 +133,27 @@ pub fn run(args: Args) -> Result<()> {
     if jobs == 0 {
         bail!("--jobs 0: run at least one point at a time");
     }
-    let bar = progress_bar(points.len(), args.quiet);
+    let mode = if args.resume {
+        OpenMode::Resume
+    } else if args.overwrite {
+        OpenMode::Overwrite
+    } else {
+        OpenMode::Fresh
+    };
+    let (log, mut rows) = sweep::open_output(&out, &sweep, (index, count), jobs, mode)?;
+    let done: BTreeSet<usize> = rows.iter().map(|r| r.point).collect();
+    let todo: Vec<_> = points
+        .iter()
+        .filter(|p| !done.contains(&p.index))
+        .cloned()
+        .collect();
+    let bar = progress_bar(todo.len(), args.quiet);
     // Ctrl-C (or SIGTERM): the points that finished are written, the rest skipped.
     super::catch_interrupts();
-    let rows = sweep::run_until(
+    let log = Mutex::new(log);
+    let new_rows = sweep::run_logged(
         &sweep,
-        &points,
+        &todo,
         jobs,
         &|done| {
             if let Some(b) = &bar {
@@ -111,10 +161,17 @@ pub fn run(args: Args) -> Result<()> {
             }
         },
         &super::interrupted,
+        &|row, wall_s| {
+            log.lock()
+                .unwrap_or_else(|e| e.into_inner())
+                .push(row, wall_s)
+        },
     )?;
     if let Some(b) = bar {
         b.finish_and_clear();
     }
+    rows.extend(new_rows);
+    rows.sort_by_key(|r| r.point);
     let finished = rows.len();
     let output = SweepOutput::new(&sweep, (index, count), rows);
     let files = output
@@ -143,6 +200,75 @@ fn merge(args: MergeArgs) -> Result<()> {
         .write(&out)
         .with_context(|| format!("writing the merged sweep into {}", out.display()))?;
     present(&output, &out, &files, args.json)
+}
+
+/// The shard outputs under `dir`: itself when it has a row log, else its sub-folders that
+/// have one, sorted.
+fn shard_dirs(dir: &Path) -> Result<Vec<PathBuf>> {
+    if dir.join(sweep::ROWS_FILE).is_file() {
+        return Ok(vec![dir.to_path_buf()]);
+    }
+    let mut dirs: Vec<PathBuf> = std::fs::read_dir(dir)
+        .with_context(|| format!("reading {}", dir.display()))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.join(sweep::ROWS_FILE).is_file())
+        .collect();
+    dirs.sort();
+    if dirs.is_empty() {
+        bail!(
+            "{}: no sweep output here ({} in it or in a sub-folder)",
+            dir.display(),
+            sweep::ROWS_FILE
+        );
+    }
+    Ok(dirs)
+}
+
+fn status(args: StatusArgs) -> Result<()> {
+    let mut all: Vec<ShardStatus> = Vec::new();
+    for d in &args.dirs {
+        for s in shard_dirs(d)? {
+            all.extend(sweep::status(&s)?);
+        }
+    }
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&all)?);
+        return Ok(());
+    }
+    let secs = |v: Option<f64>| v.map_or_else(|| "—".into(), |v| format!("{v:.1} s"));
+    let rows: Vec<Vec<String>> = all
+        .iter()
+        .map(|s| {
+            vec![
+                s.dir.display().to_string(),
+                format!("{}/{}", s.shard[0], s.shard[1]),
+                format!("{}/{}", s.finished, s.points),
+                s.failed.to_string(),
+                s.remaining.to_string(),
+                secs(s.mean_point_s),
+                secs(s.eta_s),
+            ]
+        })
+        .collect();
+    let header = [
+        "output",
+        "shard",
+        "finished",
+        "failed",
+        "remaining",
+        "per point",
+        "ETA",
+    ];
+    print!("{}", forcetrack::report::markdown_table(&header, &rows));
+    let finished: usize = all.iter().map(|s| s.finished).sum();
+    let failed: usize = all.iter().map(|s| s.failed).sum();
+    let total = all.first().map_or(0, |s| s.points_total);
+    println!(
+        "{finished} of {total} points finished ({failed} failed), {} remaining over the {} shard outputs read",
+        total.saturating_sub(finished),
+        all.len()
+    );
+    Ok(())
 }
 
 fn present(output: &SweepOutput, out: &Path, files: &[String], json: bool) -> Result<()> {

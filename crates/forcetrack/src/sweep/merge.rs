@@ -3,7 +3,7 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-use super::{Result, SweepError, SweepOutput};
+use super::{Result, SweepError, SweepOutput, read_log};
 
 /// Joins shard outputs (each with the folder it came from, for the messages) into the whole
 /// sweep's output, rows in point order. Refuses outputs of different sweeps (their
@@ -76,13 +76,23 @@ pub fn merge(parts: Vec<(PathBuf, SweepOutput)>) -> Result<SweepOutput> {
     Ok(header)
 }
 
-/// [`merge`] of the `sweep.json` in each folder.
+/// [`merge`] of the `sweep.json` in each folder, or of its `rows.jsonl` where a killed run
+/// left no `sweep.json` (then the missing points are named).
 pub fn merge_dirs(dirs: &[PathBuf]) -> Result<SweepOutput> {
     let parts = dirs
         .iter()
-        .map(|d| SweepOutput::read(d).map(|o| (d.clone(), o)))
+        .map(|d| read_dir_output(d).map(|o| (d.clone(), o)))
         .collect::<Result<Vec<_>>>()?;
     merge(parts)
+}
+
+fn read_dir_output(dir: &Path) -> Result<SweepOutput> {
+    if !dir.join("sweep.json").is_file()
+        && let Some(log) = read_log(dir)?
+    {
+        return Ok(log.output());
+    }
+    SweepOutput::read(dir)
 }
 
 #[cfg(test)]

@@ -42,6 +42,7 @@
 //! is plain text to ship to a worker, which loads it with
 //! `Scenario::load_str(text, sweep.scenario_path())`; or call [`run_point`] in the worker.
 
+mod log;
 mod merge;
 mod output;
 mod run;
@@ -52,9 +53,15 @@ use std::path::{Path, PathBuf};
 
 use forcetrack_sim::SimError;
 
+pub use log::{
+    LogHeader, LogLine, OpenMode, ROWS_FILE, RowLog, RowLogContents, ShardStatus, open_output,
+    read_log, status,
+};
 pub use merge::{merge, merge_dirs};
 pub use output::{GridAxis, SweepOutput};
-pub use run::{Outcome, SweepRow, default_jobs, run, run_point, run_point_text, run_until};
+pub use run::{
+    Outcome, SweepRow, default_jobs, run, run_logged, run_point, run_point_text, run_until,
+};
 pub use sample::{Distribution, Point, RandomSample};
 pub use spec::{Sweep, parse_shard};
 
@@ -63,7 +70,11 @@ use crate::report::ReportError;
 /// The metric a sweep file without `metric` uses.
 pub const DEFAULT_METRIC: &str = "max_force_error_motion_n";
 
-/// Most points a sweep may have (a guard against a grid multiplied out by mistake).
+/// Most points a sweep may have without `allow_large` ([`Sweep::load_limited`],
+/// `forcetrack sweep --allow-large`).
+pub const LARGE_POINTS: usize = 1_000_000;
+
+/// Most points a sweep may have at all (a guard against a grid multiplied out by mistake).
 pub const MAX_POINTS: usize = 10_000_000;
 
 /// What can go wrong with a sweep.
@@ -174,6 +185,40 @@ pub enum SweepError {
         path: PathBuf,
         /// What is wrong.
         message: String,
+    },
+    /// A sweep past [`LARGE_POINTS`] without `allow_large`.
+    #[error(
+        "{}: the sweep expands to {points} points, more than {limit}: pass --allow-large (allow_large) if that is meant",
+        file.display()
+    )]
+    TooLarge {
+        /// The sweep file.
+        file: PathBuf,
+        /// Its points.
+        points: usize,
+        /// The limit.
+        limit: usize,
+    },
+    /// `--resume` into an output of a sweep that is not this one.
+    #[error("{}: cannot resume: {what}", dir.display())]
+    ResumeMismatch {
+        /// The output folder.
+        dir: PathBuf,
+        /// What changed, e.g. `the sweep file changed (hash a, now b)`.
+        what: String,
+    },
+    /// An output folder that holds another sweep's rows.
+    #[error(
+        "{}: holds the output of another sweep ({other}, this one is {this}): choose another --out, or pass --overwrite",
+        dir.display()
+    )]
+    ForeignOutput {
+        /// The output folder.
+        dir: PathBuf,
+        /// The sweep hash found there.
+        other: String,
+        /// This sweep's hash.
+        this: String,
     },
     /// Nothing to merge.
     #[error("merge: name at least one shard output folder")]

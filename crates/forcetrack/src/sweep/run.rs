@@ -3,7 +3,9 @@
 
 use std::collections::BTreeMap;
 use std::path::Path;
-use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::Mutex;
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::time::Instant;
 
 use forcetrack_sim::scenario::{LoadedScenario, Refusal, Scenario};
 use rayon::prelude::*;
@@ -209,26 +211,56 @@ pub fn run_until(
     progress: &(dyn Fn(usize) + Sync),
     cancel: &(dyn Fn() -> bool + Sync),
 ) -> Result<Vec<SweepRow>> {
+    run_logged(sweep, points, jobs, progress, cancel, &|_, _| Ok(()))
+}
+
+/// [`run_until`], handing each finished point's row and its wall time \[s\] to `sink` (e.g.
+/// [`RowLog::push`](super::RowLog::push)) before `progress` counts it. A sink error stops the
+/// sweep (as a cancel) and is returned.
+pub fn run_logged(
+    sweep: &Sweep,
+    points: &[Point],
+    jobs: usize,
+    progress: &(dyn Fn(usize) + Sync),
+    cancel: &(dyn Fn() -> bool + Sync),
+    sink: &(dyn Fn(&SweepRow, f64) -> Result<()> + Sync),
+) -> Result<Vec<SweepRow>> {
     let jobs = if jobs == 0 { default_jobs() } else { jobs };
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(jobs)
         .build()
         .map_err(|e| SweepError::ThreadPool(e.to_string()))?;
-    pool.install(|| {
+    let failure: Mutex<Option<SweepError>> = Mutex::new(None);
+    let failed = AtomicBool::new(false);
+    let stop = || cancel() || failed.load(Ordering::Relaxed);
+    let rows = pool.install(|| -> Result<Vec<SweepRow>> {
         sweep.validate(points)?;
         let done = AtomicUsize::new(0);
         let rows: Vec<Option<SweepRow>> = points
             .par_iter()
             .with_max_len(1)
             .map(|p| {
-                if cancel() {
+                if stop() {
                     return None;
                 }
-                let row = run_loaded(SweepRow::pending(p), sweep.load_point(p), cancel)?;
+                let start = Instant::now();
+                let row = run_loaded(SweepRow::pending(p), sweep.load_point(p), &stop)?;
+                if let Err(e) = sink(&row, start.elapsed().as_secs_f64()) {
+                    failed.store(true, Ordering::Relaxed);
+                    failure
+                        .lock()
+                        .unwrap_or_else(|e| e.into_inner())
+                        .get_or_insert(e);
+                    return None;
+                }
                 progress(done.fetch_add(1, Ordering::Relaxed) + 1);
                 Some(row)
             })
             .collect();
         Ok(rows.into_iter().flatten().collect())
-    })
+    })?;
+    match failure.into_inner().unwrap_or_else(|e| e.into_inner()) {
+        Some(e) => Err(e),
+        None => Ok(rows),
+    }
 }

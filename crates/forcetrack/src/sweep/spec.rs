@@ -90,12 +90,23 @@ impl Sweep {
     /// bounds is loaded into the scenario alone, so an unknown key or a wrong type is an error
     /// naming the key.
     pub fn load(path: &Path) -> Result<Self> {
+        Self::load_limited(path, MAX_POINTS)
+    }
+
+    /// [`load`](Self::load), refusing a sweep of more than `limit` points
+    /// ([`SweepError::TooLarge`]) before its points are listed or checked: the CLI passes
+    /// [`LARGE_POINTS`](super::LARGE_POINTS) unless `--allow-large`.
+    pub fn load_limited(path: &Path, limit: usize) -> Result<Self> {
         let text = read(path)?;
-        Self::load_str(&text, path)
+        Self::load_str_limited(&text, path, limit)
     }
 
     /// [`load`](Self::load) from the text of a sweep file, as if read from `path`.
     pub fn load_str(text: &str, path: &Path) -> Result<Self> {
+        Self::load_str_limited(text, path, MAX_POINTS)
+    }
+
+    fn load_str_limited(text: &str, path: &Path, limit: usize) -> Result<Self> {
         let table: toml::Table = toml::from_str(text)
             .map_err(|e| parse_err(path, "toml", e.to_string().trim_end().to_string()))?;
         let mut scenario = None;
@@ -180,6 +191,7 @@ impl Sweep {
             grid,
             random,
             metric.unwrap_or(DEFAULT_METRIC),
+            limit,
         )
     }
 
@@ -213,7 +225,15 @@ impl Sweep {
         let definition =
             serde_json::to_string(&(scenario_path.display().to_string(), &grid, &random, metric))
                 .map_err(|e| parse_err(parts, "toml", e.to_string()))?;
-        Self::build(None, definition, scenario_path, grid, random, metric)
+        Self::build(
+            None,
+            definition,
+            scenario_path,
+            grid,
+            random,
+            metric,
+            MAX_POINTS,
+        )
     }
 
     fn build(
@@ -223,6 +243,7 @@ impl Sweep {
         grid: Vec<(String, Vec<toml::Value>)>,
         random: Option<RandomSample>,
         metric: &str,
+        limit: usize,
     ) -> Result<Self> {
         let file = source.clone().unwrap_or_else(|| PathBuf::from("<parts>"));
         let scenario_text = read(scenario_path)?;
@@ -262,6 +283,13 @@ impl Sweep {
             .and_then(|n| n.checked_mul(random.as_ref().map_or(1, |r| r.samples)))
             .filter(|&n| n <= MAX_POINTS)
             .ok_or_else(|| parse_err(&file, "grid", format!("more than {MAX_POINTS} points")))?;
+        if total > limit {
+            return Err(SweepError::TooLarge {
+                file,
+                points: total,
+                limit,
+            });
+        }
         let mut sweep = Self {
             source,
             definition,
@@ -356,6 +384,13 @@ impl Sweep {
     /// duration cut and the full point list: shards of one sweep share it.
     pub fn hash(&self) -> &str {
         &self.hash
+    }
+
+    /// The FNV-1a hash (hex) of the sweep file's text (of the definition, for
+    /// [`Sweep::from_parts`]): part of [`Sweep::hash`], recorded apart in the row log so that
+    /// a refused resume can say that the sweep file changed.
+    pub fn definition_hash(&self) -> String {
+        format!("{:016x}", fnv1a(self.definition.as_bytes()))
     }
 
     /// The FNV-1a hash of the base scenario's text (as `summary.json`'s `scenario_hash`).
