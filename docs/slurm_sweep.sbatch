@@ -32,9 +32,12 @@ if [[ -z "${SLURM_ARRAY_TASK_ID:-}" ]]; then
     exit 0
 fi
 
-# Slurm's task ids are 0-based, forcetrack's shards 1-based.
+# Slurm's task ids are 0-based, forcetrack's shards 1-based. --resume: a requeued or
+# resubmitted task continues its shard from results/shard_<id>/rows.jsonl (a first run finds
+# none and runs every point); `forcetrack sweep status results/` shows the progress.
 "$FORCETRACK" sweep "$SWEEP" \
     --shard "$((SLURM_ARRAY_TASK_ID + 1))/$SLURM_ARRAY_TASK_COUNT" \
     --jobs "${SLURM_CPUS_PER_TASK:-1}" \
     --quiet \
+    --resume \
     --out "results/shard_$SLURM_ARRAY_TASK_ID"
