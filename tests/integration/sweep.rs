@@ -597,3 +597,31 @@ fn a_grid_past_a_million_points_needs_allow_large() {
     assert!(!out.exists(), "nothing written");
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// A point that runs past `--point-timeout` is a row saying so (outcome error), not a hole:
+/// with a timeout far below one step's cost every point times out, and the sweep completes.
+#[test]
+fn a_point_past_its_timeout_is_a_row_saying_so() {
+    let dir = temp_dir("sweep-timeout");
+    let file = sweep_file(&dir, "grid.toml", GRID_2X2);
+    let out = dir.join("out");
+    let o = out.to_str().expect("utf-8");
+    let (ok, _, err) = bin(&sweep_args(
+        file.to_str().expect("utf-8"),
+        o,
+        &["--point-timeout", "1e-9"],
+    ));
+    assert!(ok, "{err}");
+    let output = SweepOutput::read(&out).expect("output");
+    assert_eq!(output.rows.len(), 4);
+    for r in &output.rows {
+        assert_eq!(r.outcome, Outcome::Error);
+        assert!(r.metrics.is_none());
+        let why = r.stop_reason.as_deref().unwrap_or("");
+        assert!(
+            why.starts_with("timeout: ran past --point-timeout"),
+            "{why}"
+        );
+    }
+    std::fs::remove_dir_all(&dir).ok();
+}

@@ -49,6 +49,10 @@ pub struct Args {
     /// Write into an --out that holds another sweep's output (refused otherwise).
     #[arg(long)]
     overwrite: bool,
+    /// Stop a point that runs longer than SECONDS: its row says `timeout` (outcome error)
+    /// and the sweep goes on. A point that crashes (panics) is likewise a `crashed` row.
+    #[arg(long, value_name = "SECONDS")]
+    point_timeout: Option<f64>,
     /// Allow a sweep of more than 1,000,000 points (up to 10,000,000).
     #[arg(long)]
     allow_large: bool,
@@ -133,6 +137,11 @@ pub fn run(args: Args) -> Result<()> {
     if jobs == 0 {
         bail!("--jobs 0: run at least one point at a time");
     }
+    let timeout = match args.point_timeout {
+        Some(t) if t.is_finite() && t > 0.0 => Some(std::time::Duration::from_secs_f64(t)),
+        Some(t) => bail!("--point-timeout {t}: must be a positive number of seconds"),
+        None => None,
+    };
     let mode = if args.resume {
         OpenMode::Resume
     } else if args.overwrite {
@@ -161,6 +170,7 @@ pub fn run(args: Args) -> Result<()> {
             }
         },
         &super::interrupted,
+        timeout,
         &|row, wall_s| {
             log.lock()
                 .unwrap_or_else(|e| e.into_inner())

@@ -194,7 +194,11 @@ pub fn open_output(
     jobs: usize,
     mode: OpenMode,
 ) -> Result<(RowLog, Vec<SweepRow>)> {
-    let existing = read_log(dir)?;
+    // An overwrite ignores what the folder holds, even a corrupt log.
+    let existing = match mode {
+        OpenMode::Overwrite => None,
+        _ => read_log(dir)?,
+    };
     let mut header = SweepOutput::new(sweep, shard, Vec::new());
     header.rows.clear();
     let header = LogHeader {

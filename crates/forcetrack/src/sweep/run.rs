@@ -2,10 +2,11 @@
 //! in parallel on a rayon pool.
 
 use std::collections::BTreeMap;
+use std::panic::AssertUnwindSafe;
 use std::path::Path;
 use std::sync::Mutex;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 use forcetrack_sim::scenario::{LoadedScenario, Refusal, Scenario};
 use rayon::prelude::*;
@@ -211,18 +212,63 @@ pub fn run_until(
     progress: &(dyn Fn(usize) + Sync),
     cancel: &(dyn Fn() -> bool + Sync),
 ) -> Result<Vec<SweepRow>> {
-    run_logged(sweep, points, jobs, progress, cancel, &|_, _| Ok(()))
+    run_logged(sweep, points, jobs, progress, cancel, None, &|_, _| Ok(()))
+}
+
+/// The row of a point that ran past `limit` or panicked: outcome `error`, its reason in
+/// `stop_reason` (`timeout: …` or `crashed: …`), no metrics.
+fn failed_row(point: &Point, reason: String) -> SweepRow {
+    let mut row = SweepRow::pending(point);
+    row.stop_reason = Some(reason);
+    row
+}
+
+/// One point of [`run_logged`]: `None` when `stop` cancelled it, a `timeout` row when it
+/// ran past `limit`, a `crashed` row when it panicked.
+fn run_one(
+    sweep: &Sweep,
+    point: &Point,
+    limit: Option<Duration>,
+    stop: &(dyn Fn() -> bool + Sync),
+) -> Option<SweepRow> {
+    let start = Instant::now();
+    let late = || limit.is_some_and(|l| start.elapsed() > l);
+    let cancel = || stop() || late();
+    let run = std::panic::catch_unwind(AssertUnwindSafe(|| {
+        run_loaded(SweepRow::pending(point), sweep.load_point(point), &cancel)
+    }));
+    match run {
+        Ok(Some(row)) => Some(row),
+        Ok(None) if stop() => None,
+        Ok(None) => Some(failed_row(
+            point,
+            format!(
+                "timeout: ran past --point-timeout {} s",
+                limit.map_or(0.0, |l| l.as_secs_f64())
+            ),
+        )),
+        Err(panic) => {
+            let message = panic
+                .downcast_ref::<&str>()
+                .map(|s| s.to_string())
+                .or_else(|| panic.downcast_ref::<String>().cloned())
+                .unwrap_or_else(|| "a panic".to_string());
+            Some(failed_row(point, format!("crashed: {message}")))
+        }
+    }
 }
 
 /// [`run_until`], handing each finished point's row and its wall time \[s\] to `sink` (e.g.
 /// [`RowLog::push`](super::RowLog::push)) before `progress` counts it. A sink error stops the
-/// sweep (as a cancel) and is returned.
+/// sweep (as a cancel) and is returned. A point that runs past `point_timeout` is stopped
+/// and one that panics is caught: each a row of outcome `error` saying so, not a hole.
 pub fn run_logged(
     sweep: &Sweep,
     points: &[Point],
     jobs: usize,
     progress: &(dyn Fn(usize) + Sync),
     cancel: &(dyn Fn() -> bool + Sync),
+    point_timeout: Option<Duration>,
     sink: &(dyn Fn(&SweepRow, f64) -> Result<()> + Sync),
 ) -> Result<Vec<SweepRow>> {
     let jobs = if jobs == 0 { default_jobs() } else { jobs };
@@ -244,7 +290,7 @@ pub fn run_logged(
                     return None;
                 }
                 let start = Instant::now();
-                let row = run_loaded(SweepRow::pending(p), sweep.load_point(p), &stop)?;
+                let row = run_one(sweep, p, point_timeout, &stop)?;
                 if let Err(e) = sink(&row, start.elapsed().as_secs_f64()) {
                     failed.store(true, Ordering::Relaxed);
                     failure
