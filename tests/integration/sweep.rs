@@ -454,10 +454,36 @@ fn sweep_args<'a>(file: &'a str, out: &'a str, extra: &[&'a str]) -> Vec<&'a str
     a
 }
 
-/// SIGKILL a running sweep once rows are on disk: every row the log holds is the
-/// uninterrupted run's row of its point, a torn tail is dropped, and `--resume` ends with
-/// sweep.json and sweep.csv identical byte for byte to the uninterrupted run's; merge accepts
-/// the resumed output.
+/// Runs (or resumes) the sweep in `out` and SIGKILLs it once the log holds `rows` rows (or
+/// lets it finish first); returns the log's row count after the kill.
+fn run_and_kill(file: &str, out: &Path, rows: usize) -> usize {
+    let o = out.to_str().expect("utf-8");
+    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_forcetrack"))
+        .args(sweep_args(file, o, &["--resume"]))
+        .stdout(std::process::Stdio::null())
+        .spawn()
+        .expect("spawn");
+    loop {
+        let n = sweep::read_log(out)
+            .ok()
+            .flatten()
+            .map_or(0, |l| l.lines.len());
+        if n >= rows || child.try_wait().expect("wait").is_some() {
+            break;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(1));
+    }
+    child.kill().ok();
+    child.wait().expect("reaped");
+    sweep::read_log(out)
+        .expect("reads")
+        .map_or(0, |l| l.lines.len())
+}
+
+/// SIGKILL a running sweep again and again as its rows reach the disk, each time resuming:
+/// every row the log holds is the uninterrupted run's row of its point and no logged row is
+/// ever lost; a torn tail is dropped; the final `--resume` ends with sweep.json and sweep.csv
+/// identical byte for byte to the uninterrupted run's, and merge accepts the resumed output.
 #[test]
 fn a_killed_sweep_resumes_to_the_uninterrupted_rows() {
     let dir = temp_dir("sweep-kill");
@@ -468,37 +494,31 @@ fn a_killed_sweep_resumes_to_the_uninterrupted_rows() {
     assert!(ok, "{err}");
     let expected = SweepOutput::read(&whole).expect("whole output");
     let cut = dir.join("cut");
-    let c = cut.to_str().expect("utf-8");
-    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_forcetrack"))
-        .args(sweep_args(f, c, &[]))
-        .spawn()
-        .expect("spawn");
-    // Kill once two rows are logged (or let it be if it already finished).
-    loop {
-        let rows = sweep::read_log(&cut)
-            .ok()
-            .flatten()
-            .map_or(0, |l| l.lines.len());
-        if rows >= 2 || child.try_wait().expect("wait").is_some() {
-            break;
+    let mut logged = 0;
+    for target in [1, 3, 6, 9, 12] {
+        let now = run_and_kill(f, &cut, target);
+        assert!(
+            now >= logged,
+            "rows lost: {logged} logged, {now} after a kill"
+        );
+        logged = now;
+        let log = sweep::read_log(&cut).expect("reads").expect("a log");
+        for l in &log.lines {
+            assert_eq!(
+                l.row, expected.rows[l.row.point],
+                "logged row of {}",
+                l.row.point
+            );
         }
-        std::thread::sleep(std::time::Duration::from_millis(2));
     }
-    child.kill().ok();
-    child.wait().expect("reaped");
     // Tear the last line too, as a kill mid-write would.
     let log_path = cut.join(sweep::ROWS_FILE);
     let bytes = std::fs::read(&log_path).expect("log");
     std::fs::write(&log_path, &bytes[..bytes.len() - 7]).expect("tear");
     let log = sweep::read_log(&cut).expect("reads").expect("a log");
     assert!(log.torn);
-    for l in &log.lines {
-        assert_eq!(
-            l.row, expected.rows[l.row.point],
-            "logged row of {}",
-            l.row.point
-        );
-    }
+    assert_eq!(log.lines.len(), logged - 1, "only the torn row is dropped");
+    let c = cut.to_str().expect("utf-8");
     let (ok, _, err) = bin(&sweep_args(f, c, &["--resume"]));
     assert!(ok, "{err}");
     for name in ["sweep.json", "sweep.csv"] {
