@@ -526,7 +526,7 @@ fn a_killed_sweep_resumes_to_the_uninterrupted_rows() {
         let b = std::fs::read(cut.join(name)).expect("resumed");
         assert!(a == b, "{name} differs after resume");
     }
-    let merged = sweep::merge_dirs(&[cut.clone()]).expect("a resumed output merges");
+    let merged = sweep::merge_dirs(std::slice::from_ref(&cut)).expect("a resumed output merges");
     assert_eq!(merged.rows, expected.rows);
     let (ok, stdout, err) = bin(&["sweep", "status", dir.to_str().expect("utf-8")]);
     assert!(ok, "{err}");
