@@ -7,6 +7,7 @@ use std::path::{Path, PathBuf};
 use crate::temp_dir;
 
 use forcetrack::report::real_sensor_verdict;
+use forcetrack::sim::edit::{Edits, Source};
 use forcetrack::sim::metrics::{Metrics, compute};
 use forcetrack::sim::runner::{RunLog, run};
 use forcetrack::sim::scenario::Scenario;
@@ -17,18 +18,21 @@ fn scenario(name: &str) -> PathBuf {
         .join(format!("{name}.toml"))
 }
 
-/// fig10 with `tool` added to its `[tool]` section and `sensor` as its `[sensor]`, run.
-fn fig10_with(tag: &str, tool: &str, sensor: &str) -> (Metrics, RunLog) {
+/// fig10's text with `tool` added to its `[tool]` section (its wall by absolute path).
+fn fig10_text(tool: &str) -> String {
     let walls = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/walls");
-    let text = std::fs::read_to_string(scenario("fig10"))
+    std::fs::read_to_string(scenario("fig10"))
         .expect("read")
         .replace("../walls/", &format!("{}/", walls.display()))
         .replace(
             "sensor_link = \"ft_sensor\"\n",
             &format!("sensor_link = \"ft_sensor\"\n{tool}\n"),
         )
-        + "\n[sensor]\n"
-        + sensor;
+}
+
+/// fig10 with `tool` added to its `[tool]` section and `sensor` as its `[sensor]`, run.
+fn fig10_with(tag: &str, tool: &str, sensor: &str) -> (Metrics, RunLog) {
+    let text = fig10_text(tool) + "\n[sensor]\n" + sensor;
     let dir = temp_dir(&format!("sensor-{tag}"));
     let path = dir.join("fig10.toml");
     std::fs::write(&path, text).expect("write");
@@ -152,14 +156,7 @@ fn a_bad_payload_names_the_key() {
         ("payload = \"heavy\"", "payload"),
     ] {
         let dir = temp_dir(&format!("sensor-bad-{}", key.replace('.', "-")));
-        let walls = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/walls");
-        let text = std::fs::read_to_string(scenario("fig10"))
-            .expect("read")
-            .replace("../walls/", &format!("{}/", walls.display()))
-            .replace(
-                "sensor_link = \"ft_sensor\"\n",
-                &format!("sensor_link = \"ft_sensor\"\n{tool}\n"),
-            );
+        let text = fig10_text(tool);
         let path = dir.join("bad.toml");
         std::fs::write(&path, text).expect("write");
         let e = Scenario::load(&path).expect_err("refused").to_string();
@@ -200,33 +197,27 @@ fn a_payload_override_is_carried_by_the_arm() {
 /// 1-period latency through. At zero latency the flag changes nothing, bit for bit.
 #[test]
 fn time_stamped_readings_pair_the_late_force_with_its_position() {
-    let text = std::fs::read_to_string(scenario("fig10_real_sensor")).expect("read");
-    let edited = |from: &str, to: &str, name: &str| {
-        assert!(text.contains(from), "{from}");
-        let dir = crate::temp_dir(name);
-        let path = dir.join("fig10_real_sensor.toml");
-        let body = text.replace(from, to).replace(
-            "../robots/",
-            &format!("{}/assets/robots/", env!("CARGO_MANIFEST_DIR")),
-        );
-        let body = body.replace(
-            "../walls/",
-            &format!("{}/assets/walls/", env!("CARGO_MANIFEST_DIR")),
-        );
-        std::fs::write(&path, body).expect("write");
-        let loaded = Scenario::load(&path).expect("loads");
+    let edited = |latency: i64, timestamped: bool| {
+        let edits = Edits {
+            overrides: [
+                ("sensor.latency", toml::Value::Integer(latency)),
+                ("sensor.timestamped", toml::Value::Boolean(timestamped)),
+            ]
+            .into_iter()
+            .map(|(k, v)| (k.to_string(), v))
+            .collect(),
+            ..Edits::default()
+        };
+        let loaded = edits
+            .load(Source::File(&scenario("fig10_real_sensor")))
+            .expect("loads");
         let log = run(&loaded, &mut |_| {}).expect("runs");
         (compute(&loaded, &log), log)
     };
-    let (untimed, _) = edited("timestamped = true", "timestamped = false", "rs-untimed");
+    let (untimed, _) = edited(1, false);
     let max = untimed.max_force_error_motion_n.unwrap_or(f64::INFINITY);
     assert!(max > 2.0, "a late force beside a current position: {max} N");
-    let (_, a) = edited("latency = 1\n", "latency = 0\n", "rs-l0-timed");
-    let (_, b) = edited(
-        "latency = 1\ntimestamped = true",
-        "latency = 0\ntimestamped = false",
-        "rs-l0-untimed",
-    );
+    let ((_, a), (_, b)) = (edited(0, true), edited(0, false));
     // Compared through their printed form: the rows hold NaN (columns a fixed-frame run leaves
     // undefined), which `==` never equates.
     assert_eq!(a.rows.len(), b.rows.len());
