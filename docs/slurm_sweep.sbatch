@@ -7,7 +7,11 @@
 #                                    #   forcetrack sweep merge results/shard_* --out results/merged
 #
 # Edit SWEEP, the array size (--array=0-(N-1), %10 = at most 10 tasks at once) and the
-# resources. Group work: each task should run many points (a few minutes or more), not one.
+# resources, or override them at submission (`sbatch --array=0-3 --cpus-per-task=1 ...`:
+# command-line options win over these lines). The job inherits the submitting shell's
+# environment: SWEEP (the sweep file), FORCETRACK (the binary), RESULTS (the output folder,
+# default results/) and SWEEP_ARGS (more `forcetrack sweep` options, e.g. "--duration 2").
+# tests/cluster/slurm.sh runs this file on a real one-node Slurm, with a kill and a requeue. Group work: each task should run many points (a few minutes or more), not one.
 # Every task must run the same forcetrack build on the same sweep file; `sweep merge`
 # refuses shards whose sweep hash differs, and names duplicate or missing points.
 #SBATCH --job-name=forcetrack-sweep
@@ -20,24 +24,28 @@
 set -euo pipefail
 SWEEP=${SWEEP:-assets/sweeps/fig10_gains.toml}
 FORCETRACK=${FORCETRACK:-forcetrack}   # or target/release/forcetrack
-mkdir -p results/logs
+RESULTS=${RESULTS:-results}
+read -r -a EXTRA <<<"${SWEEP_ARGS:-}"
+mkdir -p "$RESULTS/logs"
 
 if [[ -z "${SLURM_ARRAY_TASK_ID:-}" ]]; then
     # Not inside an array task: submit the array, then the merge once every task is done.
     array=$(sbatch --parsable "$0")
     sbatch --dependency=afterok:"$array" --job-name=forcetrack-sweep-merge \
-        --output=results/logs/merge.out \
-        --wrap="$FORCETRACK sweep merge results/shard_* --out results/merged"
+        --output="$RESULTS/logs/merge.out" \
+        --wrap="$FORCETRACK sweep merge $RESULTS/shard_* --out $RESULTS/merged"
     echo "submitted array $array and its merge"
     exit 0
 fi
 
 # Slurm's task ids are 0-based, forcetrack's shards 1-based. --resume: a requeued or
-# resubmitted task continues its shard from results/shard_<id>/rows.jsonl (a first run finds
-# none and runs every point); `forcetrack sweep status results/` shows the progress.
+# resubmitted task continues its shard from $RESULTS/shard_<id>/rows.jsonl (a first run finds
+# none and runs every point); `forcetrack sweep status results/` shows the progress. SIGTERM
+# (a time limit, a preemption) stops it with the finished rows kept; so does a SIGKILL.
 "$FORCETRACK" sweep "$SWEEP" \
     --shard "$((SLURM_ARRAY_TASK_ID + 1))/$SLURM_ARRAY_TASK_COUNT" \
     --jobs "${SLURM_CPUS_PER_TASK:-1}" \
     --quiet \
     --resume \
-    --out "results/shard_$SLURM_ARRAY_TASK_ID"
+    "${EXTRA[@]}" \
+    --out "$RESULTS/shard_$SLURM_ARRAY_TASK_ID"

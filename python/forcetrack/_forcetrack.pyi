@@ -119,8 +119,13 @@ def _sweep_run(
     metric: str | None = None,
     duration: float | None = None,
     jobs: int = 0,
+    out: str | None = None,
+    resume: bool = False,
+    overwrite: bool = False,
+    point_timeout: float | None = None,
 ) -> str:
-    """A whole sweep on local threads: the text of its ``sweep.json``."""
+    """A whole sweep on local threads: the text of its ``sweep.json`` (with ``out``, its
+    rows logged durably there and ``sweep.json``/``sweep.csv`` written)."""
 def _sweep_plan(
     path: str,
     grid: dict[str, list[Any]] | None = None,
@@ -138,5 +143,24 @@ def _sweep_assemble(
     *,
     metric: str | None = None,
     duration: float | None = None,
+    out: str | None = None,
 ) -> str:
-    """The ``sweep.json`` text of rows run elsewhere."""
+    """The ``sweep.json`` text of rows run elsewhere (with ``out``, also written there)."""
+
+class SweepLog:
+    """An open ``rows.jsonl`` of a sweep driven from Python."""
+    def push(self, row: str, wall_s: float) -> None:
+        """Appends a finished point's row (JSON), fsynced before returning."""
+
+def _sweep_open(
+    path: str,
+    out: str,
+    grid: dict[str, list[Any]] | None = None,
+    *,
+    metric: str | None = None,
+    duration: float | None = None,
+    jobs: int = 1,
+    resume: bool = False,
+    overwrite: bool = False,
+) -> tuple[SweepLog, list[str]]:
+    """Opens ``out`` as ``forcetrack sweep --out`` does: the log and the rows already there."""

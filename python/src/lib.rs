@@ -546,10 +546,28 @@ fn sweep_of(
     sw.with_duration(duration).map_err(py_err)
 }
 
+/// How an output folder is opened: a fresh one, an overwrite, or a resume of its rows.
+fn open_mode(resume: bool, overwrite: bool) -> PyResult<sweep::OpenMode> {
+    match (resume, overwrite) {
+        (true, true) => Err(PyTypeError::new_err(
+            "resume and overwrite exclude each other",
+        )),
+        (true, false) => Ok(sweep::OpenMode::Resume),
+        (false, true) => Ok(sweep::OpenMode::Overwrite),
+        (false, false) => Ok(sweep::OpenMode::Fresh),
+    }
+}
+
 /// Runs a sweep's every point on `jobs` local threads (0: the cores), as `forcetrack sweep`
-/// does, the GIL released: the text of its `sweep.json`.
+/// does, the GIL released: the text of its `sweep.json`. With `out`, as `forcetrack sweep
+/// --out` (with `--resume`, `--overwrite`, `--point-timeout`): every row fsynced into
+/// `out/rows.jsonl` as it finishes, then `sweep.json` and `sweep.csv` written there.
 #[pyfunction]
-#[pyo3(signature = (path, grid = None, *, metric = None, duration = None, jobs = 0))]
+#[pyo3(signature = (
+    path, grid = None, *, metric = None, duration = None, jobs = 0, out = None,
+    resume = false, overwrite = false, point_timeout = None
+))]
+#[allow(clippy::too_many_arguments)]
 fn _sweep_run(
     py: Python<'_>,
     path: PathBuf,
@@ -557,15 +575,96 @@ fn _sweep_run(
     metric: Option<String>,
     duration: Option<f64>,
     jobs: usize,
+    out: Option<PathBuf>,
+    resume: bool,
+    overwrite: bool,
+    point_timeout: Option<f64>,
 ) -> PyResult<String> {
     let sw = sweep_of(path, grid, metric, duration)?;
+    let mode = open_mode(resume, overwrite)?;
+    let point_timeout = match point_timeout {
+        Some(t) if t.is_finite() && t > 0.0 => Some(std::time::Duration::from_secs_f64(t)),
+        Some(t) => {
+            return Err(PyTypeError::new_err(format!(
+                "point_timeout {t}: a positive number of seconds"
+            )));
+        }
+        None => None,
+    };
     py.detach(move || -> anyhow::Result<String> {
-        let points = sw.points().to_vec();
-        let rows = sweep::run(&sw, &points, jobs, &|_| {})?;
-        let out = sweep::SweepOutput::new(&sw, (1, 1), rows);
-        Ok(serde_json::to_string(&out)?)
+        let jobs = if jobs == 0 {
+            sweep::default_jobs()
+        } else {
+            jobs
+        };
+        let out_json = match out {
+            None if point_timeout.is_none() => {
+                let points = sw.points().to_vec();
+                let rows = sweep::run(&sw, &points, jobs, &|_| {})?;
+                sweep::SweepOutput::new(&sw, (1, 1), rows)
+            }
+            None => anyhow::bail!("point_timeout needs an out folder"),
+            Some(dir) => {
+                let options = sweep::DirOptions {
+                    jobs,
+                    mode,
+                    point_timeout,
+                };
+                sweep::run_in_dir(&sw, (1, 1), &dir, &options, &|_, _| {}, &|| false)?.output
+            }
+        };
+        Ok(serde_json::to_string(&out_json)?)
     })
     .map_err(py_err)
+}
+
+/// An open `rows.jsonl` of a sweep driven from Python (a Ray sweep with `out`): each row
+/// appended and fsynced by `push` as it arrives.
+#[pyclass(module = "forcetrack._forcetrack")]
+struct SweepLog {
+    log: sweep::RowLog,
+}
+
+#[pymethods]
+impl SweepLog {
+    /// Appends one finished point's row (its JSON) and its wall time [s], fsynced before
+    /// this returns.
+    fn push(&mut self, py: Python<'_>, row: String, wall_s: f64) -> PyResult<()> {
+        let row: sweep::SweepRow = serde_json::from_str(&row)
+            .map_err(|e| PyTypeError::new_err(format!("not a sweep row: {e}")))?;
+        let log = &mut self.log;
+        py.detach(move || log.push(&row, wall_s)).map_err(py_err)
+    }
+}
+
+/// Opens `out` for a sweep run elsewhere (Ray), as `forcetrack sweep --out` does: refuses
+/// another sweep's folder, or a resume of a changed sweep (naming what changed); returns the
+/// log and the rows already finished there (their JSON; none unless `resume`).
+#[pyfunction]
+#[pyo3(signature = (
+    path, out, grid = None, *, metric = None, duration = None, jobs = 1, resume = false,
+    overwrite = false
+))]
+#[allow(clippy::too_many_arguments)]
+fn _sweep_open(
+    path: PathBuf,
+    out: PathBuf,
+    grid: Option<&Bound<'_, PyDict>>,
+    metric: Option<String>,
+    duration: Option<f64>,
+    jobs: usize,
+    resume: bool,
+    overwrite: bool,
+) -> PyResult<(SweepLog, Vec<String>)> {
+    let sw = sweep_of(path, grid, metric, duration)?;
+    let mode = open_mode(resume, overwrite)?;
+    let (log, rows) = sweep::open_output(&out, &sw, (1, 1), jobs.max(1), mode).map_err(py_err)?;
+    let rows = rows
+        .iter()
+        .map(serde_json::to_string)
+        .collect::<Result<Vec<_>, _>>()
+        .map_err(py_err)?;
+    Ok((SweepLog { log }, rows))
 }
 
 /// A sweep's points for workers elsewhere (Ray tasks), each checked to load: a list of
@@ -609,15 +708,17 @@ fn _sweep_point(
         .map_err(py_err)
 }
 
-/// The `sweep.json` text of a sweep from rows run elsewhere (each a row's JSON, any order).
+/// The `sweep.json` text of a sweep from rows run elsewhere (each a row's JSON, any order);
+/// with `out`, also written there (`sweep.json`, `sweep.csv`, a heatmap).
 #[pyfunction]
-#[pyo3(signature = (path, rows, grid = None, *, metric = None, duration = None))]
+#[pyo3(signature = (path, rows, grid = None, *, metric = None, duration = None, out = None))]
 fn _sweep_assemble(
     path: PathBuf,
     rows: Vec<String>,
     grid: Option<&Bound<'_, PyDict>>,
     metric: Option<String>,
     duration: Option<f64>,
+    out: Option<PathBuf>,
 ) -> PyResult<String> {
     let sw = sweep_of(path, grid, metric, duration)?;
     let mut rows = rows
@@ -626,7 +727,11 @@ fn _sweep_assemble(
         .collect::<Result<Vec<_>, _>>()
         .map_err(|e| PyTypeError::new_err(format!("not a sweep row: {e}")))?;
     rows.sort_by_key(|r| r.point);
-    serde_json::to_string(&sweep::SweepOutput::new(&sw, (1, 1), rows)).map_err(py_err)
+    let output = sweep::SweepOutput::new(&sw, (1, 1), rows);
+    if let Some(dir) = out {
+        output.write(&dir).map_err(py_err)?;
+    }
+    serde_json::to_string(&output).map_err(py_err)
 }
 
 /// The module `forcetrack._forcetrack`.
@@ -640,6 +745,8 @@ fn _forcetrack(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(_sweep_plan, m)?)?;
     m.add_function(wrap_pyfunction!(_sweep_point, m)?)?;
     m.add_function(wrap_pyfunction!(_sweep_assemble, m)?)?;
+    m.add_function(wrap_pyfunction!(_sweep_open, m)?)?;
+    m.add_class::<SweepLog>()?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())
 }

@@ -3,6 +3,7 @@
 //! fig10: contact and the force build-up, no motion), enough to tell points apart.
 
 use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
 
 use forcetrack::sweep::{self, Outcome, Sweep, SweepError, SweepOutput, SweepRow};
 
@@ -439,11 +440,21 @@ const GRID_4X4: &str = r#"metric = "peak_force_n"
 "#;
 
 fn sweep_args<'a>(file: &'a str, out: &'a str, extra: &[&'a str]) -> Vec<&'a str> {
+    sweep_args_for("2", file, out, extra)
+}
+
+/// [`sweep_args`] with `--duration` `duration`.
+fn sweep_args_for<'a>(
+    duration: &'a str,
+    file: &'a str,
+    out: &'a str,
+    extra: &[&'a str],
+) -> Vec<&'a str> {
     let mut a = vec![
         "sweep",
         file,
         "--duration",
-        "2",
+        duration,
         "--jobs",
         "1",
         "--quiet",
@@ -454,63 +465,106 @@ fn sweep_args<'a>(file: &'a str, out: &'a str, extra: &[&'a str]) -> Vec<&'a str
     a
 }
 
-/// Runs (or resumes) the sweep in `out` and SIGKILLs it once the log holds `rows` rows (or
-/// lets it finish first); returns the log's row count after the kill.
-fn run_and_kill(file: &str, out: &Path, rows: usize) -> usize {
+/// The kill test's runs: the whole 10 s of fig10, ~0.1 s a point here, so that the 16
+/// points outlast the start-up (validating every point, ~0.07 s) many times over.
+const KILL_DURATION: &str = "10";
+
+/// Runs (or resumes) the sweep in `out` and SIGKILLs it `after` its start (or lets it finish
+/// first); returns the rows the log held just before the kill and the rows it holds after.
+fn run_and_kill(file: &str, out: &Path, after: Duration) -> (Vec<SweepRow>, Vec<SweepRow>) {
     let o = out.to_str().expect("utf-8");
+    let logged = || -> Vec<SweepRow> {
+        sweep::read_log(out)
+            .expect("the log reads, whatever instant the kill hit")
+            .map_or_else(Vec::new, |l| l.lines.into_iter().map(|l| l.row).collect())
+    };
     let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_forcetrack"))
-        .args(sweep_args(file, o, &["--resume"]))
+        .args(sweep_args_for(KILL_DURATION, file, o, &["--resume"]))
         .stdout(std::process::Stdio::null())
         .spawn()
         .expect("spawn");
-    loop {
-        let n = sweep::read_log(out)
-            .ok()
-            .flatten()
-            .map_or(0, |l| l.lines.len());
-        if n >= rows || child.try_wait().expect("wait").is_some() {
-            break;
-        }
-        std::thread::sleep(std::time::Duration::from_millis(1));
+    let start = Instant::now();
+    while start.elapsed() < after && child.try_wait().expect("wait").is_none() {
+        std::thread::sleep(Duration::from_micros(200));
     }
+    let before = logged();
     child.kill().ok();
     child.wait().expect("reaped");
-    sweep::read_log(out)
-        .expect("reads")
-        .map_or(0, |l| l.lines.len())
+    (before, logged())
 }
 
-/// SIGKILL a running sweep again and again as its rows reach the disk, each time resuming:
-/// every row the log holds is the uninterrupted run's row of its point and no logged row is
-/// ever lost; a torn tail is dropped; the final `--resume` ends with sweep.json and sweep.csv
-/// identical byte for byte to the uninterrupted run's, and merge accepts the resumed output.
+/// SplitMix64: the kill instants' seeded stream.
+fn splitmix64(state: &mut u64) -> u64 {
+    *state = state.wrapping_add(0x9e37_79b9_7f4a_7c15);
+    let mut z = *state;
+    z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+    z ^ (z >> 31)
+}
+
+/// SIGKILL a 16-point sweep at 10 random instants of its run, resuming after each:
+/// every row the log held before a kill is still there after it, and every logged row is the
+/// uninterrupted run's row of its point; a torn tail is dropped; the final `--resume` ends
+/// with sweep.json and sweep.csv identical byte for byte to the uninterrupted run's, and
+/// merge accepts the resumed output.
+///
+/// The instants: 10 sorted uniform draws (seeded) T₁ < … < T₁₀ over the uninterrupted run's
+/// wall time W. Run i is killed T_i − T_{i−1} after its start plus the start-up s that the
+/// resume costs again (s: the wall time of the same sweep cut to 10 ms a point), so kill i
+/// lands at about T_i of the sweep's own timeline: before the first row, between rows, in
+/// the middle of an fsync, wherever the draw falls.
 #[test]
 fn a_killed_sweep_resumes_to_the_uninterrupted_rows() {
     let dir = temp_dir("sweep-kill");
     let file = sweep_file(&dir, "grid.toml", GRID_4X4);
     let f = file.to_str().expect("utf-8");
+    let timed = |duration: &str, out: &Path| {
+        let started = Instant::now();
+        let o = out.to_str().expect("utf-8");
+        let (ok, _, err) = bin(&sweep_args_for(duration, f, o, &[]));
+        assert!(ok, "{err}");
+        started.elapsed()
+    };
+    let startup = timed("0.01", &dir.join("startup"));
     let whole = dir.join("whole");
-    let (ok, _, err) = bin(&sweep_args(f, whole.to_str().expect("utf-8"), &[]));
-    assert!(ok, "{err}");
+    let wall = timed(KILL_DURATION, &whole);
     let expected = SweepOutput::read(&whole).expect("whole output");
     let cut = dir.join("cut");
-    let mut logged = 0;
-    for target in [1, 3, 6, 9, 12] {
-        let now = run_and_kill(f, &cut, target);
-        assert!(
-            now >= logged,
-            "rows lost: {logged} logged, {now} after a kill"
-        );
-        logged = now;
-        let log = sweep::read_log(&cut).expect("reads").expect("a log");
-        for l in &log.lines {
-            assert_eq!(
-                l.row, expected.rows[l.row.point],
-                "logged row of {}",
-                l.row.point
+    let mut state = 0x5eed_u64;
+    let mut instants: Vec<f64> = (0..10)
+        .map(|_| (splitmix64(&mut state) >> 11) as f64 / (1u64 << 53) as f64)
+        .collect();
+    instants.sort_by(f64::total_cmp);
+    let mut killed_with = Vec::new();
+    let mut previous = 0.0;
+    for t in instants {
+        let after = startup + wall.mul_f64(t - previous);
+        previous = t;
+        let (before, after) = run_and_kill(f, &cut, after);
+        for row in &before {
+            assert!(
+                after.contains(row),
+                "the row of point {} was lost in the kill",
+                row.point
             );
         }
+        for row in &after {
+            assert_eq!(
+                *row, expected.rows[row.point],
+                "logged row of {}",
+                row.point
+            );
+        }
+        killed_with.push(after.len());
     }
+    eprintln!(
+        "startup {startup:?}, whole run {wall:?}; rows on disk after each of the 10 kills: {killed_with:?}"
+    );
+    let logged = *killed_with.last().expect("ten kills");
+    assert!(
+        logged > 0,
+        "no row reached the disk in 10 kills: {killed_with:?}"
+    );
     // Tear the last line too, as a kill mid-write would.
     let log_path = cut.join(sweep::ROWS_FILE);
     let bytes = std::fs::read(&log_path).expect("log");
@@ -519,7 +573,7 @@ fn a_killed_sweep_resumes_to_the_uninterrupted_rows() {
     assert!(log.torn);
     assert_eq!(log.lines.len(), logged - 1, "only the torn row is dropped");
     let c = cut.to_str().expect("utf-8");
-    let (ok, _, err) = bin(&sweep_args(f, c, &["--resume"]));
+    let (ok, _, err) = bin(&sweep_args_for(KILL_DURATION, f, c, &["--resume"]));
     assert!(ok, "{err}");
     for name in ["sweep.json", "sweep.csv"] {
         let a = std::fs::read(whole.join(name)).expect("whole");

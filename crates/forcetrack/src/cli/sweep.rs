@@ -1,9 +1,7 @@
 //! `forcetrack sweep`: a parameter sweep over a scenario, and `sweep merge` of its shards.
 //! The logic is the library's (`forcetrack::sweep`); this is the command line around it.
 
-use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
-use std::sync::Mutex;
 
 use anyhow::{Context, Result, bail};
 use forcetrack::sweep::{self, OpenMode, ShardStatus, Sweep, SweepOutput};
@@ -121,7 +119,6 @@ pub fn run(args: Args) -> Result<()> {
         Some(s) => sweep::parse_shard(s)?,
         None => (1, 1),
     };
-    let points = sweep.shard(index, count)?;
     let out = args.out.unwrap_or_else(|| {
         let stem = file
             .file_stem()
@@ -149,51 +146,39 @@ pub fn run(args: Args) -> Result<()> {
     } else {
         OpenMode::Fresh
     };
-    let (log, mut rows) = sweep::open_output(&out, &sweep, (index, count), jobs, mode)?;
-    let done: BTreeSet<usize> = rows.iter().map(|r| r.point).collect();
-    let todo: Vec<_> = points
-        .iter()
-        .filter(|p| !done.contains(&p.index))
-        .cloned()
-        .collect();
-    let bar = progress_bar(todo.len(), args.quiet);
+    let bar = progress_bar(0, args.quiet);
     // Ctrl-C (or SIGTERM): the points that finished are written, the rest skipped.
     super::catch_interrupts();
-    let log = Mutex::new(log);
-    let new_rows = sweep::run_logged(
-        &sweep,
-        &todo,
+    let options = sweep::DirOptions {
         jobs,
-        &|done| {
+        mode,
+        point_timeout: timeout,
+    };
+    let done = sweep::run_in_dir(
+        &sweep,
+        (index, count),
+        &out,
+        &options,
+        &|done, todo| {
             if let Some(b) = &bar {
+                b.set_length(todo as u64);
                 b.set_position(done as u64);
             }
         },
         &super::interrupted,
-        timeout,
-        &|row, wall_s| {
-            log.lock()
-                .unwrap_or_else(|e| e.into_inner())
-                .push(row, wall_s)
-        },
     )?;
     if let Some(b) = bar {
         b.finish_and_clear();
     }
-    rows.extend(new_rows);
-    rows.sort_by_key(|r| r.point);
-    let finished = rows.len();
-    let output = SweepOutput::new(&sweep, (index, count), rows);
-    let files = output
-        .write(&out)
-        .with_context(|| format!("writing the sweep into {}", out.display()))?;
-    if finished < points.len() {
+    if !done.complete() {
         bail!(
-            "interrupted: {finished} of {} points finished; their rows are in {} (`forcetrack sweep merge` names the missing points)",
-            points.len(),
+            "interrupted: {} of {} points finished; their rows are in {} (`forcetrack sweep merge` names the missing points)",
+            done.output.rows.len(),
+            done.points,
             out.display()
         );
     }
+    let (output, files) = (done.output, done.files);
     present(&output, &out, &files, args.json)
 }
 

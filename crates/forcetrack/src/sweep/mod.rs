@@ -42,6 +42,7 @@
 //! is plain text to ship to a worker, which loads it with
 //! `Scenario::load_str(text, sweep.scenario_path())`; or call [`run_point`] in the worker.
 
+mod dir;
 mod log;
 mod merge;
 mod output;
@@ -53,6 +54,7 @@ use std::path::{Path, PathBuf};
 
 use forcetrack_sim::SimError;
 
+pub use dir::{DirOptions, DirRun, run_in_dir};
 pub use log::{
     LogHeader, LogLine, OpenMode, ROWS_FILE, RowLog, RowLogContents, ShardStatus, open_output,
     read_log, status,
