@@ -58,3 +58,45 @@ def test_bad_keys_raise_before_running(root):
         forcetrack.sweep(scenario, {"controller.kf": ["fast"]})
     with pytest.raises(ValueError, match="executor"):
         forcetrack.sweep(scenario, {"controller.kf": [1000.0]}, executor="dask")
+
+
+def test_out_logs_rows_and_resume_runs_only_the_rest(forcetrack_bin, root, tmp_path):
+    """sweep(out=...) writes what `forcetrack sweep --out` writes; resume=True keeps the
+    logged rows, runs the others and ends with the uninterrupted run's files byte for byte."""
+    cli_rows(forcetrack_bin, root, tmp_path)
+    whole = tmp_path / "whole"
+    a = forcetrack.sweep(root / SWEEP, duration=0.4, jobs=1, out=whole)
+    for name in ("sweep.json", "sweep.csv"):
+        assert (whole / name).read_bytes() == (tmp_path / "cli" / name).read_bytes(), name
+    log = (whole / "rows.jsonl").read_bytes().splitlines(keepends=True)
+    assert len(log) == 1 + 4, "a header and one line per point"
+    # A sweep killed after two rows, the third torn mid-write.
+    cut = tmp_path / "cut"
+    cut.mkdir()
+    (cut / "rows.jsonl").write_bytes(b"".join(log[:3]) + log[3][:20])
+    b = forcetrack.sweep(root / SWEEP, duration=0.4, jobs=1, out=cut, resume=True)
+    assert b["rows"] == a["rows"]
+    for name in ("sweep.json", "sweep.csv"):
+        assert (cut / name).read_bytes() == (whole / name).read_bytes(), name
+    lines = (cut / "rows.jsonl").read_bytes().splitlines()
+    assert lines[:3] == [l.rstrip(b"\n") for l in log[:3]], "the kept rows are not rewritten"
+    assert len(lines) == 5
+    # The same through the Ray code path's primitives: the log opened from Python.
+    from forcetrack._forcetrack import _sweep_open
+
+    handle, done = _sweep_open(str(root / SWEEP), str(whole), duration=0.4, resume=True)
+    assert sorted(json.loads(r)["point"] for r in done) == [0, 1, 2, 3]
+
+
+def test_resume_refuses_a_changed_sweep_and_a_foreign_folder(root, tmp_path):
+    out = tmp_path / "out"
+    forcetrack.sweep(root / SWEEP, duration=0.4, out=out)
+    with pytest.raises(forcetrack.ForceTrackError, match="--duration changed"):
+        forcetrack.sweep(root / SWEEP, duration=0.3, out=out, resume=True)
+    scenario = root / "assets" / "scenarios" / "fig10.toml"
+    with pytest.raises(forcetrack.ForceTrackError, match="another sweep"):
+        forcetrack.sweep(scenario, {"controller.kf": [900.0]}, duration=0.3, out=out)
+    with pytest.raises(ValueError, match="out folder"):
+        forcetrack.sweep(root / SWEEP, executor="ray", resume=True)
+    with pytest.raises(TypeError, match="exclude"):
+        forcetrack.sweep(root / SWEEP, out=out, resume=True, overwrite=True)
