@@ -13,6 +13,7 @@ mod controller;
 mod faults;
 mod filter;
 mod layout;
+mod mcap_run;
 mod reference;
 #[cfg(feature = "render")]
 mod render;

@@ -9,6 +9,7 @@
 //! - [`sim`] (`forcetrack-sim`): URDF arms as Rapier multibodies, walls, contact, the F/T
 //!   sensor, scenarios and the closed loop.
 //! - [`report`]: a run's CSV, summary and paper-style figures, and the paper targets.
+//! - [`ros`]: a run as an MCAP file of ROS 2 messages (`forcetrack run --mcap`).
 //! - [`sweep`]: parameter sweeps over a scenario (grid and seeded random points, shards for
 //!   a cluster, merging their outputs).
 //! - [`mod@format`]: numbers as text for the tables and messages, and the markdown table.
@@ -19,6 +20,7 @@
 pub mod format;
 pub mod prepare;
 pub mod report;
+pub mod ros;
 pub mod stream;
 pub mod sweep;
 

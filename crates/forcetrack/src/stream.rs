@@ -5,7 +5,7 @@
 
 use forcetrack_sim::SimError;
 use forcetrack_sim::metrics::{Metrics, MetricsBuilder};
-use forcetrack_sim::runner::{Row, RunStats, run_streaming};
+use forcetrack_sim::runner::{Observation, Row, RunStats, run_streaming};
 use forcetrack_sim::scenario::LoadedScenario;
 
 /// Runs `loaded`, pushing every row into the metrics and then into `each_row` (an error from
@@ -16,10 +16,20 @@ pub fn run_with_metrics(
     progress: &mut dyn FnMut(f64),
     each_row: &mut dyn FnMut(&Row) -> Result<(), SimError>,
 ) -> Result<(RunStats, Metrics), SimError> {
+    run_with_metrics_observed(loaded, progress, &mut |o| each_row(o.row))
+}
+
+/// [`run_with_metrics`], handing `each` the whole [`Observation`] of every step (the row, the
+/// contact force, the arm, the motor torques): what the MCAP log needs beyond the row.
+pub fn run_with_metrics_observed(
+    loaded: &LoadedScenario,
+    progress: &mut dyn FnMut(f64),
+    each: &mut dyn FnMut(&Observation<'_>) -> Result<(), SimError>,
+) -> Result<(RunStats, Metrics), SimError> {
     let mut builder = MetricsBuilder::new(loaded);
     let stats = run_streaming(loaded, progress, &mut |o| {
         builder.push(o.row);
-        each_row(o.row)
+        each(o)
     })?;
     let metrics = builder.finish(&stats);
     Ok((stats, metrics))

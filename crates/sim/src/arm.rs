@@ -858,6 +858,8 @@ pub struct EffortMonitor {
     current: Vec<usize>,
     first: Vec<Option<usize>>,
     last: Vec<Option<usize>>,
+    /// The motor-law torque of the last recorded step (0 before the first).
+    torque: Vec<f64>,
     steps: usize,
     /// The sampled gravity torque and the buffers that compute it (no allocation per step).
     tau_g: nalgebra::DVector<f64>,
@@ -923,6 +925,7 @@ impl EffortMonitor {
             current: vec![0; n],
             first: vec![None; n],
             last: vec![None; n],
+            torque: vec![0.0; n],
             steps: 0,
             tau_g: nalgebra::DVector::zeros(n),
             kinematics: crate::model::KinematicsScratch::default(),
@@ -944,6 +947,7 @@ impl EffortMonitor {
         for i in 0..self.q.len() {
             let tau = self.stiffness[i] * (q_target[i] + self.dt * qd_target[i] - self.q[i])
                 + self.damping[i] * (qd_target[i] - self.qd[i]);
+            self.torque[i] = tau;
             let a = tau.abs();
             if a.is_finite() {
                 self.peak[i] = self.peak[i].max(a);
@@ -965,6 +969,12 @@ impl EffortMonitor {
             }
         }
         self.steps += 1;
+    }
+
+    /// Each joint's motor-law torque over the last recorded step \[N·m or N\] (what the
+    /// motor asked for, before Rapier's clamp at the effort limit; 0 before the first step).
+    pub fn last_torques(&self) -> &[f64] {
+        &self.torque
     }
 
     /// Steps recorded.

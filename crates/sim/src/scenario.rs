@@ -94,6 +94,7 @@
 //! coriolis = "explicit"               # or "semi-implicit": the velocity-product forces
 //! [log]                               # optional
 //! every = 1                           # write every N-th step to run.csv (summary: all steps)
+//! mcap = false                        # also write run.mcap (ROS 2 messages, docs/mcap.md)
 //! [stability]                         # optional: the inner-loop model of the pre-run check
 //! inner_loop_hz = 20.0
 //! inner_loop_damping = 1.0
@@ -776,11 +777,18 @@ pub struct LogSpec {
     /// Write every N-th physics step to `run.csv` (the first step always). Default: 1.
     #[serde(default = "d_every")]
     pub every: usize,
+    /// Also write the run as `run.mcap` in the output folder: ROS 2 messages (CDR) at the
+    /// CSV's rows, for Foxglove, rosbag2 and Rerun (`docs/mcap.md`). Default: false.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub mcap: bool,
 }
 
 impl Default for LogSpec {
     fn default() -> Self {
-        Self { every: d_every() }
+        Self {
+            every: d_every(),
+            mcap: false,
+        }
     }
 }
 

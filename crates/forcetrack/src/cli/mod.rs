@@ -12,7 +12,7 @@ use forcetrack::sim::edit::{Edits, Source};
 use forcetrack::sim::metrics::Metrics;
 use forcetrack::sim::runner::{Row, RunStats};
 use forcetrack::sim::scenario::LoadedScenario;
-use forcetrack::stream::run_with_metrics;
+use forcetrack::stream::run_with_metrics_observed;
 use indicatif::{ProgressBar, ProgressStyle};
 
 pub mod bench;
@@ -90,11 +90,24 @@ pub fn prepare_with(path: &Path, duration: Option<f64>) -> Result<LoadedScenario
 
 /// Runs `loaded`, streaming its rows into `out` (`run.csv`, then `summary.json` and the
 /// figures) and its metrics on line: memory stays bounded whatever the run's length. Returns
-/// how it ended, its metrics, its 1-D reference and the decimated rows of its figure.
+/// how it ended, its metrics, its 1-D reference and the decimated rows of its figure. With
+/// `[log] mcap = true` also `run.mcap`.
 pub fn execute(
     loaded: &LoadedScenario,
     bar: Option<&ProgressBar>,
     out: &Path,
+) -> Result<(RunStats, Metrics, Option<Reference>, Vec<Row>)> {
+    let mcap = loaded.scenario().log.mcap.then(|| out.join("run.mcap"));
+    execute_with(loaded, bar, out, mcap.as_deref())
+}
+
+/// [`execute`], also streaming the run into the MCAP file `mcap` when given
+/// ([`forcetrack::ros::McapLog`], renamed from `NAME.partial` when complete).
+pub fn execute_with(
+    loaded: &LoadedScenario,
+    bar: Option<&ProgressBar>,
+    out: &Path,
+    mcap: Option<&Path>,
 ) -> Result<(RunStats, Metrics, Option<Reference>, Vec<Row>)> {
     let mut progress = |f: f64| {
         if let Some(b) = bar {
@@ -103,10 +116,15 @@ pub fn execute(
     };
     let joints = loaded.joint_names();
     let mut writer = report::RunWriter::create(out, loaded, &joints)?;
-    let (stats, metrics) = run_with_metrics(loaded, &mut progress, &mut |row| {
-        writer
-            .push(row)
-            .map_err(|e| forcetrack::sim::SimError::Output(e.to_string()))?;
+    let mut bag = mcap
+        .map(|p| forcetrack::ros::McapLog::create(p, loaded))
+        .transpose()?;
+    let output = |e: String| forcetrack::sim::SimError::Output(e);
+    let (stats, metrics) = run_with_metrics_observed(loaded, &mut progress, &mut |o| {
+        writer.push(o.row).map_err(|e| output(e.to_string()))?;
+        if let Some(bag) = bag.as_mut() {
+            bag.push(o).map_err(|e| output(e.to_string()))?;
+        }
         if interrupted() {
             return Err(forcetrack::sim::SimError::Interrupted);
         }
@@ -114,6 +132,9 @@ pub fn execute(
     })?;
     let reference = report::reference(loaded);
     let plot = writer.finish(loaded, &metrics, reference.as_ref())?;
+    if let Some(bag) = bag {
+        bag.finish()?;
+    }
     Ok((stats, metrics, reference, plot))
 }
 

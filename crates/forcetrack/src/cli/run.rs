@@ -8,7 +8,7 @@ use forcetrack::sim::metrics::Metrics;
 use forcetrack::sim::scenario::LoadedScenario;
 use serde_json::json;
 
-use super::{bar, catch_interrupts, execute, line, num, prepare_edited};
+use super::{bar, catch_interrupts, execute_with, line, num, prepare_edited};
 
 /// Options of `forcetrack run`.
 #[derive(Debug, clap::Args)]
@@ -32,6 +32,14 @@ pub struct RunArgs {
     /// word is a string). The run's hash is the edited text's.
     #[arg(long = "set", value_name = "KEY=VALUE", value_parser = super::parse_setting)]
     settings: Vec<(String, toml::Value)>,
+    /// Also write the run as an MCAP file of ROS 2 messages (CDR, their definitions inside)
+    /// at PATH, for Foxglove, `ros2 bag` and Rerun: joint states, the arm's TF tree, the URDF,
+    /// the sensed and the true wrench, the tool poses, the force error, the target stiffness,
+    /// the wall and the force arrow, at every row of run.csv (see docs/mcap.md). Written as
+    /// PATH.partial while the run goes, in chunks of 1 MiB (a killed run leaves the complete
+    /// chunks readable); the scenario's `[log] mcap = true` writes <out>/run.mcap.
+    #[arg(long, value_name = "PATH")]
+    mcap: Option<PathBuf>,
 }
 
 /// Refuses to write into `out` when it holds outputs (a summary.json) of another scenario
@@ -92,9 +100,13 @@ pub fn run(args: RunArgs) -> Result<()> {
     if !args.force {
         refuse_foreign_outputs(&out, &loaded)?;
     }
+    let mcap = args
+        .mcap
+        .clone()
+        .or_else(|| loaded.scenario().log.mcap.then(|| out.join("run.mcap")));
     catch_interrupts();
     let b = bar(&loaded.scenario().name, args.quiet);
-    let (_, metrics, _, _) = execute(&loaded, b.as_ref(), &out)?;
+    let (_, metrics, _, _) = execute_with(&loaded, b.as_ref(), &out, mcap.as_deref())?;
     if let Some(b) = b {
         b.finish_and_clear();
     }
@@ -157,5 +169,8 @@ pub fn run(args: RunArgs) -> Result<()> {
         "  outputs: {}/{{run.csv, summary.json, figure.png, figure.svg{surface_figure}}}",
         out.display()
     );
+    if let Some(p) = mcap {
+        println!("  mcap: {}", p.display());
+    }
     Ok(())
 }

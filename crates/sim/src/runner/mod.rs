@@ -156,7 +156,8 @@ impl RunLog {
 }
 
 /// What an observer sees after each logged step: the row just logged, the contact force on
-/// the tool, and the arm (read-only) for poses. Observing never changes the run.
+/// the tool, the arm (read-only) for poses and velocities, and the motors' torques.
+/// Observing never changes the run.
 pub struct Observation<'a> {
     /// The logged row.
     pub row: &'a Row,
@@ -164,6 +165,10 @@ pub struct Observation<'a> {
     pub force: Vector3<f64>,
     /// The physical arm, before this step's physics.
     pub arm: &'a ArmSim,
+    /// Each joint's motor-law torque over the step that ended at the row's time (the one
+    /// that brought the arm there; 0 at `t = 0`) \[N·m or N\]
+    /// ([`EffortMonitor::last_torques`]).
+    pub motor_torques: &'a [f64],
 }
 
 /// Runs the scenario. `progress` is called with the fraction done (0..1) now and then.
@@ -592,6 +597,7 @@ impl Stepper {
             row: &self.row,
             force: sensed.contact_force,
             arm: &self.arm,
+            motor_torques: self.efforts.last_torques(),
         });
         self.produced += 1;
         self.last_time = t;
