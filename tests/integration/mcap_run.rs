@@ -437,8 +437,10 @@ fn the_log_key_writes_run_mcap_at_the_csv_rate() {
 }
 
 /// A run killed (SIGKILL: no handler runs) leaves `NAME.mcap.partial` without a summary: read
-/// linearly it yields every message of its complete chunks, whole samples (the chunks close
-/// between samples), then at most an error where the file was cut.
+/// linearly it yields every message of its complete chunks (whole samples: a chunk closes
+/// between two), then, this reader reading an uncompressed chunk record by record, the
+/// complete messages of the chunk the kill cut (a last sample perhaps partial), then at most
+/// an error where the file ends.
 #[test]
 fn a_killed_run_leaves_its_complete_chunks_readable() {
     let dir = temp_dir("mcap-kill");
@@ -471,12 +473,15 @@ fn a_killed_run_leaves_its_complete_chunks_readable() {
     let bytes = std::fs::read(&partial).expect("the partial file");
     assert!(mcap::Summary::read(&bytes).map_or(true, |s| s.is_none()));
     let (msgs, _cut) = messages(&bytes, true);
-    let n = msgs["/joint_states"].len();
+    let counts = PER_SAMPLE.map(|t| msgs.get(t).map_or(0, Vec::len));
+    let (n, most) = (counts.iter().min(), counts.iter().max());
+    let (n, most) = (*n.expect("topics"), *most.expect("topics"));
     assert!(n > 500, "{n} samples recovered");
+    assert!(most - n <= 1, "whole samples but the last: {counts:?}");
     for topic in PER_SAMPLE {
         let m = &msgs[topic];
-        assert_eq!(m.len(), n, "{topic}: whole samples only");
         assert!(m.iter().enumerate().all(|(i, m)| m.sequence == i as u32));
+        assert!(m.windows(2).all(|w| w[0].log_time < w[1].log_time));
     }
     for m in &msgs["/joint_states"] {
         let js: JointState = decode(&m.data);

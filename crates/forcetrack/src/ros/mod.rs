@@ -98,7 +98,7 @@ pub enum Topic {
 }
 
 impl Topic {
-    /// Every channel.
+    /// Every channel, in declaration order (`Topic::ALL[t as usize] == t`).
     pub const ALL: [Topic; 15] = [
         Topic::RobotDescription,
         Topic::TfStatic,
@@ -277,21 +277,14 @@ impl McapLog {
         }
     }
 
+    /// One channel a topic (the writer keeps one schema per message type).
     fn add_channels(&mut self) -> Result<(), McapError> {
-        let mut schemas: BTreeMap<&'static str, u16> = BTreeMap::new();
         for (i, topic) in Topic::ALL.into_iter().enumerate() {
             let t = topic.msg_type();
-            let schema = match schemas.get(t.name()) {
-                Some(&id) => id,
-                None => {
-                    let id = self
-                        .writer
-                        .add_schema(t.name(), "ros2msg", t.definition().as_bytes())
-                        .map_err(self.mcap_err())?;
-                    schemas.insert(t.name(), id);
-                    id
-                }
-            };
+            let schema = self
+                .writer
+                .add_schema(t.name(), "ros2msg", t.definition().as_bytes())
+                .map_err(self.mcap_err())?;
             let metadata = BTreeMap::from([(
                 "offered_qos_profiles".to_string(),
                 qos_profile(topic.latched()),
@@ -312,10 +305,7 @@ impl McapLog {
         ns: u64,
         msg: &T,
     ) -> Result<(), McapError> {
-        msgs::encode(&mut self.buf, msg).map_err(|source| McapError::Cdr {
-            topic: topic.name(),
-            source,
-        })?;
+        encode(&mut self.buf, topic, msg)?;
         self.write_encoded(topic, ns)
     }
 
@@ -323,20 +313,13 @@ impl McapLog {
     fn write_latched(&mut self) -> Result<(), McapError> {
         let urdf = urdf_text(&self.loaded)?;
         self.write(Topic::RobotDescription, 0, &StringMsg { data: &urdf })?;
-        let pairs = std::mem::take(&mut self.frames.static_pairs);
-        let poses = std::mem::take(&mut self.frames.static_poses);
-        let r = self.write(
-            Topic::TfStatic,
-            0,
-            &TfMessage {
-                stamp: Time::from_nanos(0),
-                frames: &pairs,
-                poses: &poses,
-            },
-        );
-        self.frames.static_pairs = pairs;
-        self.frames.static_poses = poses;
-        r?;
+        let tf = TfMessage {
+            stamp: Time::from_nanos(0),
+            frames: &self.frames.static_pairs,
+            poses: &self.frames.static_poses,
+        };
+        encode(&mut self.buf, Topic::TfStatic, &tf)?;
+        self.write_encoded(Topic::TfStatic, 0)?;
         let wall = self.loaded.wall();
         let points: Vec<Vector3> = wall
             .triangles
@@ -387,10 +370,7 @@ impl McapLog {
             frames: &self.frames.moving_pairs,
             poses: &self.frames.moving_poses,
         };
-        msgs::encode(&mut self.buf, &tf).map_err(|source| McapError::Cdr {
-            topic: Topic::Tf.name(),
-            source,
-        })?;
+        encode(&mut self.buf, Topic::Tf, &tf)?;
         self.write_encoded(Topic::Tf, ns)?;
         self.wrenches(o, ns, stamp)?;
         self.poses(o, ns, stamp)?;
@@ -407,24 +387,16 @@ impl McapLog {
         self.force_arrow(o, ns, stamp)
     }
 
-    /// Writes the message already in `buf` on `topic` (for those that borrow `self`).
+    /// Writes the message already in `buf` on `topic`.
     fn write_encoded(&mut self, topic: Topic, ns: u64) -> Result<(), McapError> {
-        let i = topic as usize;
-        let (channel_id, sequence) = self.channels[i];
-        self.channels[i].1 = sequence.wrapping_add(1);
-        let header = MessageHeader {
-            channel_id,
-            sequence,
-            log_time: ns,
-            publish_time: ns,
-        };
-        let partial = self.partial.clone();
-        self.writer
-            .write_to_known_channel(&header, &self.buf)
-            .map_err(|source| McapError::Mcap {
-                path: partial,
-                source,
-            })?;
+        write_buf(
+            &mut self.writer,
+            &mut self.channels,
+            &self.partial,
+            topic,
+            ns,
+            &self.buf,
+        )?;
         self.chunk_bytes += self.buf.len();
         Ok(())
     }
@@ -441,33 +413,39 @@ impl McapLog {
             velocity: &self.velocities,
             effort: o.motor_torques,
         };
-        msgs::encode(&mut self.buf, &msg).map_err(|source| McapError::Cdr {
-            topic: Topic::JointStates.name(),
-            source,
-        })?;
+        encode(&mut self.buf, Topic::JointStates, &msg)?;
         self.write_encoded(Topic::JointStates, ns)
     }
 
     fn wrenches(&mut self, o: &Observation<'_>, ns: u64, stamp: Time) -> Result<(), McapError> {
         let r = o.row;
-        let sensor = std::mem::take(&mut self.frames.sensor);
-        let frame = std::mem::take(&mut self.frames.wrench_frame);
-        let mut result = Ok(());
+        let f = &self.frames;
         for (topic, frame_id, w) in [
-            (Topic::SensorWrench, &sensor, &r.surface.wrench_sensor),
-            (Topic::CompensatedWrench, &frame, &r.wrench.compensated),
-            (Topic::ContactWrench, &frame, &r.wrench.truth),
+            (Topic::SensorWrench, &f.sensor, &r.surface.wrench_sensor),
+            (
+                Topic::CompensatedWrench,
+                &f.wrench_frame,
+                &r.wrench.compensated,
+            ),
+            (Topic::ContactWrench, &f.wrench_frame, &r.wrench.truth),
         ] {
-            let header = Header { stamp, frame_id };
-            let wrench = msgs::Wrench::from(w);
-            result = self.write(topic, ns, &WrenchStamped { header, wrench });
-            if result.is_err() {
-                break;
-            }
+            let msg = WrenchStamped {
+                header: Header { stamp, frame_id },
+                wrench: msgs::Wrench::from(w),
+            };
+            encode(&mut self.buf, topic, &msg)?;
+            // `self.frames` is borrowed: the fields the write needs, one by one.
+            write_buf(
+                &mut self.writer,
+                &mut self.channels,
+                &self.partial,
+                topic,
+                ns,
+                &self.buf,
+            )?;
+            self.chunk_bytes += self.buf.len();
         }
-        self.frames.sensor = sensor;
-        self.frames.wrench_frame = frame;
-        result
+        Ok(())
     }
 
     fn poses(&mut self, o: &Observation<'_>, ns: u64, stamp: Time) -> Result<(), McapError> {
@@ -540,6 +518,40 @@ impl McapLog {
     }
 }
 
+/// Serializes `msg` of `topic` into `buf` ([`msgs::encode`]).
+fn encode<T: serde::Serialize>(buf: &mut Vec<u8>, topic: Topic, msg: &T) -> Result<(), McapError> {
+    msgs::encode(buf, msg).map_err(|source| McapError::Cdr {
+        topic: topic.name(),
+        source,
+    })
+}
+
+/// Writes the message in `buf` on `topic`'s channel at `ns`, with the channel's next
+/// sequence number (`channels` in [`Topic::ALL`]'s order).
+fn write_buf(
+    writer: &mut mcap::Writer<BufWriter<File>>,
+    channels: &mut [(u16, u32); Topic::ALL.len()],
+    partial: &Path,
+    topic: Topic,
+    ns: u64,
+    buf: &[u8],
+) -> Result<(), McapError> {
+    let (channel_id, sequence) = channels[topic as usize];
+    channels[topic as usize].1 = sequence.wrapping_add(1);
+    let header = MessageHeader {
+        channel_id,
+        sequence,
+        log_time: ns,
+        publish_time: ns,
+    };
+    writer
+        .write_to_known_channel(&header, buf)
+        .map_err(|source| McapError::Mcap {
+            path: partial.to_path_buf(),
+            source,
+        })
+}
+
 /// A marker of `kind` in namespace `forcetrack`, id 0, at its frame's origin.
 fn marker<'a>(
     (stamp, frame_id): (Time, &'a str),
@@ -571,5 +583,33 @@ fn marker<'a>(
         mesh_resource: "",
         mesh_file: msgs::MeshFile::default(),
         mesh_use_embedded_materials: false,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The channel table is indexed by `topic as usize`.
+    #[test]
+    fn topics_are_listed_in_declaration_order() {
+        for (i, t) in Topic::ALL.into_iter().enumerate() {
+            assert_eq!(t as usize, i, "{}", t.name());
+        }
+        let latched: Vec<&str> = Topic::ALL
+            .into_iter()
+            .filter(|t| t.latched())
+            .map(Topic::name)
+            .collect();
+        assert_eq!(
+            latched,
+            ["/robot_description", "/tf_static", "/wall/marker"]
+        );
+    }
+
+    #[test]
+    fn latched_topics_are_offered_transient_local() {
+        assert!(qos_profile(true).contains("durability: 1\n"));
+        assert!(qos_profile(false).contains("durability: 2\n"));
     }
 }
