@@ -2,8 +2,8 @@
 # Rerun's converter on a run's MCAP: fig10 written with `forcetrack run --mcap`, converted by
 # `rerun mcap convert` (the rerun-sdk wheel's CLI) to .rrd, and the .rrd checked for the arm's
 # transforms (/tf, /tf_static as Transform3D), the URDF's geometry, and the wrench channels.
-# Not a CI step: the rerun-sdk wheel is 187 MB (0.47.0, an 833 MB venv), over the size this
-# project allows a CI download (docs/mcap.md has the measurements).
+# CI runs it (.ci/run) after `pip install "rerun-sdk>=0.47,<0.48"` (a 187 MB wheel, an
+# 833 MB venv): a missing entity or a failed conversion fails CI.
 #
 #   bench/rerun_mcap.sh [BINARY] [RERUN]   # default: target/release/forcetrack, rerun on PATH
 #
