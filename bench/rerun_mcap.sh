@@ -37,5 +37,5 @@ check /contact/wrench geometry_msgs.msg.WrenchStamped
 check /tool/desired_pose InstancePoses3D:translations
 grep -q "/srs7/visual_geometries/tool_tip" "$dir/print.txt" && echo "ok   the URDF's links" || { echo "MISSING the URDF's links"; fail=1; }
 printf 'mcap %s bytes -> rrd %s bytes in %.2f s\n' "$(stat -c %s "$dir/fig10.mcap")" \
-  "$(stat -c %s "$dir/fig10.rrd")" "$(echo "$end - $start" | bc)"
+  "$(stat -c %s "$dir/fig10.rrd")" "$(python3 -c "import sys; print(float(sys.argv[2]) - float(sys.argv[1]))" "$start" "$end")"
 exit $fail
