@@ -3,9 +3,11 @@
 //!
 //! - `run`: one scenario end to end, as `forcetrack run` (the same stability refusal, the
 //!   same `summary.json` keys), its time series as numpy arrays keyed by the CSV's columns;
-//! - `Sim`: the closed loop one control period (or physics step) at a time, over
-//!   [`forcetrack_sim::runner::Stepper`], with the offsets or the force axis's impedance
-//!   set from Python.
+//! - `Model`, `Sim`, `SimState` ([`model`]): MuJoCo's split. A `Model` is a scenario loaded,
+//!   checked and its loop built once; a `Sim` is one run over it (reset by cloning the
+//!   model's loop), stepped `n` control periods per call, its observation in preallocated
+//!   numpy arrays named as the CSV's columns, saved and restored exactly;
+//! - `VecSim` ([`vec`]): N runs of a model stepped together on Rust threads.
 //!
 //! Every error forcetrack reports arrives as `forcetrack.ForceTrackError` with the message the
 //! CLI prints after `error: `; wrong argument types are `TypeError`s. The GIL is released
@@ -17,10 +19,13 @@
 
 use std::path::{Path, PathBuf};
 
+mod model;
+mod vec;
+
 use forcetrack::stream::run_with_metrics;
 use forcetrack::{report, sweep};
 use forcetrack_sim::edit::{self, Edits};
-use forcetrack_sim::runner::{StepOutcome, Stepper, column_names, row_values};
+use forcetrack_sim::runner::{Stepper, column_names, row_values};
 use forcetrack_sim::scenario::LoadedScenario;
 use numpy::{IntoPyArray, PyArray1};
 use pyo3::create_exception;
@@ -38,7 +43,7 @@ create_exception!(
 );
 
 /// The Python exception of an error chain, with its `{:#}` message as the CLI prints it.
-fn py_err(e: impl Into<anyhow::Error>) -> PyErr {
+pub(crate) fn py_err(e: impl Into<anyhow::Error>) -> PyErr {
     ForceTrackError::new_err(format!("{:#}", e.into()))
 }
 
@@ -47,14 +52,14 @@ fn py_err(e: impl Into<anyhow::Error>) -> PyErr {
 const TEXT_SOURCE: &str = "<string>";
 
 /// Where a scenario comes from: a file, or TOML text.
-enum Source {
+pub(crate) enum Source {
     File(PathBuf),
     Text(String),
 }
 
 /// A `str` is TOML text when it holds a newline, or an `=` and names no file; otherwise (and
 /// for any `os.PathLike`) a path.
-fn source_of(obj: &Bound<'_, PyAny>) -> PyResult<Source> {
+pub(crate) fn source_of(obj: &Bound<'_, PyAny>) -> PyResult<Source> {
     if let Ok(s) = obj.cast::<PyString>() {
         let s = s.to_str()?.to_string();
         let is_text = s.contains('\n') || (s.contains('=') && !Path::new(&s).exists());
@@ -107,7 +112,9 @@ fn toml_value(key: &str, v: &Bound<'_, PyAny>) -> PyResult<toml::Value> {
 }
 
 /// The overrides as `(dotted key, TOML value)` pairs.
-fn overrides_of(overrides: Option<&Bound<'_, PyDict>>) -> PyResult<Vec<(String, toml::Value)>> {
+pub(crate) fn overrides_of(
+    overrides: Option<&Bound<'_, PyDict>>,
+) -> PyResult<Vec<(String, toml::Value)>> {
     let Some(d) = overrides else {
         return Ok(Vec::new());
     };
@@ -125,7 +132,7 @@ fn overrides_of(overrides: Option<&Bound<'_, PyDict>>) -> PyResult<Vec<(String, 
 /// Loads a scenario as the CLI does, through the one scenario-edit function
 /// ([`Edits::load`]): the overrides set on its text first (the hash is then the edited
 /// text's), cut to `duration` seconds, and checked for stability unless `check` is false.
-fn load(
+pub(crate) fn load(
     source: Source,
     overrides: Vec<(String, toml::Value)>,
     duration: Option<f64>,
@@ -286,226 +293,26 @@ fn array<'py>(py: Python<'py>, v: &[f64]) -> Bound<'py, PyArray1<f64>> {
     PyArray1::from_slice(py, v)
 }
 
-/// The closed loop of a scenario, stepped from Python.
-///
-/// `Sim(scenario, overrides=None, *, duration=None)` loads it as `run` does (the same
-/// stability refusal). `step()` runs one control period with the built-in controller,
-/// `step(offset)` one period with the offsets `x_dc` on the three task axes given instead
-/// (metres, held, the built-in controller frozen meanwhile); `step_physics()` one physics
-/// step. The watchdog applies either way. Observations are dicts of fresh arrays and floats.
-#[pyclass(module = "forcetrack._forcetrack")]
-pub struct Sim {
-    loaded: LoadedScenario,
-    stepper: Stepper,
-    seed: Option<u64>,
-}
-
-impl Sim {
-    fn check_offset(offset: Option<Vec<f64>>) -> PyResult<Option<[f64; 3]>> {
-        offset
-            .map(|o| {
-                <[f64; 3]>::try_from(o.as_slice()).map_err(|_| {
-                    PyTypeError::new_err(format!(
-                        "offset: three floats (x_dc on the task axes, m), got {}",
-                        o.len()
-                    ))
-                })
-            })
-            .transpose()
-    }
-
-    /// `step` of the stepper (one period, or one physics step) with the checked `offset`,
-    /// without the GIL; the observation after it.
-    fn advance<'py>(
-        &mut self,
-        py: Python<'py>,
-        offset: Option<Vec<f64>>,
-        step: fn(&mut Stepper, Option<[f64; 3]>) -> forcetrack_sim::Result<StepOutcome>,
-    ) -> PyResult<Bound<'py, PyDict>> {
-        let offset = Self::check_offset(offset)?;
-        let stepper = &mut self.stepper;
-        py.detach(|| step(stepper, offset)).map_err(py_err)?;
-        self.obs(py)
-    }
-}
-
-#[pymethods]
-impl Sim {
-    #[new]
-    #[pyo3(signature = (scenario, overrides = None, *, duration = None))]
-    fn new(
-        py: Python<'_>,
-        scenario: &Bound<'_, PyAny>,
-        overrides: Option<&Bound<'_, PyDict>>,
-        duration: Option<f64>,
-    ) -> PyResult<Self> {
-        let source = source_of(scenario)?;
-        let overrides = overrides_of(overrides)?;
-        py.detach(move || {
-            let loaded = load(source, overrides, duration, true)?;
-            let stepper = Stepper::new(&loaded)?;
-            Ok::<Sim, anyhow::Error>(Sim {
-                loaded,
-                stepper,
-                seed: None,
-            })
-        })
-        .map_err(py_err)
-    }
-
-    /// Back to `t = 0`; `seed` (an int ≥ 0) seeds the sensor noise instead of the scenario's
-    /// (kept for later resets until another is given). Returns the observation.
-    #[pyo3(signature = (seed = None))]
-    fn reset<'py>(&mut self, py: Python<'py>, seed: Option<u64>) -> PyResult<Bound<'py, PyDict>> {
-        if seed.is_some() {
-            self.seed = seed;
-        }
-        let (loaded, seed) = (&self.loaded, self.seed);
-        self.stepper = py
-            .detach(|| match seed {
-                Some(s) => Stepper::with_sensor_seed(loaded, s),
-                None => Stepper::new(loaded),
-            })
-            .map_err(py_err)?;
-        self.obs(py)
-    }
-
-    /// One control period (the physics steps up to the next control tick); `offset`, three
-    /// floats, replaces the built-in controller's offsets `x_dc` for it. Returns the
-    /// observation (the last logged row). Raises `ForceTrackError` once the run has ended.
-    #[pyo3(signature = (offset = None))]
-    fn step<'py>(
-        &mut self,
-        py: Python<'py>,
-        offset: Option<Vec<f64>>,
-    ) -> PyResult<Bound<'py, PyDict>> {
-        self.advance(py, offset, Stepper::step_period)
-    }
-
-    /// One physics step (`offset` as in `step`). Returns the observation.
-    #[pyo3(signature = (offset = None))]
-    fn step_physics<'py>(
-        &mut self,
-        py: Python<'py>,
-        offset: Option<Vec<f64>>,
-    ) -> PyResult<Bound<'py, PyDict>> {
-        self.advance(py, offset, Stepper::step_physics)
-    }
-
-    /// Sets the force axis's target stiffness `k0` \[N/m\] and damping `b` \[N·s/m\] from the
-    /// next control tick on (the filter's state kept).
-    fn set_force_impedance(&mut self, stiffness: f64, damping: f64) -> PyResult<()> {
-        self.stepper
-            .set_force_impedance(stiffness, damping)
-            .map_err(py_err)
-    }
-
-    /// The force axis's target impedance in force, `(mass, damping, stiffness)`.
-    #[getter]
-    fn force_impedance(&self) -> (f64, f64, f64) {
-        let i = self.stepper.force_impedance();
-        (i.mass, i.damping, i.stiffness)
-    }
-
-    /// The observation after the last step (before the first: the initial pose, no force):
-    /// `time` (of the row, s), `force` (3, N, along the task axes, compressive positive on
-    /// the first), `tool_position`, `desired_position`, `compliant_position` (3 each, m, on
-    /// the task axes), `q` (joint positions, rad), `x_dc` (3, m), `k` (k(t), N/m, NaN where
-    /// undefined), `force_error` (`f_d − f`, N), `desired_force` (N), `depth` (penetration,
-    /// m), `wall_stiffness` (N/m).
-    #[getter]
-    fn obs<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
-        let r = self.stepper.row();
-        let d = PyDict::new(py);
-        d.set_item("time", r.t)?;
-        d.set_item("force", array(py, &self.stepper.forces()))?;
-        d.set_item("tool_position", array(py, &r.actual))?;
-        d.set_item("desired_position", array(py, &r.desired))?;
-        d.set_item("compliant_position", array(py, &r.compliant))?;
-        d.set_item("q", array(py, &r.q))?;
-        d.set_item("x_dc", array(py, &r.offset))?;
-        d.set_item("k", r.stiffness.unwrap_or(f64::NAN))?;
-        d.set_item("force_error", r.force_error)?;
-        d.set_item("desired_force", r.desired_force)?;
-        d.set_item("depth", r.depth)?;
-        d.set_item("wall_stiffness", r.wall_stiffness)?;
-        Ok(d)
-    }
-
-    /// Whether the run has ended (complete or stopped): step no further, reset.
-    #[getter]
-    fn done(&self) -> bool {
-        self.stepper.done()
-    }
-
-    /// Whether the run reached the scenario's duration without a stop.
-    #[getter]
-    fn complete(&self) -> bool {
-        self.stepper.complete()
-    }
-
-    /// The simulated time reached \[s\] (whole physics steps taken × dt).
-    #[getter]
-    fn time(&self) -> f64 {
-        self.stepper.time()
-    }
-
-    /// Why the run stopped (the watchdog's message, as in a summary), or `None`.
-    #[getter]
-    fn stop_reason(&self) -> Option<String> {
-        self.stepper.stop_reason().map(str::to_string)
-    }
-
-    /// The physics step \[s\].
-    #[getter]
-    fn physics_dt(&self) -> f64 {
-        self.loaded.scenario().physics_dt
-    }
-
-    /// The control period \[s\].
-    #[getter]
-    fn control_period(&self) -> f64 {
-        self.loaded.scenario().control_period
-    }
-
-    /// The scenario's duration \[s\] (after `duration=`).
-    #[getter]
-    fn duration(&self) -> f64 {
-        self.loaded.scenario().duration
-    }
-
-    /// The desired force `f_d` \[N\].
-    #[getter]
-    fn desired_force(&self) -> f64 {
-        self.loaded.scenario().task.desired_force
-    }
-
-    /// The scenario's name.
-    #[getter]
-    fn name(&self) -> String {
-        self.loaded.scenario().name.clone()
-    }
-
-    /// The joint names, in the order of `obs["q"]`.
-    #[getter]
-    fn joint_names(&self) -> Vec<String> {
-        self.stepper.joint_names()
-    }
-
-    /// The sensor-noise seed of the last `reset(seed=...)`, or `None` (the scenario's).
-    #[getter]
-    fn seed(&self) -> Option<u64> {
-        self.seed
-    }
-
-    fn __repr__(&self) -> String {
-        format!(
-            "Sim(scenario={:?}, time={}, done={})",
-            self.loaded.scenario().name,
-            self.stepper.time(),
-            if self.stepper.done() { "True" } else { "False" }
-        )
-    }
+/// The deprecated observation dict of the last row (fresh arrays, the old names): `time`,
+/// `force` (3), `tool_position`, `desired_position`, `compliant_position` (3 each), `q`,
+/// `x_dc` (3), `k` (NaN where undefined), `force_error`, `desired_force`, `depth`,
+/// `wall_stiffness`. The new API's `Sim.data` has the CSV's names instead.
+pub(crate) fn obs_dict<'py>(py: Python<'py>, stepper: &Stepper) -> PyResult<Bound<'py, PyDict>> {
+    let r = stepper.row();
+    let d = PyDict::new(py);
+    d.set_item("time", r.t)?;
+    d.set_item("force", array(py, &stepper.forces()))?;
+    d.set_item("tool_position", array(py, &r.actual))?;
+    d.set_item("desired_position", array(py, &r.desired))?;
+    d.set_item("compliant_position", array(py, &r.compliant))?;
+    d.set_item("q", array(py, &r.q))?;
+    d.set_item("x_dc", array(py, &r.offset))?;
+    d.set_item("k", r.stiffness.unwrap_or(f64::NAN))?;
+    d.set_item("force_error", r.force_error)?;
+    d.set_item("desired_force", r.desired_force)?;
+    d.set_item("depth", r.depth)?;
+    d.set_item("wall_stiffness", r.wall_stiffness)?;
+    Ok(d)
 }
 
 /// The sweep of a sweep file (`grid` is `None`) or of a scenario file and a grid (a dict of
@@ -740,7 +547,11 @@ fn _forcetrack(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("ForceTrackError", m.py().get_type::<ForceTrackError>())?;
     m.add_function(wrap_pyfunction!(run, m)?)?;
     m.add_class::<Run>()?;
-    m.add_class::<Sim>()?;
+    m.add_class::<model::Model>()?;
+    m.add_class::<model::Sim>()?;
+    m.add_class::<model::SimState>()?;
+    m.add_class::<vec::VecSim>()?;
+    m.add_function(wrap_pyfunction!(model::_counters, m)?)?;
     m.add_function(wrap_pyfunction!(_sweep_run, m)?)?;
     m.add_function(wrap_pyfunction!(_sweep_plan, m)?)?;
     m.add_function(wrap_pyfunction!(_sweep_point, m)?)?;

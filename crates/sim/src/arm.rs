@@ -189,6 +189,44 @@ pub struct ArmSim {
     time: f64,
 }
 
+/// A copy of the arm's whole state: the Rapier sets (bodies, colliders, joints, islands, the
+/// broad and narrow phases with their contact manifolds) cloned, the pipelines' workspaces
+/// (which hold no state a step reads) fresh, configured as [`ArmSim::world`] does. A clone
+/// steps on bit for bit as the original would (the Python `Sim.state()` rests on this).
+impl Clone for ArmSim {
+    fn clone(&self) -> Self {
+        let w = &self.world;
+        let mut world = PhysicsWorld {
+            gravity: w.gravity,
+            integration_parameters: w.integration_parameters,
+            islands: w.islands.clone(),
+            broad_phase: w.broad_phase.clone(),
+            narrow_phase: w.narrow_phase.clone(),
+            bodies: w.bodies.clone(),
+            colliders: w.colliders.clone(),
+            impulse_joints: w.impulse_joints.clone(),
+            multibody_joints: w.multibody_joints.clone(),
+            soft_bodies: w.soft_bodies.clone(),
+            ..PhysicsWorld::new()
+        };
+        world.physics_pipeline.counters.disable();
+        Self {
+            model: Arc::clone(&self.model),
+            world,
+            body_handles: self.body_handles.clone(),
+            slots: self.slots.clone(),
+            handle: self.handle,
+            stiffness: self.stiffness.clone(),
+            damping: self.damping.clone(),
+            options: self.options.clone(),
+            wrenches: self.wrenches.clone(),
+            wrenched: self.wrenched.clone(),
+            wrenched_now: self.wrenched_now.clone(),
+            time: self.time,
+        }
+    }
+}
+
 impl std::fmt::Debug for ArmSim {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("ArmSim")

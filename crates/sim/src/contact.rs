@@ -706,7 +706,7 @@ impl ContactSample {
 /// its contacts but the solver never acts on them: the compliant force of this module does,
 /// applied to the tool body each step. Contact recycling is turned off, so that manifolds are
 /// never stale.
-#[derive(Debug)]
+#[derive(Debug, Clone)]
 pub struct ToolContact {
     /// The tool centre (ball centre) frame.
     pub tool: crate::model::BodyFrame,

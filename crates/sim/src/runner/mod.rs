@@ -254,6 +254,12 @@ fn ended(stepper: &Stepper) -> SimError {
 /// `control_period/physics_dt`-th step (the first at `t = 0`). The watchdog applies whatever
 /// drives the offsets. A step is allocation-free beyond what the contact, the arm and the
 /// inner loop allocate themselves (the same as [`run_streaming`]'s).
+///
+/// A clone is the loop's whole state at that step (the arm's Rapier world included, see
+/// [`ArmSim`]'s `Clone`): stepped on, it gives the rows the original would, bit for bit. So a
+/// stepper built once at `t = 0` and cloned is a fresh run without the build (the Python
+/// `Model`/`Sim` split), and a clone taken mid-run is an exact save point.
+#[derive(Clone)]
 pub struct Stepper {
     loaded: LoadedScenario,
     arm: ArmSim,
@@ -321,6 +327,30 @@ impl Stepper {
     /// the same seed gives the same run, bit for bit.
     pub fn with_sensor_seed(loaded: &LoadedScenario, seed: u64) -> Result<Self> {
         Self::build(loaded, Some(seed))
+    }
+
+    /// Reseeds the sensor noise of a stepper at `t = 0` (no step taken): the loop then equals
+    /// [`with_sensor_seed`](Self::with_sensor_seed)`(loaded, seed)`'s, without rebuilding it.
+    /// Fails after a step, and with an identified payload (`sensor.compensation =
+    /// "identified"`: the identification runs on the seeded sensor, so only a rebuild gives
+    /// that run).
+    pub fn reseed_sensor(&mut self, seed: u64) -> Result<()> {
+        if self.produced > 0 {
+            return Err(crate::error::invalid(
+                "sensor.seed",
+                "the sensor is reseeded only before the first step",
+            ));
+        }
+        let s = &self.loaded.scenario;
+        if s.sensor.compensation == crate::sensor::Compensation::Identified {
+            return Err(crate::error::invalid(
+                "sensor.seed",
+                "an identified payload is identified on the seeded sensor: build a new stepper",
+            ));
+        }
+        self.observer.sensor =
+            crate::sensor::FtSensor::new(crate::sensor::SensorOptions { seed, ..s.sensor })?;
+        Ok(())
     }
 
     fn build(loaded: &LoadedScenario, seed: Option<u64>) -> Result<Self> {

@@ -104,6 +104,7 @@ pub(super) struct WeakMotor {
 
 /// The observe stage's parts: the contact model, the sensor, its faults and hold, the
 /// weak motors, and the contact sample (a buffer reused every step).
+#[derive(Clone)]
 pub(super) struct Observer {
     pub(super) contact: ToolContact,
     pub(super) sensor: FtSensor,

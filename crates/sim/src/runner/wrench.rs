@@ -25,6 +25,7 @@ use crate::sensor::{Compensation, FtSensor, Reading, WrenchFrame};
 
 /// The wrench path's state: the payload, the compensation (with the identified payload), the
 /// frame, and the buffers of the motion (reused every step).
+#[derive(Clone)]
 pub(super) struct WrenchPath {
     payload: Option<Payload>,
     compensation: Compensation,

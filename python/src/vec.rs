@@ -1,0 +1,372 @@
+//! [`VecSim`]: N runs of one `Model` stepped together, on Rust threads, per call.
+
+use std::sync::Arc;
+
+use forcetrack_sim::runner::{Stepper, row_values};
+use numpy::{
+    PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods,
+};
+use pyo3::exceptions::{PyTypeError, PyValueError};
+use pyo3::prelude::*;
+use rayon::prelude::*;
+
+use crate::model::{Model, ModelInner, named_views, periods, read_only};
+use crate::py_err;
+
+/// One environment: its loop, its seed, the episodes it has begun.
+struct Env {
+    stepper: Stepper,
+    seed: Option<u64>,
+}
+
+/// SplitMix64's output function: the next episode's sensor seed from the last.
+fn next_seed(s: u64) -> u64 {
+    let mut z = s.wrapping_add(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+/// What one call does to one environment.
+#[derive(Clone, Copy)]
+struct Action {
+    /// Step it (else leave it as it is).
+    step: bool,
+    /// Reset it first (and do not step it): the auto-reset of an ended run.
+    reset: bool,
+    offset: Option<[f64; 3]>,
+    impedance: Option<(f64, f64)>,
+}
+
+fn apply(model: &ModelInner, env: &mut Env, a: Action, n: usize) -> forcetrack_sim::Result<()> {
+    if a.reset {
+        let scenario = model.loaded.scenario();
+        let last = env.seed.unwrap_or(if scenario.sensor.seed == 0 {
+            scenario.seed
+        } else {
+            scenario.sensor.seed
+        });
+        env.seed = Some(next_seed(last));
+        env.stepper = model.fresh(env.seed)?;
+        return Ok(());
+    }
+    if !a.step || env.stepper.done() {
+        return Ok(());
+    }
+    if let Some((k, b)) = a.impedance {
+        env.stepper.set_force_impedance(k, b)?;
+    }
+    periods(&mut env.stepper, n, a.offset)
+}
+
+/// `num_envs` runs of one model, stepped together on `threads` Rust threads per call (0: the
+/// machine's cores; 1: the calling thread), the GIL released.
+///
+/// Observations, updated in place after every call: `rows` (float64, `(num_envs, columns)`,
+/// `Model.columns` in order), `data` (column name → `(num_envs,)` view), `done` and
+/// `complete` (bool, `(num_envs,)`). All read-only; copy what you keep.
+///
+/// Ended runs: `step` leaves an env whose run has ended as it is (`done` stays true) until
+/// `reset(mask=...)` — or, with `autoreset=True`, the next `step` resets it instead of
+/// stepping it (gymnasium's next-step auto-reset): its row is then the new episode's first,
+/// its sensor seed the next of a SplitMix64 sequence from its last seed.
+#[pyclass(module = "forcetrack._forcetrack")]
+pub struct VecSim {
+    model: Arc<ModelInner>,
+    envs: Vec<Env>,
+    pool: Option<rayon::ThreadPool>,
+    autoreset: bool,
+    buf: Py<PyArray2<f64>>,
+    flags: Py<PyArray2<bool>>,
+    rows: Py<PyAny>,
+    data: Py<PyAny>,
+    done: Py<PyAny>,
+    complete: Py<PyAny>,
+}
+
+impl VecSim {
+    /// `rows`, `done` and `complete` from the loops, in place.
+    fn write(&self, py: Python<'_>) -> PyResult<()> {
+        let err = |e: numpy::BorrowError| PyValueError::new_err(e.to_string());
+        let buf = self.buf.bind(py);
+        let mut w = buf.try_readwrite().map_err(err)?;
+        let dst = w
+            .as_slice_mut()
+            .map_err(|e| PyValueError::new_err(e.to_string()))?;
+        let width = self.model.columns.len();
+        for (chunk, env) in dst.chunks_mut(width).zip(&self.envs) {
+            for (d, v) in chunk.iter_mut().zip(row_values(env.stepper.row())) {
+                *d = v;
+            }
+        }
+        let flags = self.flags.bind(py);
+        let mut f = flags.try_readwrite().map_err(err)?;
+        let f = f
+            .as_slice_mut()
+            .map_err(|e| PyValueError::new_err(e.to_string()))?;
+        let n = self.envs.len();
+        for (i, env) in self.envs.iter().enumerate() {
+            f[i] = env.stepper.done();
+            f[n + i] = env.stepper.complete();
+        }
+        Ok(())
+    }
+
+    /// The per-env mask (default all), checked.
+    fn mask(&self, mask: Option<PyReadonlyArray1<'_, bool>>) -> PyResult<Vec<bool>> {
+        match mask {
+            None => Ok(vec![true; self.envs.len()]),
+            Some(m) => {
+                let m = m
+                    .as_slice()
+                    .map_err(|e| PyValueError::new_err(e.to_string()))?;
+                if m.len() != self.envs.len() {
+                    return Err(PyValueError::new_err(format!(
+                        "mask: {} bools, got {}",
+                        self.envs.len(),
+                        m.len()
+                    )));
+                }
+                Ok(m.to_vec())
+            }
+        }
+    }
+
+    /// Runs `f` on every env with its action, on the pool (or here), the GIL released.
+    fn run(&mut self, py: Python<'_>, actions: Vec<Action>, n: usize) -> PyResult<()> {
+        let model = &*self.model;
+        let envs = &mut self.envs;
+        let pool = self.pool.as_ref();
+        py.detach(|| -> forcetrack_sim::Result<()> {
+            let work = |(env, a): (&mut Env, &Action)| apply(model, env, *a, n);
+            match pool {
+                Some(pool) => pool.install(|| {
+                    envs.par_iter_mut()
+                        .zip(actions.par_iter())
+                        .try_for_each(work)
+                }),
+                None => envs.iter_mut().zip(actions.iter()).try_for_each(work),
+            }
+        })
+        .map_err(py_err)?;
+        self.write(py)
+    }
+}
+
+/// A `(num_envs, width)` float64 matrix as rows.
+fn rows_of<const W: usize>(
+    a: Option<PyReadonlyArray2<'_, f64>>,
+    n: usize,
+    what: &str,
+) -> PyResult<Option<Vec<[f64; W]>>> {
+    let Some(a) = a else { return Ok(None) };
+    if a.shape() != [n, W] {
+        return Err(PyValueError::new_err(format!(
+            "{what}: shape ({n}, {W}), got {:?}",
+            a.shape()
+        )));
+    }
+    let a = a.as_array();
+    Ok(Some(
+        a.rows()
+            .into_iter()
+            .map(|r| std::array::from_fn(|j| r[j]))
+            .collect(),
+    ))
+}
+
+#[pymethods]
+impl VecSim {
+    #[new]
+    #[pyo3(signature = (model, num_envs, threads = 0, *, autoreset = false))]
+    fn new(
+        py: Python<'_>,
+        model: &Model,
+        num_envs: usize,
+        threads: usize,
+        autoreset: bool,
+    ) -> PyResult<Self> {
+        if num_envs == 0 {
+            return Err(PyValueError::new_err("num_envs: at least 1"));
+        }
+        let model = Arc::clone(&model.inner);
+        let threads = if threads == 0 {
+            std::thread::available_parallelism().map_or(1, |n| n.get())
+        } else {
+            threads
+        };
+        let pool = if threads > 1 {
+            Some(
+                rayon::ThreadPoolBuilder::new()
+                    .num_threads(threads)
+                    .build()
+                    .map_err(|e| PyTypeError::new_err(e.to_string()))?,
+            )
+        } else {
+            None
+        };
+        let envs = (0..num_envs)
+            .map(|_| {
+                Ok(Env {
+                    stepper: model.fresh(None)?,
+                    seed: None,
+                })
+            })
+            .collect::<forcetrack_sim::Result<Vec<_>>>()
+            .map_err(py_err)?;
+        let buf = PyArray2::<f64>::zeros(py, [num_envs, model.columns.len()], false);
+        let flags = PyArray2::<bool>::zeros(py, [2, num_envs], false);
+        let rows = read_only(buf.as_any())?;
+        let data = named_views(py, &rows, &model.columns)?;
+        let flags_view = read_only(flags.as_any())?;
+        let done = flags_view.get_item(0)?;
+        let complete = flags_view.get_item(1)?;
+        let v = Self {
+            model,
+            envs,
+            pool,
+            autoreset,
+            buf: buf.unbind(),
+            flags: flags.unbind(),
+            rows: rows.unbind(),
+            data: data.unbind(),
+            done: done.unbind(),
+            complete: complete.unbind(),
+        };
+        v.write(py)?;
+        Ok(v)
+    }
+
+    /// Back to `t = 0` (the model's loop cloned), every env or those of `mask`; `seeds`, one
+    /// int (or `None`: the env's last) per env, seeds their sensor noise.
+    #[pyo3(signature = (seeds = None, mask = None))]
+    fn reset(
+        &mut self,
+        py: Python<'_>,
+        seeds: Option<Vec<Option<u64>>>,
+        mask: Option<PyReadonlyArray1<'_, bool>>,
+    ) -> PyResult<()> {
+        let mask = self.mask(mask)?;
+        if let Some(s) = &seeds
+            && s.len() != self.envs.len()
+        {
+            return Err(PyValueError::new_err(format!(
+                "seeds: {} (int or None), got {}",
+                self.envs.len(),
+                s.len()
+            )));
+        }
+        let model = &*self.model;
+        let envs = &mut self.envs;
+        py.detach(|| -> forcetrack_sim::Result<()> {
+            for (i, env) in envs.iter_mut().enumerate().filter(|(i, _)| mask[*i]) {
+                if let Some(Some(s)) = seeds.as_ref().map(|s| s[i]) {
+                    env.seed = Some(s);
+                }
+                env.stepper = model.fresh(env.seed)?;
+            }
+            Ok(())
+        })
+        .map_err(py_err)?;
+        self.write(py)
+    }
+
+    /// `n` control periods of every env (of `mask`) whose run goes on; `offsets`
+    /// (`(num_envs, 3)`, m) replace the built-in offsets `x_dc`, `impedance` (`(num_envs, 2)`:
+    /// stiffness N/m, damping N·s/m) sets each force axis's target impedance first. Ended
+    /// runs: see the class (auto-reset).
+    #[pyo3(signature = (n = 1, offsets = None, impedance = None, mask = None))]
+    fn step(
+        &mut self,
+        py: Python<'_>,
+        n: usize,
+        offsets: Option<PyReadonlyArray2<'_, f64>>,
+        impedance: Option<PyReadonlyArray2<'_, f64>>,
+        mask: Option<PyReadonlyArray1<'_, bool>>,
+    ) -> PyResult<()> {
+        let count = self.envs.len();
+        let offsets = rows_of::<3>(offsets, count, "offsets")?;
+        let impedance = rows_of::<2>(impedance, count, "impedance")?;
+        let mask = self.mask(mask)?;
+        let actions = (0..count)
+            .map(|i| Action {
+                step: mask[i],
+                reset: mask[i] && self.autoreset && self.envs[i].stepper.done(),
+                offset: offsets.as_ref().map(|o| o[i]),
+                impedance: impedance.as_ref().map(|m| (m[i][0], m[i][1])),
+            })
+            .collect();
+        self.run(py, actions, n)
+    }
+
+    /// The rows (float64, `(num_envs, columns)`), updated in place, read-only.
+    #[getter]
+    fn rows(&self, py: Python<'_>) -> Py<PyAny> {
+        self.rows.clone_ref(py)
+    }
+
+    /// Column name → `(num_envs,)` view into `rows`.
+    #[getter]
+    fn data(&self, py: Python<'_>) -> Py<PyAny> {
+        self.data.clone_ref(py)
+    }
+
+    /// Whether each env's run has ended (bool, `(num_envs,)`), updated in place.
+    #[getter]
+    fn done(&self, py: Python<'_>) -> Py<PyAny> {
+        self.done.clone_ref(py)
+    }
+
+    /// Whether each env's run reached its duration without a stop.
+    #[getter]
+    fn complete(&self, py: Python<'_>) -> Py<PyAny> {
+        self.complete.clone_ref(py)
+    }
+
+    /// Each env's stop reason, or `None`.
+    #[getter]
+    fn stop_reasons(&self) -> Vec<Option<String>> {
+        self.envs
+            .iter()
+            .map(|e| e.stepper.stop_reason().map(str::to_string))
+            .collect()
+    }
+
+    /// Each env's simulated time \[s\].
+    #[getter]
+    fn times<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        PyArray1::from_iter(py, self.envs.iter().map(|e| e.stepper.time()))
+    }
+
+    /// Each env's sensor seed (`None`: the scenario's).
+    #[getter]
+    fn seeds(&self) -> Vec<Option<u64>> {
+        self.envs.iter().map(|e| e.seed).collect()
+    }
+
+    /// The number of envs.
+    #[getter]
+    fn num_envs(&self) -> usize {
+        self.envs.len()
+    }
+
+    /// The threads a call steps on (1: the calling thread).
+    #[getter]
+    fn threads(&self) -> usize {
+        self.pool
+            .as_ref()
+            .map_or(1, rayon::ThreadPool::current_num_threads)
+    }
+
+    /// The model.
+    #[getter]
+    fn model(&self) -> Model {
+        Model {
+            inner: Arc::clone(&self.model),
+        }
+    }
+
+    fn __len__(&self) -> usize {
+        self.envs.len()
+    }
+}
