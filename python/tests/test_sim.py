@@ -1,4 +1,5 @@
-"""forcetrack.Sim: stepping, the offset override, reset determinism, the end of a run."""
+"""forcetrack.Sim in its deprecated form, ``Sim(scenario, ...)`` returning the old ``obs``
+dicts: stepping, the offset override, reset determinism, the end of a run (kept working)."""
 
 import math
 
@@ -8,6 +9,8 @@ import pytest
 import forcetrack
 
 FIG06 = "assets/scenarios/fig06.toml"
+
+pytestmark = pytest.mark.filterwarnings("ignore:Sim\\(scenario:DeprecationWarning")
 
 
 @pytest.fixture(autouse=True)
