@@ -2,7 +2,9 @@
 
     python examples/python/own_controller.py [--scenario assets/scenarios/fig06.toml]
 
-1. ``forcetrack.Sim`` loads the scenario; ``reset()`` gives the first observation;
+1. ``forcetrack.Model`` loads the scenario once, ``forcetrack.Sim(model)`` runs it; after
+   ``reset()`` and each ``step()`` the observation is ``sim.data`` (the CSV's column names:
+   ``e_f_n``, ``x_d_m``, ``x_m``, …), updated in place;
 2. every control period the PI law reads the force error e_f = f_d − f and sets the offset
    on the force axis, ``x_dc = x_dc0 − (k_p·e_f + k_i·∫e_f dt)`` (a deeper compliant target
    pushes harder), handed to ``step(offset=[x_dc, 0, 0])`` — the built-in controller is
@@ -31,13 +33,14 @@ def figures(times: np.ndarray, errors: np.ndarray, hold_end: float) -> tuple[flo
 
 
 def simulate(sim: forcetrack.Sim, controller) -> tuple[np.ndarray, np.ndarray]:
-    """Steps `sim` to its end with `controller(obs) -> offset or None`."""
-    obs = sim.reset()
+    """Steps `sim` to its end with `controller(sim.data) -> offset or None`."""
+    sim.reset()
+    obs = sim.data
     times, errors = [], []
     while not sim.done:
-        obs = sim.step(offset=controller(obs))
-        times.append(obs["time"])
-        errors.append(obs["force_error"])
+        sim.step(offset=controller(obs))
+        times.append(float(obs["t_s"]))
+        errors.append(float(obs["e_f_n"]))
     if not sim.complete:
         raise SystemExit(f"{sim.name}: stopped: {sim.stop_reason}")
     return np.array(times), np.array(errors)
@@ -52,11 +55,11 @@ class PiForce:
         self.integral = 0.0
         self.x0: float | None = None
 
-    def __call__(self, obs: dict) -> list[float]:
+    def __call__(self, obs) -> list[float]:
         if self.x0 is None:
             # Start where the tool is: the compliant target at the tool, no push.
-            self.x0 = float(obs["desired_position"][0] - obs["tool_position"][0])
-        e = obs["force_error"]
+            self.x0 = float(obs["x_d_m"] - obs["x_m"])
+        e = float(obs["e_f_n"])
         self.integral += e * self.period
         return [self.x0 - (self.kp * e + self.ki * self.integral), 0.0, 0.0]
 
@@ -68,11 +71,12 @@ def main() -> None:
     parser.add_argument("--motion-start", type=float, default=1.0, help="end of the first hold [s]")
     args = parser.parse_args()
 
-    builtin = forcetrack.Sim(args.scenario, duration=args.duration)
+    model = forcetrack.Model.from_file(args.scenario, duration=args.duration)
+    builtin = forcetrack.Sim(model)
     t, e = simulate(builtin, lambda obs: None)
     ss_b, rms_b = figures(t, e, args.motion_start)
 
-    own = forcetrack.Sim(args.scenario, duration=args.duration)
+    own = forcetrack.Sim(model)
     t, e = simulate(own, PiForce(own.control_period))
     ss_p, rms_p = figures(t, e, args.motion_start)
 

@@ -1,7 +1,7 @@
 """Type stubs of the Rust extension ``forcetrack._forcetrack``."""
 
 import os
-from typing import Any, Sequence
+from typing import Any, Mapping, Sequence
 
 import numpy as np
 import numpy.typing as npt
@@ -50,22 +50,82 @@ def run(
     ``duration`` simulates only the first seconds. Raises :class:`ForceTrackError` on gains the
     stability check rejects, with the CLI's message."""
 
+class Model:
+    """A scenario loaded once (parsed, the start pose solved, checked, its loop built):
+    immutable, shared by every :class:`Sim` and :class:`VecSim` made from it."""
+
+    @staticmethod
+    def from_file(
+        path: str | os.PathLike[str],
+        overrides: dict[str, Any] | None = None,
+        *,
+        duration: float | None = None,
+    ) -> Model: ...
+    @staticmethod
+    def from_string(
+        text: str, overrides: dict[str, Any] | None = None, *, duration: float | None = None
+    ) -> Model: ...
+    @property
+    def columns(self) -> list[str]:
+        """The observation's names in order: the CSV's columns (``Run.data``'s keys)."""
+    @property
+    def name(self) -> str: ...
+    @property
+    def physics_dt(self) -> float: ...
+    @property
+    def control_period(self) -> float: ...
+    @property
+    def duration(self) -> float: ...
+    @property
+    def desired_force(self) -> float: ...
+    @property
+    def joint_names(self) -> list[str]: ...
+    @property
+    def periods(self) -> int:
+        """Control periods in the duration."""
+    @property
+    def force_impedance(self) -> tuple[float, float, float]:
+        """The force axis's nominal ``(mass, damping, stiffness)``."""
+
+class SimState:
+    """An exact save point of a :class:`Sim` (opaque)."""
+
+    @property
+    def time(self) -> float: ...
+
 class Sim:
-    """The closed loop of a scenario, stepped from Python."""
+    """One run of a :class:`Model`; the observation in preallocated arrays updated in place.
+
+    ``Sim(scenario, overrides, duration=...)`` (a path or TOML text) is deprecated: it loads a
+    model itself and its ``reset``/``step``/``step_physics`` return the old ``obs`` dict."""
 
     def __init__(
         self,
-        scenario: str | os.PathLike[str],
+        model: Model | str | os.PathLike[str],
         overrides: dict[str, Any] | None = None,
         *,
         duration: float | None = None,
     ) -> None: ...
-    def reset(self, seed: int | None = None) -> dict[str, Any]:
-        """Back to ``t = 0``; ``seed`` seeds the sensor noise. Returns the observation."""
-    def step(self, offset: Sequence[float] | None = None) -> dict[str, Any]:
-        """One control period; ``offset`` (3 floats, m) replaces the built-in offsets ``x_dc``."""
-    def step_physics(self, offset: Sequence[float] | None = None) -> dict[str, Any]:
+    def reset(self, seed: int | None = None) -> None:
+        """Back to ``t = 0`` (no parse, no IK); ``seed`` seeds the sensor noise."""
+    def step(self, n: int = 1, offset: Sequence[float] | None = None) -> None:
+        """``n`` control periods (the GIL released); ``offset`` (3 floats, m) replaces ``x_dc``."""
+    def step_physics(self, offset: Sequence[float] | None = None) -> None:
         """One physics step; ``offset`` as in :meth:`step`."""
+    def state(self) -> SimState:
+        """An exact save point."""
+    def set_state(self, state: SimState) -> None:
+        """Continue from a save point (of the same model), bit for bit."""
+    @property
+    def model(self) -> Model: ...
+    @property
+    def row(self) -> npt.NDArray[np.float64]:
+        """The last row, ``Model.columns`` in order; updated in place, read-only."""
+    @property
+    def data(self) -> Mapping[str, npt.NDArray[np.float64]]:
+        """Column name → 0-d view into :attr:`row`."""
+    @property
+    def columns(self) -> list[str]: ...
     def set_force_impedance(self, stiffness: float, damping: float) -> None:
         """The force axis's target stiffness ``k0`` (N/m) and damping ``b`` (N·s/m) from the next tick on."""
     @property
@@ -73,43 +133,71 @@ class Sim:
         """``(mass, damping, stiffness)`` of the force axis in force."""
     @property
     def obs(self) -> dict[str, Any]:
-        """The observation after the last step (fresh arrays): ``time``, ``force`` (3),
-        ``tool_position`` (3), ``desired_position`` (3), ``compliant_position`` (3), ``q``,
-        ``x_dc`` (3), ``k`` (NaN where undefined), ``force_error``, ``desired_force``,
-        ``depth``, ``wall_stiffness``."""
+        """Deprecated (use :attr:`data`): fresh arrays with the old names ``time``, ``force``
+        (3), ``tool_position``, ``desired_position``, ``compliant_position``, ``q``, ``x_dc``,
+        ``k``, ``force_error``, ``desired_force``, ``depth``, ``wall_stiffness``."""
     @property
-    def done(self) -> bool:
-        """Whether the run has ended (complete or stopped)."""
+    def done(self) -> bool: ...
     @property
-    def complete(self) -> bool:
-        """Whether the run reached its duration without a stop."""
+    def complete(self) -> bool: ...
     @property
-    def time(self) -> float:
-        """The simulated time reached (s)."""
+    def time(self) -> float: ...
     @property
-    def stop_reason(self) -> str | None:
-        """Why the run stopped, or ``None``."""
+    def stop_reason(self) -> str | None: ...
     @property
-    def physics_dt(self) -> float:
-        """The physics step (s)."""
+    def physics_dt(self) -> float: ...
     @property
-    def control_period(self) -> float:
-        """The control period (s)."""
+    def control_period(self) -> float: ...
     @property
-    def duration(self) -> float:
-        """The scenario's duration (s)."""
+    def duration(self) -> float: ...
     @property
-    def desired_force(self) -> float:
-        """The desired force ``f_d`` (N)."""
+    def desired_force(self) -> float: ...
     @property
-    def name(self) -> str:
-        """The scenario's name."""
+    def name(self) -> str: ...
     @property
-    def joint_names(self) -> list[str]:
-        """Joint names, in the order of ``obs["q"]``."""
+    def joint_names(self) -> list[str]: ...
     @property
-    def seed(self) -> int | None:
-        """The sensor-noise seed of the last ``reset(seed=...)``, or ``None``."""
+    def seed(self) -> int | None: ...
+
+class VecSim:
+    """``num_envs`` runs of a model stepped together on ``threads`` Rust threads per call."""
+
+    def __init__(self, model: Model, num_envs: int, threads: int = 0, *, autoreset: bool = False) -> None: ...
+    def reset(
+        self, seeds: Sequence[int | None] | None = None, mask: npt.NDArray[np.bool_] | None = None
+    ) -> None: ...
+    def step(
+        self,
+        n: int = 1,
+        offsets: npt.NDArray[np.float64] | None = None,
+        impedance: npt.NDArray[np.float64] | None = None,
+        mask: npt.NDArray[np.bool_] | None = None,
+    ) -> None: ...
+    @property
+    def rows(self) -> npt.NDArray[np.float64]:
+        """``(num_envs, columns)``, updated in place, read-only."""
+    @property
+    def data(self) -> Mapping[str, npt.NDArray[np.float64]]: ...
+    @property
+    def done(self) -> npt.NDArray[np.bool_]: ...
+    @property
+    def complete(self) -> npt.NDArray[np.bool_]: ...
+    @property
+    def stop_reasons(self) -> list[str | None]: ...
+    @property
+    def times(self) -> npt.NDArray[np.float64]: ...
+    @property
+    def seeds(self) -> list[int | None]: ...
+    @property
+    def num_envs(self) -> int: ...
+    @property
+    def threads(self) -> int: ...
+    @property
+    def model(self) -> Model: ...
+    def __len__(self) -> int: ...
+
+def _counters() -> tuple[int, int]:
+    """(scenarios loaded, loops built from scratch) by this process."""
 
 # Sweep primitives (use forcetrack.sweep): JSON texts in and out.
 def _sweep_run(
