@@ -3,11 +3,11 @@
 //!
 //! - `run`: one scenario end to end, as `forcetrack run` (the same stability refusal, the
 //!   same `summary.json` keys), its time series as numpy arrays keyed by the CSV's columns;
-//! - `Model`, `Sim`, `SimState` ([`model`]): MuJoCo's split. A `Model` is a scenario loaded,
+//! - `Model`, `Sim`, `SimState` (`model.rs`): MuJoCo's split. A `Model` is a scenario loaded,
 //!   checked and its loop built once; a `Sim` is one run over it (reset by cloning the
 //!   model's loop), stepped `n` control periods per call, its observation in preallocated
 //!   numpy arrays named as the CSV's columns, saved and restored exactly;
-//! - `VecSim` ([`vec`]): N runs of a model stepped together on Rust threads.
+//! - `VecSim` (`vec.rs`): N runs of a model stepped together on Rust threads.
 //!
 //! Every error forcetrack reports arrives as `forcetrack.ForceTrackError` with the message the
 //! CLI prints after `error: `; wrong argument types are `TypeError`s. The GIL is released

@@ -191,7 +191,7 @@ pub struct ArmSim {
 
 /// A copy of the arm's whole state: the Rapier sets (bodies, colliders, joints, islands, the
 /// broad and narrow phases with their contact manifolds) cloned, the pipelines' workspaces
-/// (which hold no state a step reads) fresh, configured as [`ArmSim::world`] does. A clone
+/// (which hold no state a step reads) fresh, configured as `ArmSim::world` does. A clone
 /// steps on bit for bit as the original would (the Python `Sim.state()` rests on this).
 impl Clone for ArmSim {
     fn clone(&self) -> Self {
