@@ -901,3 +901,31 @@ fn the_path_check_names_the_first_unreachable_time() {
         "{out}"
     );
 }
+
+/// A cloned `Stepper` is an exact save point: stepped on, the clone and the original give the
+/// same rows bit for bit (the Python `Sim.state()`/`set_state()` and `reset()` rest on it),
+/// across fig10's contact and burr; a clone at `t = 0` reseeded
+/// equals a stepper built with that seed.
+#[test]
+fn a_cloned_stepper_continues_bit_for_bit() {
+    use forcetrack::sim::runner::{Stepper, row_values};
+    let loaded = Scenario::load(&scenario("fig10")).expect("loads");
+    let bits = |s: &Stepper| row_values(s.row()).map(f64::to_bits).collect::<Vec<_>>();
+    let mut a = Stepper::new(&loaded).expect("builds");
+    let mut fresh = a.clone();
+    fresh.reseed_sensor(42).expect("at t = 0");
+    let mut seeded = Stepper::with_sensor_seed(&loaded, 42).expect("builds");
+    for _ in 0..300 {
+        a.step_period(None).expect("steps");
+        fresh.step_period(None).expect("steps");
+        seeded.step_period(None).expect("steps");
+        assert_eq!(bits(&fresh), bits(&seeded));
+    }
+    let mut b = a.clone();
+    assert!(b.reseed_sensor(1).is_err(), "no reseed after a step");
+    for _ in 0..700 {
+        a.step_period(None).expect("steps");
+        b.step_period(None).expect("steps");
+        assert_eq!(bits(&a), bits(&b));
+    }
+}
