@@ -11,7 +11,8 @@ Prints control periods per second of:
 3. ``VecSim`` with 1 and 2 threads, ``step()`` per period (target: 2 threads ≥ 1.8× one);
 4. ``sim.reset()`` (target: ≤ 1 ms) and, for scale, ``Model.from_file`` (the parse, IK and
    checks a reset does not redo).
-Best of ``--repeat`` runs each (the machine's other load only slows a run down).
+Best of ``--repeat`` runs each (the machine's other load only slows a run down); the VecSim
+runs interleave 1 and 2 threads.
 """
 
 import argparse
@@ -40,7 +41,7 @@ def main() -> None:
     p.add_argument("--scenario", default=str(ROOT / "assets/scenarios/fig06.toml"))
     p.add_argument("--duration", type=float, default=2.0)
     p.add_argument("--envs", type=int, default=8)
-    p.add_argument("--repeat", type=int, default=3)
+    p.add_argument("--repeat", type=int, default=5)
     a = p.parse_args()
 
     model = forcetrack.Model.from_file(a.scenario, duration=a.duration)
@@ -82,18 +83,28 @@ def main() -> None:
     print(f"python loop of sim.step():      {py:10.0f} periods/s  = {py / rust:.0%} of one call"
           + (f", {py / cli:.0%} of forcetrack bench" if cli else "") + "  (target ≥ 60 %)")
 
-    rates = {}
-    for threads in (1, 2):
-        vs = forcetrack.VecSim(model, a.envs, threads)
-
-        def vec():
+    # 1 and 2 threads interleaved, best of each: this VM's second core comes and goes.
+    sims = {t: forcetrack.VecSim(model, a.envs, t) for t in (1, 2)}
+    per_call = {1: [], 2: []}
+    one_call = {1: [], 2: []}
+    for _ in range(a.repeat):
+        for t, vs in sims.items():
             vs.reset()
+            start = time.perf_counter()
             for _ in range(periods):
                 vs.step()
-
-        rates[threads] = a.envs * periods / best(a.repeat, vec)
-        print(f"VecSim({a.envs} envs, {threads} thread{'s' if threads > 1 else ' '}):      {rates[threads]:10.0f} env-periods/s")
-    print(f"VecSim 2 threads / 1 thread:    {rates[2] / rates[1]:10.2f}×  (target ≥ 1.8×, {os.cpu_count()} cores)")
+            per_call[t].append(time.perf_counter() - start)
+            vs.reset()
+            start = time.perf_counter()
+            vs.step(periods)
+            one_call[t].append(time.perf_counter() - start)
+    for t in (1, 2):
+        rate = a.envs * periods / min(per_call[t])
+        print(f"VecSim({a.envs} envs, {t} thread{'s' if t > 1 else ' '}):      {rate:10.0f} env-periods/s")
+    ratio = min(per_call[1]) / min(per_call[2])
+    print(f"VecSim 2 threads / 1 thread:    {ratio:10.2f}×  step() per period (target ≥ 1.8×, {os.cpu_count()} cores)")
+    ratio = min(one_call[1]) / min(one_call[2])
+    print(f"                                {ratio:10.2f}×  one step({periods}) call")
 
     n = 1000
     sim.reset()

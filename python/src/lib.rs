@@ -19,6 +19,7 @@
 
 use std::path::{Path, PathBuf};
 
+mod gang;
 mod model;
 mod vec;
 

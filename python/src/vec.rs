@@ -8,15 +8,15 @@ use numpy::{
 };
 use pyo3::exceptions::{PyTypeError, PyValueError};
 use pyo3::prelude::*;
-use rayon::prelude::*;
 
+use crate::gang::Gang;
 use crate::model::{Model, ModelInner, named_views, periods, read_only};
 use crate::py_err;
 
 /// One environment: its loop, its seed, the episodes it has begun.
-struct Env {
-    stepper: Stepper,
-    seed: Option<u64>,
+pub(crate) struct Env {
+    pub(crate) stepper: Stepper,
+    pub(crate) seed: Option<u64>,
 }
 
 /// SplitMix64's output function: the next episode's sensor seed from the last.
@@ -29,7 +29,7 @@ fn next_seed(s: u64) -> u64 {
 
 /// What one call does to one environment.
 #[derive(Clone, Copy)]
-struct Action {
+pub(crate) struct Action {
     /// Step it (else leave it as it is).
     step: bool,
     /// Reset it first (and do not step it): the auto-reset of an ended run.
@@ -38,7 +38,12 @@ struct Action {
     impedance: Option<(f64, f64)>,
 }
 
-fn apply(model: &ModelInner, env: &mut Env, a: Action, n: usize) -> forcetrack_sim::Result<()> {
+pub(crate) fn apply(
+    model: &ModelInner,
+    env: &mut Env,
+    a: Action,
+    n: usize,
+) -> forcetrack_sim::Result<()> {
     if a.reset {
         let scenario = model.loaded.scenario();
         let last = env.seed.unwrap_or(if scenario.sensor.seed == 0 {
@@ -59,8 +64,10 @@ fn apply(model: &ModelInner, env: &mut Env, a: Action, n: usize) -> forcetrack_s
     periods(&mut env.stepper, n, a.offset)
 }
 
-/// `num_envs` runs of one model, stepped together on `threads` Rust threads per call (0: the
-/// machine's cores; 1: the calling thread), the GIL released.
+/// `num_envs` runs of one model, stepped together on `threads` threads per call (0: the
+/// machine's cores; 1: the calling thread only), the GIL released: the calling thread and
+/// `threads − 1` persistent workers, each stepping a contiguous share of the envs (see
+/// `gang.rs`: the workers spin about a millisecond after a call before they park).
 ///
 /// Observations, updated in place after every call: `rows` (float64, `(num_envs, columns)`,
 /// `Model.columns` in order), `data` (column name → `(num_envs,)` view), `done` and
@@ -73,8 +80,7 @@ fn apply(model: &ModelInner, env: &mut Env, a: Action, n: usize) -> forcetrack_s
 #[pyclass(module = "forcetrack._forcetrack")]
 pub struct VecSim {
     model: Arc<ModelInner>,
-    envs: Vec<Env>,
-    pool: Option<rayon::ThreadPool>,
+    gang: Gang,
     autoreset: bool,
     buf: Py<PyArray2<f64>>,
     flags: Py<PyArray2<bool>>,
@@ -94,36 +100,39 @@ impl VecSim {
             .as_slice_mut()
             .map_err(|e| PyValueError::new_err(e.to_string()))?;
         let width = self.model.columns.len();
-        for (chunk, env) in dst.chunks_mut(width).zip(&self.envs) {
-            for (d, v) in chunk.iter_mut().zip(row_values(env.stepper.row())) {
-                *d = v;
+        let mut chunks = dst.chunks_mut(width);
+        self.gang.for_each(|_, env| {
+            if let Some(chunk) = chunks.next() {
+                for (d, v) in chunk.iter_mut().zip(row_values(env.stepper.row())) {
+                    *d = v;
+                }
             }
-        }
+        });
         let flags = self.flags.bind(py);
         let mut f = flags.try_readwrite().map_err(err)?;
         let f = f
             .as_slice_mut()
             .map_err(|e| PyValueError::new_err(e.to_string()))?;
-        let n = self.envs.len();
-        for (i, env) in self.envs.iter().enumerate() {
+        let n = self.gang.len();
+        self.gang.for_each(|i, env| {
             f[i] = env.stepper.done();
             f[n + i] = env.stepper.complete();
-        }
+        });
         Ok(())
     }
 
     /// The per-env mask (default all), checked.
     fn mask(&self, mask: Option<PyReadonlyArray1<'_, bool>>) -> PyResult<Vec<bool>> {
         match mask {
-            None => Ok(vec![true; self.envs.len()]),
+            None => Ok(vec![true; self.gang.len()]),
             Some(m) => {
                 let m = m
                     .as_slice()
                     .map_err(|e| PyValueError::new_err(e.to_string()))?;
-                if m.len() != self.envs.len() {
+                if m.len() != self.gang.len() {
                     return Err(PyValueError::new_err(format!(
                         "mask: {} bools, got {}",
-                        self.envs.len(),
+                        self.gang.len(),
                         m.len()
                     )));
                 }
@@ -132,23 +141,10 @@ impl VecSim {
         }
     }
 
-    /// Runs `f` on every env with its action, on the pool (or here), the GIL released.
+    /// Applies `actions` (one per env) on the gang's threads, the GIL released.
     fn run(&mut self, py: Python<'_>, actions: Vec<Action>, n: usize) -> PyResult<()> {
-        let model = &*self.model;
-        let envs = &mut self.envs;
-        let pool = self.pool.as_ref();
-        py.detach(|| -> forcetrack_sim::Result<()> {
-            let work = |(env, a): (&mut Env, &Action)| apply(model, env, *a, n);
-            match pool {
-                Some(pool) => pool.install(|| {
-                    envs.par_iter_mut()
-                        .zip(actions.par_iter())
-                        .try_for_each(work)
-                }),
-                None => envs.iter_mut().zip(actions.iter()).try_for_each(work),
-            }
-        })
-        .map_err(py_err)?;
+        let gang = &mut self.gang;
+        py.detach(|| gang.run(&actions, n)).map_err(py_err)?;
         self.write(py)
     }
 }
@@ -195,16 +191,6 @@ impl VecSim {
         } else {
             threads
         };
-        let pool = if threads > 1 {
-            Some(
-                rayon::ThreadPoolBuilder::new()
-                    .num_threads(threads)
-                    .build()
-                    .map_err(|e| PyTypeError::new_err(e.to_string()))?,
-            )
-        } else {
-            None
-        };
         let envs = (0..num_envs)
             .map(|_| {
                 Ok(Env {
@@ -214,6 +200,8 @@ impl VecSim {
             })
             .collect::<forcetrack_sim::Result<Vec<_>>>()
             .map_err(py_err)?;
+        let gang = Gang::new(Arc::clone(&model), envs, threads)
+            .map_err(|e| PyTypeError::new_err(format!("threads: {e}")))?;
         let buf = PyArray2::<f64>::zeros(py, [num_envs, model.columns.len()], false);
         let flags = PyArray2::<bool>::zeros(py, [2, num_envs], false);
         let rows = read_only(buf.as_any())?;
@@ -223,8 +211,7 @@ impl VecSim {
         let complete = flags_view.get_item(1)?;
         let v = Self {
             model,
-            envs,
-            pool,
+            gang,
             autoreset,
             buf: buf.unbind(),
             flags: flags.unbind(),
@@ -248,24 +235,27 @@ impl VecSim {
     ) -> PyResult<()> {
         let mask = self.mask(mask)?;
         if let Some(s) = &seeds
-            && s.len() != self.envs.len()
+            && s.len() != self.gang.len()
         {
             return Err(PyValueError::new_err(format!(
                 "seeds: {} (int or None), got {}",
-                self.envs.len(),
+                self.gang.len(),
                 s.len()
             )));
         }
         let model = &*self.model;
-        let envs = &mut self.envs;
-        py.detach(|| -> forcetrack_sim::Result<()> {
-            for (i, env) in envs.iter_mut().enumerate().filter(|(i, _)| mask[*i]) {
+        let gang = &mut self.gang;
+        py.detach(|| {
+            gang.for_each_mut(|i, env| {
+                if !mask[i] {
+                    return Ok(());
+                }
                 if let Some(Some(s)) = seeds.as_ref().map(|s| s[i]) {
                     env.seed = Some(s);
                 }
                 env.stepper = model.fresh(env.seed)?;
-            }
-            Ok(())
+                Ok::<(), forcetrack_sim::SimError>(())
+            })
         })
         .map_err(py_err)?;
         self.write(py)
@@ -284,14 +274,16 @@ impl VecSim {
         impedance: Option<PyReadonlyArray2<'_, f64>>,
         mask: Option<PyReadonlyArray1<'_, bool>>,
     ) -> PyResult<()> {
-        let count = self.envs.len();
+        let count = self.gang.len();
         let offsets = rows_of::<3>(offsets, count, "offsets")?;
         let impedance = rows_of::<2>(impedance, count, "impedance")?;
         let mask = self.mask(mask)?;
+        let mut done = Vec::with_capacity(count);
+        self.gang.for_each(|_, e| done.push(e.stepper.done()));
         let actions = (0..count)
             .map(|i| Action {
                 step: mask[i],
-                reset: mask[i] && self.autoreset && self.envs[i].stepper.done(),
+                reset: mask[i] && self.autoreset && done[i],
                 offset: offsets.as_ref().map(|o| o[i]),
                 impedance: impedance.as_ref().map(|m| (m[i][0], m[i][1])),
             })
@@ -326,36 +318,38 @@ impl VecSim {
     /// Each env's stop reason, or `None`.
     #[getter]
     fn stop_reasons(&self) -> Vec<Option<String>> {
-        self.envs
-            .iter()
-            .map(|e| e.stepper.stop_reason().map(str::to_string))
-            .collect()
+        let mut out = Vec::with_capacity(self.gang.len());
+        self.gang
+            .for_each(|_, e| out.push(e.stepper.stop_reason().map(str::to_string)));
+        out
     }
 
     /// Each env's simulated time \[s\].
     #[getter]
     fn times<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        PyArray1::from_iter(py, self.envs.iter().map(|e| e.stepper.time()))
+        let mut out = Vec::with_capacity(self.gang.len());
+        self.gang.for_each(|_, e| out.push(e.stepper.time()));
+        PyArray1::from_vec(py, out)
     }
 
     /// Each env's sensor seed (`None`: the scenario's).
     #[getter]
     fn seeds(&self) -> Vec<Option<u64>> {
-        self.envs.iter().map(|e| e.seed).collect()
+        let mut out = Vec::with_capacity(self.gang.len());
+        self.gang.for_each(|_, e| out.push(e.seed));
+        out
     }
 
     /// The number of envs.
     #[getter]
     fn num_envs(&self) -> usize {
-        self.envs.len()
+        self.gang.len()
     }
 
     /// The threads a call steps on (1: the calling thread).
     #[getter]
     fn threads(&self) -> usize {
-        self.pool
-            .as_ref()
-            .map_or(1, rayon::ThreadPool::current_num_threads)
+        self.gang.threads()
     }
 
     /// The model.
@@ -367,6 +361,6 @@ impl VecSim {
     }
 
     fn __len__(&self) -> usize {
-        self.envs.len()
+        self.gang.len()
     }
 }
