@@ -197,7 +197,7 @@ class VecSim:
     def __len__(self) -> int: ...
 
 def _counters() -> tuple[int, int]:
-    """(scenarios loaded, loops built from scratch) by this process."""
+    """(models loaded, loops built from scratch) by the Model/Sim/VecSim API in this process."""
 
 # Sweep primitives (use forcetrack.sweep): JSON texts in and out.
 def _sweep_run(

@@ -1,4 +1,5 @@
-//! The threads a `VecSim` steps on: the calling thread and `threads − 1` persistent workers,
+//! The envs of a `VecSim` ([`Env`], what a call does to one: [`Action`], [`apply`]) and the
+//! threads it steps them on: the calling thread and `threads − 1` persistent workers,
 //! each owning a contiguous share of the envs, handed each call's actions through atomics.
 //!
 //! A worker spins (then parks) between calls rather than sleeping at once: a call is one
@@ -14,9 +15,63 @@ use std::thread::JoinHandle;
 use std::time::Duration;
 
 use forcetrack_sim::SimError;
+use forcetrack_sim::runner::Stepper;
 
-use crate::model::ModelInner;
-use crate::vec::{Action, Env, apply};
+use crate::model::{ModelInner, periods};
+
+/// One environment: its loop, its seed, the episodes it has begun.
+pub(crate) struct Env {
+    pub(crate) stepper: Stepper,
+    pub(crate) seed: Option<u64>,
+}
+
+/// SplitMix64's output function: the next episode's sensor seed from the last.
+fn next_seed(s: u64) -> u64 {
+    let mut z = s.wrapping_add(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+/// What one call does to one environment.
+#[derive(Clone, Copy)]
+pub(crate) struct Action {
+    /// Step it (else leave it as it is).
+    pub(crate) step: bool,
+    /// Reset it instead of stepping it: the auto-reset of an ended run.
+    pub(crate) reset: bool,
+    /// The offsets `x_dc` for its periods (else the built-in controller's).
+    pub(crate) offset: Option<[f64; 3]>,
+    /// The force axis's target stiffness and damping, set first.
+    pub(crate) impedance: Option<(f64, f64)>,
+}
+
+/// `a` applied to `env`: a reset (with the next seed), or `n` periods of a run that goes on.
+pub(crate) fn apply(
+    model: &ModelInner,
+    env: &mut Env,
+    a: Action,
+    n: usize,
+) -> forcetrack_sim::Result<()> {
+    if a.reset {
+        let scenario = model.loaded.scenario();
+        let last = env.seed.unwrap_or(if scenario.sensor.seed == 0 {
+            scenario.seed
+        } else {
+            scenario.sensor.seed
+        });
+        env.seed = Some(next_seed(last));
+        env.stepper = model.fresh(env.seed)?;
+        return Ok(());
+    }
+    if !a.step || env.stepper.done() {
+        return Ok(());
+    }
+    if let Some((k, b)) = a.impedance {
+        env.stepper.set_force_impedance(k, b)?;
+    }
+    periods(&mut env.stepper, n, a.offset)
+}
 
 /// Spin iterations a worker waits for the next call before it parks (~1 ms).
 const SPINS: u32 = 1 << 16;

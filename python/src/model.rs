@@ -15,8 +15,9 @@ use pyo3::types::{PyDict, PyString};
 
 use crate::{ForceTrackError, Source, load, obs_dict, overrides_of, py_err, source_of};
 
-/// Scenarios loaded (parsed, start pose solved, checked) and loops built from scratch, by
-/// this process: what `_counters()` reports, for tests that a reset does neither.
+/// Models loaded (parsed, start pose solved, checked) and loops built from scratch
+/// (`Stepper::new`/`with_sensor_seed`) by `Model`, `Sim` and `VecSim` in this process: what
+/// `_counters()` reports, for tests that a reset does neither.
 pub(crate) static LOADS: AtomicUsize = AtomicUsize::new(0);
 pub(crate) static BUILDS: AtomicUsize = AtomicUsize::new(0);
 
@@ -532,7 +533,8 @@ impl Sim {
     }
 }
 
-/// `(scenarios loaded, loops built from scratch)` by this process (for tests).
+/// `(models loaded, loops built from scratch)` by the Model/Sim/VecSim API in this process
+/// (for tests: a reset does neither).
 #[pyfunction]
 pub fn _counters() -> (usize, usize) {
     (

@@ -2,67 +2,16 @@
 
 use std::sync::Arc;
 
-use forcetrack_sim::runner::{Stepper, row_values};
+use forcetrack_sim::runner::row_values;
 use numpy::{
     PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods,
 };
 use pyo3::exceptions::{PyTypeError, PyValueError};
 use pyo3::prelude::*;
 
-use crate::gang::Gang;
-use crate::model::{Model, ModelInner, named_views, periods, read_only};
+use crate::gang::{Action, Env, Gang};
+use crate::model::{Model, ModelInner, named_views, read_only};
 use crate::py_err;
-
-/// One environment: its loop, its seed, the episodes it has begun.
-pub(crate) struct Env {
-    pub(crate) stepper: Stepper,
-    pub(crate) seed: Option<u64>,
-}
-
-/// SplitMix64's output function: the next episode's sensor seed from the last.
-fn next_seed(s: u64) -> u64 {
-    let mut z = s.wrapping_add(0x9E37_79B9_7F4A_7C15);
-    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-    z ^ (z >> 31)
-}
-
-/// What one call does to one environment.
-#[derive(Clone, Copy)]
-pub(crate) struct Action {
-    /// Step it (else leave it as it is).
-    step: bool,
-    /// Reset it first (and do not step it): the auto-reset of an ended run.
-    reset: bool,
-    offset: Option<[f64; 3]>,
-    impedance: Option<(f64, f64)>,
-}
-
-pub(crate) fn apply(
-    model: &ModelInner,
-    env: &mut Env,
-    a: Action,
-    n: usize,
-) -> forcetrack_sim::Result<()> {
-    if a.reset {
-        let scenario = model.loaded.scenario();
-        let last = env.seed.unwrap_or(if scenario.sensor.seed == 0 {
-            scenario.seed
-        } else {
-            scenario.sensor.seed
-        });
-        env.seed = Some(next_seed(last));
-        env.stepper = model.fresh(env.seed)?;
-        return Ok(());
-    }
-    if !a.step || env.stepper.done() {
-        return Ok(());
-    }
-    if let Some((k, b)) = a.impedance {
-        env.stepper.set_force_impedance(k, b)?;
-    }
-    periods(&mut env.stepper, n, a.offset)
-}
 
 /// `num_envs` runs of one model, stepped together on `threads` threads per call (0: the
 /// machine's cores; 1: the calling thread only), the GIL released: the calling thread and
