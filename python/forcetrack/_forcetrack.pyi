@@ -43,11 +43,13 @@ def run(
     overrides: dict[str, Any] | None = None,
     *,
     duration: float | None = None,
+    mcap: str | os.PathLike[str] | None = None,
 ) -> Run:
     """Run a scenario (a path, or TOML text) as ``forcetrack run`` does, without files.
 
     ``overrides`` maps dotted keys of the scenario file to values (``{"controller.kf": 500.0}``);
-    ``duration`` simulates only the first seconds. Raises :class:`ForceTrackError` on gains the
+    ``duration`` simulates only the first seconds; ``mcap`` also writes the run as an MCAP
+    file of ROS 2 messages, as ``forcetrack run --mcap`` does. Raises :class:`ForceTrackError` on gains the
     stability check rejects, with the CLI's message."""
 
 class Model:

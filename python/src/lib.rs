@@ -23,7 +23,7 @@ mod gang;
 mod model;
 mod vec;
 
-use forcetrack::stream::run_with_metrics;
+use forcetrack::stream::run_with_metrics_observed;
 use forcetrack::{report, sweep};
 use forcetrack_sim::edit::{self, Edits};
 use forcetrack_sim::runner::{Stepper, column_names, row_values};
@@ -168,23 +168,33 @@ struct Outcome {
 
 /// The run of `forcetrack run` without its files: the rows every `log.every`-th step into
 /// columns, the metrics of every row, the summary's text.
-fn simulate(loaded: &LoadedScenario) -> anyhow::Result<Outcome> {
+fn simulate(loaded: &LoadedScenario, mcap: Option<&Path>) -> anyhow::Result<Outcome> {
     let joints = loaded.joint_names();
     let names = column_names(&joints);
     let s = &loaded.scenario();
     let every = s.log.every.max(1);
     let rows = ((s.duration / s.physics_dt).round() as usize).div_ceil(every);
     let mut columns: Vec<Vec<f64>> = names.iter().map(|_| Vec::with_capacity(rows)).collect();
+    let mut bag = mcap
+        .map(|p| forcetrack::ros::McapLog::create(p, loaded))
+        .transpose()?;
     let mut seen = 0usize;
-    let (stats, metrics) = run_with_metrics(loaded, &mut |_| {}, &mut |row| {
+    let (stats, metrics) = run_with_metrics_observed(loaded, &mut |_| {}, &mut |o| {
         if seen.is_multiple_of(every) {
-            for (c, v) in columns.iter_mut().zip(row_values(row)) {
+            for (c, v) in columns.iter_mut().zip(row_values(o.row)) {
                 c.push(v);
             }
         }
         seen += 1;
+        if let Some(bag) = bag.as_mut() {
+            bag.push(o)
+                .map_err(|e| forcetrack_sim::SimError::Output(e.to_string()))?;
+        }
         Ok(())
     })?;
+    if let Some(bag) = bag {
+        bag.finish()?;
+    }
     let reference = report::reference(loaded);
     let summary = report::summary_json(loaded, &metrics, reference.as_ref())?;
     Ok(Outcome {
@@ -253,22 +263,25 @@ impl Run {
 /// `scenario` is a path (str or os.PathLike) or TOML text. `overrides` maps dotted keys of
 /// the scenario file to values (`{"controller.kf": 500.0, "task.desired_force": 30.0}`),
 /// applied to its text before it is parsed. `duration` simulates only the first seconds, as
-/// `--duration`. Refuses gains the stability check rejects (unless the scenario sets
-/// `expect_unstable = true`) with the CLI's message. The GIL is released while it runs.
+/// `--duration`. `mcap` also writes the run as an MCAP file of ROS 2 messages there, as
+/// `forcetrack run --mcap` (docs/mcap.md). Refuses gains the stability check rejects (unless
+/// the scenario sets `expect_unstable = true`) with the CLI's message. The GIL is released
+/// while it runs.
 #[pyfunction]
-#[pyo3(signature = (scenario, overrides = None, *, duration = None))]
+#[pyo3(signature = (scenario, overrides = None, *, duration = None, mcap = None))]
 fn run(
     py: Python<'_>,
     scenario: &Bound<'_, PyAny>,
     overrides: Option<&Bound<'_, PyDict>>,
     duration: Option<f64>,
+    mcap: Option<PathBuf>,
 ) -> PyResult<Run> {
     let source = source_of(scenario)?;
     let overrides = overrides_of(overrides)?;
     let out = py
         .detach(move || {
             let loaded = load(source, overrides, duration, true)?;
-            simulate(&loaded)
+            simulate(&loaded, mcap.as_deref())
         })
         .map_err(py_err)?;
     let summary = py

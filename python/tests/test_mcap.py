@@ -145,3 +145,24 @@ def test_a_cut_file_reads_linearly_up_to_its_last_complete_chunk(forcetrack_bin,
     for i, js in enumerate(got["/joint_states"]):
         for name, q in zip(js.name, js.position):
             same(q, cols[f"q_{name}_rad"][i], name)
+
+
+def test_the_python_run_writes_the_clis_mcap(forcetrack_bin, root, tmp_path):
+    """`forcetrack.run(..., mcap=PATH)` writes what `forcetrack run --mcap` writes: the same
+    messages (the file's bytes differ only where the writer records its own library name, if
+    at all), and its arrays are the CSV's."""
+    import forcetrack
+
+    cli, cols = run_fig10(forcetrack_bin, root, tmp_path, 0.3)
+    py = tmp_path / "py.mcap"
+    run = forcetrack.run(root / "assets" / "scenarios" / "fig10.toml", duration=0.3, mcap=py)
+    assert not (tmp_path / "py.mcap.partial").exists()
+    for i, t in enumerate(cols["t_s"]):
+        same(float(run.data["t_s"][i]), t, "t_s")
+    _, want = decoded(cli)
+    _, got = decoded(py)
+    assert sorted(got) == sorted(want)
+    for topic in want:
+        assert len(got[topic]) == len(want[topic]), topic
+        for (lt, pt, a), (lt2, pt2, b) in zip(got[topic], want[topic]):
+            assert (lt, pt) == (lt2, pt2) and repr(a) == repr(b), topic
