@@ -146,7 +146,8 @@ pub fn run(args: Args) -> Result<()> {
     } else {
         OpenMode::Fresh
     };
-    let bar = progress_bar(0, args.quiet);
+    // Sized to the shard until the log says how many points are left (a resume).
+    let bar = progress_bar(sweep.shard(index, count)?.len(), args.quiet);
     // Ctrl-C (or SIGTERM): the points that finished are written, the rest skipped.
     super::catch_interrupts();
     let options = sweep::DirOptions {
