@@ -319,10 +319,13 @@ def main():
     ap.add_argument("--duration", type=float, default=2.0, help="simulated s per timed bench run")
     ap.add_argument("--repeats", type=int, default=3, help="alternated timed runs per case")
     ap.add_argument("--meshes", default="2,1e2,1e3,1e4,1e5,1e6", help="triangle counts")
-    ap.add_argument("--mesh-callgrind-max", type=float, default=1e4,
+    ap.add_argument("--mesh-callgrind-max", type=float, default=1e6,
                     help="callgrind the mesh walls up to this many triangles")
     ap.add_argument("--no-callgrind", action="store_true")
-    ap.add_argument("--sweep-duration", type=float, default=5.0)
+    ap.add_argument("--sweep-duration", type=float, default=20.0, help="simulated s per sweep point")
+    ap.add_argument("--mujoco-python", default=sys.executable,
+                    help="a Python with mujoco for bench/mujoco_compare.py (skipped, said so, without)")
+    ap.add_argument("--no-mujoco", action="store_true")
     ap.add_argument("--no-sweep", action="store_true")
     ap.add_argument("--plot", metavar="DIR", help="write DIR/scale.png and DIR/scale.svg")
     ap.add_argument("--json", metavar="FILE", help="also write every figure as JSON")
@@ -336,7 +339,7 @@ def main():
         "date": datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC"),
         "machine": f"{platform.node()}: {os.cpu_count()} cores, {platform.processor() or platform.machine()}",
         "command": "python3 bench/scale.py " + " ".join(sys.argv[1:]),
-        "joints": [], "mesh": [], "sweep": None,
+        "joints": [], "mesh": [], "sweep": None, "mujoco": None, "loadavg": {},
     }
     try:
         cpu = [l for l in open("/proc/cpuinfo") if l.startswith("model name")]
@@ -344,6 +347,8 @@ def main():
             result["machine"] = f"{os.cpu_count()} cores, {cpu[0].split(':', 1)[1].strip()}"
     except OSError:
         pass
+
+    result["loadavg"]["start"] = os.getloadavg()[0]
 
     # 1. joints ---------------------------------------------------------------------------
     rs = robots(tmp, pybullet_data_dir(a.pybullet_data))
@@ -393,6 +398,7 @@ def main():
 
     # 3. sweep ----------------------------------------------------------------------------
     if not a.no_sweep:
+        result["loadavg"]["sweep"] = os.getloadavg()[0]
         sw = sweep_file(tmp)
         pps = {1: [], 2: []}
         for k in range(a.repeats):
@@ -402,6 +408,25 @@ def main():
         result["sweep"] = {"points": 16, "duration_s": a.sweep_duration, "pps_jobs1": pps[1],
                            "pps_jobs2": pps[2], "ratios": ratios}
         print(f"[sweep] ratios {', '.join(f'{r:.2f}' for r in ratios)}", file=sys.stderr)
+
+    # 4. MuJoCo ---------------------------------------------------------------------------
+    if not a.no_mujoco:
+        has = run([a.mujoco_python, "-c", "import mujoco"]).returncode == 0
+        if not has:
+            result["mujoco"] = {"skipped": f"{a.mujoco_python} cannot import mujoco (pip install mujoco)"}
+        else:
+            p = run([a.mujoco_python, os.path.join(REPO, "bench", "mujoco_compare.py"), "--forcetrack",
+                     binary, "--json"])
+            if p.returncode != 0:
+                result["mujoco"] = {"skipped": "mujoco_compare.py failed: " + p.stderr.strip()[-200:]}
+            else:
+                m = json.loads(p.stdout)
+                result["mujoco"] = {"version": m["mujoco_version"], "robot": "srs7",
+                                    "mj_step_us": m["mujoco"]["us_per_step_nstep"],
+                                    "forcetrack_us": m["forcetrack"]["us_per_step"],
+                                    "full_over_mj_step": m["ratios"]["full_over_mj_step"],
+                                    "physics_over_mj_step": m["ratios"]["physics_over_mj_step"]}
+        print(f"[mujoco] {result['mujoco']}", file=sys.stderr)
 
     result["elapsed_s"] = time.perf_counter() - t_start
     print_table(result)
@@ -422,7 +447,8 @@ def fmt_k(x):
 
 def print_table(r):
     print(f"forcetrack cost of scale, {r['date']}, {r['machine']}")
-    print(f"command: {r['command']}   ({r['elapsed_s']:.0f} s)")
+    print(f"command: {r['command']}   ({r['elapsed_s']:.0f} s; 1-min load average at the start "
+          + ", before the sweep ".join(f"{v:.2f}" for v in r["loadavg"].values()) + ")")
     print()
     print("| robot | joints | µs per step (median, min–max) | physics | inner loop | contact | control | instructions per step |")
     print("|---|---|---|---|---|---|---|---|")
@@ -453,6 +479,17 @@ def print_table(r):
               + ", ".join(f"{x:.1f}" for x in s["pps_jobs1"]) + "; --jobs 2: "
               + ", ".join(f"{x:.1f}" for x in s["pps_jobs2"]) + "; ratio 2/1: "
               + ", ".join(f"{x:.2f}×" for x in s["ratios"]) + f" (median {statistics.median(s['ratios']):.2f}×)")
+    m = r["mujoco"]
+    if m:
+        print()
+        if "skipped" in m:
+            print(f"MuJoCo: not measured: {m['skipped']}")
+        else:
+            print(f"MuJoCo {m['version']} on the srs7 (bench/mujoco_compare.py, median of 3 alternated): "
+                  f"mj_step {m['mj_step_us']:.2f} µs, forcetrack's full loop {m['forcetrack_us']:.2f} µs: "
+                  f"{m['full_over_mj_step']:.2f}× (physics alone {m['physics_over_mj_step']:.2f}×). "
+                  "The iiwa, the Panda and the chains: not compared (the script's MuJoCo model mirrors "
+                  "the srs7's fig06 only)")
 
 
 def plot(r, d):
