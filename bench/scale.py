@@ -23,7 +23,7 @@ Prints one table. Every figure is measured here, on this machine, now; nothing i
    grid): the bench's "contact" column (contact + sensor) in µs per step, and instructions per
    step up to --mesh-callgrind-max triangles (callgrind's load of a 1e6 mesh is slow).
 3. Parallel simulations. `forcetrack sweep` over a 16-point fig06 grid (kf × f_d, 4 × 4) at
-   --sweep-duration s per point, --jobs 1 and --jobs 2 alternated, --repeats times: points per
+   --sweep-duration s per point (default 10 s, fig06's whole run), --jobs 1 and --jobs 2 alternated, --repeats times: points per
    second and the ratio 2 jobs / 1 job of each repeat pair.
 
 Writes its robots, scenarios, walls and sweep outputs under a temporary folder (kept with
@@ -322,7 +322,8 @@ def main():
     ap.add_argument("--mesh-callgrind-max", type=float, default=1e6,
                     help="callgrind the mesh walls up to this many triangles")
     ap.add_argument("--no-callgrind", action="store_true")
-    ap.add_argument("--sweep-duration", type=float, default=20.0, help="simulated s per sweep point")
+    ap.add_argument("--sweep-duration", type=float, default=10.0,
+                    help="simulated s per sweep point (10: fig06's whole run; longer is clamped to it)")
     ap.add_argument("--mujoco-python", default=sys.executable,
                     help="a Python with mujoco for bench/mujoco_compare.py (skipped, said so, without)")
     ap.add_argument("--no-mujoco", action="store_true")
@@ -391,7 +392,7 @@ def main():
     for tri, scen, kind in meshes:
         row = {"triangles": tri, "wall": kind, "contact_us": med(timed[scen], "contact"),
                "contact_span": span(timed[scen], "contact"), "us_per_step": med(timed[scen], "us_per_step")}
-        if cg and tri <= a.mesh_callgrind_max:
+        if cg and tri <= a.mesh_callgrind_max * 1.01:  # the grid rounds n up a little
             row["instructions_per_step"] = per_step_instructions(binary, scen, tmp)
         result["mesh"].append(row)
         print(f"[mesh] {tri}: contact {row['contact_us']:.2f} µs", file=sys.stderr)
