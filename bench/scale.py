@@ -23,8 +23,9 @@ Prints one table. Every figure is measured here, on this machine, now; nothing i
    grid): the bench's "contact" column (contact + sensor) in µs per step, and instructions per
    step up to --mesh-callgrind-max triangles (callgrind's load of a 1e6 mesh is slow).
 3. Parallel simulations. `forcetrack sweep` over a 16-point fig06 grid (kf × f_d, 4 × 4) at
-   --sweep-duration s per point (default 10 s, fig06's whole run), --jobs 1 and --jobs 2 alternated, --repeats times: points per
-   second and the ratio 2 jobs / 1 job of each repeat pair.
+   --sweep-duration s per point (default 10 s, fig06's whole run), --jobs 1 and --jobs 2
+   alternated, --repeats times: points per second and the ratio 2 jobs / 1 job of each pair.
+4. MuJoCo. bench/mujoco_compare.py --json on the srs7 when --mujoco-python imports mujoco.
 
 Writes its robots, scenarios, walls and sweep outputs under a temporary folder (kept with
 --keep). With --plot DIR, writes DIR/scale.png and DIR/scale.svg (matplotlib).
