@@ -373,6 +373,8 @@ def main():
         result["joints"].append(row)
         print(f"[joints] {label}: {row['us_per_step']:.2f} µs"
               + (f", {row['instructions_per_step'] / 1e3:.1f}k instr" if cg else ""), file=sys.stderr)
+    order = [label for label, _, _, _ in rs]
+    result["joints"].sort(key=lambda r: order.index(r["robot"]))
     fam = [r for r in result["joints"] if r["robot"] in ("srs7", "chain12", "chain24") and "us_per_step" in r]
     if len(fam) >= 2:
         xs = [r["joints"] for r in fam]
