@@ -419,31 +419,23 @@ impl McapLog {
 
     fn wrenches(&mut self, o: &Observation<'_>, ns: u64, stamp: Time) -> Result<(), McapError> {
         let r = o.row;
-        let f = &self.frames;
-        for (topic, frame_id, w) in [
-            (Topic::SensorWrench, &f.sensor, &r.surface.wrench_sensor),
-            (
-                Topic::CompensatedWrench,
-                &f.wrench_frame,
-                &r.wrench.compensated,
-            ),
-            (Topic::ContactWrench, &f.wrench_frame, &r.wrench.truth),
+        for (topic, w) in [
+            (Topic::SensorWrench, &r.surface.wrench_sensor),
+            (Topic::CompensatedWrench, &r.wrench.compensated),
+            (Topic::ContactWrench, &r.wrench.truth),
         ] {
+            // The frame borrowed only while the message is encoded, then written.
+            let f = &self.frames;
+            let frame_id = match topic {
+                Topic::SensorWrench => &f.sensor,
+                _ => &f.wrench_frame,
+            };
             let msg = WrenchStamped {
                 header: Header { stamp, frame_id },
                 wrench: msgs::Wrench::from(w),
             };
             encode(&mut self.buf, topic, &msg)?;
-            // `self.frames` is borrowed: the fields the write needs, one by one.
-            write_buf(
-                &mut self.writer,
-                &mut self.channels,
-                &self.partial,
-                topic,
-                ns,
-                &self.buf,
-            )?;
-            self.chunk_bytes += self.buf.len();
+            self.write_encoded(topic, ns)?;
         }
         Ok(())
     }
