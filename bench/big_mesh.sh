@@ -17,25 +17,7 @@ dir=${BIG_MESH_DIR:-/tmp/forcetrack-big-mesh}
 mkdir -p "$dir"
 for n in "${sizes[@]}"; do
   n=$(python3 -c "print(int(float('$n')))")
-  python3 - "$dir/flat_$n.obj" "$n" <<'PY'
-import math, sys
-path, n = sys.argv[1], int(sys.argv[2])
-# nz × ny cells of two triangles, about square: 2·nz·ny ≈ n, nz/ny = 0.8/0.3.
-ny = max(1, round(math.sqrt(n / 2 * 0.3 / 0.8)))
-nz = max(1, round(n / 2 / ny))
-with open(path, "w") as f:
-    f.write(f"# flat wall x = 0.4, {2*nz*ny} triangles\n")
-    for i in range(nz + 1):
-        z = 0.1 + 0.8 * i / nz
-        for j in range(ny + 1):
-            f.write(f"v 0.4 {-0.15 + 0.3 * j / ny!r} {z!r}\n")
-    for i in range(nz):
-        for j in range(ny):
-            a = i * (ny + 1) + j + 1
-            b, c, d = a + 1, a + ny + 1, a + ny + 2
-            # Counter-clockwise seen from −x (the free side): normal −x.
-            f.write(f"f {a} {c} {b}\nf {b} {c} {d}\n")
-PY
+  python3 bench/flat_mesh.py "$dir/flat_$n.obj" "$n"
   cat >"$dir/flat_$n.toml" <<TOML
 kind = "mesh"
 name = "flat, $n triangles"

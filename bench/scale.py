@@ -44,6 +44,9 @@ import sys
 import tempfile
 import time
 
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import flat_mesh  # noqa: E402  (bench/flat_mesh.py: the grid bench/big_mesh.sh writes too)
+
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 FIG06 = os.path.join(REPO, "assets", "scenarios", "fig06.toml")
 FLAT = os.path.join(REPO, "assets", "walls", "flat.toml")
@@ -259,20 +262,8 @@ def span(runs, key):
 
 def mesh_wall(tmp, n):
     """bench/big_mesh.sh's grid: flat.toml's rectangle in about n triangles."""
-    ny = max(1, round(math.sqrt(n / 2 * 0.3 / 0.8)))
-    nz = max(1, round(n / 2 / ny))
     obj = os.path.join(tmp, f"flat_{n}.obj")
-    with open(obj, "w") as f:
-        f.write(f"# flat wall x = 0.4, {2 * nz * ny} triangles\n")
-        for i in range(nz + 1):
-            z = 0.1 + 0.8 * i / nz
-            for j in range(ny + 1):
-                f.write(f"v 0.4 {-0.15 + 0.3 * j / ny!r} {z!r}\n")
-        for i in range(nz):
-            for j in range(ny):
-                a = i * (ny + 1) + j + 1
-                b, c, d = a + 1, a + ny + 1, a + ny + 2
-                f.write(f"f {a} {c} {b}\nf {b} {c} {d}\n")
+    triangles = flat_mesh.write_obj(obj, n)
     wall = os.path.join(tmp, f"flat_{n}.toml")
     with open(wall, "w") as f:
         f.write(f'kind = "mesh"\nname = "flat, {n} triangles"\n[mesh]\nfile = "flat_{n}.obj"\n'
@@ -280,7 +271,7 @@ def mesh_wall(tmp, n):
     scen = os.path.join(tmp, f"mesh_{n}.toml")
     with open(scen, "w") as f:
         f.write(open(FIG06).read().replace('file = "../walls/flat.toml"', f"file = {json.dumps(wall)}"))
-    return 2 * nz * ny, scen
+    return triangles, scen
 
 
 def sweep_file(tmp):
