@@ -11,6 +11,7 @@ use forcetrack::sim::nalgebra::{
     DVector, Isometry3, Point3, Translation3, UnitQuaternion, Vector3,
 };
 use forcetrack::sim::robots::{SRS7_TOOL_FRAME, srs7, srs7_tool};
+use forcetrack::sim::urdf::MimicPolicy;
 use forcetrack::sim::{ArmOptions, ArmSim, LoaderOptions, MotorSolver, RobotModel};
 
 use crate::assert_close;
@@ -220,6 +221,68 @@ fn model_kinematics_and_mass_matrix_agree_with_rapier() {
     // … and vanishes at the stretched-out singularity.
     let tool = srs7_tool(&m).expect("tool");
     assert!(manipulability(&m.frame_jacobian(&[0.0; 7], &tool).1) < 1e-12);
+}
+
+/// A published arm from `tests/fixtures/robots`, its kinematic and inertial elements only:
+/// the `<visual>` and `<collision>` elements are cut from the text (their meshes are not in
+/// the fixture) before it is loaded.
+fn published(path: &str, options: &LoaderOptions) -> Arc<RobotModel> {
+    let file = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/fixtures/robots")
+        .join(path);
+    let mut text = std::fs::read_to_string(&file).expect("fixture");
+    for tag in ["visual", "collision"] {
+        let (open, close) = (format!("<{tag}"), format!("</{tag}>"));
+        while let Some(start) = text.find(&open) {
+            let end = start + text[start..].find(&close).expect("closed") + close.len();
+            text.replace_range(start..end, "");
+        }
+    }
+    let model = forcetrack::sim::urdf::load_str(&text, &file, options);
+    Arc::new(model.expect("published URDF loads"))
+}
+
+#[test]
+fn rapier_mass_matrix_is_the_models_on_three_published_arms() {
+    // Rapier's multibody builds M by the composite-rigid-body algorithm (vendored patch 15);
+    // the model's `mass_matrix` is Σ J_vᵀ·m·J_v + J_ωᵀ·I_world·J_ω from its own kinematics.
+    // Both sum the same products in other orders: 1e-12 of the largest entry leaves room for
+    // ~1e4 roundings of 1e-16 (measured: a few 1e-15).
+    // The Panda's fingers are held half open: Rapier keeps a mimic follower as a dof of its
+    // own, coupled by a constraint, where the model folds it into its leader's column, so
+    // their matrices agree on the arm, not on the finger rows.
+    let hand = LoaderOptions {
+        locked_joints: vec![("panda_finger_joint1".into(), 0.02)],
+        mimic: MimicPolicy::Lock,
+        ..LoaderOptions::default()
+    };
+    let arms = [
+        ("srs7", arm()),
+        (
+            "iiwa",
+            published("kuka_iiwa/model.urdf", &LoaderOptions::default()),
+        ),
+        ("panda", published("franka_panda/panda.urdf", &hand)),
+    ];
+    for (name, m) in arms {
+        assert_eq!(m.ndofs(), 7, "{name}");
+        let mut worst: f64 = 0.0;
+        for q in configurations(&m, 20) {
+            let mut sim = ArmSim::new(m.clone(), &q, ArmOptions::default()).expect("builds");
+            let rapier = sim.rapier_mass_matrix();
+            let model = m.mass_matrix(&q);
+            let scale = model.abs().max();
+            assert!(scale > 1e-3, "{name}: the arm has inertia");
+            let rel = (&rapier - &model).abs().max() / scale;
+            assert!(
+                rel <= 1e-12,
+                "{name} at {q:?}: M differs from the model's by {rel:e} of its largest entry"
+            );
+            assert_eq!(rapier, rapier.transpose(), "{name}: exactly symmetric");
+            worst = worst.max(rel);
+        }
+        eprintln!("{name}: M within {worst:e} (relative) of the model's J^T M J");
+    }
 }
 
 #[test]

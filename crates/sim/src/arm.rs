@@ -815,6 +815,17 @@ impl ArmSim {
         DVector::from_iterator(n, slots.iter().map(|&a| d[a]))
     }
 
+    /// Rapier's joint-space mass matrix `M` (the multibody's composite-rigid-body assembly,
+    /// at the current configuration with no damping or spring terms: `h = 0`), rows and
+    /// columns in `q` order. The arm has no kinematic dof, so Rapier's order is the assembly's.
+    pub fn rapier_mass_matrix(&mut self) -> nalgebra::DMatrix<f64> {
+        let _ = self.rapier_inverse_inertia_diagonal();
+        let slots = self.dof_assemblies();
+        let n = self.model.ndofs();
+        let m = self.multibody().augmented_mass();
+        nalgebra::DMatrix::from_fn(n, n, |r, c| m[(slots[r], slots[c])])
+    }
+
     /// Rapier's inverse joint-space mass matrix `M⁻¹` (solved with its LU factor, assembled at
     /// the current configuration with no damping terms), rows and columns in `q` order.
     pub fn rapier_inverse_mass_matrix(&mut self) -> nalgebra::DMatrix<f64> {
