@@ -59,7 +59,11 @@ fn fig10_real_sensor_meets_its_targets() {
 /// inertial force meets max |e_f| in motion ≤ 0.6 N (measured 0.42 N, fig10's own 0.42 N).
 /// Without compensation, or with the weight alone removed, the tool's inertial force
 /// `m·a` (100 m/s² in the first impact: 120 N) enters the force loop and the run diverges:
-/// the watchdog stops it within the first 0.3 s (measured: 0.25 s and 0.10 s).
+/// the contact never settles (the force swings by ±130 N) and the watchdog stops the run
+/// before fig10's motion starts at 1 s. When it trips is the instant a growing oscillation
+/// first passes `watchdog.max_offset`, which moves with the last bits of the arithmetic:
+/// measured 0.25 s and 0.10 s with the per-link `Jᵀ·M·J` mass matrix, 0.46 s and 0.10 s with
+/// the composite-rigid-body one (the two runs agree to 1e-9 until 0.12 s, then part).
 #[test]
 fn the_identified_payload_keeps_fig10_and_its_absence_diverges() {
     let (m, _) = fig10_with(
@@ -77,7 +81,7 @@ fn the_identified_payload_keeps_fig10_and_its_absence_diverges() {
         let (m, log) = fig10_with(tag, TOOL, sensor);
         assert!(!m.complete, "{tag}: expected the watchdog to stop it");
         let end = log.rows.last().expect("rows").t;
-        assert!(end < 0.3, "{tag}: stopped at {end} s");
+        assert!(end < 1.0, "{tag}: stopped at {end} s, after the motion's start");
     }
 }
 
