@@ -163,6 +163,24 @@ def pybullet_data_dir(arg):
         return None
 
 
+def pybullet_robot(label, pyb):
+    """fig06_like's keyword arguments for "iiwa" or "panda" from pybullet_data folder `pyb`;
+    None when the URDF is not there. Shared with bench/mujoco_compare.py."""
+    if label == "iiwa" and pyb and os.path.exists(os.path.join(pyb, "kuka_iiwa", "model.urdf")):
+        # pybullet's iiwa has no tool frame: a 10 cm probe on link 7's flange (z out of it).
+        return dict(urdf=os.path.join(pyb, "kuka_iiwa", "model.urdf"), tool_link="lbr_iiwa_link_7",
+                    sensor_link="lbr_iiwa_link_7", offset=(0.0, 0.0, 0.1))
+    if label == "panda" and pyb and os.path.exists(os.path.join(pyb, "franka_panda", "panda.urdf")):
+        # the fingers held at 2 cm (the second mimics the first); the ball at the grasp target.
+        # From fig06's base and start (0.75 m out, 0.3 m up, the tool horizontal) the IK gets
+        # no closer than 7 mm: the Panda stands 0.15 m nearer the wall and starts at z = 0.5 m.
+        return dict(urdf=os.path.join(pyb, "franka_panda", "panda.urdf"),
+                    package_paths=[os.path.join(pyb, "franka_panda")], tool_link="panda_grasptarget",
+                    sensor_link="panda_hand", locked={"panda_finger_joint1": 0.02},
+                    base_xyz=(-0.2, 0.0, 0.0), start_z=0.5)
+    return None
+
+
 def robots(tmp, pyb):
     """(label, joints, scenario path or None, why-not)."""
     out = []
@@ -174,22 +192,12 @@ def robots(tmp, pyb):
         out.append((label, joints, path, None))
 
     add("srs7", 7, urdf=SRS7, tool_link="tool_tip", sensor_link="ft_sensor")
-    if pyb and os.path.exists(os.path.join(pyb, "kuka_iiwa", "model.urdf")):
-        # pybullet's iiwa has no tool frame: a 10 cm probe on link 7's flange (z out of it).
-        add("iiwa", 7, urdf=os.path.join(pyb, "kuka_iiwa", "model.urdf"),
-            tool_link="lbr_iiwa_link_7", sensor_link="lbr_iiwa_link_7", offset=(0.0, 0.0, 0.1))
-    else:
-        out.append(("iiwa", 7, None, "pybullet_data not found (pip install pybullet, or --pybullet-data DIR)"))
-    if pyb and os.path.exists(os.path.join(pyb, "franka_panda", "panda.urdf")):
-        # the fingers held at 2 cm (the second mimics the first); the ball at the grasp target.
-        # From fig06's base and start (0.75 m out, 0.3 m up, the tool horizontal) the IK gets
-        # no closer than 7 mm: the Panda stands 0.15 m nearer the wall and starts at z = 0.5 m.
-        add("panda", 7, urdf=os.path.join(pyb, "franka_panda", "panda.urdf"),
-            package_paths=[os.path.join(pyb, "franka_panda")], tool_link="panda_grasptarget",
-            sensor_link="panda_hand", locked={"panda_finger_joint1": 0.02},
-            base_xyz=(-0.2, 0.0, 0.0), start_z=0.5)
-    else:
-        out.append(("panda", 7, None, "pybullet_data not found (pip install pybullet, or --pybullet-data DIR)"))
+    for label in ("iiwa", "panda"):
+        kw = pybullet_robot(label, pyb)
+        if kw is None:
+            out.append((label, 7, None, "pybullet_data not found (pip install pybullet, or --pybullet-data DIR)"))
+        else:
+            add(label, 7, **kw)
     for n in (12, 24):
         urdf = os.path.join(tmp, f"chain{n}.urdf")
         with open(urdf, "w") as f:
