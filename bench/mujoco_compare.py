@@ -147,14 +147,19 @@ def lock_joint(joint, value):
 
 def strip_urdf(path, locked, tmp):
     """A copy of the URDF for MuJoCo's compiler: every <visual> and <collision> removed (their
-    meshes need not resolve; only the tool ball collides, added later) and the locked joints,
-    and the joints that mimic them, made fixed at their values (forcetrack's locked_joints)."""
+    meshes need not resolve; only the tool ball collides, added later), every <dynamics>
+    removed (forcetrack's URDF reader ignores joint damping and friction; the iiwa has 0.5
+    N·m·s/rad) and the locked joints, and the joints that mimic them, made fixed at their
+    values (forcetrack's locked_joints)."""
     tree = ET.parse(path)
     root = tree.getroot()
     for link in root.iter("link"):
         for tag in ("visual", "collision"):
             for el in link.findall(tag):
                 link.remove(el)
+    for joint in root.iter("joint"):
+        for el in joint.findall("dynamics"):
+            joint.remove(el)
     values = dict(locked or {})
     for joint in root.iter("joint"):
         mimic = joint.find("mimic")
