@@ -334,8 +334,11 @@ pub(crate) struct QueryState {
     backoff: u32,
 }
 
-/// Fewest candidates of a query for a one-plane box to be worth looking for.
-const FLAT_BOX_MIN_CANDIDATES: usize = 16;
+/// Fewest candidates of a query for a one-plane box to be worth looking for: 2, as soon as
+/// the nearest triangle is not alone. (From 16 until a coarse flat mesh was measured: fig06
+/// on 1e2-1e4-triangle grids gathered 2-15 candidates a step, never looked for the box and
+/// cost 69.4k-78.6k instructions a step against 64.8k with it.)
+const FLAT_BOX_MIN_CANDIDATES: usize = 2;
 
 /// Most steps of the walk from the last contact's triangle to the one under the centre.
 const WALK_STEPS: usize = 64;
@@ -959,14 +962,9 @@ mod tests {
         contact_from(wall, c, r, blend, reach, &cands)
     }
 
-    /// A fine flat wall (the plane x = 0.4 facing −x, a 100 × 50 grid over 0.2 × 0.1 m,
-    /// 10 000 triangles) and the burr: a ball swept across them, in contact, hovering and
-    /// through, from one query to the next as a stepper does, gives the full search's contact:
-    /// bit for bit through the small boxes; through the one-plane shortcut, to round-off
-    /// (1e-12 m) where the centre is over an edge between two triangles at the same distance.
-    #[test]
-    fn fast_queries_give_the_full_search_bit_for_bit() {
-        let (nz, ny) = (100, 50);
+    /// A flat grid wall: the plane x = 0.4 facing −x, `nz × ny` cells over 0.2 × 0.1 m, two
+    /// triangles each.
+    fn grid_wall(nz: u32, ny: u32, dir: &Path) -> Wall {
         let mut vertices = Vec::new();
         for i in 0..=nz {
             for j in 0..=ny {
@@ -988,20 +986,30 @@ mod tests {
                 obj.push_str(&format!("f {a} {c} {b}\nf {b} {c} {d}\n"));
             }
         }
+        let file = format!("grid_{nz}x{ny}.obj");
+        std::fs::write(dir.join(&file), obj).expect("write");
+        let text = format!("kind = \"mesh\"\n[mesh]\nfile = \"{file}\"\n");
+        crate::wall::load_str(&text, &dir.join("grid.toml")).expect("grid wall")
+    }
+
+    /// A fine flat wall (a 100 × 50 grid, 10 000 triangles), a coarse one (10 × 5, 100
+    /// triangles: 20 mm × 20 mm cells, a few candidates a query) and the burr: a ball swept
+    /// across them, in contact, hovering and through, from one query to the next as a stepper
+    /// does, gives the full search's contact: bit for bit through the small boxes; through the
+    /// one-plane shortcut, to round-off (1e-12 m) where the centre is over an edge between two
+    /// triangles at the same distance.
+    #[test]
+    fn fast_queries_give_the_full_search_bit_for_bit() {
         let dir = std::env::temp_dir().join(format!("forcetrack-fast-{}", std::process::id()));
         std::fs::create_dir_all(&dir).expect("dir");
-        std::fs::write(dir.join("fine.obj"), obj).expect("write");
-        let fine = crate::wall::load_str(
-            "kind = \"mesh\"\n[mesh]\nfile = \"fine.obj\"\n",
-            &dir.join("fine.toml"),
-        )
-        .expect("fine wall");
+        let fine = grid_wall(100, 50, &dir);
+        let coarse = grid_wall(10, 5, &dir);
         let burr = crate::wall::load(
             &Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/walls/burr.toml"),
         )
         .expect("burr");
         let (r, blend) = (0.01, 1e-3);
-        for wall in [&fine, &burr] {
+        for wall in [&fine, &coarse, &burr] {
             let mut state = QueryState::default();
             let mut cands = Vec::new();
             let mut shortcuts = 0;
@@ -1039,11 +1047,16 @@ mod tests {
                 assert!((a.surface_point - b.surface_point).norm() < 1e-12, "{c:?}");
                 assert_eq!(a.through, b.through);
             }
-            // The fine wall's queries take the shortcut; the burr's never (its faces' creases).
-            if wall.triangles.len() > 1000 {
-                assert!(shortcuts > 7_000, "{shortcuts} shortcuts");
-            } else {
+            // The flat walls' queries take the shortcut, the coarse one's too (since it is
+            // sought from 2 candidates on); the burr's never (its faces' creases).
+            if std::ptr::eq(wall, &burr) {
                 assert_eq!(shortcuts, 0);
+            } else {
+                assert!(
+                    shortcuts > 7_000,
+                    "{}: {shortcuts} shortcuts",
+                    wall.triangles.len()
+                );
             }
         }
         let _ = std::fs::remove_dir_all(&dir);
