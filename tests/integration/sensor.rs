@@ -81,7 +81,10 @@ fn the_identified_payload_keeps_fig10_and_its_absence_diverges() {
         let (m, log) = fig10_with(tag, TOOL, sensor);
         assert!(!m.complete, "{tag}: expected the watchdog to stop it");
         let end = log.rows.last().expect("rows").t;
-        assert!(end < 1.0, "{tag}: stopped at {end} s, after the motion's start");
+        assert!(
+            end < 1.0,
+            "{tag}: stopped at {end} s, after the motion's start"
+        );
     }
 }
 
