@@ -14,10 +14,12 @@
 pub mod camera;
 pub mod mesh;
 pub mod overlay;
+pub mod readback;
 pub mod renderer;
 pub mod scene;
 pub mod video;
 
 pub use camera::{Camera, View};
-pub use renderer::{RenderError, Renderer};
+pub use readback::Pixels;
+pub use renderer::{RenderError, Renderer, StageTimes};
 pub use scene::{Scene, Snapshot};

@@ -1,10 +1,13 @@
 //! The wgpu renderer: offscreen, 4× MSAA, depth buffer, read back as RGBA8.
 
+use std::time::{Duration, Instant};
+
 use nalgebra::{Matrix3, Matrix4, Point3, Vector3};
 use wgpu::util::DeviceExt;
 
 use crate::camera::Camera;
 use crate::mesh::Mesh;
+use crate::readback::{Pixels, Readback};
 use crate::scene::{Scene, Snapshot, arrow_pose};
 
 /// What can go wrong.
@@ -24,7 +27,30 @@ pub enum RenderError {
     /// Writing a file or running the encoder failed.
     #[error("{0}")]
     Output(String),
+    /// A frame was submitted while every staging buffer held one not yet received.
+    #[error("{0} frames are in flight already: receive one before submitting another")]
+    InFlight(usize),
 }
+
+/// Where a renderer's time went, summed over the frames since the last
+/// [`Renderer::take_times`].
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct StageTimes {
+    /// Frames received.
+    pub frames: u32,
+    /// Building the draw list, writing the uniforms, encoding and submitting the draw.
+    pub draw: Duration,
+    /// Submitting the copy of a drawn frame into a staging buffer and waiting for it to be
+    /// mapped. On lavapipe the copy waits for the draw to finish, so this holds the part of
+    /// the draw that the caller's work between frames did not hide.
+    pub readback: Duration,
+    /// Copying the mapped frame out (row by row, RGBA or RGB).
+    pub copy: Duration,
+}
+
+/// Frames in flight at most: one drawn (or being drawn) and one being read back, so that
+/// frame i+1 draws while the caller works on frame i.
+const IN_FLIGHT: usize = 2;
 
 const COLOR_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8UnormSrgb;
 const DEPTH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
@@ -87,8 +113,10 @@ pub struct Renderer {
     resolve: wgpu::Texture,
     resolve_view: wgpu::TextureView,
     depth: wgpu::TextureView,
-    readback: wgpu::Buffer,
-    row: u32,
+    readback: Readback,
+    /// The resolve texture holds a frame not yet copied into a staging buffer.
+    drawn: bool,
+    times: StageTimes,
     meshes: Vec<GpuMesh>,
     builtin: [usize; 3],
     grid: (wgpu::Buffer, u32),
@@ -186,8 +214,9 @@ impl Renderer {
         });
         let capacity = 256;
         let (objects, objects_group) = Self::object_buffer(&device, &object_layout, capacity);
-        let (msaa, resolve, resolve_view, depth, readback, row) =
-            Self::targets(&device, width, height);
+        let (msaa, resolve, resolve_view, depth) = Self::targets(&device, width, height);
+        // One staging buffer: the other frame in flight is the one in the render targets.
+        let readback = Readback::new(&device, width, height, IN_FLIGHT - 1);
         let grid = grid_vertices();
         let grid_buffer = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
             label: None,
@@ -212,7 +241,8 @@ impl Renderer {
             resolve_view,
             depth,
             readback,
-            row,
+            drawn: false,
+            times: StageTimes::default(),
             meshes: Vec::new(),
             builtin: [0; 3],
             grid: (grid_buffer, (grid.len() / 6) as u32),
@@ -347,7 +377,7 @@ impl Renderer {
     }
 
     /// The render targets of a `width`×`height` frame: the multisampled colour view, the
-    /// resolved texture and its view, the depth view, the readback buffer and its row pitch.
+    /// resolved texture and its view, and the depth view.
     fn targets(
         device: &wgpu::Device,
         width: u32,
@@ -357,8 +387,6 @@ impl Renderer {
         wgpu::Texture,
         wgpu::TextureView,
         wgpu::TextureView,
-        wgpu::Buffer,
-        u32,
     ) {
         let target = |samples: u32, format: wgpu::TextureFormat, usage: wgpu::TextureUsages| {
             device.create_texture(&wgpu::TextureDescriptor {
@@ -394,14 +422,7 @@ impl Renderer {
             wgpu::TextureUsages::RENDER_ATTACHMENT,
         )
         .create_view(&Default::default());
-        let row = (width * 4).div_ceil(256) * 256;
-        let readback = device.create_buffer(&wgpu::BufferDescriptor {
-            label: None,
-            size: u64::from(row) * u64::from(height),
-            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
-            mapped_at_creation: false,
-        });
-        (msaa, resolve, resolve_view, depth, readback, row)
+        (msaa, resolve, resolve_view, depth)
     }
 
     fn object_buffer(
@@ -475,7 +496,8 @@ impl Renderer {
 
     /// Renders `scene` (loaded at `first_mesh`) at `snapshot` seen by `camera`; returns the
     /// image as RGBA8, rows top to bottom. `force_scale` is the arrow length per newton \[m/N\]
-    /// and `error_scale` the force error \[N\] that turns the arrow fully red.
+    /// and `error_scale` the force error \[N\] that turns the arrow fully red. Frames
+    /// [`submit`](Self::submit)ted before and not yet received are received (and dropped) first.
     pub fn render(
         &mut self,
         scene: &Scene,
@@ -485,12 +507,94 @@ impl Renderer {
         force_scale: f64,
         error_scale: f64,
     ) -> Result<Vec<u8>, RenderError> {
+        let mut out = Vec::new();
+        while self.receive(&mut out, Pixels::Rgba)? {}
+        self.submit(
+            scene,
+            first_mesh,
+            snapshot,
+            camera,
+            force_scale,
+            error_scale,
+        )?;
+        self.receive(&mut out, Pixels::Rgba)?;
+        Ok(out)
+    }
+
+    /// Starts rendering a frame (arguments as for [`render`](Self::render)) and returns
+    /// without waiting for it: the GPU draws it while the caller works on the frame before.
+    /// The frame drawn before is first queued for reading back (its copy goes before this
+    /// draw, which reuses the render targets). At most two frames are in flight
+    /// ([`RenderError::InFlight`] past that); [`receive`](Self::receive) gets them, oldest
+    /// first.
+    pub fn submit(
+        &mut self,
+        scene: &Scene,
+        first_mesh: usize,
+        snapshot: &Snapshot,
+        camera: &Camera,
+        force_scale: f64,
+        error_scale: f64,
+    ) -> Result<(), RenderError> {
+        if self.in_flight() >= IN_FLIGHT {
+            return Err(RenderError::InFlight(self.in_flight()));
+        }
+        self.stage_drawn()?;
+        let clock = Instant::now();
         let mut draws = self.draw_list(scene, first_mesh, snapshot);
         self.push_arrow(&mut draws, snapshot, camera, force_scale, error_scale);
         self.write_uniforms(&draws, camera);
         let mut encoder = self.device.create_command_encoder(&Default::default());
         self.encode_pass(&mut encoder, &draws);
-        self.read_back(encoder)
+        self.queue.submit([encoder.finish()]);
+        self.drawn = true;
+        self.times.draw += clock.elapsed();
+        Ok(())
+    }
+
+    /// Submits the copy of the frame in the resolve texture (if it holds one not copied yet)
+    /// into a free staging buffer, to be mapped when done.
+    fn stage_drawn(&mut self) -> Result<(), RenderError> {
+        if !self.drawn {
+            return Ok(());
+        }
+        let clock = Instant::now();
+        let slot = self
+            .readback
+            .free_slot()
+            .ok_or(RenderError::InFlight(self.in_flight()))?;
+        let mut encoder = self.device.create_command_encoder(&Default::default());
+        self.readback.record_copy(&mut encoder, &self.resolve, slot);
+        let submission = self.queue.submit([encoder.finish()]);
+        self.readback.submitted(slot, submission);
+        self.drawn = false;
+        self.times.readback += clock.elapsed();
+        Ok(())
+    }
+
+    /// Waits for the oldest frame in flight and writes it into `out` (resized to fit) as
+    /// `pixels`, rows top to bottom. False, `out` untouched, when no frame is in flight.
+    pub fn receive(&mut self, out: &mut Vec<u8>, pixels: Pixels) -> Result<bool, RenderError> {
+        if self.readback.in_flight() == 0 {
+            self.stage_drawn()?;
+        }
+        let Some((wait, copy)) = self.readback.receive(&self.device, out, pixels)? else {
+            return Ok(false);
+        };
+        self.times.frames += 1;
+        self.times.readback += wait;
+        self.times.copy += copy;
+        Ok(true)
+    }
+
+    /// The number of frames submitted and not yet received.
+    pub fn in_flight(&self) -> usize {
+        self.readback.in_flight() + usize::from(self.drawn)
+    }
+
+    /// The time spent in each stage since the last call (or since the renderer was made).
+    pub fn take_times(&mut self) -> StageTimes {
+        std::mem::take(&mut self.times)
     }
 
     /// What to draw: each scene object at its body's pose and the three position markers,
@@ -655,55 +759,5 @@ impl Renderer {
             pass.set_index_buffer(m.indices.slice(..), wgpu::IndexFormat::Uint32);
             pass.draw_indexed(0..m.count, 0, 0..1);
         }
-    }
-
-    /// Copies the resolved frame out (submitting `encoder` with the copy) and waits for it:
-    /// RGBA8, rows top to bottom.
-    fn read_back(&self, mut encoder: wgpu::CommandEncoder) -> Result<Vec<u8>, RenderError> {
-        encoder.copy_texture_to_buffer(
-            wgpu::TexelCopyTextureInfo {
-                texture: &self.resolve,
-                mip_level: 0,
-                origin: wgpu::Origin3d::ZERO,
-                aspect: wgpu::TextureAspect::All,
-            },
-            wgpu::TexelCopyBufferInfo {
-                buffer: &self.readback,
-                layout: wgpu::TexelCopyBufferLayout {
-                    offset: 0,
-                    bytes_per_row: Some(self.row),
-                    rows_per_image: Some(self.height),
-                },
-            },
-            wgpu::Extent3d {
-                width: self.width,
-                height: self.height,
-                depth_or_array_layers: 1,
-            },
-        );
-        self.queue.submit([encoder.finish()]);
-        let slice = self.readback.slice(..);
-        let (tx, rx) = std::sync::mpsc::channel();
-        slice.map_async(wgpu::MapMode::Read, move |r| {
-            let _ = tx.send(r);
-        });
-        self.device
-            .poll(wgpu::PollType::wait_indefinitely())
-            .map_err(|e| RenderError::Readback(e.to_string()))?;
-        rx.recv()
-            .map_err(|e| RenderError::Readback(e.to_string()))?
-            .map_err(|e| RenderError::Readback(e.to_string()))?;
-        let mut out = Vec::with_capacity((self.width * self.height * 4) as usize);
-        {
-            let view = slice
-                .get_mapped_range()
-                .map_err(|e| RenderError::Readback(e.to_string()))?;
-            for y in 0..self.height as usize {
-                let start = y * self.row as usize;
-                out.extend_from_slice(&view[start..start + self.width as usize * 4]);
-            }
-        }
-        self.readback.unmap();
-        Ok(out)
     }
 }

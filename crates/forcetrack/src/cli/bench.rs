@@ -94,15 +94,13 @@ pub fn run(args: BenchArgs) -> Result<()> {
         }));
     }
     #[cfg(feature = "render")]
-    let render_ms = match (args.render, paths.first()) {
+    let render = match (args.render, paths.first()) {
         (Some(n), Some(p)) => Some(render_bench(&prepare(p)?, n.max(1), &args.size)?),
         _ => None,
     };
-    #[cfg(not(feature = "render"))]
-    let render_ms: Option<(f64, String)> = None;
-    if let (Some(first), Some(r)) = (all.first_mut(), render_ms.as_ref()) {
-        first["render_ms_per_frame"] = json!(r.0);
-        first["render_adapter"] = json!(r.1);
+    #[cfg(feature = "render")]
+    if let (Some(first), Some(r)) = (all.first_mut(), render.as_ref()) {
+        add_render_json(first, r);
     }
     if args.json {
         let v = if args.all {
@@ -147,10 +145,53 @@ pub fn run(args: BenchArgs) -> Result<()> {
             f("peak_resident_mb")
         );
     }
-    if let Some((ms, adapter)) = render_ms {
-        println!("  render: {ms:.2} ms per frame (draw, read back, overlay) on {adapter}");
+    #[cfg(feature = "render")]
+    if let Some(r) = render {
+        print_render(&r);
     }
     Ok(())
+}
+
+/// `bench --render`'s numbers into the JSON object of the first scenario.
+#[cfg(feature = "render")]
+fn add_render_json(v: &mut serde_json::Value, r: &RenderBench) {
+    v["render_ms_per_frame"] = json!(r.sustained_ms);
+    v["render_fps"] = json!(1e3 / r.sustained_ms);
+    v["render_latency_ms"] = json!(r.latency_ms);
+    v["render_breakdown_ms"] = r
+        .stages
+        .iter()
+        .map(|(k, ms)| (k.to_string(), json!(ms)))
+        .collect();
+    v["render_size"] = json!(format!("{}x{}", r.size.0, r.size.1));
+    v["render_adapter"] = json!(r.adapter);
+}
+
+/// `bench --render`'s numbers as text.
+#[cfg(feature = "render")]
+fn print_render(r: &RenderBench) {
+    println!(
+        "  render {}x{} on {}: {:.2} ms per frame sustained = {:.1} fps (throughput, 2 frames in flight; draw, read back as RGB, overlay)",
+        r.size.0,
+        r.size.1,
+        r.adapter,
+        r.sustained_ms,
+        1e3 / r.sustained_ms
+    );
+    let stages: Vec<String> = r
+        .stages
+        .iter()
+        .map(|(k, ms)| format!("{k} {ms:.2}"))
+        .collect();
+    println!(
+        "    per frame [ms]: {} (on lavapipe the draw's submit only queues it; readback waits for what is left of it)",
+        stages.join(", ")
+    );
+    println!(
+        "    latency, one frame at a time: {:.2} ms per frame = {:.1} fps",
+        r.latency_ms,
+        1e3 / r.latency_ms
+    );
 }
 
 /// Peak resident set size of this process \[MB\] (Linux: VmHWM of /proc/self/status); NaN
@@ -167,46 +208,117 @@ fn peak_resident_mb() -> f64 {
         .map_or(f64::NAN, |kb| kb / 1024.0)
 }
 
-/// Times `frames` frames of the scenario's initial state: ms per frame (draw, read back,
-/// overlay), and the adapter.
+/// What `bench --render` measured.
+#[cfg(feature = "render")]
+struct RenderBench {
+    adapter: String,
+    size: (u32, u32),
+    /// ms per frame drawing, reading back and overlaying one frame at a time.
+    latency_ms: f64,
+    /// ms per frame with two frames in flight (wall time over all frames / frames).
+    sustained_ms: f64,
+    /// The sustained run's ms per frame in each stage.
+    stages: [(&'static str, f64); 4],
+}
+
+/// The scenario's initial state as the renderer draws it, with 3 s of force history (a ramp
+/// to f_d, a point every 10 steps as `forcetrack render` keeps it) so that the overlay draws
+/// its plot as in a video's frames.
+#[cfg(feature = "render")]
+fn initial_snapshot(
+    loaded: &forcetrack::sim::scenario::LoadedScenario,
+) -> forcetrack::render::Snapshot {
+    use forcetrack::sim::nalgebra::Point3;
+    let start = Point3::from(loaded.scenario().task.start);
+    let (dt, fd) = (
+        10.0 * loaded.scenario().physics_dt,
+        loaded.scenario().task.desired_force,
+    );
+    let points = (3.0 / dt) as usize;
+    let history = (0..points)
+        .map(|i| {
+            let t = i as f64 * dt;
+            (t, fd * (t / 1.5).min(1.0), fd)
+        })
+        .collect();
+    forcetrack::render::Snapshot {
+        time: 3.0,
+        history,
+        body_poses: loaded.model().body_poses(loaded.q0()),
+        tool_tip: start,
+        desired: start,
+        compliant: start,
+        force: -loaded.axes()[0].into_inner() * loaded.scenario().task.desired_force,
+        measured_force: loaded.scenario().task.desired_force,
+        desired_force: loaded.scenario().task.desired_force,
+        ..Default::default()
+    }
+}
+
+/// Times `frames` frames of the scenario's initial state (draw, read back as RGB, overlay),
+/// first one frame at a time (latency), then with two in flight (sustained throughput).
 #[cfg(feature = "render")]
 fn render_bench(
     loaded: &forcetrack::sim::scenario::LoadedScenario,
     frames: u32,
     size: &str,
-) -> Result<(f64, String)> {
-    use forcetrack::render::video::rgba_to_rgb;
-    use forcetrack::render::{Camera, Renderer, Scene, Snapshot, View, overlay};
-    use forcetrack::sim::nalgebra::Point3;
+) -> Result<RenderBench> {
+    use std::time::{Duration, Instant};
+
+    use forcetrack::render::{Camera, Pixels, Renderer, Scene, View, overlay};
 
     let (w, h) = super::parse_size(size)?;
     let mut renderer = Renderer::new(w, h)?;
     let scene = Scene::from_model(loaded.model(), std::slice::from_ref(loaded.wall()));
     let first = renderer.load_scene(&scene);
-    let poses = loaded.model().body_poses(loaded.q0());
-    let (center, extent) = scene.bounds(&poses);
+    let snapshot = initial_snapshot(loaded);
+    let (center, extent) = scene.bounds(&snapshot.body_poses);
     let camera = Camera::framing(View::ThreeQuarter, center, extent);
-    let snapshot = Snapshot {
-        body_poses: poses,
-        tool_tip: Point3::from(loaded.scenario().task.start),
-        desired: Point3::from(loaded.scenario().task.start),
-        compliant: Point3::from(loaded.scenario().task.start),
-        force: -loaded.axes()[0].into_inner() * loaded.scenario().task.desired_force,
-        measured_force: loaded.scenario().task.desired_force,
-        desired_force: loaded.scenario().task.desired_force,
-        ..Snapshot::default()
+    let title = &loaded.scenario().name;
+    let mut rgb = Vec::new();
+    let overlay_time = std::cell::Cell::new(Duration::ZERO);
+    let receive = |r: &mut Renderer, rgb: &mut Vec<u8>| -> Result<bool> {
+        if !r.receive(rgb, Pixels::Rgb)? {
+            return Ok(false);
+        }
+        let clock = Instant::now();
+        overlay::draw(rgb, w, h, &snapshot, title).map_err(|e| anyhow::anyhow!("overlay: {e}"))?;
+        overlay_time.set(overlay_time.get() + clock.elapsed());
+        Ok(true)
     };
+    let submit = |r: &mut Renderer| r.submit(&scene, first, &snapshot, &camera, 0.002, 5.0);
     // One warm-up frame (pipeline and shader compilation).
-    renderer.render(&scene, first, &snapshot, &camera, 0.002, 5.0)?;
-    let clock = std::time::Instant::now();
+    submit(&mut renderer)?;
+    receive(&mut renderer, &mut rgb)?;
+    let clock = Instant::now();
     for _ in 0..frames {
-        let rgba = renderer.render(&scene, first, &snapshot, &camera, 0.002, 5.0)?;
-        let mut rgb = rgba_to_rgb(&rgba);
-        overlay::draw(&mut rgb, w, h, &snapshot, &loaded.scenario().name)
-            .map_err(|e| anyhow::anyhow!("overlay: {e}"))?;
+        submit(&mut renderer)?;
+        receive(&mut renderer, &mut rgb)?;
     }
-    Ok((
-        clock.elapsed().as_secs_f64() * 1e3 / f64::from(frames),
-        renderer.adapter().to_string(),
-    ))
+    let latency = clock.elapsed();
+    renderer.take_times();
+    overlay_time.set(Duration::ZERO);
+    let clock = Instant::now();
+    for _ in 0..frames {
+        if renderer.in_flight() == 2 {
+            receive(&mut renderer, &mut rgb)?;
+        }
+        submit(&mut renderer)?;
+    }
+    while receive(&mut renderer, &mut rgb)? {}
+    let sustained = clock.elapsed();
+    let t = renderer.take_times();
+    let ms = |d: Duration| d.as_secs_f64() * 1e3 / f64::from(frames);
+    Ok(RenderBench {
+        adapter: renderer.adapter().to_string(),
+        size: (w, h),
+        latency_ms: ms(latency),
+        sustained_ms: ms(sustained),
+        stages: [
+            ("draw", ms(t.draw)),
+            ("readback", ms(t.readback)),
+            ("copy", ms(t.copy)),
+            ("overlay", ms(overlay_time.get())),
+        ],
+    })
 }

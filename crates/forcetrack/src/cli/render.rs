@@ -1,10 +1,11 @@
 //! `forcetrack render`: a scenario into a video (or PNG frames) through the wgpu view.
 
-use std::path::PathBuf;
+use std::collections::VecDeque;
+use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
-use forcetrack::render::video::{Mp4Writer, rgba_to_rgb, write_png};
-use forcetrack::render::{Camera, Renderer, Scene, Snapshot, View, overlay};
+use forcetrack::render::video::{Mp4Writer, write_png};
+use forcetrack::render::{Camera, Pixels, Renderer, Scene, Snapshot, View, overlay};
 use forcetrack::sim::nalgebra::{Point3, Vector3};
 use forcetrack::sim::runner::run_observed;
 
@@ -74,7 +75,7 @@ pub fn run(args: RenderArgs) -> Result<()> {
         Vector3::from(loaded.scenario().task.motion.along) * loaded.scenario().task.motion.distance;
     let focus = Point3::from((start.coords + along / 2.0) * 0.6 + center.coords * 0.4);
     let camera = Camera::framing(view, focus, extent.clamp(0.3, 1.5) * 0.8);
-    let mut video = match &args.out {
+    let video = match &args.out {
         Some(p) => {
             if let Some(d) = p.parent().filter(|d| !d.as_os_str().is_empty()) {
                 std::fs::create_dir_all(d).with_context(|| format!("creating {}", d.display()))?;
@@ -90,6 +91,14 @@ pub fn run(args: RenderArgs) -> Result<()> {
     // Frame i shows the state at t = i/fps: exactly duration·fps frames.
     let total_frames = (loaded.scenario().duration * f64::from(args.fps) + 1e-9).floor() as usize;
     let title = loaded.scenario().name.clone();
+    let mut sink = FrameSink {
+        video,
+        frames: args.frames.as_deref(),
+        size: (w, h),
+        title: &title,
+        rgb: Vec::new(),
+        pending: VecDeque::new(),
+    };
     let b = bar(&title, args.quiet);
     let mut step = 0usize;
     let mut frame = 0usize;
@@ -133,17 +142,13 @@ pub fn run(args: RenderArgs) -> Result<()> {
                     stiffness: r.stiffness,
                     history: history.clone(),
                 };
+                // Frame i draws while frame i-1 gets its overlay and is written.
                 let result = (|| -> Result<()> {
-                    let rgba = renderer.render(&scene, first, &snapshot, &camera, 0.002, 5.0)?;
-                    let mut rgb = rgba_to_rgb(&rgba);
-                    overlay::draw(&mut rgb, w, h, &snapshot, &title)
-                        .map_err(|e| anyhow::anyhow!("overlay: {e}"))?;
-                    if let Some(v) = video.as_mut() {
-                        v.write(&rgb)?;
+                    if renderer.in_flight() == 2 {
+                        sink.write_oldest(&mut renderer)?;
                     }
-                    if let Some(d) = &args.frames {
-                        write_png(&d.join(format!("frame_{frame:05}.png")), &rgb, w, h)?;
-                    }
+                    renderer.submit(&scene, first, &snapshot, &camera, 0.002, 5.0)?;
+                    sink.pending.push_back((frame, snapshot));
                     Ok(())
                 })();
                 if let Err(e) = result {
@@ -160,6 +165,10 @@ pub fn run(args: RenderArgs) -> Result<()> {
     if let Some(e) = failure {
         return Err(e);
     }
+    while !sink.pending.is_empty() {
+        sink.write_oldest(&mut renderer)?;
+    }
+    let video = sink.video;
     if let Some(csv) = &args.csv {
         std::fs::write(csv, log.to_csv()).with_context(|| format!("writing {}", csv.display()))?;
     }
@@ -191,4 +200,39 @@ pub fn run(args: RenderArgs) -> Result<()> {
         );
     }
     Ok(())
+}
+
+/// Where rendered frames go: the video and/or PNG files, each with its overlay; the frames
+/// in flight in the renderer wait in `pending` with their snapshots (for the overlay).
+struct FrameSink<'a> {
+    video: Option<Mp4Writer>,
+    frames: Option<&'a Path>,
+    size: (u32, u32),
+    title: &'a str,
+    /// The frame being written, RGB8 (reused: no allocation a frame).
+    rgb: Vec<u8>,
+    pending: VecDeque<(usize, Snapshot)>,
+}
+
+impl FrameSink<'_> {
+    /// Receives the oldest frame in flight, draws its overlay and writes it.
+    fn write_oldest(&mut self, renderer: &mut Renderer) -> Result<()> {
+        let (frame, snapshot) = self
+            .pending
+            .pop_front()
+            .context("no frame in flight to write")?;
+        if !renderer.receive(&mut self.rgb, Pixels::Rgb)? {
+            bail!("frame {frame} was not in flight");
+        }
+        let (w, h) = self.size;
+        overlay::draw(&mut self.rgb, w, h, &snapshot, self.title)
+            .map_err(|e| anyhow::anyhow!("overlay: {e}"))?;
+        if let Some(v) = self.video.as_mut() {
+            v.write(&self.rgb)?;
+        }
+        if let Some(d) = self.frames {
+            write_png(&d.join(format!("frame_{frame:05}.png")), &self.rgb, w, h)?;
+        }
+        Ok(())
+    }
 }
