@@ -52,7 +52,14 @@ pub struct StageTimes {
 /// frame i+1 draws while the caller works on frame i.
 const IN_FLIGHT: usize = 2;
 
-const COLOR_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8UnormSrgb;
+/// Plain UNORM targets holding sRGB-encoded colour: the fragment shaders encode (`srgb` in
+/// [`SHADER`]), so the GPU neither decodes nor encodes when it resolves the MSAA samples or
+/// blends. On llvmpipe an `Rgba8UnormSrgb` target's resolve cost ~5 ms a 1280×720 frame more.
+/// Edge pixels differ from a linear-space resolve by a few levels (within the golden test's
+/// tolerance).
+const COLOR_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8Unorm;
+/// The background, linear RGB.
+const CLEAR: [f64; 3] = [0.93, 0.94, 0.96];
 const DEPTH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
 const SAMPLES: u32 = 4;
 /// Stride of the per-object uniforms (the minimum dynamic-offset alignment everywhere).
@@ -72,6 +79,10 @@ struct VOut { @builtin(position) pos: vec4<f32>, @location(0) n: vec3<f32>, @loc
     out.w = wp.xyz;
     return out;
 }
+fn srgb(c: vec3<f32>) -> vec3<f32> {
+    let x = clamp(c, vec3<f32>(0.0), vec3<f32>(1.0));
+    return select(1.055 * pow(x, vec3<f32>(1.0 / 2.4)) - 0.055, x * 12.92, x <= vec3<f32>(0.0031308));
+}
 @fragment fn fs_lit(v: VOut) -> @location(0) vec4<f32> {
     var n = normalize(v.n);
     let view = normalize(g.eye.xyz - v.w);
@@ -82,10 +93,10 @@ struct VOut { @builtin(position) pos: vec4<f32>, @location(0) n: vec3<f32>, @loc
     let h = normalize(l + view);
     let spec = pow(max(dot(n, h), 0.0), 40.0) * 0.25;
     let c = o.color.rgb * (0.18 + 0.65 * diffuse + 0.2 * fill) + vec3<f32>(spec);
-    return vec4<f32>(c, o.color.a);
+    return vec4<f32>(srgb(c), o.color.a);
 }
 @fragment fn fs_flat(v: VOut) -> @location(0) vec4<f32> {
-    return o.color;
+    return vec4<f32>(srgb(o.color.rgb), o.color.a);
 }
 "#;
 
@@ -164,6 +175,15 @@ fn grid_vertices() -> Vec<f32> {
         }
     }
     grid
+}
+
+/// Linear → sRGB-encoded, as the shader's `srgb`.
+fn srgb_encode(c: f64) -> f64 {
+    if c <= 0.003_130_8 {
+        c * 12.92
+    } else {
+        1.055 * c.powf(1.0 / 2.4) - 0.055
+    }
 }
 
 fn mat4(m: &Matrix4<f64>) -> [f32; 16] {
@@ -722,9 +742,9 @@ impl Renderer {
                 resolve_target: Some(&self.resolve_view),
                 ops: wgpu::Operations {
                     load: wgpu::LoadOp::Clear(wgpu::Color {
-                        r: 0.93,
-                        g: 0.94,
-                        b: 0.96,
+                        r: srgb_encode(CLEAR[0]),
+                        g: srgb_encode(CLEAR[1]),
+                        b: srgb_encode(CLEAR[2]),
                         a: 1.0,
                     }),
                     store: wgpu::StoreOp::Discard,
