@@ -26,7 +26,8 @@ pub struct BenchArgs {
     /// Print JSON (an object, or a list with --all).
     #[arg(long)]
     json: bool,
-    /// Also time the wgpu view: render FRAMES frames of the scenario's start.
+    /// Also time the wgpu view: render FRAMES frames of the scenario's start, one at a time
+    /// (latency) and two in flight (sustained throughput), with the time of each stage.
     #[cfg(feature = "render")]
     #[arg(long, value_name = "FRAMES")]
     render: Option<u32>,
