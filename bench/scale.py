@@ -25,7 +25,8 @@ Prints one table. Every figure is measured here, on this machine, now; nothing i
 3. Parallel simulations. `forcetrack sweep` over a 16-point fig06 grid (kf × f_d, 4 × 4) at
    --sweep-duration s per point (default 10 s, fig06's whole run), --jobs 1 and --jobs 2
    alternated, --repeats times: points per second and the ratio 2 jobs / 1 job of each pair.
-4. MuJoCo. bench/mujoco_compare.py --json on the srs7 when --mujoco-python imports mujoco.
+4. MuJoCo. bench/mujoco_compare.py --robot all --json (the srs7, the iiwa and the Panda) when
+   --mujoco-python imports mujoco.
 
 Writes its robots, scenarios, walls and sweep outputs under a temporary folder (kept with
 --keep). With --plot DIR, writes DIR/scale.png and DIR/scale.svg (matplotlib).
@@ -418,17 +419,22 @@ def main():
         if not has:
             result["mujoco"] = {"skipped": f"{a.mujoco_python} cannot import mujoco (pip install mujoco)"}
         else:
-            p = run([a.mujoco_python, os.path.join(REPO, "bench", "mujoco_compare.py"), "--forcetrack",
-                     binary, "--json"])
+            cmd = [a.mujoco_python, os.path.join(REPO, "bench", "mujoco_compare.py"), "--forcetrack",
+                   binary, "--robot", "all", "--json"]
+            if a.pybullet_data:
+                cmd += ["--pybullet-data", a.pybullet_data]
+            p = run(cmd)
             if p.returncode != 0:
                 result["mujoco"] = {"skipped": "mujoco_compare.py failed: " + p.stderr.strip()[-200:]}
             else:
                 m = json.loads(p.stdout)
-                result["mujoco"] = {"version": m["mujoco_version"], "robot": "srs7",
-                                    "mj_step_us": m["mujoco"]["us_per_step_nstep"],
-                                    "forcetrack_us": m["forcetrack"]["us_per_step"],
-                                    "full_over_mj_step": m["ratios"]["full_over_mj_step"],
-                                    "physics_over_mj_step": m["ratios"]["physics_over_mj_step"]}
+                result["mujoco"] = {"version": m["mujoco_version"], "robots": [
+                    {"robot": x["robot"],
+                     "mj_step_us": x["mujoco"]["us_per_step_nstep"],
+                     "forcetrack_us": x["forcetrack"]["us_per_step"],
+                     "full_over_mj_step": x["ratios"]["full_over_mj_step"],
+                     "physics_over_mj_step": x["ratios"]["physics_over_mj_step"]}
+                    for x in m["robots"] if "ratios" in x]}
         print(f"[mujoco] {result['mujoco']}", file=sys.stderr)
 
     result["elapsed_s"] = time.perf_counter() - t_start
@@ -488,11 +494,13 @@ def print_table(r):
         if "skipped" in m:
             print(f"MuJoCo: not measured: {m['skipped']}")
         else:
-            print(f"MuJoCo {m['version']} on the srs7 (bench/mujoco_compare.py, median of 3 alternated): "
-                  f"mj_step {m['mj_step_us']:.2f} µs, forcetrack's full loop {m['forcetrack_us']:.2f} µs: "
-                  f"{m['full_over_mj_step']:.2f}× (physics alone {m['physics_over_mj_step']:.2f}×). "
-                  "The iiwa, the Panda and the chains: not compared (the script's MuJoCo model mirrors "
-                  "the srs7's fig06 only)")
+            print(f"MuJoCo {m['version']} (bench/mujoco_compare.py --robot all, median of 3 alternated; "
+                  "the chains are not compared: MuJoCo models only of the three robots)")
+            print("| robot | MuJoCo mj_step µs | forcetrack full loop µs | ratio | physics alone |")
+            print("|---|---|---|---|---|")
+            for x in m["robots"]:
+                print(f"| {x['robot']} | {x['mj_step_us']:.2f} | {x['forcetrack_us']:.2f} "
+                      f"| {x['full_over_mj_step']:.2f}× | {x['physics_over_mj_step']:.2f}× |")
 
 
 def plot(r, d):
