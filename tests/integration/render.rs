@@ -5,7 +5,7 @@
 use std::path::{Path, PathBuf};
 
 use forcetrack::render::video::{read_png, rgba_to_rgb, write_png};
-use forcetrack::render::{Camera, RenderError, Renderer, Scene, Snapshot, View};
+use forcetrack::render::{Camera, Pixels, RenderError, Renderer, Scene, Snapshot, View};
 use forcetrack::sim::nalgebra::{Isometry3, Point3, Vector3};
 use forcetrack::sim::robots::{srs7, srs7_tool};
 use forcetrack::sim::urdf::LoaderOptions;
@@ -27,8 +27,9 @@ fn golden_path() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/golden/srs7_wall_160x120.png")
 }
 
-/// A fixed picture: srs7 pressing on the flat paper wall, markers and the force arrow.
-fn fixed_frame(r: &mut Renderer) -> Vec<u8> {
+/// A fixed scene: srs7 pressing on the flat paper wall, loaded into `r`; returns the scene,
+/// its first mesh, the snapshot (markers and a 50 N force arrow) and the camera.
+fn fixed_scene(r: &mut Renderer) -> (Scene, usize, Snapshot, Camera) {
     let model = srs7(&LoaderOptions {
         base_pose: Isometry3::translation(-0.35, 0.0, 0.0),
         ..LoaderOptions::default()
@@ -56,6 +57,12 @@ fn fixed_frame(r: &mut Renderer) -> Vec<u8> {
         desired_force: 50.0,
         ..Snapshot::default()
     };
+    (scene, first, snapshot, camera)
+}
+
+/// A fixed picture: [`fixed_scene`] rendered one frame at a time.
+fn fixed_frame(r: &mut Renderer) -> Vec<u8> {
+    let (scene, first, snapshot, camera) = fixed_scene(r);
     rgba_to_rgb(
         &r.render(&scene, first, &snapshot, &camera, 0.002, 5.0)
             .expect("renders"),
@@ -91,6 +98,60 @@ fn golden_image_of_a_fixed_snapshot() {
         big,
         diffs.len(),
         r.adapter()
+    );
+}
+
+/// Two frames in flight (what `forcetrack render` and `bench --render` do) come back oldest
+/// first, each the same to the byte as the frame drawn alone: the second draw, which reuses
+/// the render targets, does not touch the first frame's staging copy. A third submit waits
+/// for a receive ([`RenderError::InFlight`]).
+#[test]
+fn frames_in_flight_come_back_in_order_and_as_drawn_alone() {
+    let Some(mut r) = renderer(160, 120) else {
+        return;
+    };
+    let (scene, first, a, camera) = fixed_scene(&mut r);
+    let b = Snapshot {
+        force: Vector3::new(-20.0, 0.0, 0.0),
+        desired: a.tool_tip + Vector3::new(0.05, 0.0, 0.05),
+        measured_force: 20.0,
+        ..a.clone()
+    };
+    let alone_a = r.render(&scene, first, &a, &camera, 0.002, 5.0).expect("a");
+    let alone_b = r.render(&scene, first, &b, &camera, 0.002, 5.0).expect("b");
+    assert_ne!(alone_a, alone_b, "the two snapshots must look different");
+
+    r.submit(&scene, first, &a, &camera, 0.002, 5.0)
+        .expect("submit a");
+    r.submit(&scene, first, &b, &camera, 0.002, 5.0)
+        .expect("submit b");
+    assert_eq!(r.in_flight(), 2);
+    assert!(matches!(
+        r.submit(&scene, first, &a, &camera, 0.002, 5.0),
+        Err(RenderError::InFlight(2))
+    ));
+    let (mut got_a, mut got_b, mut none) = (Vec::new(), Vec::new(), Vec::new());
+    assert!(r.receive(&mut got_a, Pixels::Rgba).expect("receive a"));
+    assert!(r.receive(&mut got_b, Pixels::Rgba).expect("receive b"));
+    assert!(!r.receive(&mut none, Pixels::Rgba).expect("none left"));
+    assert!(none.is_empty());
+    assert!(
+        got_a == alone_a,
+        "the first frame in flight differs from it drawn alone"
+    );
+    assert!(
+        got_b == alone_b,
+        "the second frame in flight differs from it drawn alone"
+    );
+
+    // The RGB layout is the RGBA one without its alpha.
+    r.submit(&scene, first, &a, &camera, 0.002, 5.0)
+        .expect("submit a again");
+    let mut rgb = Vec::new();
+    assert!(r.receive(&mut rgb, Pixels::Rgb).expect("receive rgb"));
+    assert!(
+        rgb == rgba_to_rgb(&alone_a),
+        "RGB readback differs from RGBA without alpha"
     );
 }
 

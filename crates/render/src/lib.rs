@@ -12,6 +12,7 @@
 //! the controller's state): plain data, no Rapier types.
 
 pub mod camera;
+mod error;
 pub mod mesh;
 pub mod overlay;
 pub mod readback;

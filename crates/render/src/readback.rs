@@ -7,7 +7,7 @@ use std::collections::VecDeque;
 use std::sync::mpsc::{Receiver, channel};
 use std::time::{Duration, Instant};
 
-use crate::renderer::RenderError;
+use crate::error::RenderError;
 
 /// The pixel layout a frame is copied out in.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
