@@ -194,7 +194,7 @@ pub fn ball_contact_within(
 }
 
 /// A triangle near the ball centre: its closest point and distance.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 struct Candidate {
     tri: u32,
     point: Point3<f64>,
@@ -343,20 +343,31 @@ const FLAT_BOX_MIN_CANDIDATES: usize = 2;
 /// Most steps of the walk from the last contact's triangle to the one under the centre.
 const WALK_STEPS: usize = 64;
 
+/// What the one-plane shortcut's walk ([`walk_to_centre`]) found.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Walk {
+    /// The triangle under the centre, inside the one-plane box with the query's reach.
+    InBox(Candidate),
+    /// The triangle under the centre, the query reaching out of the box.
+    OutOfBox(Candidate),
+    /// No box, no hint, the walk ran out of steps or off the mesh, or the centre is over an
+    /// edge.
+    Failed,
+}
+
 /// The one-plane shortcut: inside a box of one plane without creases, the contact depends
 /// only on the triangle under the centre (the faces blended and the creases near them are
 /// that triangle and none), found by walking the edge neighbours from the last contact's
-/// triangle: a few triangles a step instead of hundreds. Fills `cands` with it, or returns
-/// false (the box does not hold the query, the walk fails, or the centre is over an edge).
-fn flat_shortcut(
+/// triangle: a few triangles a step instead of hundreds. Says whether the box holds the
+/// query (see [`Walk`]).
+fn walk_to_centre(
     wall: &Wall,
     center: &Point3<f64>,
     blend_width: f64,
     state: &QueryState,
-    cands: &mut Vec<Candidate>,
-) -> bool {
+) -> Walk {
     let (Some((box_center, half)), Some(mut t)) = (state.flat, state.hint) else {
-        return false;
+        return Walk::Failed;
     };
     for _ in 0..WALK_STEPS {
         let [a, b, c] = wall.triangles[t as usize].map(|i| wall.vertices[i as usize]);
@@ -364,17 +375,16 @@ fn flat_shortcut(
         if inside {
             let dist = (center - point).norm();
             let offset = (center - box_center).amax();
-            if offset + (dist + 2.0 * blend_width) * (1.0 + 1e-9) + 1e-12 > half {
-                return false;
-            }
-            cands.clear();
-            cands.push(Candidate {
+            let found = Candidate {
                 tri: t,
                 point,
                 dist,
                 inside,
-            });
-            return true;
+            };
+            if offset + (dist + 2.0 * blend_width) * (1.0 + 1e-9) + 1e-12 > half {
+                return Walk::OutOfBox(found);
+            }
+            return Walk::InBox(found);
         }
         // Across the edge opposite the most negative barycentric coordinate of the foot.
         let l = crate::facets::barycentric(center, &a, &b, &c);
@@ -385,11 +395,11 @@ fn flat_shortcut(
             .unwrap_or((0, &0.0));
         let next = wall.neighbours[t as usize][(i + 1) % 3];
         if next == crate::facets::NO_NEIGHBOUR || l[i] >= 0.0 {
-            return false;
+            return Walk::Failed;
         }
         t = next;
     }
-    false
+    Walk::Failed
 }
 
 /// Whether every triangle of a BVH node passes [`find_flat_box`]'s test against the plane
@@ -419,7 +429,7 @@ fn plane_holds(
 
 /// After a regular query whose nearest triangle `nearest` is under the centre: looks for a
 /// one-plane box of half-width `2·(d + 2·blend_width)` around the centre (its triangles all
-/// in `nearest`'s plane, none with a crease edge) for [`flat_shortcut`].
+/// in `nearest`'s plane, none with a crease edge) for [`walk_to_centre`].
 fn find_flat_box(
     wall: &Wall,
     center: &Point3<f64>,
@@ -491,7 +501,24 @@ fn ball_contact_using(
             return analytic_contact(&near, center, radius, reach);
         }
     }
-    if !flat_shortcut(wall, center, blend_width.max(0.0), state, cands) {
+    let walk = walk_to_centre(wall, center, blend_width.max(0.0), state);
+    let in_box = match walk {
+        Walk::InBox(c) => Some(c),
+        // The query left the box but the walk still reached the triangle under the centre:
+        // a new box around the centre (found from the BVH's plane summaries, no gathering)
+        // keeps the shortcut on a large flat mesh, where a gather visits hundreds of
+        // triangles scattered in memory.
+        Walk::OutOfBox(c) if c.dist < 2.0 * radius => {
+            state.flat = None;
+            find_flat_box(wall, center, &c, blend_width, usize::MAX, state);
+            state.flat.map(|_| c)
+        }
+        Walk::OutOfBox(_) | Walk::Failed => None,
+    };
+    if let Some(c) = in_box {
+        cands.clear();
+        cands.push(c);
+    } else {
         state.flat = None;
         gather(wall, center, blend_width, reach, state.hint, cands);
         if let Some(nearest) = cands
@@ -1013,13 +1040,14 @@ mod tests {
             let mut state = QueryState::default();
             let mut cands = Vec::new();
             let mut shortcuts = 0;
+            let mut recentred = 0;
             for k in 0..10_000 {
                 let t = f64::from(k) / 10_000.0;
                 // Along the motion over the wall's middle, the depth swinging from 1 cm in
                 // front (hovering) to 3 mm behind the surface (through).
                 let x = 0.4 - 0.0035 + 0.0065 * (40.0 * t).sin();
                 let c = Point3::new(x, 0.003 * (7.0 * t).sin(), 0.45 + 0.1 * t);
-                let shortcut = flat_shortcut(wall, &c, blend, &state, &mut Vec::new());
+                let walk = walk_to_centre(wall, &c, blend, &state);
                 let fast = ball_contact_using(
                     wall,
                     &c,
@@ -1030,6 +1058,14 @@ mod tests {
                     &mut state,
                 );
                 let full = full_search(wall, &c, r, blend);
+                // The shortcut: the centre in the box, or out of it and a new box found
+                // around it (its one candidate, the walk's).
+                let shortcut = match walk {
+                    Walk::InBox(_) => true,
+                    Walk::OutOfBox(w) => state.flat.is_some() && cands == [w],
+                    Walk::Failed => false,
+                };
+                recentred += usize::from(matches!(walk, Walk::OutOfBox(_)) && shortcut);
                 if !shortcut {
                     assert_eq!(fast, full, "{} at {c:?}", wall.name);
                     continue;
@@ -1049,6 +1085,8 @@ mod tests {
             }
             // The flat walls' queries take the shortcut, the coarse one's too (since it is
             // sought from 2 candidates on); the burr's never (its faces' creases).
+            // On the flat walls the box moves with the centre without a gather (the path
+            // runs 0.1 m, ten times the box's 10-20 mm).
             if std::ptr::eq(wall, &burr) {
                 assert_eq!(shortcuts, 0);
             } else {
@@ -1057,6 +1095,7 @@ mod tests {
                     "{}: {shortcuts} shortcuts",
                     wall.triangles.len()
                 );
+                assert!(recentred > 0, "{}: no box moved", wall.triangles.len());
             }
         }
         let _ = std::fs::remove_dir_all(&dir);
