@@ -360,12 +360,7 @@ enum Walk {
 /// that triangle and none), found by walking the edge neighbours from the last contact's
 /// triangle: a few triangles a step instead of hundreds. Says whether the box holds the
 /// query (see [`Walk`]).
-fn walk_to_centre(
-    wall: &Wall,
-    center: &Point3<f64>,
-    blend_width: f64,
-    state: &QueryState,
-) -> Walk {
+fn walk_to_centre(wall: &Wall, center: &Point3<f64>, blend_width: f64, state: &QueryState) -> Walk {
     let (Some((box_center, half)), Some(mut t)) = (state.flat, state.hint) else {
         return Walk::Failed;
     };
