@@ -125,6 +125,7 @@ fn frames_in_flight_come_back_in_order_and_as_drawn_alone() {
         .expect("submit a");
     r.submit(&scene, first, &b, &camera, 0.002, 5.0)
         .expect("submit b");
+    assert_eq!(Renderer::MAX_IN_FLIGHT, 2);
     assert_eq!(r.in_flight(), 2);
     assert!(matches!(
         r.submit(&scene, first, &a, &camera, 0.002, 5.0),

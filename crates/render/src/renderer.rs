@@ -27,10 +27,6 @@ pub struct StageTimes {
     pub copy: Duration,
 }
 
-/// Frames in flight at most: one drawn (or being drawn) and one being read back, so that
-/// frame i+1 draws while the caller works on frame i.
-const IN_FLIGHT: usize = 2;
-
 /// Plain UNORM targets holding sRGB-encoded colour: the fragment shaders encode (`srgb` in
 /// [`SHADER`]), so the GPU neither decodes nor encodes when it resolves the MSAA samples or
 /// blends. On llvmpipe an `Rgba8UnormSrgb` target's resolve cost ~5 ms a 1280×720 frame more.
@@ -215,7 +211,7 @@ impl Renderer {
         let (objects, objects_group) = Self::object_buffer(&device, &object_layout, capacity);
         let (msaa, resolve, resolve_view, depth) = Self::targets(&device, width, height);
         // One staging buffer: the other frame in flight is the one in the render targets.
-        let readback = Readback::new(&device, width, height, IN_FLIGHT - 1);
+        let readback = Readback::new(&device, width, height, Self::MAX_IN_FLIGHT - 1);
         let grid = grid_vertices();
         let grid_buffer = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
             label: None,
@@ -523,9 +519,9 @@ impl Renderer {
     /// Starts rendering a frame (arguments as for [`render`](Self::render)) and returns
     /// without waiting for it: the GPU draws it while the caller works on the frame before.
     /// The frame drawn before is first queued for reading back (its copy goes before this
-    /// draw, which reuses the render targets). At most two frames are in flight
-    /// ([`RenderError::InFlight`] past that); [`receive`](Self::receive) gets them, oldest
-    /// first.
+    /// draw, which reuses the render targets). At most
+    /// [`MAX_IN_FLIGHT`](Self::MAX_IN_FLIGHT) frames are in flight ([`RenderError::InFlight`]
+    /// past that); [`receive`](Self::receive) gets them, oldest first.
     pub fn submit(
         &mut self,
         scene: &Scene,
@@ -535,7 +531,7 @@ impl Renderer {
         force_scale: f64,
         error_scale: f64,
     ) -> Result<(), RenderError> {
-        if self.in_flight() >= IN_FLIGHT {
+        if self.in_flight() >= Self::MAX_IN_FLIGHT {
             return Err(RenderError::InFlight(self.in_flight()));
         }
         self.stage_drawn()?;
@@ -585,6 +581,11 @@ impl Renderer {
         self.times.copy += copy;
         Ok(true)
     }
+
+    /// Frames in flight at most: one drawn (or being drawn) and one being read back, so that
+    /// frame i+1 draws while the caller works on frame i. A [`submit`](Self::submit) past it
+    /// fails; [`receive`](Self::receive) one first.
+    pub const MAX_IN_FLIGHT: usize = 2;
 
     /// The number of frames submitted and not yet received.
     pub fn in_flight(&self) -> usize {

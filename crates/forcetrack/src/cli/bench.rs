@@ -301,7 +301,7 @@ fn render_bench(
     overlay_time.set(Duration::ZERO);
     let clock = Instant::now();
     for _ in 0..frames {
-        if renderer.in_flight() == 2 {
+        if renderer.in_flight() == Renderer::MAX_IN_FLIGHT {
             receive(&mut renderer, &mut rgb)?;
         }
         submit(&mut renderer)?;

@@ -144,7 +144,7 @@ pub fn run(args: RenderArgs) -> Result<()> {
                 };
                 // Frame i draws while frame i-1 gets its overlay and is written.
                 let result = (|| -> Result<()> {
-                    if renderer.in_flight() == 2 {
+                    if renderer.in_flight() == Renderer::MAX_IN_FLIGHT {
                         sink.write_oldest(&mut renderer)?;
                     }
                     renderer.submit(&scene, first, &snapshot, &camera, 0.002, 5.0)?;
