@@ -505,7 +505,16 @@ fn ball_contact_using(
         // triangles scattered in memory.
         Walk::OutOfBox(c) if c.dist < 2.0 * radius => {
             state.flat = None;
-            find_flat_box(wall, center, &c, blend_width, usize::MAX, state);
+            // The walk's one triangle stands in for a gather's candidates: the box's check
+            // reads the BVH, not them.
+            find_flat_box(
+                wall,
+                center,
+                &c,
+                blend_width,
+                FLAT_BOX_MIN_CANDIDATES,
+                state,
+            );
             state.flat.map(|_| c)
         }
         Walk::OutOfBox(_) | Walk::Failed => None,
