@@ -92,23 +92,17 @@ fn with_friction_the_curved_parts_meet_the_same_targets() {
     }
 }
 
-/// The freeform mesh at μ = 0.1: stable, the normal force within its 1.0 N and the estimate
-/// within 1°; its tilt target (≤ 2°) is not met (4.5° as the motion starts: the estimate
-/// locked at the first contact, off by static friction, turns the tool once the tool slides),
-/// so the full verdict is not asserted here.
+/// The freeform mesh at μ = 0.1 against the freeform targets, the tilt (≤ 2°) included: the
+/// probe before the path (`[task.path] probe`) slides the tool so that the path begins from a
+/// normal read with the friction removed (without it the tool began the path 5.2° off, the
+/// estimate held from the impact at the friction cone's edge).
 #[test]
-fn with_friction_the_freeform_mesh_holds_its_force_and_normal() {
-    let (_, m) = run_edited("freeform", &[("wall.friction", toml::Value::Float(0.1))]);
-    assert!(m.complete, "{:?}", m.stop_reason);
-    let s = &m.surface;
+fn with_friction_the_freeform_mesh_meets_its_targets() {
+    let m = meets_targets_with("freeform", &[("wall.friction", toml::Value::Float(0.1))]);
     assert!(
-        s.max_normal_force_error_motion_n.is_some_and(|e| e <= 1.0),
-        "{s:?}"
-    );
-    assert!(
-        s.rms_normal_angle_error_motion_deg
-            .is_some_and(|e| e <= 1.0),
-        "{s:?}"
+        m.surface.max_tilt_motion_deg.is_some_and(|t| t <= 2.0),
+        "{:?}",
+        m.surface
     );
 }
 

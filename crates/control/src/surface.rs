@@ -501,6 +501,25 @@ pub struct SurfacePath {
     pub guide: Option<Unit<Vector3<f64>>>,
     /// Feedback gain `k_p` on progress and lateral position \[1/s\].
     pub gain: f64,
+    /// The friction-identification stroke before the path ([`Probe`]); `None`: none.
+    pub probe: Option<Probe>,
+}
+
+/// A stroke out and back along the first segment's direction that ends as the path begins,
+/// each way `distance` \[m\] (projected progress) in minimum jerk over `duration` \[s\]:
+/// over `[start − 2·duration, start)`.
+///
+/// Why: at rest static friction holds the force anywhere within `atan μ` of the normal, so
+/// no reading of a tool at rest tells the normal better than that (5.7° at μ = 0.1), and a
+/// tool that slid on impact rests at the cone's edge. Sliding, the friction lies along the
+/// motion only, and the estimator reads `μ` and removes it; the stroke makes the path begin
+/// from a normal read that way, with `μ̂` known, instead of from the impact's.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Probe {
+    /// The stroke's length each way \[m\].
+    pub distance: f64,
+    /// The duration of each way \[s\].
+    pub duration: f64,
 }
 
 impl SurfacePath {
@@ -509,6 +528,16 @@ impl SurfacePath {
         self.profile.validate()?;
         non_negative("path start", self.start)?;
         non_negative("path gain", self.gain)?;
+        if let Some(p) = self.probe {
+            positive("path probe distance", p.distance)?;
+            positive("path probe duration", p.duration)?;
+            if self.start < 2.0 * p.duration {
+                return Err(ControlError::Inconsistent(format!(
+                    "the probe's two strokes of {} s do not fit before the path's start at {} s",
+                    p.duration, self.start
+                )));
+            }
+        }
         if self.segments.is_empty() {
             return Err(ControlError::Inconsistent("a path needs a segment".into()));
         }
@@ -588,6 +617,19 @@ pub struct PathTracker {
     from: Vector3<f64>,
     progress: f64,
     last: Option<(Vector3<f64>, Vector3<f64>)>,
+    /// The probe's stroke in progress (0 out, 1 back).
+    probe_leg: Option<usize>,
+}
+
+/// What drives the contact point along a segment at a tick.
+struct Drive<'a> {
+    m: &'a PathInputs,
+    t_hat: Vector3<f64>,
+    b: Vector3<f64>,
+    direction: Vector3<f64>,
+    progress: Progress,
+    /// The desired progress and its rate `(s_d, ṡ_d)`.
+    desired: (f64, f64),
 }
 
 impl PathTracker {
@@ -602,6 +644,67 @@ impl PathTracker {
             from: Vector3::zeros(),
             progress: 0.0,
             last: None,
+            probe_leg: None,
+        })
+    }
+
+    /// The ball centre's commanded velocity along a segment: progress fed back along `t̂`,
+    /// the lateral position across (see the module's docs).
+    fn drive(&self, d: &Drive) -> Vector3<f64> {
+        let n = d.m.normal;
+        let k = self.path.gain;
+        let (s_d, v_d) = d.desired;
+        let mut along = v_d + k * (s_d - self.progress);
+        if d.progress == Progress::Projected {
+            along /= d.t_hat.dot(&d.direction).max(0.2);
+        }
+        let lateral = (d.m.contact - self.from).dot(&d.b);
+        let b_t = d.b - n.into_inner() * d.b.dot(&n);
+        let tip_velocity = d.t_hat * along - b_t * (k * lateral);
+        tip_velocity + d.m.rate.cross(&n) * d.m.radius
+    }
+
+    /// The probe's command where a stroke is under way at `m.t`: out along the first
+    /// segment's direction, then back, in the section plane of the estimate in force (the
+    /// path's guide is fixed only when the path begins, from the normal the stroke read).
+    fn probe(&mut self, m: &PathInputs) -> Option<PathCommand> {
+        let p = self.path.probe?;
+        let begin = self.schedule[0] - 2.0 * p.duration;
+        if m.t < begin || m.t >= self.schedule[0] {
+            return None;
+        }
+        let leg = usize::from(m.t >= begin + p.duration);
+        let n = m.normal;
+        let first = self.path.segments[0].direction;
+        let direction = if leg == 0 { first } else { -first };
+        let g = self.guide.unwrap_or(n);
+        let b =
+            Unit::try_new(direction.cross(&g), 1e-9).map_or_else(Vector3::zeros, Unit::into_inner);
+        if self.probe_leg != Some(leg) {
+            self.probe_leg = Some(leg);
+            self.from = m.contact;
+        }
+        self.progress = (m.contact - self.from).dot(&direction);
+        let t_hat = Self::tangent(&n, &b, &direction);
+        let stroke = SpeedProfile::MinJerk {
+            duration: p.duration,
+        };
+        let tau = m.t - begin - p.duration * leg as f64;
+        let velocity = self.drive(&Drive {
+            m,
+            t_hat,
+            b,
+            direction: direction.into_inner(),
+            progress: Progress::Projected,
+            desired: stroke.at(p.distance, tau),
+        });
+        let ex = -n.into_inner();
+        Some(PathCommand {
+            axes: [ex, t_hat, ex.cross(&t_hat)],
+            velocity,
+            segment: 0,
+            plane: None,
+            progress: (self.progress, stroke.at(p.distance, tau).0),
         })
     }
 
@@ -625,6 +728,9 @@ impl PathTracker {
 
     /// One control tick: the frame and the commanded velocity for the period that starts.
     pub fn update(&mut self, m: &PathInputs) -> PathCommand {
+        if let Some(command) = self.probe(m) {
+            return command;
+        }
         let n = m.normal;
         let count = self.path.segments.len();
         let end = self.schedule[count];
@@ -676,17 +782,17 @@ impl PathTracker {
             };
         };
         let (s_d, v_d) = self.path.profile.at(seg.length, m.t - self.schedule[i]);
-        let k = self.path.gain;
-        let mut along = v_d + k * (s_d - self.progress);
-        if seg.progress == Progress::Projected {
-            along /= t_hat.dot(&seg.direction).max(0.2);
-        }
-        let lateral = (m.contact - self.from).dot(&b);
-        let b_t = b - n.into_inner() * b.dot(&n);
-        let tip_velocity = t_hat * along - b_t * (k * lateral);
+        let velocity = self.drive(&Drive {
+            m,
+            t_hat,
+            b,
+            direction: seg.direction.into_inner(),
+            progress: seg.progress,
+            desired: (s_d, v_d),
+        });
         PathCommand {
             axes,
-            velocity: tip_velocity + m.rate.cross(&n) * m.radius,
+            velocity,
             segment: i,
             plane,
             progress: (self.progress, s_d),

@@ -31,6 +31,8 @@
 //! # center, along, length, width, passes   # raster: zig-zag over a rectangular patch
 //! # guide = [-1.0, 0.0, 0.0]   # the section planes' direction, default −into_wall
 //! gain = 10.0                  # progress and lateral feedback [1/s]
+//! # probe = { distance = 0.003, duration = 0.3 }  # a stroke out and back before the path
+//! #                            #   (each way [m], [s]) to read the friction: see below
 //! [task.normal]                # the estimate's options (forcetrack_control::surface::NormalEstimation)
 //! cutoff_hz = 25.0
 //! ```
@@ -39,9 +41,14 @@
 //! normal). A raster's passes run along `along` (default `motion.along`), `length` long,
 //! `passes` of them spread over `width` across (`guide × along`), centred on `center`
 //! (default `task.start`); the tool goes from its start to the first pass's start first.
+//!
+//! A `probe` slides the tool out and back along the path's first direction over
+//! `[start − 2·duration, start)`, before the motion window: at rest static friction holds the
+//! force anywhere within `atan μ` of the normal, so a tool that slid on impact would begin
+//! the path from a normal that far off; sliding, the estimator reads `μ` and removes it.
 
 use forcetrack_control::surface::{
-    NormalEstimation, PathSegment, Progress, SpeedProfile, SurfacePath,
+    NormalEstimation, PathSegment, Probe, Progress, SpeedProfile, SurfacePath,
 };
 use nalgebra::{Unit, Vector3};
 use serde::{Deserialize, Serialize};
@@ -158,6 +165,21 @@ pub struct PathSpec {
     /// Feedback gain on progress and lateral position \[1/s\]. Default: 10.
     #[serde(default)]
     pub gain: Option<f64>,
+    /// A friction-identification stroke out and back before the path begins. Default: none.
+    #[serde(default)]
+    pub probe: Option<ProbeSpec>,
+}
+
+/// `[task.path] probe = { distance, duration }`: a stroke out and back along the path's first
+/// direction, `distance` \[m\] each way in minimum jerk over `duration` \[s\] each way,
+/// ending as the path begins ([`forcetrack_control::surface::Probe`]).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ProbeSpec {
+    /// Length of each way \[m\].
+    pub distance: f64,
+    /// Duration of each way \[s\].
+    pub duration: f64,
 }
 
 /// A unit vector from a file's field, or an error naming it.
@@ -248,6 +270,13 @@ impl TaskContext {
             // and a raster's the guide their waypoints were laid out with.
             guide: (spec.kind != PathKind::Line || spec.guide.is_some()).then_some(guide),
             gain: spec.gain.unwrap_or(10.0),
+            probe: match spec.probe {
+                Some(p) => Some(Probe {
+                    distance: positive(path, "task.path.probe.distance", p.distance)?,
+                    duration: positive(path, "task.path.probe.duration", p.duration)?,
+                }),
+                None => None,
+            },
         };
         surface
             .validate()

@@ -232,6 +232,7 @@ fn line_on(direction: Vector3<f64>, length: f64, progress: Progress) -> SurfaceP
         },
         start: 0.0,
         guide: None,
+        probe: None,
         gain: 10.0,
     }
 }
@@ -266,6 +267,67 @@ fn on_a_plane_the_tool_moves_along_the_direction_and_back_to_the_line() {
     let done = tracker.update(&inputs(10.0, Vector3::new(0.1, 0.0, 0.0)));
     assert_eq!(done.velocity, Vector3::zeros());
     assert_eq!(done.segment, 1);
+}
+
+/// A probe of 3 mm each way over 0.3 s each, before a path at t = 1 s, the contact point moved
+/// by the commanded velocity each tick on a plane: at rest before 0.4 s, 3 mm out along the
+/// path's direction at 0.7 s and back at 1.0 s (within 20 µm: forward Euler on the sampled
+/// profile errs by `v·dt/2`, 19 µm at its 18.75 mm/s peak, which the feedback then removes),
+/// the section plane set only when the path begins, and a probe that does not fit before the
+/// start refused.
+#[test]
+fn a_probe_strokes_out_and_back_before_the_path() {
+    let mut path = line_on(Vector3::x(), 0.1, Progress::ArcLength);
+    path.start = 1.0;
+    path.probe = Some(Probe {
+        distance: 3e-3,
+        duration: 0.3,
+    });
+    let mut tracker = PathTracker::new(path.clone()).expect("valid");
+    let n = unit(0.0, 0.0, 1.0);
+    let dt = 2e-3;
+    let mut p = Vector3::zeros();
+    let mut at = |t: f64, p: &mut Vector3<f64>| {
+        let cmd = tracker.update(&PathInputs {
+            t,
+            normal: n,
+            rate: Vector3::zeros(),
+            contact: *p,
+            radius: 0.0,
+        });
+        *p += cmd.velocity * dt;
+        cmd
+    };
+    let mut t = 0.0;
+    let mut farthest = 0.0f64;
+    while t < 1.0 - 1e-9 {
+        let cmd = at(t, &mut p);
+        if t < 0.4 - 1e-9 {
+            assert_eq!(
+                cmd.velocity,
+                Vector3::zeros(),
+                "at rest before the probe, t = {t}"
+            );
+        }
+        assert!(cmd.plane.is_none(), "the probe is not the path");
+        farthest = farthest.max(p.x);
+        if (t - 0.7).abs() < 1e-9 {
+            assert!((p.x - 3e-3).abs() < 2e-5, "out at 0.7 s: {p:?}");
+        }
+        t += dt;
+    }
+    assert!((farthest - 3e-3).abs() < 2e-5, "{farthest}");
+    assert!(
+        p.x.abs() < 2e-5 && p.y.abs() < 1e-12,
+        "back at the start: {p:?}"
+    );
+    let begun = at(1.0, &mut p);
+    assert!(begun.plane.is_some(), "the path begins at 1 s");
+    path.start = 0.5;
+    assert!(
+        PathTracker::new(path).is_err(),
+        "0.6 s of probe before 0.5 s"
+    );
 }
 
 /// The contact point moved by the commanded velocity each tick, put back on a convex cylinder
