@@ -108,13 +108,18 @@ fn with_friction_the_freeform_mesh_meets_its_targets() {
 
 #[test]
 fn fig10_burr_in_the_surface_frame() {
-    // The target for the burr as a surface-frame task: normal-force max ≤ 0.5 N.
-    let m = meets_targets("fig10_surface");
-    assert!(
-        m.surface
-            .max_normal_force_error_motion_n
-            .is_some_and(|e| e <= 0.5)
-    );
+    // The target for the burr as a surface-frame task: normal-force max ≤ 0.5 N, at
+    // μ = 0 and at μ = 0.1 (there the friction the normal estimate measures is removed from
+    // what the law's wall observer reads: its power, −μ·v, would feed a wall rate forward as
+    // the tool's speed jumps at the burr's far edge).
+    for mu in [0.0, 0.1] {
+        let m = meets_targets_with(
+            "fig10_surface",
+            &[("wall.friction", toml::Value::Float(mu))],
+        );
+        let e = m.surface.max_normal_force_error_motion_n;
+        assert!(e.is_some_and(|e| e <= 0.5), "mu = {mu}: {e:?}");
+    }
 }
 
 /// The freeform mesh (Bullet's terrain, read as the smooth surface it samples), graded against

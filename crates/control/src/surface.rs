@@ -30,6 +30,14 @@
 //!   ñ = (F + μ̂·σ·(F·n̂)·ĉ)/|F + μ̂·σ·(F·n̂)·ĉ|
 //! ```
 //!
+//! The friction removed, `μ̂·σ·(F·n̂)·ĉ` ([`NormalEstimator::friction_removed`]), is also
+//! taken out of the force that the law's wall observer reads across the axis (the
+//! wall-velocity feed-forward realization): that observer reads the force's tangential part
+//! as the surface's tilt and its power against the motion as the wall's rate, and friction's
+//! share, `−μ·v`, which its slow correction cancels at a steady speed, fed a wrong wall rate
+//! forward wherever the speed changes fast (0.8 N at a burr's far edge, where the tool's
+//! speed jumps from 9 to 34 cm/s as it pivots over the edge).
+//!
 //! While the tool does not slide (its measured speed in the tangent plane below
 //! `friction_speed`) the force says less: static friction holds it anywhere within `atan μ` of
 //! the normal, so the estimate holds from the first reading in contact until the tool slides
@@ -190,6 +198,9 @@ pub struct NormalEstimator {
     friction: f64,
     raw: Unit<Vector3<f64>>,
     locked: bool,
+    /// The friction removed from the force at the last update, `μ̂·σ·(F·n̂)·ĉ` \[N, world\]
+    /// (zero where none was: out of contact, at rest).
+    removed: Vector3<f64>,
     /// The force magnitude at the previous reading in contact \[N\].
     last_force: Option<f64>,
     /// The number of friction readings taken (the low-pass starts as their running mean).
@@ -246,6 +257,7 @@ impl NormalEstimator {
             friction: 0.0,
             raw: initial,
             locked: false,
+            removed: Vector3::zeros(),
             last_force: None,
             readings: 0,
         })
@@ -269,6 +281,13 @@ impl NormalEstimator {
     /// The last raw direction `ñ` read from the force.
     pub fn raw(&self) -> Unit<Vector3<f64>> {
         self.raw
+    }
+
+    /// The friction the last update removed from the sensed force, `μ̂·σ·(F·n̂)·ĉ` \[N,
+    /// world\]: `F` plus it is the force the wall would exert without friction (zero out of
+    /// contact and while the tool does not slide).
+    pub fn friction_removed(&self) -> Vector3<f64> {
+        self.removed
     }
 
     /// Whether a reading in contact has been seen.
@@ -299,6 +318,7 @@ impl NormalEstimator {
             });
         }
         let theta = (-2.0 * std::f64::consts::PI * self.config.cutoff_hz * dt).exp();
+        self.removed = Vector3::zeros();
         if force.norm() < self.config.min_force {
             self.last_force = None;
             self.rate *= theta;
@@ -324,11 +344,11 @@ impl NormalEstimator {
             commanded - n * commanded.dot(&n)
         };
         let speed = c.norm();
-        let mut f_n = *force;
         if speed > 0.0 {
             let onset = speed / speed.hypot(self.config.min_speed);
-            f_n += c * (self.friction.max(0.0) * onset * force.dot(&n) / speed);
+            self.removed = c * (self.friction.max(0.0) * onset * force.dot(&n) / speed);
         }
+        let f_n = force + self.removed;
         let Some(raw) = Unit::try_new(f_n, 1e-12) else {
             return Ok(self.normal);
         };

@@ -32,6 +32,23 @@ fn friction_is_read_from_the_motion_and_removed_along_the_command() {
     );
     // Uncorrected, the force direction is off by atan μ = 5.7°.
     assert!((Unit::new_normalize(force).angle(&n) - 0.1f64.atan()).abs() < 1e-12);
+    // The friction removed is μ̂·σ·(F·n̂) along û: the force plus it is the frictionless 50 N
+    // along n, short by the onset's (1 − σ) of the 5 N. Tolerance 1e-3 N: with the residual
+    // tilt of 2e-5 rad, F·n̂ differs from 50 N by ~1e-4 N, so the removed force by ~1e-5 N.
+    let removed = est.friction_removed();
+    assert!(
+        (removed - u.into_inner() * (5.0 * onset)).norm() < 1e-3,
+        "{removed:?}"
+    );
+    assert!(
+        (force + removed - n.into_inner() * 50.0).norm() < 5.0 * (1.0 - onset) + 1e-3,
+        "{:?}",
+        force + removed
+    );
+    // At rest nothing is removed (static friction is not read).
+    est.update(&force, &Vector3::zeros(), &Vector3::zeros(), 2e-3)
+        .expect("finite");
+    assert_eq!(est.friction_removed(), Vector3::zeros());
 }
 
 #[test]

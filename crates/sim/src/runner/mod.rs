@@ -724,7 +724,16 @@ impl Stepper {
         } else if self.k.is_multiple_of(self.per_tick) {
             let mut m = control::measurements(&control::MeasurementInputs {
                 axes: self.task_axes(),
-                force_world: seen.force_world,
+                // In the surface frame the friction the normal estimate measured is removed
+                // from the force the law's wall observers read across the axis: they would
+                // otherwise take it for a tilt and its power for a wall rate, `−μ·v`, which
+                // their slow correction cancels at a steady speed but not as the speed changes
+                // (a burr's edge).
+                force_world: seen.force_world
+                    + self
+                        .surface
+                        .as_ref()
+                        .map_or_else(Vector3::zeros, SurfaceLoop::friction_removed),
                 forces: seen.forces,
                 desired_force: s.task.desired_force,
                 desired: *xd,

@@ -124,6 +124,12 @@ impl SurfaceLoop {
         self.embodied
     }
 
+    /// The friction the normal estimate removed from the sensed force at the last tick
+    /// \[N, world\] ([`NormalEstimator::friction_removed`]).
+    pub fn friction_removed(&self) -> Vector3<f64> {
+        self.estimator.friction_removed()
+    }
+
     /// The tangential speed commanded along `t̂` \[m/s\].
     pub fn tangential_speed(&self) -> f64 {
         self.velocity.dot(&self.axes[1])
