@@ -729,11 +729,10 @@ impl Stepper {
                 // otherwise take it for a tilt and its power for a wall rate, `−μ·v`, which
                 // their slow correction cancels at a steady speed but not as the speed changes
                 // (a burr's edge).
-                force_world: seen.force_world
-                    + self
-                        .surface
-                        .as_ref()
-                        .map_or_else(Vector3::zeros, SurfaceLoop::friction_removed),
+                force_world: match self.surface.as_ref() {
+                    Some(surface) => seen.force_world + surface.friction_removed(),
+                    None => seen.force_world,
+                },
                 forces: seen.forces,
                 desired_force: s.task.desired_force,
                 desired: *xd,
