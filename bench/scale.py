@@ -17,8 +17,11 @@ Prints one table. Every figure is measured here, on this machine, now; nothing i
    (median of --repeats alternated runs: noisy, see bench/README.md) and, deterministic, the
    instructions per step under valgrind's callgrind: instructions(--duration 3) −
    instructions(--duration 1), divided by the 2000 steps between (the README's "instructions
-   per fig06 step" row). The exponent p of cost ∝ joints^p is a log-log least-squares fit
-   over the srs7 and the two chains (one family), from the instruction counts.
+   per fig06 step" row), and the same over t = 3-5 s (--duration 5 − --duration 3), the
+   steady press: the chains' motors saturate at their URDF efforts on impact (the 24-joint
+   chain's until t = 1.6 s), and while one saturates the solver has a row for it, a transient
+   the 1-3 s window counts. The exponent p of cost ∝ joints^p is a log-log least-squares fit
+   over the srs7 and the two chains (one family), from the instruction counts of each window.
 2. Wall mesh size. fig06 on its flat wall tessellated into N triangles (bench/big_mesh.sh's
    grid): the bench's "contact" column (contact + sensor) in µs per step, and instructions per
    step up to --mesh-callgrind-max triangles (callgrind's load of a 1e6 mesh is slow).
@@ -243,10 +246,10 @@ def instructions(binary, scenario, tmp, d):
     raise RuntimeError("valgrind printed no total")
 
 
-def per_step_instructions(binary, scenario, tmp):
-    i1 = instructions(binary, scenario, tmp, 1)
-    i3 = instructions(binary, scenario, tmp, 3)
-    return (i3 - i1) / 2000.0
+def per_step_instructions(binary, scenario, tmp, window=(1, 3)):
+    """Instructions per step between t = window[0] and window[1] s (whole seconds)."""
+    a, b = window
+    return (instructions(binary, scenario, tmp, b) - instructions(binary, scenario, tmp, a)) / (1000.0 * (b - a))
 
 
 def alternate_bench(binary, scenarios, duration, repeats):
@@ -370,6 +373,7 @@ def main():
                "breakdown_us": {k: med(timed[scen], k) for k in timed[scen][0]["breakdown_us"]}}
         if cg:
             row["instructions_per_step"] = per_step_instructions(binary, scen, tmp)
+            row["instructions_per_step_steady"] = per_step_instructions(binary, scen, tmp, (3, 5))
         result["joints"].append(row)
         print(f"[joints] {label}: {row['us_per_step']:.2f} µs"
               + (f", {row['instructions_per_step'] / 1e3:.1f}k instr" if cg else ""), file=sys.stderr)
@@ -381,6 +385,8 @@ def main():
         result["exponent_us"] = fit_exponent(xs, [r["us_per_step"] for r in fam])
         if cg:
             result["exponent_instructions"] = fit_exponent(xs, [r["instructions_per_step"] for r in fam])
+            result["exponent_instructions_steady"] = fit_exponent(
+                xs, [r["instructions_per_step_steady"] for r in fam])
 
     # 2. mesh -----------------------------------------------------------------------------
     meshes = []
@@ -459,19 +465,21 @@ def print_table(r):
     print(f"command: {r['command']}   ({r['elapsed_s']:.0f} s; 1-min load average at the start "
           + ", before the sweep ".join(f"{v:.2f}" for v in r["loadavg"].values()) + ")")
     print()
-    print("| robot | joints | µs per step (median, min–max) | physics | inner loop | contact | control | instructions per step |")
-    print("|---|---|---|---|---|---|---|---|")
+    print("| robot | joints | µs per step (median, min–max) | physics | inner loop | contact | control "
+          "| instructions per step, 1-3 s | 3-5 s |")
+    print("|---|---|---|---|---|---|---|---|---|")
     for j in r["joints"]:
         if "skipped" in j:
-            print(f"| {j['robot']} | {j['joints']} | not measured: {j['skipped']} | | | | | |")
+            print(f"| {j['robot']} | {j['joints']} | not measured: {j['skipped']} | | | | | | |")
             continue
         b = j["breakdown_us"]
         print(f"| {j['robot']} | {j['joints']} | {j['us_per_step']:.2f} ({j['us_span'][0]:.2f}–{j['us_span'][1]:.2f}) "
               f"| {b['physics']:.2f} | {b['inner_loop']:.2f} | {b['contact']:.2f} | {b['control']:.2f} "
-              f"| {fmt_k(j.get('instructions_per_step'))} |")
+              f"| {fmt_k(j.get('instructions_per_step'))} | {fmt_k(j.get('instructions_per_step_steady'))} |")
     if "exponent_instructions" in r:
         print(f"\ncost ∝ joints^p over srs7, chain12, chain24: p = {r['exponent_instructions']:.2f} "
-              f"(instructions), {r['exponent_us']:.2f} (wall clock)")
+              f"(instructions, 1-3 s), {r.get('exponent_instructions_steady', math.nan):.2f} "
+              f"(instructions, 3-5 s), {r['exponent_us']:.2f} (wall clock)")
     elif "exponent_us" in r:
         print(f"\ncost ∝ joints^p over srs7, chain12, chain24: p = {r['exponent_us']:.2f} (wall clock)")
     print()
@@ -527,12 +535,17 @@ def plot(r, d):
         a1.plot([j["joints"] for j in js], [j["instructions_per_step"] / 1e3 for j in js], "s", color="C1", mfc="none")
         fam = sorted((j for j in js if j["robot"] in ("srs7", "chain12", "chain24")), key=lambda j: j["joints"])
         if len(fam) >= 2:
-            a1.plot([j["joints"] for j in fam], [j["instructions_per_step"] / 1e3 for j in fam], "-", color="C1", lw=0.8)
+            a1.plot([j["joints"] for j in fam], [j["instructions_per_step"] / 1e3 for j in fam], "-", color="C1", lw=0.8,
+                    label="1-3 s")
+            if all("instructions_per_step_steady" in j for j in fam):
+                a1.plot([j["joints"] for j in fam], [j["instructions_per_step_steady"] / 1e3 for j in fam], "--",
+                        color="C1", lw=0.8, label="3-5 s (steady)")
             x0, y0 = fam[0]["joints"], fam[0]["instructions_per_step"] / 1e3
             xs = [x0, 24]
             a1.plot(xs, [y0 * x / x0 for x in xs], ":", color="grey", lw=0.8, label="linear from srs7")
             a1.legend(fontsize=7, loc="upper left")
-        a1.set_ylabel(f"k instructions per step (p = {r.get('exponent_instructions', float('nan')):.2f})", color="C1")
+        a1.set_ylabel(f"k instructions per step (p = {r.get('exponent_instructions', float('nan')):.2f}; "
+                      f"{r.get('exponent_instructions_steady', float('nan')):.2f} steady)", color="C1")
         a1.set_ylim(bottom=0)
     a0.set_ylim(bottom=0)
     ms = r["mesh"]
