@@ -697,9 +697,8 @@ impl PathTracker {
         let n = m.normal;
         let first = self.path.segments[0].direction;
         let direction = if leg == 0 { first } else { -first };
-        let g = self.guide.unwrap_or(n);
-        let b =
-            Unit::try_new(direction.cross(&g), 1e-9).map_or_else(Vector3::zeros, Unit::into_inner);
+        // The first segment's section plane; on the way back `−d × g = −b`.
+        let b = self.plane_normal(0, &self.guide.unwrap_or(n)) * if leg == 0 { 1.0 } else { -1.0 };
         if self.probe_leg != Some(leg) {
             self.probe_leg = Some(leg);
             self.from = m.contact;
@@ -710,13 +709,14 @@ impl PathTracker {
             duration: p.duration,
         };
         let tau = m.t - begin - p.duration * leg as f64;
+        let desired = stroke.at(p.distance, tau);
         let velocity = self.drive(&Drive {
             m,
             t_hat,
             b,
             direction: direction.into_inner(),
             progress: Progress::Projected,
-            desired: stroke.at(p.distance, tau),
+            desired,
         });
         let ex = -n.into_inner();
         Some(PathCommand {
@@ -724,7 +724,7 @@ impl PathTracker {
             velocity,
             segment: 0,
             plane: None,
-            progress: (self.progress, stroke.at(p.distance, tau).0),
+            progress: (self.progress, desired.0),
         })
     }
 
