@@ -246,10 +246,12 @@ def instructions(binary, scenario, tmp, d):
     raise RuntimeError("valgrind printed no total")
 
 
-def per_step_instructions(binary, scenario, tmp, window=(1, 3)):
-    """Instructions per step between t = window[0] and window[1] s (whole seconds)."""
-    a, b = window
-    return (instructions(binary, scenario, tmp, b) - instructions(binary, scenario, tmp, a)) / (1000.0 * (b - a))
+def per_step_instructions(binary, scenario, tmp, windows=((1, 3),)):
+    """Instructions per step between t = a and b s (whole seconds) for each window (a, b),
+    each run's total counted once."""
+    totals = {d: instructions(binary, scenario, tmp, d) for d in sorted({d for w in windows for d in w})}
+    per_step = [(totals[b] - totals[a]) / (1000.0 * (b - a)) for a, b in windows]
+    return per_step if len(windows) > 1 else per_step[0]
 
 
 def alternate_bench(binary, scenarios, duration, repeats):
@@ -372,8 +374,8 @@ def main():
                "us_span": span(timed[scen], "us_per_step"),
                "breakdown_us": {k: med(timed[scen], k) for k in timed[scen][0]["breakdown_us"]}}
         if cg:
-            row["instructions_per_step"] = per_step_instructions(binary, scen, tmp)
-            row["instructions_per_step_steady"] = per_step_instructions(binary, scen, tmp, (3, 5))
+            row["instructions_per_step"], row["instructions_per_step_steady"] = per_step_instructions(
+                binary, scen, tmp, ((1, 3), (3, 5)))
         result["joints"].append(row)
         print(f"[joints] {label}: {row['us_per_step']:.2f} µs"
               + (f", {row['instructions_per_step'] / 1e3:.1f}k instr" if cg else ""), file=sys.stderr)
