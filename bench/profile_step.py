@@ -3,11 +3,12 @@
 per fig06 step, grouped into the loop's stages (Rapier's multibody dynamics, Rapier's solver
 machinery, forcetrack's inner loop, contact, controller, ...).
 
-    python3 bench/profile_step.py [--forcetrack BIN] [--scenario FILE] [--top N]
+    python3 bench/profile_step.py [--forcetrack BIN] [--scenario FILE] [--top N] [--window A B]
 
 Runs `forcetrack bench --duration 1` and `--duration 3` under `valgrind --tool=callgrind`
 and takes the difference over the 2000 steps between them (1 kHz physics), so set-up and the
-first second cancel out: the README's "instructions per fig06 step". Deterministic: the
+first second cancel out: the README's "instructions per fig06 step". `--window 3 5` counts
+t = 3-5 s instead (the steady press of bench/scale.py's second window). Deterministic: the
 counts repeat to the instruction. Prints a Markdown table of the stages and, with --top N,
 the N costliest functions. A function is counted by its own (self) instructions, inlined
 code included, in the first stage whose pattern its name matches (the order below).
@@ -76,13 +77,19 @@ def main():
     ap.add_argument("--forcetrack", default=os.path.join(REPO, "target", "release", "forcetrack"))
     ap.add_argument("--scenario", help="scenario file (default: the bench's fig06)")
     ap.add_argument("--top", type=int, default=0, help="also list the N costliest functions")
+    ap.add_argument("--window", type=int, nargs=2, default=(1, 3), metavar=("A", "B"),
+                    help="count the steps between t = A s and t = B s (default 1 3)")
     a = ap.parse_args()
     if not os.path.exists(a.forcetrack):
         sys.exit(f"profile_step: {a.forcetrack} is missing: cargo build --release")
     with tempfile.TemporaryDirectory() as tmp:
-        one = self_costs(a.forcetrack, a.scenario, 1, tmp)
-        three = self_costs(a.forcetrack, a.scenario, 3, tmp)
-    per_step = {k: (three[k] - one[k]) / 2000 for k in set(one) | set(three)}
+        t0, t1 = a.window
+        if not 0 < t0 < t1:
+            sys.exit(f"profile_step: --window {t0} {t1}: need 0 < A < B")
+        one = self_costs(a.forcetrack, a.scenario, t0, tmp)
+        three = self_costs(a.forcetrack, a.scenario, t1, tmp)
+    steps = 1000 * (t1 - t0)
+    per_step = {k: (three[k] - one[k]) / steps for k in set(one) | set(three)}
     total = sum(per_step.values())
     grouped = collections.OrderedDict((name, 0.0) for name, _ in STAGES)
     grouped["other"] = 0.0
@@ -90,8 +97,8 @@ def main():
         stage = next((s for s, rx in STAGES if re.search(rx, name)), "other")
         grouped[stage] += cost
     print(f"instructions per step of `{os.path.basename(a.forcetrack)} bench "
-          f"{a.scenario or '(fig06)'}`: {total / 1000:.1f}k (callgrind, 3 s run − 1 s run, "
-          "over 2000 steps)\n")
+          f"{a.scenario or '(fig06)'}`: {total / 1000:.1f}k (callgrind, {t1} s run − {t0} s run, "
+          f"over {steps} steps)\n")
     print("| stage | instructions per step | share |\n|---|---|---|")
     for stage, cost in grouped.items():
         print(f"| {stage} | {cost / 1000:.1f}k | {100 * cost / total:.0f} % |")
