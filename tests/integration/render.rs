@@ -156,6 +156,90 @@ fn frames_in_flight_come_back_in_order_and_as_drawn_alone() {
     );
 }
 
+/// Partial redraw: frames with the arm moving, the markers and the force arrow changing, the
+/// camera moving once and a marker behind the eye, drawn one after the other by one renderer
+/// (which redraws only around what moved), are each the same to the byte as the frame drawn
+/// whole by a fresh renderer. The redrawn pixel counts show which frames took the partial path.
+#[test]
+fn frames_redrawn_in_part_are_the_frames_drawn_whole() {
+    let (w, h) = (320, 240);
+    let Some(mut r) = renderer(w, h) else {
+        return;
+    };
+    let (scene, first, base, camera) = fixed_scene(&mut r);
+    let model = srs7(&LoaderOptions {
+        base_pose: Isometry3::translation(-0.35, 0.0, 0.0),
+        ..LoaderOptions::default()
+    })
+    .expect("arm");
+    let q0 = [0.0, 0.7745, 0.0, 1.6191, 0.0, -0.8229, 0.0];
+    let at = |dq: [f64; 7], force: f64| {
+        let q: Vec<f64> = q0.iter().zip(dq).map(|(a, b)| a + b).collect();
+        Snapshot {
+            body_poses: model.body_poses(&q),
+            force: Vector3::new(-force, 0.0, 0.0),
+            measured_force: force,
+            ..base.clone()
+        }
+    };
+    // The desired-position marker far above the arm, out of the rectangle around the arm: the
+    // frame after it must erase it.
+    let marker_up = Snapshot {
+        desired: base.desired + Vector3::new(-0.3, -0.3, 0.5),
+        ..at([0.0, 0.05, 0.0, 0.0, 0.0, 0.0, 0.0], 45.0)
+    };
+    let moved = Camera {
+        eye: camera.eye + Vector3::new(0.05, -0.02, 0.03),
+        ..camera
+    };
+    let behind = Snapshot {
+        desired: camera.eye + (camera.eye - camera.target),
+        ..at([0.0; 7], 50.0)
+    };
+    let whole = u64::from(w * h);
+    // (snapshot, camera, whether the whole frame must be redrawn)
+    let frames = [
+        (base.clone(), camera, true),
+        (marker_up, camera, false),
+        (
+            at([0.1, 0.05, 0.0, 0.1, 0.0, 0.0, 0.3], 30.0),
+            camera,
+            false,
+        ),
+        (at([0.1, 0.05, 0.0, 0.1, 0.0, 0.0, 0.3], 30.0), moved, true),
+        (at([0.0; 7], 50.0), moved, false),
+        (behind, moved, true),
+        (at([-0.1, 0.0, 0.0, 0.0, 0.0, 0.1, 0.0], 60.0), camera, true),
+        (at([-0.1, 0.0, 0.0, 0.0, 0.0, 0.1, 0.0], 0.0), camera, false),
+    ];
+    r.take_times();
+    for (k, (snapshot, camera, full)) in frames.iter().enumerate() {
+        let got = r
+            .render(&scene, first, snapshot, camera, 0.002, 5.0)
+            .expect("renders");
+        let redrawn = r.take_times().redrawn;
+        let mut fresh = Renderer::new(w, h).expect("a second renderer");
+        let fresh_first = fresh.load_scene(&scene);
+        let expected = fresh
+            .render(&scene, fresh_first, snapshot, camera, 0.002, 5.0)
+            .expect("renders");
+        assert_eq!(fresh.take_times().redrawn, whole);
+        if *full {
+            assert_eq!(redrawn, whole, "frame {k} must be redrawn whole");
+        } else {
+            assert!(
+                redrawn > 0 && redrawn < whole * 3 / 4,
+                "frame {k} redrew {redrawn} of {whole} pixels"
+            );
+        }
+        let differ = got.iter().zip(&expected).filter(|(a, b)| a != b).count();
+        assert!(
+            differ == 0,
+            "frame {k}: {differ} bytes differ from the frame drawn whole"
+        );
+    }
+}
+
 #[test]
 fn markers_land_where_their_points_project() {
     // Close up (0.24 m away, 0.7 mm a pixel), so that the 4 mm marker covers ~11 pixels.

@@ -1,4 +1,5 @@
-//! The wgpu renderer: offscreen, 4× MSAA, depth buffer, read back as RGBA8.
+//! The wgpu renderer: offscreen, 4× MSAA, depth buffer, read back as RGBA8; from one frame to
+//! the next it redraws only the part that can have changed ([`crate::region`]).
 
 use std::time::{Duration, Instant};
 
@@ -8,7 +9,9 @@ use wgpu::util::DeviceExt;
 use crate::camera::Camera;
 pub use crate::error::RenderError;
 use crate::mesh::Mesh;
+use crate::passes;
 use crate::readback::{Pixels, Readback};
+use crate::region::{Rect, screen_rect};
 use crate::scene::{Scene, Snapshot, arrow_pose};
 
 /// Where a renderer's time went, summed over the frames since the last
@@ -25,6 +28,10 @@ pub struct StageTimes {
     pub readback: Duration,
     /// Copying the mapped frame out (row by row, RGBA or RGB).
     pub copy: Duration,
+    /// Pixels redrawn (cleared, drawn and resolved): the whole frame for the first one and
+    /// after the camera or a still object moved, else the rectangle around the moving objects
+    /// now and in the frame before.
+    pub redrawn: u64,
 }
 
 /// Plain UNORM targets holding sRGB-encoded colour: the fragment shaders encode (`srgb` in
@@ -79,6 +86,27 @@ struct GpuMesh {
     vertices: wgpu::Buffer,
     indices: wgpu::Buffer,
     count: u32,
+    /// The bounding box of the positions, in the mesh's frame.
+    lo: [f32; 3],
+    hi: [f32; 3],
+}
+
+/// One mesh to draw: at `model`, in `color` (linear RGB, alpha); `moving` for those that move
+/// with the snapshot (the arm's links, the markers, the arrow), not the still walls.
+struct Draw {
+    mesh: usize,
+    model: Matrix4<f64>,
+    color: [f32; 4],
+    moving: bool,
+}
+
+/// What the resolved frame shows, to find the part of the next frame that can differ.
+struct Shown {
+    view_proj: [f32; 16],
+    /// The still draws (mesh, model matrix, colour) as drawn.
+    still: Vec<(usize, [f32; 16], [f32; 4])>,
+    /// Where the moving draws were (the whole frame when that was not bounded).
+    moving: Rect,
 }
 
 /// An offscreen renderer of one size.
@@ -87,8 +115,14 @@ pub struct Renderer {
     queue: wgpu::Queue,
     width: u32,
     height: u32,
+    /// Lit triangles blended by their alpha, for translucent objects.
     lit: wgpu::RenderPipeline,
+    /// Lit triangles written as they are, for opaque objects (the same bytes as blending at
+    /// alpha 1, without reading the target: about 6 % of a frame on lavapipe).
+    opaque: wgpu::RenderPipeline,
     lines: wgpu::RenderPipeline,
+    clear: wgpu::RenderPipeline,
+    resolver: (wgpu::RenderPipeline, wgpu::BindGroup),
     globals: wgpu::Buffer,
     globals_group: wgpu::BindGroup,
     objects: wgpu::Buffer,
@@ -102,6 +136,7 @@ pub struct Renderer {
     readback: Readback,
     /// The resolve texture holds a frame not yet copied into a staging buffer.
     drawn: bool,
+    shown: Option<Shown>,
     times: StageTimes,
     meshes: Vec<GpuMesh>,
     builtin: [usize; 3],
@@ -192,7 +227,8 @@ impl Renderer {
             label: Some("forcetrack shader"),
             source: wgpu::ShaderSource::Wgsl(SHADER.into()),
         });
-        let (global_layout, object_layout, lit, lines) = Self::pipelines(&device, &shader);
+        let (global_layout, object_layout, [lit, opaque, lines]) =
+            Self::pipelines(&device, &shader);
         let globals = device.create_buffer(&wgpu::BufferDescriptor {
             label: None,
             size: 96,
@@ -210,6 +246,14 @@ impl Renderer {
         let capacity = 256;
         let (objects, objects_group) = Self::object_buffer(&device, &object_layout, capacity);
         let (msaa, resolve, resolve_view, depth) = Self::targets(&device, width, height);
+        let clear = passes::clear_pipeline(
+            &device,
+            COLOR_FORMAT,
+            DEPTH_FORMAT,
+            SAMPLES,
+            Self::clear_color().map(|c| c as f32),
+        );
+        let resolver = passes::resolve_pipeline(&device, COLOR_FORMAT, &msaa);
         // One staging buffer: the other frame in flight is the one in the render targets.
         let readback = Readback::new(&device, width, height, Self::MAX_IN_FLIGHT - 1);
         let grid = grid_vertices();
@@ -224,7 +268,10 @@ impl Renderer {
             width,
             height,
             lit,
+            opaque,
             lines,
+            clear,
+            resolver,
             globals,
             globals_group,
             objects,
@@ -237,6 +284,7 @@ impl Renderer {
             depth,
             readback,
             drawn: false,
+            shown: None,
             times: StageTimes::default(),
             meshes: Vec::new(),
             builtin: [0; 3],
@@ -288,16 +336,15 @@ impl Renderer {
         adapter
     }
 
-    /// The bind group layouts (globals, per-object with a dynamic offset) and the two
-    /// pipelines: lit triangles and flat lines.
+    /// The bind group layouts (globals, per-object with a dynamic offset) and the three
+    /// pipelines: lit triangles blended, lit triangles opaque, and flat lines.
     fn pipelines(
         device: &wgpu::Device,
         shader: &wgpu::ShaderModule,
     ) -> (
         wgpu::BindGroupLayout,
         wgpu::BindGroupLayout,
-        wgpu::RenderPipeline,
-        wgpu::RenderPipeline,
+        [wgpu::RenderPipeline; 3],
     ) {
         let uniform_layout = |dynamic: bool| {
             device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
@@ -327,7 +374,7 @@ impl Renderer {
             step_mode: wgpu::VertexStepMode::Vertex,
             attributes: &attributes,
         })];
-        let pipeline = |topology: wgpu::PrimitiveTopology, fs: &str| {
+        let pipeline = |topology: wgpu::PrimitiveTopology, fs: &str, blend: bool| {
             device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
                 label: None,
                 layout: Some(&layout),
@@ -358,7 +405,7 @@ impl Renderer {
                     compilation_options: Default::default(),
                     targets: &[Some(wgpu::ColorTargetState {
                         format: COLOR_FORMAT,
-                        blend: Some(wgpu::BlendState::ALPHA_BLENDING),
+                        blend: blend.then_some(wgpu::BlendState::ALPHA_BLENDING),
                         write_mask: wgpu::ColorWrites::ALL,
                     })],
                 }),
@@ -366,13 +413,14 @@ impl Renderer {
                 cache: None,
             })
         };
-        let lit = pipeline(wgpu::PrimitiveTopology::TriangleList, "fs_lit");
-        let lines = pipeline(wgpu::PrimitiveTopology::LineList, "fs_flat");
-        (global_layout, object_layout, lit, lines)
+        let lit = pipeline(wgpu::PrimitiveTopology::TriangleList, "fs_lit", true);
+        let opaque = pipeline(wgpu::PrimitiveTopology::TriangleList, "fs_lit", false);
+        let lines = pipeline(wgpu::PrimitiveTopology::LineList, "fs_flat", true);
+        (global_layout, object_layout, [lit, opaque, lines])
     }
 
-    /// The render targets of a `width`×`height` frame: the multisampled colour view, the
-    /// resolved texture and its view, and the depth view.
+    /// The render targets of a `width`×`height` frame: the multisampled colour view (read by
+    /// the resolve pass), the resolved texture and its view, and the depth view.
     fn targets(
         device: &wgpu::Device,
         width: u32,
@@ -402,7 +450,7 @@ impl Renderer {
         let msaa = target(
             SAMPLES,
             COLOR_FORMAT,
-            wgpu::TextureUsages::RENDER_ATTACHMENT,
+            wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::TEXTURE_BINDING,
         )
         .create_view(&Default::default());
         let resolve = target(
@@ -472,10 +520,19 @@ impl Renderer {
                 contents: bytemuck::cast_slice(&m.indices),
                 usage: wgpu::BufferUsages::INDEX,
             });
+        let (mut lo, mut hi) = ([f32::INFINITY; 3], [f32::NEG_INFINITY; 3]);
+        for p in &m.positions {
+            for k in 0..3 {
+                lo[k] = lo[k].min(p[k]);
+                hi[k] = hi[k].max(p[k]);
+            }
+        }
         self.meshes.push(GpuMesh {
             vertices,
             indices,
             count: m.indices.len() as u32,
+            lo,
+            hi,
         });
         self.meshes.len() - 1
     }
@@ -538,10 +595,17 @@ impl Renderer {
         let clock = Instant::now();
         let mut draws = self.draw_list(scene, first_mesh, snapshot);
         self.push_arrow(&mut draws, snapshot, camera, force_scale, error_scale);
-        self.write_uniforms(&draws, camera);
+        let view_proj = camera.view_projection(f64::from(self.width) / f64::from(self.height));
+        let region = self.redraw_region(&draws, &view_proj);
+        self.write_uniforms(&draws, &view_proj, camera);
         let mut encoder = self.device.create_command_encoder(&Default::default());
-        self.encode_pass(&mut encoder, &draws);
+        let rect = region.unwrap_or(Rect::full(self.width, self.height));
+        if !rect.is_empty() {
+            self.encode_pass(&mut encoder, &draws, region);
+            self.encode_resolve(&mut encoder, rect);
+        }
         self.queue.submit([encoder.finish()]);
+        self.times.redrawn += rect.area();
         self.drawn = true;
         self.times.draw += clock.elapsed();
         Ok(())
@@ -597,21 +661,20 @@ impl Renderer {
         std::mem::take(&mut self.times)
     }
 
-    /// What to draw: each scene object at its body's pose and the three position markers,
-    /// as (mesh, model matrix, colour).
-    fn draw_list(
-        &self,
-        scene: &Scene,
-        first_mesh: usize,
-        snapshot: &Snapshot,
-    ) -> Vec<(usize, Matrix4<f64>, [f32; 4])> {
-        let mut draws: Vec<(usize, Matrix4<f64>, [f32; 4])> = Vec::new();
+    /// What to draw: each scene object at its body's pose and the three position markers.
+    fn draw_list(&self, scene: &Scene, first_mesh: usize, snapshot: &Snapshot) -> Vec<Draw> {
+        let mut draws = Vec::new();
         for o in &scene.objects {
             let pose = match o.body {
                 Some(b) => snapshot.body_poses.get(b).copied().unwrap_or_default() * o.pose,
                 None => o.pose,
             };
-            draws.push((first_mesh + o.mesh, pose.to_homogeneous(), o.color));
+            draws.push(Draw {
+                mesh: first_mesh + o.mesh,
+                model: pose.to_homogeneous(),
+                color: o.color,
+                moving: o.body.is_some(),
+            });
         }
         let scaled = |p: &Point3<f64>, s: Vector3<f64>| {
             Matrix4::new_translation(&p.coords) * Matrix4::new_nonuniform_scaling(&s)
@@ -621,16 +684,69 @@ impl Renderer {
             (snapshot.compliant, [0.10, 0.30, 0.85, 1.0]),
             (snapshot.tool_tip, [0.85, 0.10, 0.10, 1.0]),
         ] {
-            draws.push((self.builtin[0], scaled(&p, Vector3::repeat(0.004)), c));
+            draws.push(Draw {
+                mesh: self.builtin[0],
+                model: scaled(&p, Vector3::repeat(0.004)),
+                color: c,
+                moving: true,
+            });
         }
         draws
+    }
+
+    /// The background as a render pass clears to: sRGB-encoded, opaque.
+    fn clear_color() -> [f64; 4] {
+        [
+            srgb_encode(CLEAR[0]),
+            srgb_encode(CLEAR[1]),
+            srgb_encode(CLEAR[2]),
+            1.0,
+        ]
+    }
+
+    /// The part of this frame that can differ from the resolved frame before it (see
+    /// [`crate::region`]): `None` for the whole frame (the first one, or the camera or a still
+    /// draw changed, or a moving draw has a corner behind the eye), else the rectangle around
+    /// the moving draws now and then (empty when there are none). Remembers this frame.
+    fn redraw_region(&mut self, draws: &[Draw], view_proj: &Matrix4<f64>) -> Option<Rect> {
+        let (w, h) = (self.width, self.height);
+        let still: Vec<_> = draws
+            .iter()
+            .filter(|d| !d.moving)
+            .map(|d| (d.mesh, mat4(&d.model), d.color))
+            .collect();
+        let moving = draws
+            .iter()
+            .filter(|d| d.moving)
+            .try_fold(Rect::default(), |r, d| {
+                let m = &self.meshes[d.mesh];
+                screen_rect(view_proj, &d.model, m.lo, m.hi, w, h).map(|s| r.union(s))
+            });
+        let view_proj = mat4(view_proj);
+        // Exact equality on purpose: any change to the camera or a still draw, however small,
+        // can change pixels anywhere.
+        #[allow(clippy::float_cmp)]
+        let before = self
+            .shown
+            .take()
+            .filter(|s| s.view_proj == view_proj && s.still == still);
+        let region = match (moving, before) {
+            (Some(now), Some(before)) => Some(now.union(before.moving)),
+            _ => None,
+        };
+        self.shown = Some(Shown {
+            view_proj,
+            still,
+            moving: moving.unwrap_or(Rect::full(w, h)),
+        });
+        region
     }
 
     /// The force on the tool as an arrow (shaft and head), drawn beside the tool (offset
     /// across the view) so that the tool does not hide it.
     fn push_arrow(
         &self,
-        draws: &mut Vec<(usize, Matrix4<f64>, [f32; 4])>,
+        draws: &mut Vec<Draw>,
         snapshot: &Snapshot,
         camera: &Camera,
         force_scale: f64,
@@ -651,23 +767,27 @@ impl Renderer {
             };
             let pose = arrow_pose(&(snapshot.tool_tip + side), &f).to_homogeneous();
             let head = (0.25 * length).min(0.03);
-            draws.push((
-                self.builtin[1],
-                pose * Matrix4::new_nonuniform_scaling(&Vector3::new(0.005, 0.005, length - head)),
+            draws.push(Draw {
+                mesh: self.builtin[1],
+                model: pose
+                    * Matrix4::new_nonuniform_scaling(&Vector3::new(0.005, 0.005, length - head)),
                 color,
-            ));
-            draws.push((
-                self.builtin[2],
-                pose * Matrix4::new_translation(&Vector3::new(0.0, 0.0, length - head))
+                moving: true,
+            });
+            draws.push(Draw {
+                mesh: self.builtin[2],
+                model: pose
+                    * Matrix4::new_translation(&Vector3::new(0.0, 0.0, length - head))
                     * Matrix4::new_nonuniform_scaling(&Vector3::new(0.012, 0.012, head)),
                 color,
-            ));
+                moving: true,
+            });
         }
     }
 
     /// The per-object uniforms (model and normal matrices, colour; the grid's last) and the
     /// globals (view-projection, light, eye), written to their buffers.
-    fn write_uniforms(&mut self, draws: &[(usize, Matrix4<f64>, [f32; 4])], camera: &Camera) {
+    fn write_uniforms(&mut self, draws: &[Draw], view_proj: &Matrix4<f64>, camera: &Camera) {
         let count = draws.len() as u64 + 1;
         if count > self.capacity {
             self.capacity = count.next_power_of_two();
@@ -689,14 +809,13 @@ impl Renderer {
             let at = i * OBJECT_STRIDE as usize;
             data[at..at + bytes.len()].copy_from_slice(bytes);
         };
-        for (i, (_, m, c)) in draws.iter().enumerate() {
-            put(i, m, *c);
+        for (i, d) in draws.iter().enumerate() {
+            put(i, &d.model, d.color);
         }
         put(draws.len(), &Matrix4::identity(), [0.62, 0.62, 0.62, 1.0]);
         self.queue.write_buffer(&self.objects, 0, &data);
-        let aspect = f64::from(self.width) / f64::from(self.height);
         let mut g = Vec::with_capacity(24);
-        g.extend(mat4(&camera.view_projection(aspect)));
+        g.extend(mat4(view_proj));
         g.extend([0.55f32, 0.45, -0.7, 0.0]);
         g.extend([
             camera.eye.x as f32,
@@ -708,33 +827,40 @@ impl Renderer {
             .write_buffer(&self.globals, 0, bytemuck::cast_slice(&g));
     }
 
-    /// The render pass: the grid's lines, then every draw lit.
+    /// The render pass into the multisampled targets: cleared whole when `region` is `None`,
+    /// else loaded and cleared inside the `region` scissor (by a full-screen triangle); then
+    /// the grid's lines and every draw lit. Both targets are stored for the next partial
+    /// redraw.
     fn encode_pass(
         &self,
         encoder: &mut wgpu::CommandEncoder,
-        draws: &[(usize, Matrix4<f64>, [f32; 4])],
+        draws: &[Draw],
+        region: Option<Rect>,
     ) {
+        let [r, g, b, a] = Self::clear_color();
+        let (color_load, depth_load) = match region {
+            None => (
+                wgpu::LoadOp::Clear(wgpu::Color { r, g, b, a }),
+                wgpu::LoadOp::Clear(1.0),
+            ),
+            Some(_) => (wgpu::LoadOp::Load, wgpu::LoadOp::Load),
+        };
         let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
             label: None,
             color_attachments: &[Some(wgpu::RenderPassColorAttachment {
                 view: &self.msaa,
                 depth_slice: None,
-                resolve_target: Some(&self.resolve_view),
+                resolve_target: None,
                 ops: wgpu::Operations {
-                    load: wgpu::LoadOp::Clear(wgpu::Color {
-                        r: srgb_encode(CLEAR[0]),
-                        g: srgb_encode(CLEAR[1]),
-                        b: srgb_encode(CLEAR[2]),
-                        a: 1.0,
-                    }),
-                    store: wgpu::StoreOp::Discard,
+                    load: color_load,
+                    store: wgpu::StoreOp::Store,
                 },
             })],
             depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
                 view: &self.depth,
                 depth_ops: Some(wgpu::Operations {
-                    load: wgpu::LoadOp::Clear(1.0),
-                    store: wgpu::StoreOp::Discard,
+                    load: depth_load,
+                    store: wgpu::StoreOp::Store,
                 }),
                 stencil_ops: None,
             }),
@@ -742,6 +868,14 @@ impl Renderer {
             occlusion_query_set: None,
             multiview_mask: None,
         });
+        if let Some(rect) = region {
+            pass.set_scissor_rect(rect.x0, rect.y0, rect.x1 - rect.x0, rect.y1 - rect.y0);
+            pass.set_pipeline(&self.clear);
+            pass.draw(0..3, 0..1);
+            // The draws unscissored: on llvmpipe a scissor edge changes which samples a line
+            // or triangle crossing it covers in the pixels along that edge.
+            pass.set_scissor_rect(0, 0, self.width, self.height);
+        }
         pass.set_bind_group(0, &self.globals_group, &[]);
         pass.set_pipeline(&self.lines);
         pass.set_bind_group(
@@ -751,13 +885,43 @@ impl Renderer {
         );
         pass.set_vertex_buffer(0, self.grid.0.slice(..));
         pass.draw(0..self.grid.1, 0..1);
-        pass.set_pipeline(&self.lit);
-        for (i, (mesh, _, _)) in draws.iter().enumerate() {
-            let m = &self.meshes[*mesh];
+        let mut blended = None;
+        for (i, d) in draws.iter().enumerate() {
+            let blend = d.color[3] < 1.0;
+            if blended != Some(blend) {
+                pass.set_pipeline(if blend { &self.lit } else { &self.opaque });
+                blended = Some(blend);
+            }
+            let m = &self.meshes[d.mesh];
             pass.set_bind_group(1, &self.objects_group, &[(i as u64 * OBJECT_STRIDE) as u32]);
             pass.set_vertex_buffer(0, m.vertices.slice(..));
             pass.set_index_buffer(m.indices.slice(..), wgpu::IndexFormat::Uint32);
             pass.draw_indexed(0..m.count, 0, 0..1);
         }
+    }
+
+    /// The resolve pass: the mean of each pixel's samples into the resolved frame, inside
+    /// `rect`; the pixels outside keep the frame before.
+    fn encode_resolve(&self, encoder: &mut wgpu::CommandEncoder, rect: Rect) {
+        let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
+            label: None,
+            color_attachments: &[Some(wgpu::RenderPassColorAttachment {
+                view: &self.resolve_view,
+                depth_slice: None,
+                resolve_target: None,
+                ops: wgpu::Operations {
+                    load: wgpu::LoadOp::Load,
+                    store: wgpu::StoreOp::Store,
+                },
+            })],
+            depth_stencil_attachment: None,
+            timestamp_writes: None,
+            occlusion_query_set: None,
+            multiview_mask: None,
+        });
+        pass.set_scissor_rect(rect.x0, rect.y0, rect.x1 - rect.x0, rect.y1 - rect.y0);
+        pass.set_pipeline(&self.resolver.0);
+        pass.set_bind_group(0, &self.resolver.1, &[]);
+        pass.draw(0..3, 0..1);
     }
 }

@@ -164,6 +164,8 @@ fn add_render_json(v: &mut serde_json::Value, r: &RenderBench) {
         .iter()
         .map(|(k, ms)| (k.to_string(), json!(ms)))
         .collect();
+    v["render_redrawn_share"] = json!(r.redrawn);
+    v["render_whole_ms_per_frame"] = json!(r.whole_ms);
     v["render_size"] = json!(format!("{}x{}", r.size.0, r.size.1));
     v["render_adapter"] = json!(r.adapter);
 }
@@ -187,6 +189,12 @@ fn print_render(r: &RenderBench) {
     println!(
         "    per frame [ms]: {} (on lavapipe the draw's submit only queues it; readback waits for what is left of it)",
         stages.join(", ")
+    );
+    println!(
+        "    redrawn {:.0} % of the pixels a frame (around the arm; the camera and the wall stay); each frame redrawn whole (the camera moving): {:.2} ms per frame = {:.1} fps",
+        r.redrawn * 100.0,
+        r.whole_ms,
+        1e3 / r.whole_ms
     );
     println!(
         "    latency, one frame at a time: {:.2} ms per frame = {:.1} fps",
@@ -220,6 +228,10 @@ struct RenderBench {
     sustained_ms: f64,
     /// The sustained run's ms per frame in each stage.
     stages: [(&'static str, f64); 4],
+    /// The sustained run's share of the pixels redrawn a frame.
+    redrawn: f64,
+    /// ms per frame sustained with the camera moved every frame, so that each is redrawn whole.
+    whole_ms: f64,
 }
 
 /// The scenario's initial state as the renderer draws it, with 3 s of force history (a ramp
@@ -287,7 +299,15 @@ fn render_bench(
         overlay_time.set(overlay_time.get() + clock.elapsed());
         Ok(true)
     };
-    let submit = |r: &mut Renderer| r.submit(&scene, first, &snapshot, &camera, 0.002, 5.0);
+    // The camera moved by a tenth of a millimetre: a frame after one with the other camera is redrawn
+    // whole.
+    let nudged = Camera {
+        eye: camera.eye + forcetrack::sim::nalgebra::Vector3::new(1e-4, 0.0, 0.0),
+        ..camera
+    };
+    let submit_with =
+        |r: &mut Renderer, camera: &Camera| r.submit(&scene, first, &snapshot, camera, 0.002, 5.0);
+    let submit = |r: &mut Renderer| submit_with(r, &camera);
     // One warm-up frame (pipeline and shader compilation).
     submit(&mut renderer)?;
     receive(&mut renderer, &mut rgb)?;
@@ -309,6 +329,15 @@ fn render_bench(
     while receive(&mut renderer, &mut rgb)? {}
     let sustained = clock.elapsed();
     let t = renderer.take_times();
+    let clock = Instant::now();
+    for k in 0..frames {
+        if renderer.in_flight() == Renderer::MAX_IN_FLIGHT {
+            receive(&mut renderer, &mut rgb)?;
+        }
+        submit_with(&mut renderer, if k % 2 == 0 { &nudged } else { &camera })?;
+    }
+    while receive(&mut renderer, &mut rgb)? {}
+    let whole = clock.elapsed();
     let ms = |d: Duration| d.as_secs_f64() * 1e3 / f64::from(frames);
     Ok(RenderBench {
         adapter: renderer.adapter().to_string(),
@@ -321,5 +350,7 @@ fn render_bench(
             ("copy", ms(t.copy)),
             ("overlay", ms(overlay_time.get())),
         ],
+        redrawn: t.redrawn as f64 / (f64::from(w) * f64::from(h) * f64::from(frames)),
+        whole_ms: ms(whole),
     })
 }
