@@ -3,10 +3,14 @@
 //! While the camera and the still objects (walls, ground grid) stay as they were, a pixel
 //! outside the screen rectangles of the moving objects (the arm's links, the markers, the force
 //! arrow) in this frame and in the frame before shows only still objects, as it did in the
-//! frame before. The renderer redraws everything, scissored, inside the union of those two
-//! rectangles and keeps the rest of the resolved frame. A pixel's samples do not depend on the
-//! scissor, so the frame is the same to the byte as one drawn whole (tested in
-//! `tests/integration/render.rs`).
+//! frame before. The renderer clears and resolves only inside the union of those two
+//! rectangles (scissored) and keeps the rest of the resolved frame. The draws themselves run
+//! unscissored over the whole target, so that every sample inside the rectangle is computed as
+//! in a frame drawn whole: on llvmpipe a scissor edge changes which samples a line or triangle
+//! crossing it covers along that edge. The rectangle's outermost pixels (the margin) show still
+//! objects only, in this frame and the one before, so they come out the same whether or not
+//! the scissored clear and resolve reach them. Every frame is the same to the byte as one drawn
+//! whole (tested in `tests/integration/render.rs`).
 
 use nalgebra::{Matrix4, Point3};
 

@@ -28,7 +28,7 @@ pub struct StageTimes {
     pub readback: Duration,
     /// Copying the mapped frame out (row by row, RGBA or RGB).
     pub copy: Duration,
-    /// Pixels redrawn (cleared, drawn and resolved): the whole frame for the first one and
+    /// Pixels redrawn (cleared and resolved anew): the whole frame for the first one and
     /// after the camera or a still object moved, else the rectangle around the moving objects
     /// now and in the frame before.
     pub redrawn: u64,

@@ -299,8 +299,8 @@ fn render_bench(
         overlay_time.set(overlay_time.get() + clock.elapsed());
         Ok(true)
     };
-    // The camera moved by a tenth of a millimetre: a frame after one with the other camera is redrawn
-    // whole.
+    // The camera moved by a tenth of a millimetre: a frame after one with the other camera is
+    // redrawn whole.
     let nudged = Camera {
         eye: camera.eye + forcetrack::sim::nalgebra::Vector3::new(1e-4, 0.0, 0.0),
         ..camera
