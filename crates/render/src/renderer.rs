@@ -1,5 +1,5 @@
 //! The wgpu renderer: offscreen, 4× MSAA, depth buffer, read back as RGBA8; from one frame to
-//! the next it redraws only the part that can have changed ([`crate::region`]).
+//! the next it redraws only the part that can have changed (the private `region` module).
 
 use std::time::{Duration, Instant};
 
