@@ -28,9 +28,9 @@ pub struct StageTimes {
     pub readback: Duration,
     /// Copying the mapped frame out (row by row, RGBA or RGB).
     pub copy: Duration,
-    /// Pixels redrawn (cleared and resolved anew): the whole frame for the first one and
-    /// after the camera or a still object moved, else the rectangle around the moving objects
-    /// now and in the frame before.
+    /// Pixels redrawn (cleared and resolved anew; on GL the resolve is of the whole frame,
+    /// the clear of these): the whole frame for the first one and after the camera or a still
+    /// object moved, else the rectangle around the moving objects now and in the frame before.
     pub redrawn: u64,
 }
 
@@ -122,7 +122,9 @@ pub struct Renderer {
     opaque: wgpu::RenderPipeline,
     lines: wgpu::RenderPipeline,
     clear: wgpu::RenderPipeline,
-    resolver: (wgpu::RenderPipeline, wgpu::BindGroup),
+    /// The shader resolve, scissored to the redrawn part; `None` on GL, where the draw
+    /// pass resolves the whole frame itself (why: in [`Renderer::new`]).
+    resolver: Option<(wgpu::RenderPipeline, wgpu::BindGroup)>,
     globals: wgpu::Buffer,
     globals_group: wgpu::BindGroup,
     objects: wgpu::Buffer,
@@ -245,7 +247,14 @@ impl Renderer {
         });
         let capacity = 256;
         let (objects, objects_group) = Self::object_buffer(&device, &object_layout, capacity);
-        let (msaa, resolve, resolve_view, depth) = Self::targets(&device, width, height);
+        // wgpu 30's GL backend attaches a multisampled *texture* (one the resolve shader can
+        // read) through the multisampled-render-to-texture extension's call, which is meant
+        // for single-sample textures, and on llvmpipe nothing reaches it (cleared, resolved
+        // and read back, it is all zeros: frames came back black). On GL the multisampled
+        // target is a renderbuffer, as before the partial redraw, resolved by the draw pass.
+        let shader_resolve = info.backend != wgpu::Backend::Gl;
+        let (msaa, resolve, resolve_view, depth) =
+            Self::targets(&device, width, height, shader_resolve);
         let clear = passes::clear_pipeline(
             &device,
             COLOR_FORMAT,
@@ -253,7 +262,8 @@ impl Renderer {
             SAMPLES,
             Self::clear_color().map(|c| c as f32),
         );
-        let resolver = passes::resolve_pipeline(&device, COLOR_FORMAT, &msaa);
+        let resolver =
+            shader_resolve.then(|| passes::resolve_pipeline(&device, COLOR_FORMAT, &msaa));
         // One staging buffer: the other frame in flight is the one in the render targets.
         let readback = Readback::new(&device, width, height, Self::MAX_IN_FLIGHT - 1);
         let grid = grid_vertices();
@@ -420,11 +430,13 @@ impl Renderer {
     }
 
     /// The render targets of a `width`×`height` frame: the multisampled colour view (read by
-    /// the resolve pass), the resolved texture and its view, and the depth view.
+    /// the resolve pass where `sampled`), the resolved texture and its view, and the depth
+    /// view.
     fn targets(
         device: &wgpu::Device,
         width: u32,
         height: u32,
+        sampled: bool,
     ) -> (
         wgpu::TextureView,
         wgpu::Texture,
@@ -447,12 +459,12 @@ impl Renderer {
                 view_formats: &[],
             })
         };
-        let msaa = target(
-            SAMPLES,
-            COLOR_FORMAT,
-            wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::TEXTURE_BINDING,
-        )
-        .create_view(&Default::default());
+        let msaa_usage = if sampled {
+            wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::TEXTURE_BINDING
+        } else {
+            wgpu::TextureUsages::RENDER_ATTACHMENT
+        };
+        let msaa = target(SAMPLES, COLOR_FORMAT, msaa_usage).create_view(&Default::default());
         let resolve = target(
             1,
             COLOR_FORMAT,
@@ -602,7 +614,9 @@ impl Renderer {
         let rect = region.unwrap_or(Rect::full(self.width, self.height));
         if !rect.is_empty() {
             self.encode_pass(&mut encoder, &draws, region);
-            self.encode_resolve(&mut encoder, rect);
+            if let Some(resolver) = &self.resolver {
+                Self::encode_resolve(&mut encoder, resolver, &self.resolve_view, rect);
+            }
         }
         self.queue.submit([encoder.finish()]);
         self.times.redrawn += rect.area();
@@ -830,7 +844,8 @@ impl Renderer {
     /// The render pass into the multisampled targets: cleared whole when `region` is `None`,
     /// else loaded and cleared inside the `region` scissor (by a full-screen triangle); then
     /// the grid's lines and every draw lit. Both targets are stored for the next partial
-    /// redraw.
+    /// redraw. Without a shader resolve (GL) the pass resolves the whole frame at its end:
+    /// outside the region the samples are those of the frame before, so are their means.
     fn encode_pass(
         &self,
         encoder: &mut wgpu::CommandEncoder,
@@ -850,7 +865,7 @@ impl Renderer {
             color_attachments: &[Some(wgpu::RenderPassColorAttachment {
                 view: &self.msaa,
                 depth_slice: None,
-                resolve_target: None,
+                resolve_target: self.resolver.is_none().then_some(&self.resolve_view),
                 ops: wgpu::Operations {
                     load: color_load,
                     store: wgpu::StoreOp::Store,
@@ -902,11 +917,16 @@ impl Renderer {
 
     /// The resolve pass: the mean of each pixel's samples into the resolved frame, inside
     /// `rect`; the pixels outside keep the frame before.
-    fn encode_resolve(&self, encoder: &mut wgpu::CommandEncoder, rect: Rect) {
+    fn encode_resolve(
+        encoder: &mut wgpu::CommandEncoder,
+        (pipeline, group): &(wgpu::RenderPipeline, wgpu::BindGroup),
+        target: &wgpu::TextureView,
+        rect: Rect,
+    ) {
         let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
             label: None,
             color_attachments: &[Some(wgpu::RenderPassColorAttachment {
-                view: &self.resolve_view,
+                view: target,
                 depth_slice: None,
                 resolve_target: None,
                 ops: wgpu::Operations {
@@ -920,8 +940,8 @@ impl Renderer {
             multiview_mask: None,
         });
         pass.set_scissor_rect(rect.x0, rect.y0, rect.x1 - rect.x0, rect.y1 - rect.y0);
-        pass.set_pipeline(&self.resolver.0);
-        pass.set_bind_group(0, &self.resolver.1, &[]);
+        pass.set_pipeline(pipeline);
+        pass.set_bind_group(0, group, &[]);
         pass.draw(0..3, 0..1);
     }
 }
