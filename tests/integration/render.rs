@@ -240,6 +240,79 @@ fn frames_redrawn_in_part_are_the_frames_drawn_whole() {
     }
 }
 
+/// Partial redraw along a motion, at `forcetrack render`'s size and camera: 24 frames of the
+/// arm swinging through every joint, the arrow and the markers changing with it, drawn by one
+/// renderer (in part from the second frame on), are each the same to the byte as the frame
+/// drawn whole by a second renderer (which draws a frame from a nudged camera between them, so
+/// that each is redrawn whole). The arm's base runs out of the bottom of the frame, so the
+/// redrawn rectangle ends at the frame's edge. (Scissoring the draws to the rectangle changes
+/// one pixel at its bottom-right corner in some of fig10's frames, not in these.)
+#[test]
+fn a_moving_arm_redrawn_in_part_is_the_arm_drawn_whole() {
+    let (w, h) = (1280, 720);
+    let (Some(mut r), Some(mut reference)) = (renderer(w, h), renderer(w, h)) else {
+        return;
+    };
+    let (scene, first, base, _) = fixed_scene(&mut r);
+    let reference_first = reference.load_scene(&scene);
+    // `forcetrack render`'s camera (crates/forcetrack/src/cli/render.rs), on the tool's region.
+    let (center, extent) = scene.bounds(&base.body_poses);
+    let focus = Point3::from(base.tool_tip.coords * 0.6 + center.coords * 0.4);
+    let camera = Camera::framing(View::ThreeQuarter, focus, extent.clamp(0.3, 1.5) * 0.8);
+    let model = srs7(&LoaderOptions {
+        base_pose: Isometry3::translation(-0.35, 0.0, 0.0),
+        ..LoaderOptions::default()
+    })
+    .expect("arm");
+    let q0 = [0.0, 0.7745, 0.0, 1.6191, 0.0, -0.8229, 0.0];
+    let nudged = Camera {
+        eye: camera.eye + Vector3::new(1e-4, 0.0, 0.0),
+        ..camera
+    };
+    let whole = u64::from(w * h);
+    let mut partial = 0;
+    for k in 0..24 {
+        let s = (f64::from(k) * 0.4).sin();
+        let q: Vec<f64> = q0
+            .iter()
+            .enumerate()
+            .map(|(j, a)| a + 0.04 * s * (1.0 + j as f64 * 0.3))
+            .collect();
+        let force = 50.0 + 15.0 * s;
+        let snapshot = Snapshot {
+            body_poses: model.body_poses(&q),
+            desired: base.desired + Vector3::new(0.0, 0.01 * s, 0.01 * s),
+            force: Vector3::new(-force, 0.0, 2.0 * s),
+            measured_force: force,
+            ..base.clone()
+        };
+        let got = r
+            .render(&scene, first, &snapshot, &camera, 0.002, 5.0)
+            .expect("renders");
+        if r.take_times().redrawn < whole {
+            partial += 1;
+        }
+        reference
+            .render(&scene, reference_first, &snapshot, &nudged, 0.002, 5.0)
+            .expect("renders");
+        reference.take_times();
+        let expected = reference
+            .render(&scene, reference_first, &snapshot, &camera, 0.002, 5.0)
+            .expect("renders");
+        assert_eq!(
+            reference.take_times().redrawn,
+            whole,
+            "frame {k}: reference drawn whole"
+        );
+        let differ = got.iter().zip(&expected).filter(|(a, b)| a != b).count();
+        assert!(
+            differ == 0,
+            "frame {k}: {differ} bytes differ from the frame drawn whole"
+        );
+    }
+    assert_eq!(partial, 23, "every frame after the first redrawn in part");
+}
+
 #[test]
 fn markers_land_where_their_points_project() {
     // Close up (0.24 m away, 0.7 mm a pixel), so that the 4 mm marker covers ~11 pixels.
