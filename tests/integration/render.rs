@@ -6,6 +6,7 @@ use std::path::{Path, PathBuf};
 
 use forcetrack::render::video::{read_png, rgba_to_rgb, write_png};
 use forcetrack::render::{Camera, Pixels, RenderError, Renderer, Scene, Snapshot, View};
+use forcetrack::sim::model::RobotModel;
 use forcetrack::sim::nalgebra::{Isometry3, Point3, Vector3};
 use forcetrack::sim::robots::{srs7, srs7_tool};
 use forcetrack::sim::urdf::LoaderOptions;
@@ -27,24 +28,31 @@ fn golden_path() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/golden/srs7_wall_160x120.png")
 }
 
-/// A fixed scene: srs7 pressing on the flat paper wall, loaded into `r`; returns the scene,
-/// its first mesh, the snapshot (markers and a 50 N force arrow) and the camera.
-fn fixed_scene(r: &mut Renderer) -> (Scene, usize, Snapshot, Camera) {
-    let model = srs7(&LoaderOptions {
+/// The srs7 at fig06's base, 0.35 m back from the origin.
+fn arm() -> RobotModel {
+    srs7(&LoaderOptions {
         base_pose: Isometry3::translation(-0.35, 0.0, 0.0),
         ..LoaderOptions::default()
     })
-    .expect("arm");
+    .expect("arm")
+}
+
+/// The arm's joint angles in [`fixed_scene`]: the tool on the flat wall [rad].
+const Q0: [f64; 7] = [0.0, 0.7745, 0.0, 1.6191, 0.0, -0.8229, 0.0];
+
+/// A fixed scene: srs7 pressing on the flat paper wall, loaded into `r`; returns the scene,
+/// its first mesh, the snapshot (markers and a 50 N force arrow) and the camera.
+fn fixed_scene(r: &mut Renderer) -> (Scene, usize, Snapshot, Camera) {
+    let model = arm();
     let wall = forcetrack::sim::wall::load(
         &Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/walls/flat.toml"),
     )
     .expect("wall");
-    let q = [0.0, 0.7745, 0.0, 1.6191, 0.0, -0.8229, 0.0];
     let tool = srs7_tool(&model).expect("tool");
-    let tip = model.frame_pose(&q, &tool) * Point3::new(0.0, 0.0, 0.01);
+    let tip = model.frame_pose(&Q0, &tool) * Point3::new(0.0, 0.0, 0.01);
     let scene = Scene::from_model(&model, std::slice::from_ref(&wall));
     let first = r.load_scene(&scene);
-    let poses = model.body_poses(&q);
+    let poses = model.body_poses(&Q0);
     let (center, extent) = scene.bounds(&poses);
     let camera = Camera::framing(View::ThreeQuarter, center, extent);
     let snapshot = Snapshot {
@@ -167,14 +175,9 @@ fn frames_redrawn_in_part_are_the_frames_drawn_whole() {
         return;
     };
     let (scene, first, base, camera) = fixed_scene(&mut r);
-    let model = srs7(&LoaderOptions {
-        base_pose: Isometry3::translation(-0.35, 0.0, 0.0),
-        ..LoaderOptions::default()
-    })
-    .expect("arm");
-    let q0 = [0.0, 0.7745, 0.0, 1.6191, 0.0, -0.8229, 0.0];
+    let model = arm();
     let at = |dq: [f64; 7], force: f64| {
-        let q: Vec<f64> = q0.iter().zip(dq).map(|(a, b)| a + b).collect();
+        let q: Vec<f64> = Q0.iter().zip(dq).map(|(a, b)| a + b).collect();
         Snapshot {
             body_poses: model.body_poses(&q),
             force: Vector3::new(-force, 0.0, 0.0),
@@ -259,12 +262,7 @@ fn a_moving_arm_redrawn_in_part_is_the_arm_drawn_whole() {
     let (center, extent) = scene.bounds(&base.body_poses);
     let focus = Point3::from(base.tool_tip.coords * 0.6 + center.coords * 0.4);
     let camera = Camera::framing(View::ThreeQuarter, focus, extent.clamp(0.3, 1.5) * 0.8);
-    let model = srs7(&LoaderOptions {
-        base_pose: Isometry3::translation(-0.35, 0.0, 0.0),
-        ..LoaderOptions::default()
-    })
-    .expect("arm");
-    let q0 = [0.0, 0.7745, 0.0, 1.6191, 0.0, -0.8229, 0.0];
+    let model = arm();
     let nudged = Camera {
         eye: camera.eye + Vector3::new(1e-4, 0.0, 0.0),
         ..camera
@@ -273,7 +271,7 @@ fn a_moving_arm_redrawn_in_part_is_the_arm_drawn_whole() {
     let mut partial = 0;
     for k in 0..24 {
         let s = (f64::from(k) * 0.4).sin();
-        let q: Vec<f64> = q0
+        let q: Vec<f64> = Q0
             .iter()
             .enumerate()
             .map(|(j, a)| a + 0.04 * s * (1.0 + j as f64 * 0.3))
