@@ -4,7 +4,8 @@
 //! outside the screen rectangles of the moving objects (the arm's links, the markers, the force
 //! arrow) in this frame and in the frame before shows only still objects, as it did in the
 //! frame before. The renderer clears and resolves only inside the union of those two
-//! rectangles (scissored) and keeps the rest of the resolved frame. The draws themselves run
+//! rectangles (scissored) and keeps the rest of the resolved frame (on GL the draw pass
+//! resolves the whole frame, where outside the rectangle the samples are the frame before's). The draws themselves run
 //! unscissored over the whole target, so that every sample inside the rectangle is computed as
 //! in a frame drawn whole: on llvmpipe a scissor edge changes which samples a line or triangle
 //! crossing it covers along that edge. The rectangle's outermost pixels (the margin) show still
